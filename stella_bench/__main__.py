@@ -1,0 +1,7 @@
+"""``python -m stella_bench`` is the same as the ``stella-bench`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,170 @@
+"""The ``stella-bench`` command line: subcommands over the same registries and files as the API.
+
+Bad input (a missing or damaged file, an invalid parameter) gives one line on stderr and exit
+status 2, never a traceback; set ``STELLA_BENCH_DEBUG=1`` to see the traceback anyway.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from ._version import __version__
+from .dataset import verify_dataset
+from .errors import USER_INPUT_ERRORS
+from .info import describe_path
+from .registry import REGISTRIES
+
+__all__ = ["build_parser", "main"]
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    listing: dict[str, list[dict[str, str]]] = {}
+    for plural, registry in REGISTRIES.items():
+        rows = []
+        for entry in registry.entries():
+            try:
+                description = entry.description
+            except ValueError as exc:  # a broken plugin is reported, the listing goes on
+                description = f"(cannot be loaded: {exc})"
+            rows.append({"name": entry.name, "description": description})
+        listing[plural] = rows
+    if args.json:
+        print(json.dumps(listing, indent=2))
+        return 0
+    for plural, rows in listing.items():
+        print(f"{plural} ({len(rows)})")
+        if not rows:
+            print("  (none registered yet)")
+        width = max((len(r["name"]) for r in rows), default=0)
+        for row in rows:
+            print(f"  {row['name']:<{width}}  {row['description']}")
+    return 0
+
+
+def _si(value: float, unit: str) -> str:
+    for factor, prefix in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
+        if abs(value) >= factor:
+            return f"{value / factor:.3g} {prefix}{unit}"
+    return f"{value:.3g} {unit}"
+
+
+def _print_sequence(s: dict[str, Any], indent: str = "") -> None:
+    gt = "none"
+    if s["n_gt_tracks"] is not None:
+        gt = f"{s['n_gt_tracks']:,} tracks, {s['n_gt_samples']:,} samples"
+        gt += f" ({s['n_gt_visible_samples']:,} visible)"
+    rows = [
+        ("file", s["path"]),
+        ("sensor", f"{s['width_px']} x {s['height_px']} px"),
+        ("duration", f"{s['duration_s']:.6g} s"),
+        ("events", f"{s['n_events']:,} (ON {s['n_on']:,}, OFF {s['n_off']:,})"),
+        ("event rate", _si(s["event_rate_hz"], "events/s")),
+        ("ground truth", gt),
+        ("frames", f"{s['n_frames']:,}" if s["n_frames"] else "none"),
+        ("file size", _si(s["file_size_bytes"], "B")),
+    ]
+    rows += [
+        (k.replace("_", " "), str(s[k]))
+        for k in ("split", "generator", "generator_version", "seed")
+        if k in s
+    ]
+    for label, value in rows:
+        print(f"{indent}{label:<18}{value}")
+
+
+def _print_dataset(d: dict[str, Any]) -> None:
+    splits = ", ".join(f"{k} {v}" for k, v in d["splits"].items())
+    rows = [
+        ("data set", d["name"]),
+        ("folder", d["path"]),
+        ("preset", d["preset"] or "-"),
+        ("generator", f"{d['generator']} {d['generator_version']}"),
+        ("seed", "-" if d["seed"] is None else str(d["seed"])),
+        (
+            "sequences",
+            f"{d['n_sequences']} ({splits})" + (f", {d['n_missing']} MISSING" if d["n_missing"] else ""),
+        ),
+        ("events", f"{d['n_events']:,}"),
+        ("duration", f"{d['duration_s']:.6g} s"),
+        ("ground truth", f"{d['n_gt_tracks']:,} tracks"),
+        ("size", _si(d["file_size_bytes"], "B")),
+    ]
+    for label, value in rows:
+        print(f"{label:<18}{value}")
+    print()
+    print(f"{'sequence':<24}{'split':<7}{'events':>14}{'duration/s':>12}{'gt tracks':>11}")
+    for s in d["sequences"]:
+        if s.get("missing"):
+            print(f"{s['name']:<24}{s['split']:<7}{'MISSING':>14}")
+            continue
+        tracks = "-" if s["n_gt_tracks"] is None else f"{s['n_gt_tracks']:,}"
+        print(f"{s['name']:<24}{s['split']:<7}{s['n_events']:>14,}{s['duration_s']:>12.6g}{tracks:>11}")
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    summary = describe_path(args.path)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    elif summary["kind"] == "dataset":
+        _print_dataset(summary)
+    else:
+        _print_sequence(summary)
+    return 0
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    problems = verify_dataset(args.dataset, progress=sys.stderr.isatty())
+    for problem in problems:
+        print(problem)
+    if problems:
+        print(f"{len(problems)} problem(s) in {args.dataset}", file=sys.stderr)
+        return 1
+    print(f"ok: every file in {args.dataset} matches its manifest sha256")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand (exposed for docs and tests)."""
+    parser = argparse.ArgumentParser(
+        prog="stella-bench",
+        description="Benchmark data sets, baselines and metrics for event-based particle tracking.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"stella-bench {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("list", help="registered presets, detectors, trackers and metrics")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=_cmd_list)
+
+    p = sub.add_parser(
+        "info", help="sizes, duration, event count and rate, tracks and splits of a file or data set"
+    )
+    p.add_argument("path", help="a sequence file (.h5) or a data set folder")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=_cmd_info)
+
+    p = sub.add_parser("verify", help="recompute every sha256 of a data set; exit 1 naming each bad file")
+    p.add_argument("dataset", help="data set folder (holds manifest.json)")
+    p.set_defaults(func=_cmd_verify)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status (0 ok, 1 check failed, 2 bad input)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except USER_INPUT_ERRORS as exc:
+        if os.environ.get("STELLA_BENCH_DEBUG"):
+            raise
+        print(f"stella-bench: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("stella-bench: interrupted", file=sys.stderr)
+        return 130

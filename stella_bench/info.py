@@ -1,0 +1,82 @@
+"""Summaries of sequence files and data sets, as plain dicts (the CLI's `info` prints them)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from .dataset import MANIFEST_NAME, open_dataset
+from .schema import SPLITS
+from .sequence import SequenceFile, open_sequence
+
+__all__ = ["dataset_summary", "describe_path", "sequence_summary"]
+
+
+def sequence_summary(seq: SequenceFile) -> dict[str, Any]:
+    """Sizes, duration, event counts and rate, track counts and attributes of one sequence.
+
+    Keys carry their unit: ``duration_s``, ``event_rate_hz`` (events/s), ``file_size_bytes``.
+    """
+    n_on = seq.count_on()
+    summary: dict[str, Any] = {
+        "path": str(seq.path),
+        "width_px": seq.width,
+        "height_px": seq.height,
+        "duration_s": seq.duration_s,
+        "n_events": seq.n_events,
+        "n_on": n_on,
+        "n_off": seq.n_events - n_on,
+        "event_rate_hz": seq.n_events / seq.duration_s,
+        "n_frames": seq.n_frames,
+        "file_size_bytes": os.path.getsize(seq.path),
+    }
+    gt = seq.ground_truth(columns=["track_id", "visible"]) if seq.has_ground_truth else None
+    summary["n_gt_tracks"] = None if gt is None else int(gt["track_id"].nunique())
+    summary["n_gt_samples"] = None if gt is None else len(gt)
+    summary["n_gt_visible_samples"] = None if gt is None else int(gt["visible"].sum())
+    keep = ("split", "generator", "generator_version", "seed", "peak_velocity_px_s", "gt_rate_hz")
+    summary.update({k: seq.attrs[k] for k in keep if k in seq.attrs})
+    return summary
+
+
+def dataset_summary(directory: str | os.PathLike) -> dict[str, Any]:
+    """Manifest fields, totals and per-split counts of a data set, plus each sequence's summary."""
+    dataset = open_dataset(directory)
+    sequences = []
+    for entry in dataset:
+        path = dataset.file_path(entry)
+        if not path.is_file():
+            sequences.append({"name": entry.name, "split": entry.split, "path": str(path), "missing": True})
+            continue
+        with open_sequence(path) as seq:
+            sequences.append({"name": entry.name, **sequence_summary(seq), "split": entry.split})
+    present = [s for s in sequences if not s.get("missing")]
+    m = dataset.manifest
+    return {
+        "path": str(dataset.path),
+        "name": m.name,
+        "preset": m.preset,
+        "generator": m.generator,
+        "generator_version": m.generator_version,
+        "seed": m.seed,
+        "n_sequences": len(sequences),
+        "n_missing": len(sequences) - len(present),
+        "splits": {split: sum(s["split"] == split for s in sequences) for split in SPLITS},
+        "n_events": sum(s["n_events"] for s in present),
+        "duration_s": sum(s["duration_s"] for s in present),
+        "n_gt_tracks": sum(s["n_gt_tracks"] or 0 for s in present),
+        "file_size_bytes": sum(s["file_size_bytes"] for s in present),
+        "sequences": sequences,
+    }
+
+
+def describe_path(path: str | os.PathLike) -> dict[str, Any]:
+    """`dataset_summary` for a data set folder (or its manifest), `sequence_summary` for a file."""
+    path = Path(path)
+    if path.name == MANIFEST_NAME and path.is_file():
+        path = path.parent
+    if path.is_dir():
+        return {"kind": "dataset", **dataset_summary(path)}
+    with open_sequence(path) as seq:
+        return {"kind": "sequence", **sequence_summary(seq)}

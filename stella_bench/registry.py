@@ -1,0 +1,170 @@
+"""Registries of named components: presets, detectors, trackers and metrics.
+
+Each registry is an explicit table name -> object with a one-line description. Built-ins and
+third-party packages alike register through entry points (group ``stella_bench.<kind>``), loaded
+lazily on first use; a ``module:attr`` string loads an object without any packaging.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from typing import Any
+
+__all__ = [
+    "DETECTORS",
+    "METRICS",
+    "PRESETS",
+    "REGISTRIES",
+    "TRACKERS",
+    "Registry",
+    "RegistryEntry",
+    "load_object",
+]
+
+
+def load_object(spec: str) -> Any:
+    """Import ``module:attr`` (``attr`` may be dotted) and return the object.
+
+    Raises
+    ------
+    ValueError
+        When ``spec`` is not of that form, or the module or attribute cannot be imported.
+    """
+    module_name, sep, attr = spec.partition(":")
+    if not sep or not module_name or not attr:
+        raise ValueError(f"expected 'module:attr'; got {spec!r}")
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f"cannot import module {module_name!r} for {spec!r}: {exc}") from None
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise ValueError(f"module {module_name!r} has no attribute {attr!r}") from None
+    return obj
+
+
+@dataclass
+class RegistryEntry:
+    """One registered component. ``loader`` defers an entry point's import until it is needed."""
+
+    name: str
+    loader: Callable[[], Any]
+    source: str
+    _obj: Any = field(default=None, repr=False)
+    _loaded: bool = field(default=False, repr=False)
+
+    def load(self) -> Any:
+        """The component itself; raises ``ValueError`` when its entry point cannot be imported."""
+        if not self._loaded:
+            try:
+                self._obj = self.loader()
+            except Exception as exc:  # a broken third-party plugin must not take the others down
+                raise ValueError(f"cannot load {self.name!r} ({self.source}): {exc}") from exc
+            self._loaded = True
+        return self._obj
+
+    @property
+    def description(self) -> str:
+        obj = self.load()
+        explicit = getattr(obj, "description", None)
+        if isinstance(explicit, str) and explicit:
+            return explicit
+        doc = (getattr(obj, "__doc__", None) or "").strip()
+        return doc.splitlines()[0] if doc else ""
+
+
+class Registry:
+    """Name -> component table for one kind of plugin.
+
+    Parameters
+    ----------
+    kind : str
+        Singular noun used in messages ("detector").
+    group : str
+        Entry-point group scanned on first use ("stella_bench.detectors").
+    """
+
+    def __init__(self, kind: str, group: str) -> None:
+        self.kind = kind
+        self.group = group
+        self._entries: dict[str, RegistryEntry] = {}
+        self._scanned = False
+
+    def __repr__(self) -> str:
+        return f"Registry({self.kind!r}, {self.group!r})"
+
+    def _scan(self) -> None:
+        if self._scanned:
+            return
+        self._scanned = True
+        for ep in entry_points(group=self.group):
+            if ep.name not in self._entries:  # an explicit registration wins over a packaged one
+                self._entries[ep.name] = RegistryEntry(ep.name, ep.load, f"entry point {ep.value}")
+
+    def register(self, name: str, obj: Any) -> Any:
+        """Register ``obj`` under ``name`` and return it (so it also works as a decorator helper)."""
+        if not isinstance(name, str) or not name or ":" in name:
+            raise ValueError(f"{self.kind} name must be a non-empty string without ':'; got {name!r}")
+        self._scan()
+        if name in self._entries:
+            raise ValueError(f"{self.kind} {name!r} is already registered ({self._entries[name].source})")
+        self._entries[name] = RegistryEntry(name, lambda: obj, "registered in code")
+        return obj
+
+    def unregister(self, name: str) -> None:
+        """Remove ``name`` (tests and interactive sessions use it)."""
+        self._scan()
+        self._entries.pop(name, None)
+
+    def names(self) -> list[str]:
+        """Registered names, sorted."""
+        self._scan()
+        return sorted(self._entries)
+
+    def entries(self) -> Iterator[RegistryEntry]:
+        """The entries, sorted by name."""
+        self._scan()
+        return (self._entries[n] for n in sorted(self._entries))
+
+    def __contains__(self, name: object) -> bool:
+        self._scan()
+        return name in self._entries
+
+    def __len__(self) -> int:
+        self._scan()
+        return len(self._entries)
+
+    def get(self, name: str) -> Any:
+        """The component registered as ``name``, or the object named by a ``module:attr`` string.
+
+        Raises
+        ------
+        ValueError
+            For an unknown name (listing the registered ones) or an import that fails.
+        """
+        if ":" in name:
+            return load_object(name)
+        self._scan()
+        if name not in self._entries:
+            valid = ", ".join(self.names()) or "none registered"
+            raise ValueError(f"unknown {self.kind} {name!r}; valid: {valid} (or module:attr)")
+        return self._entries[name].load()
+
+
+PRESETS = Registry("preset", "stella_bench.presets")
+DETECTORS = Registry("detector", "stella_bench.detectors")
+TRACKERS = Registry("tracker", "stella_bench.trackers")
+METRICS = Registry("metric", "stella_bench.metrics")
+
+#: Every registry by its plural name, in the order `stella-bench list` prints them.
+REGISTRIES: dict[str, Registry] = {
+    "presets": PRESETS,
+    "detectors": DETECTORS,
+    "trackers": TRACKERS,
+    "metrics": METRICS,
+}

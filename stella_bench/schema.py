@@ -1,0 +1,153 @@
+"""Column schemas of the long-form tables: predicted tracks, ground truth and detector clusters.
+
+One row per sample, as trackpy users know it (DESIGN.md section 3). Each column is declared once,
+with its dtype and unit, and everything else (validation, empty tables, file columns, docs) reads
+the declaration. Tables may carry extra columns; the declared ones must be present and typed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from ._validation import first_index
+
+__all__ = [
+    "CLUSTER_COLUMNS",
+    "CLUSTER_KINDS",
+    "GROUND_TRUTH_COLUMNS",
+    "SPLITS",
+    "TRACK_COLUMNS",
+    "Column",
+    "empty_table",
+    "validate_clusters",
+    "validate_ground_truth",
+    "validate_tracks",
+]
+
+
+@dataclass(frozen=True)
+class Column:
+    """One declared column: its name, numpy dtype, unit ('' for none) and meaning."""
+
+    name: str
+    dtype: str
+    unit: str
+    description: str
+
+
+TRACK_COLUMNS: tuple[Column, ...] = (
+    Column("track_id", "int64", "", "track identifier, unique within a sequence"),
+    Column("t", "float64", "s", "sample time"),
+    Column("x", "float64", "px", "position, column axis (pixel centres at integers, 0-based)"),
+    Column("y", "float64", "px", "position, row axis (downwards)"),
+    Column("u", "float64", "px/s", "velocity along x"),
+    Column("v", "float64", "px/s", "velocity along y"),
+)
+
+GROUND_TRUTH_COLUMNS: tuple[Column, ...] = (
+    *TRACK_COLUMNS,
+    Column("z", "float64", "px", "out-of-plane position (light-sheet axis)"),
+    Column("w", "float64", "px/s", "velocity along z"),
+    Column("sigma_px", "float64", "px", "Gaussian standard deviation of the particle image"),
+    Column("peak", "float64", "irradiance", "peak irradiance of the spot after the light-sheet factor"),
+    Column("visible", "bool", "", "whether the spot can trigger at least one ON event"),
+)
+
+CLUSTER_KINDS: tuple[str, ...] = ("events", "points")
+
+#: The data set splits a sequence can belong to.
+SPLITS: tuple[str, ...] = ("train", "val", "test")
+
+CLUSTER_COLUMNS: tuple[Column, ...] = (
+    Column("cluster_id", "int64", "", "global cluster identifier, unique within a sequence"),
+    Column("t", "float64", "s", "time of the event, or of the detection"),
+    Column("x", "float64", "px", "event or detection position, column axis"),
+    Column("y", "float64", "px", "event or detection position, row axis"),
+    Column("weight", "float64", "", "weight of the row in position estimates"),
+    Column("kind", "str", "", "'events' (raw event coordinates) or 'points' (one position per step)"),
+)
+
+_ID_COLUMNS = {"track_id", "cluster_id"}
+
+
+def empty_table(columns: tuple[Column, ...]) -> pd.DataFrame:
+    """A table with the declared columns, their dtypes and no rows."""
+    return pd.DataFrame({c.name: pd.Series([], dtype=_pandas_dtype(c)) for c in columns})
+
+
+def _pandas_dtype(column: Column):
+    return object if column.dtype == "str" else np.dtype(column.dtype)
+
+
+def _check_dtype(table: str, column: Column, series: pd.Series) -> None:
+    if column.dtype == "str":
+        if not (pd.api.types.is_string_dtype(series) or isinstance(series.dtype, pd.CategoricalDtype)):
+            raise ValueError(f"{table}.{column.name} must hold strings; got dtype {series.dtype}")
+        return
+    if series.dtype != np.dtype(column.dtype):
+        raise ValueError(
+            f"{table}.{column.name} must have dtype {column.dtype} ({column.unit or 'no unit'}); "
+            f"got {series.dtype}"
+        )
+
+
+def _validate(df: pd.DataFrame, columns: tuple[Column, ...], table: str) -> pd.DataFrame:
+    if not isinstance(df, pd.DataFrame):
+        raise ValueError(f"{table} must be a pandas DataFrame; got {type(df).__name__}")
+    missing = [c.name for c in columns if c.name not in df.columns]
+    if missing:
+        raise ValueError(f"{table} is missing column(s) {missing}; it has {list(df.columns)}")
+    if df.columns.duplicated().any():
+        raise ValueError(f"{table} has duplicate column names {list(df.columns[df.columns.duplicated()])}")
+    for column in columns:
+        series = df[column.name]
+        _check_dtype(table, column, series)
+        if column.dtype == "float64":
+            bad = ~np.isfinite(series.to_numpy())
+            if bad.any():
+                raise ValueError(
+                    f"{table}.{column.name}: {int(bad.sum())} of {len(df)} rows are NaN or infinite; "
+                    f"first at row {first_index(bad)}"
+                )
+    id_column = next(c.name for c in columns if c.name in _ID_COLUMNS)
+    if table != "clusters":  # a cluster of kind 'events' has many rows per time: that is its point
+        duplicated = df.duplicated([id_column, "t"]).to_numpy()
+        if duplicated.any():
+            raise ValueError(
+                f"{table}: {int(duplicated.sum())} of {len(df)} rows repeat an earlier ({id_column}, t) "
+                f"pair; first at row {first_index(duplicated)}"
+            )
+    return df
+
+
+def validate_tracks(df: pd.DataFrame) -> pd.DataFrame:
+    """Check a predicted-track table against `TRACK_COLUMNS` and return it unchanged.
+
+    Raises
+    ------
+    ValueError
+        Naming a missing column, a column of the wrong dtype, or how many rows hold a non-finite
+        value or repeat a (track_id, t) pair, with the first such row.
+    """
+    return _validate(df, TRACK_COLUMNS, "tracks")
+
+
+def validate_ground_truth(df: pd.DataFrame) -> pd.DataFrame:
+    """Check a ground-truth table against `GROUND_TRUTH_COLUMNS`; see `validate_tracks`."""
+    return _validate(df, GROUND_TRUTH_COLUMNS, "ground_truth")
+
+
+def validate_clusters(df: pd.DataFrame) -> pd.DataFrame:
+    """Check a cluster table against `CLUSTER_COLUMNS` and the allowed `CLUSTER_KINDS`."""
+    _validate(df, CLUSTER_COLUMNS, "clusters")
+    bad = ~df["kind"].isin(CLUSTER_KINDS).to_numpy()
+    if bad.any():
+        i = first_index(bad)
+        raise ValueError(
+            f"clusters.kind: {int(bad.sum())} of {len(df)} rows are not one of {list(CLUSTER_KINDS)}; "
+            f"first at row {i} (kind={df['kind'].iloc[i]!r})"
+        )
+    return df

@@ -1,0 +1,386 @@
+"""Sequence files: one HDF5 file per sequence holding events, ground truth and optional frames.
+
+Layout (DESIGN.md section 4)::
+
+    /events/x  uint16   /events/y  uint16   /events/t  int64 (us)   /events/p  int8
+    /events/ms_to_idx   uint64: index of the first event with t >= k ms, k = 0 .. K
+    /ground_truth/<column>   one dataset per column (see `stella_bench.schema`)
+    /frames             optional uint8 [n, height, width]
+    /ms_to_idx, /t_offset    DSEC compatibility: a hard link to /events/ms_to_idx and 0 (us)
+    attrs: format, format_version, width, height, duration_s, and the optional data set
+           attributes (peak_velocity_px_s, gt_rate_hz, generator, generator_version, params, seed,
+           split); `params` is stored as a JSON string and read back as a dict.
+
+Every column is chunked and gzip-compressed (readable by any HDF5 tool, no plugin), so a time
+window is read by decompressing only the chunks it touches. Files are written to a temporary name
+and renamed into place, so an interrupted write never leaves a file that looks complete.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+import pandas as pd
+
+from ._atomic import atomic_path
+from ._validation import check_choice, check_positive, first_index
+from .errors import DataFileError
+from .events import EventStream, validate_event_arrays
+from .schema import SPLITS, validate_ground_truth
+
+__all__ = ["SequenceFile", "ms_to_idx", "open_sequence", "write_sequence"]
+
+FORMAT_NAME = "stella-bench-sequence"
+FORMAT_VERSION = 1
+
+_EVENT_CHUNK = 1 << 16  # events per chunk: 128 KiB of x, 512 KiB of t before compression
+_TABLE_CHUNK = 1 << 14
+_COUNT_BLOCK = 1 << 24  # events per block when a whole column is scanned
+_COMPRESSION: dict[str, Any] = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+
+# Attributes with a fixed meaning, and how each is checked on writing.
+_FLOAT_ATTRS = ("duration_s", "peak_velocity_px_s", "gt_rate_hz")
+_STRING_ATTRS = ("generator", "generator_version", "split")
+
+
+def ms_to_idx(t_us: np.ndarray, n_ms: int) -> np.ndarray:
+    """Index of the first event with ``t >= k * 1000`` us, for k = 0 .. ``n_ms`` (DSEC convention).
+
+    Parameters
+    ----------
+    t_us : (N,) ndarray of int64
+        Sorted timestamps in us.
+    n_ms : int
+        Last millisecond index K; entry K is N when every event lies before K ms.
+
+    Returns
+    -------
+    (n_ms + 1,) ndarray of uint64
+    """
+    edges = np.arange(n_ms + 1, dtype=np.int64) * 1000
+    return np.searchsorted(t_us, edges, side="left").astype(np.uint64)
+
+
+def _check_attrs(attrs: Mapping[str, Any], events: EventStream) -> dict[str, Any]:
+    if not isinstance(attrs, Mapping):
+        raise ValueError(f"attrs must be a mapping; got {type(attrs).__name__}")
+    clean: dict[str, Any] = {}
+    for key, value in attrs.items():
+        if not isinstance(key, str):
+            raise ValueError(f"attrs keys must be strings; got {key!r}")
+        if key in ("format", "format_version"):
+            raise ValueError(f"attrs[{key!r}] is set by write_sequence itself")
+        if key in ("width", "height"):
+            if value != getattr(events, key):
+                raise ValueError(
+                    f"attrs[{key!r}] = {value!r} differs from the events' {key} {getattr(events, key)}"
+                )
+            continue
+        if key in _FLOAT_ATTRS:
+            clean[key] = check_positive(f"attrs[{key!r}]", value)
+        elif key == "params":
+            if not isinstance(value, Mapping):
+                raise ValueError(f"attrs['params'] must be a mapping; got {type(value).__name__}")
+            try:  # sorted keys: the same parameters always give the same bytes
+                clean[key] = json.dumps(value, sort_keys=True, allow_nan=False)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"attrs['params'] must be JSON-serialisable: {exc}") from None
+        elif key in _STRING_ATTRS and not isinstance(value, str):
+            raise ValueError(f"attrs[{key!r}] must be a string; got {value!r}")
+        elif isinstance(value, str | bool | int | float | np.integer | np.floating | np.bool_):
+            clean[key] = value
+        else:
+            raise ValueError(f"attrs[{key!r}] must be a number, bool or string; got {type(value).__name__}")
+    if "duration_s" not in clean:
+        raise ValueError("attrs must give duration_s, the sequence length in s")
+    if "split" in clean:
+        check_choice("attrs['split']", clean["split"], SPLITS)
+    if "seed" in clean and (
+        isinstance(clean["seed"], bool) or not isinstance(clean["seed"], int | np.integer)
+    ):
+        raise ValueError(f"attrs['seed'] must be an integer; got {clean['seed']!r}")
+    return clean
+
+
+def _check_frames(frames, width: int, height: int) -> np.ndarray | None:
+    if frames is None:
+        return None
+    frames = np.asarray(frames)
+    if frames.dtype != np.uint8 or frames.ndim != 3 or frames.shape[1:] != (height, width):
+        raise ValueError(
+            f"frames must be uint8 of shape (n, height={height}, width={width}); "
+            f"got {frames.dtype} of shape {frames.shape}"
+        )
+    return frames
+
+
+def _check_table_columns(ground_truth: pd.DataFrame) -> None:
+    for name in ground_truth.columns:
+        if not isinstance(name, str) or "/" in name:
+            raise ValueError(f"ground_truth column names must be strings without '/'; got {name!r}")
+        dtype = ground_truth[name].dtype
+        if not (pd.api.types.is_numeric_dtype(dtype) and isinstance(dtype, np.dtype)):
+            raise ValueError(f"ground_truth.{name} must be numeric or bool to be stored; got dtype {dtype}")
+
+
+def _column(group: h5py.Group, name: str, data: np.ndarray, chunk: int) -> None:
+    group.create_dataset(
+        name, data=data, chunks=(max(1, min(len(data), chunk)),), maxshape=(None,), **_COMPRESSION
+    )
+
+
+def write_sequence(
+    path: str | os.PathLike,
+    events: EventStream,
+    ground_truth: pd.DataFrame | None,
+    attrs: Mapping[str, Any],
+    frames: np.ndarray | None = None,
+) -> Path:
+    """Write one sequence file atomically; everything is validated before anything is written.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Destination ``.h5`` file; replaced if it exists.
+    events : EventStream
+        The events; re-validated here (sorted by t, inside the sensor, polarity 0/1), and every
+        ``t`` must lie in ``0 <= t < duration_s * 1e6`` us.
+    ground_truth : pandas.DataFrame or None
+        Long-form ground truth with the `GROUND_TRUTH_COLUMNS` (extra numeric columns are kept);
+        None for a recording without ground truth.
+    attrs : mapping
+        ``duration_s`` (s, required), optional ``peak_velocity_px_s``, ``gt_rate_hz``,
+        ``generator``, ``generator_version``, ``params`` (a JSON-serialisable dict), ``seed``,
+        ``split`` (train/val/test), and any further scalar attributes. ``width`` and ``height``
+        are taken from ``events``.
+    frames : (n, height, width) ndarray of uint8, optional
+        Rendered frames.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    ValueError
+        For any invalid input; nothing is written then.
+    """
+    if not isinstance(events, EventStream):
+        raise ValueError(f"events must be an EventStream; got {type(events).__name__}")
+    x, y, t, p = validate_event_arrays(events.x, events.y, events.t, events.p, events.width, events.height)
+    clean_attrs = _check_attrs(attrs, events)
+    duration_us = clean_attrs["duration_s"] * 1e6
+    outside = (t < 0) | (t >= duration_us)
+    if outside.any():
+        i = first_index(outside)
+        raise ValueError(
+            f"events.t: {int(outside.sum())} events outside 0 <= t < duration_s * 1e6 = "
+            f"{duration_us:.0f} us; first at index {i} (t={t[i]} us)"
+        )
+    if ground_truth is not None:
+        validate_ground_truth(ground_truth)
+        _check_table_columns(ground_truth)
+    frames = _check_frames(frames, events.width, events.height)
+    n_ms = math.ceil(duration_us / 1000)
+
+    path = Path(path)
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format"] = FORMAT_NAME
+        f.attrs["format_version"] = FORMAT_VERSION
+        f.attrs["width"] = events.width
+        f.attrs["height"] = events.height
+        for key in sorted(clean_attrs):
+            f.attrs[key] = clean_attrs[key]
+        group = f.create_group("events")
+        for name, data in zip("xytp", (x, y, t, p), strict=True):
+            _column(group, name, data, _EVENT_CHUNK)
+        group.create_dataset("ms_to_idx", data=ms_to_idx(t, n_ms))
+        f["ms_to_idx"] = group["ms_to_idx"]  # hard link: DSEC readers look for it at the root
+        f["t_offset"] = np.int64(0)
+        if ground_truth is not None:
+            gt_group = f.create_group("ground_truth")
+            gt_group.attrs["columns"] = json.dumps(list(ground_truth.columns))
+            for name in ground_truth.columns:
+                _column(gt_group, name, ground_truth[name].to_numpy(), _TABLE_CHUNK)
+        if frames is not None:
+            f.create_dataset("frames", data=frames, chunks=(1, *frames.shape[1:]), **_COMPRESSION)
+    return path
+
+
+def _python_value(value: Any) -> Any:
+    if isinstance(value, bytes):
+        return value.decode("utf-8")
+    return value.item() if isinstance(value, np.generic) else value
+
+
+class SequenceFile:
+    """An open sequence file (read-only). Use `open_sequence` to make one.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+    attrs : dict
+        File attributes as Python values, ``params`` decoded to a dict.
+    width, height : int
+        Sensor size in px.
+    duration_s : float
+        Sequence length in s.
+    n_events : int
+        Number of events in the file.
+    """
+
+    def __init__(self, path: Path, handle: h5py.File) -> None:
+        self.path = path
+        self._file = handle
+        self.attrs: dict[str, Any] = {k: _python_value(v) for k, v in handle.attrs.items()}
+        if isinstance(self.attrs.get("params"), str):
+            self.attrs["params"] = json.loads(self.attrs["params"])
+        self.width = int(self.attrs["width"])
+        self.height = int(self.attrs["height"])
+        self.duration_s = float(self.attrs["duration_s"])
+        events = handle["events"]
+        self.n_events = int(events["t"].shape[0])
+        self._ms_to_idx = events["ms_to_idx"][()]
+
+    def __enter__(self) -> SequenceFile:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"SequenceFile({str(self.path)!r}, {self.n_events} events, {self.width}x{self.height} px)"
+
+    def close(self) -> None:
+        """Close the underlying HDF5 file."""
+        self._file.close()
+
+    def _read(self, name: str, selection=()) -> np.ndarray:
+        try:
+            return self._file[name][selection]
+        except (OSError, KeyError) as exc:
+            raise DataFileError(self.path, f"cannot read {name}: {exc}") from None
+
+    def index_range(self, t0_us: int | None = None, t1_us: int | None = None) -> tuple[int, int]:
+        """Event index range ``[lo, hi)`` holding exactly the events with ``t0_us <= t < t1_us``.
+
+        Only the timestamps between the enclosing millisecond marks of ``ms_to_idx`` are read.
+        """
+        ms = self._ms_to_idx
+        last = len(ms) - 1
+        k0 = 0 if t0_us is None else min(max(math.floor(t0_us / 1000), 0), last)
+        k1 = last if t1_us is None else min(max(math.ceil(t1_us / 1000), 0), last)
+        lo = int(ms[k0])
+        hi = self.n_events if k1 == last else int(ms[k1])
+        if hi <= lo:
+            return lo, lo
+        t = self._read("events/t", np.s_[lo:hi])
+        start = lo + (0 if t0_us is None else int(np.searchsorted(t, t0_us, side="left")))
+        stop = hi if t1_us is None else lo + int(np.searchsorted(t, t1_us, side="left"))
+        return start, max(start, stop)
+
+    def events(self, t0_us: int | None = None, t1_us: int | None = None) -> EventStream:
+        """Events with ``t0_us <= t < t1_us`` (us, half-open; None leaves a side open).
+
+        Reads only the chunks that hold the window.
+        """
+        lo, hi = self.index_range(t0_us, t1_us)
+        columns = [self._read(f"events/{name}", np.s_[lo:hi]) for name in "xytp"]
+        try:
+            return EventStream(*columns, self.width, self.height)
+        except ValueError as exc:
+            raise DataFileError(self.path, f"invalid events: {exc}") from None
+
+    def count_on(self) -> int:
+        """Number of ON events, counted in blocks so that a huge file never sits in memory."""
+        return sum(
+            int(np.count_nonzero(self._read("events/p", np.s_[start : start + _COUNT_BLOCK])))
+            for start in range(0, self.n_events, _COUNT_BLOCK)
+        )
+
+    @property
+    def has_ground_truth(self) -> bool:
+        return "ground_truth" in self._file
+
+    def ground_truth(self, columns: list[str] | None = None) -> pd.DataFrame | None:
+        """The ground-truth table (all columns, or the named ones), or None when the file has none."""
+        if not self.has_ground_truth:
+            return None
+        group = self._file["ground_truth"]
+        stored = json.loads(group.attrs["columns"])
+        wanted = stored if columns is None else columns
+        unknown = [c for c in wanted if c not in stored]
+        if unknown:
+            raise ValueError(f"ground truth has no column(s) {unknown}; it has {stored}")
+        return pd.DataFrame({name: self._read(f"ground_truth/{name}") for name in wanted})
+
+    @property
+    def n_frames(self) -> int:
+        return int(self._file["frames"].shape[0]) if "frames" in self._file else 0
+
+    def frames(self, start: int | None = None, stop: int | None = None) -> np.ndarray | None:
+        """Frames ``start:stop`` as a uint8 array [n, height, width], or None when the file has none."""
+        if "frames" not in self._file:
+            return None
+        return self._read("frames", np.s_[start:stop])
+
+
+_REQUIRED_EVENT_DATASETS = ("x", "y", "t", "p", "ms_to_idx")
+
+
+def _open_hdf5(path: Path) -> h5py.File:
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such file or folder")
+    if path.is_dir():
+        raise DataFileError(path, "is a folder, not a sequence file")
+    try:
+        is_hdf5 = h5py.is_hdf5(path)
+    except OSError as exc:
+        raise DataFileError(path, f"cannot be read: {exc}") from None
+    if not is_hdf5:
+        raise DataFileError(path, "not an HDF5 file")
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        reason = "truncated HDF5 file" if "truncated" in str(exc) else "damaged HDF5 file"
+        raise DataFileError(path, f"{reason} ({exc})") from None
+
+
+def open_sequence(path: str | os.PathLike) -> SequenceFile:
+    """Open a sequence file for reading and check its layout.
+
+    Raises
+    ------
+    FileNotFoundError
+        When ``path`` does not exist.
+    DataFileError
+        When it is not an HDF5 file, is truncated or damaged, or lacks the sequence layout
+        (``/events`` with x, y, t, p and ms_to_idx of equal lengths, width/height/duration_s
+        attributes); the message names the file and the problem.
+    """
+    path = Path(path)
+    handle = _open_hdf5(path)
+    try:
+        if "events" not in handle or not isinstance(handle["events"], h5py.Group):
+            raise DataFileError(path, "not a stella-bench sequence file: no /events group")
+        missing = [n for n in _REQUIRED_EVENT_DATASETS if n not in handle["events"]]
+        if missing:
+            raise DataFileError(path, f"/events lacks dataset(s) {missing}")
+        lengths = {n: handle["events"][n].shape for n in "xytp"}
+        if len(set(lengths.values())) > 1:
+            raise DataFileError(path, f"/events columns differ in length: {lengths}")
+        absent = [k for k in ("width", "height", "duration_s") if k not in handle.attrs]
+        if absent:
+            raise DataFileError(path, f"missing attribute(s) {absent}")
+        return SequenceFile(path, handle)
+    except BaseException:
+        handle.close()
+        raise

@@ -1,0 +1,69 @@
+"""Hand-built test data: tiny event streams and ground-truth tables with known content (fixed seeds)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from stella_bench import EventStream
+
+WIDTH, HEIGHT = 64, 48
+DURATION_S = 0.05
+
+
+def make_events(
+    n: int = 2000,
+    seed: int = 0,
+    width: int = WIDTH,
+    height: int = HEIGHT,
+    duration_us: int = int(DURATION_S * 1e6),
+) -> EventStream:
+    """Uniformly random events, sorted by t, with repeated timestamps (as real streams have)."""
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.integers(0, duration_us, n))
+    return EventStream(
+        x=rng.integers(0, width, n),
+        y=rng.integers(0, height, n),
+        t=t,
+        p=rng.integers(0, 2, n),
+        width=width,
+        height=height,
+    )
+
+
+def make_ground_truth(n_tracks: int = 3, n_samples: int = 20, rate_hz: float = 1000.0) -> pd.DataFrame:
+    """Particles at constant velocity: x = x0 + u t, y = y0 + v t, sampled at ``rate_hz``."""
+    t = np.arange(n_samples) / rate_hz
+    rows = []
+    for k in range(n_tracks):
+        u, v = 100.0 * (k + 1), -50.0 * k
+        rows.append(
+            pd.DataFrame(
+                {
+                    "track_id": np.full(n_samples, k, np.int64),
+                    "t": t,
+                    "x": 10.0 + 5 * k + u * t,
+                    "y": 20.0 + v * t,
+                    "u": np.full(n_samples, u),
+                    "v": np.full(n_samples, v),
+                    "z": np.full(n_samples, 0.01 * k),
+                    "w": np.zeros(n_samples),
+                    "sigma_px": np.full(n_samples, 1.5),
+                    "peak": np.full(n_samples, 200.0),
+                    "visible": (np.arange(n_samples) % 5) != 0,
+                }
+            )
+        )
+    return pd.concat(rows, ignore_index=True)
+
+
+ATTRS = {
+    "duration_s": DURATION_S,
+    "peak_velocity_px_s": 600.0,
+    "gt_rate_hz": 1000.0,
+    "generator": "hand-built",
+    "generator_version": "0",
+    "params": {"n_particles": 3, "nested": {"a": [1, 2]}},
+    "seed": 7,
+    "split": "test",
+}

@@ -1,0 +1,116 @@
+import json
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+from builders import DURATION_S
+
+from stella_bench import __version__
+from stella_bench.cli import main
+
+
+def run(capsys, *argv):
+    status = main(list(argv))
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--version"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"stella-bench {__version__}"
+
+
+def test_list_shows_every_registry(capsys):
+    status, out, _ = run(capsys, "list")
+    assert status == 0
+    for section in ("presets", "detectors", "trackers", "metrics"):
+        assert section in out
+    status, out, _ = run(capsys, "list", "--json")
+    assert set(json.loads(out)) == {"presets", "detectors", "trackers", "metrics"}
+
+
+def test_info_on_a_sequence(capsys, sequence_path, events, ground_truth):
+    status, out, _ = run(capsys, "info", str(sequence_path))
+    assert status == 0
+    assert "64 x 48 px" in out and f"{len(events):,} (ON {events.n_on:,}" in out
+    status, out, _ = run(capsys, "info", str(sequence_path), "--json")
+    info = json.loads(out)
+    assert info["kind"] == "sequence" and info["n_events"] == len(events)
+    assert info["event_rate_hz"] == pytest.approx(len(events) / DURATION_S)
+    assert info["n_gt_tracks"] == ground_truth["track_id"].nunique()
+    assert info["n_gt_visible_samples"] == int(ground_truth["visible"].sum())
+    assert info["n_frames"] == 4 and info["split"] == "test"
+
+
+def test_info_on_a_data_set(capsys, dataset_dir):
+    status, out, _ = run(capsys, "info", str(dataset_dir))
+    assert status == 0 and "train 1, val 1, test 1" in out and "seq_002" in out
+    status, out, _ = run(capsys, "info", str(dataset_dir / "manifest.json"), "--json")
+    info = json.loads(out)
+    assert info["kind"] == "dataset" and info["n_sequences"] == 3
+    assert info["n_events"] == sum(s["n_events"] for s in info["sequences"]) == 3 * 2000
+
+
+def test_verify_ok_and_changed(capsys, dataset_dir):
+    status, out, _ = run(capsys, "verify", str(dataset_dir))
+    assert status == 0 and out.startswith("ok")
+    path = dataset_dir / "seq_000.h5"
+    data = bytearray(path.read_bytes())
+    data[-1] ^= 0xFF
+    path.write_bytes(bytes(data))
+    (dataset_dir / "seq_002.h5").unlink()
+    status, out, err = run(capsys, "verify", str(dataset_dir))
+    assert status == 1
+    assert "changed: seq_000.h5" in out and "missing: seq_002.h5" in out and "seq_001" not in out
+    assert "2 problem(s)" in err
+
+
+def _bad_files(tmp_path, sequence_path):
+    text = tmp_path / "notes.h5"
+    text.write_text("not hdf5")
+    truncated = tmp_path / "truncated.h5"
+    truncated.write_bytes(sequence_path.read_bytes()[:2000])
+    other = tmp_path / "other.h5"
+    with h5py.File(other, "w") as f:
+        f["x"] = np.arange(3)
+    return {
+        "missing": (tmp_path / "absent.h5", "no such file or folder"),
+        "not hdf5": (text, "not an HDF5 file"),
+        "truncated": (truncated, "truncated HDF5 file"),
+        "no events": (other, "no /events group"),
+    }
+
+
+def test_bad_files_give_one_line_and_exit_2(capsys, tmp_path, sequence_path):
+    for path, problem in _bad_files(tmp_path, sequence_path).values():
+        status, out, err = run(capsys, "info", str(path))
+        assert status == 2, path
+        assert out == ""
+        assert err.count("\n") == 1 and str(path) in err and problem in err and "Traceback" not in err
+
+
+def test_verify_of_a_bad_data_set_exits_2(capsys, tmp_path):
+    status, _, err = run(capsys, "verify", str(tmp_path))
+    assert status == 2 and "no manifest.json" in err and err.count("\n") == 1
+
+
+@pytest.mark.slow
+def test_console_entry_has_no_traceback_and_exit_2(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "stella_bench", "info", str(tmp_path / "x.h5")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"stella-bench: error: {tmp_path / 'x.h5'}: no such file or folder"
+
+
+def test_bad_arguments_exit_2(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["info"])
+    assert exit_info.value.code == 2

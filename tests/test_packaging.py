@@ -1,0 +1,86 @@
+"""The wheel installs the three top-level folders as stella_bench.generators/.metrics/.baselines."""
+
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+MAPPED = {
+    "stella_bench.generators": "generators",
+    "stella_bench.metrics": "metrics",
+    "stella_bench.baselines": "baselines",
+}
+PACKAGE_OF_FOLDER = {
+    "stella_bench": "stella_bench",
+    **{folder: package for package, folder in MAPPED.items()},
+}
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    out = tmp_path_factory.mktemp("wheel")
+    # No build isolation: the test extra installs setuptools, so this needs no network.
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(out),
+            str(ROOT),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    (path,) = out.glob("stella_bench-*.whl")
+    return path
+
+
+@pytest.mark.slow
+def test_wheel_holds_every_package_folder_and_no_generic_top_level_name(wheel):
+    names = zipfile.ZipFile(wheel).namelist()
+    top = {n.split("/")[0] for n in names}
+    assert not top & {"generators", "metrics", "baselines", "tests", "benchmarks"}
+    # Every subpackage on disk must be in the wheel (pyproject lists packages one by one).
+    for folder, package in PACKAGE_OF_FOLDER.items():
+        for init in (ROOT / folder).rglob("__init__.py"):
+            inner = init.relative_to(ROOT / folder).parent.parts
+            assert "/".join((*package.split("."), *inner, "__init__.py")) in names, init
+    assert any(n.endswith("entry_points.txt") for n in names)
+
+
+@pytest.mark.slow
+def test_installed_wheel_imports_the_mapped_packages(wheel, tmp_path):
+    target = tmp_path / "site"
+    subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target), str(wheel)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    code = (
+        "import importlib, sys; print('\\n'.join(importlib.import_module(m).__file__ for m in sys.argv[1:]))"
+    )
+    env = {**os.environ, "PYTHONPATH": str(target)}
+    proc = subprocess.run(
+        [sys.executable, "-c", code, "stella_bench", *MAPPED],
+        cwd=tmp_path,
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    files = proc.stdout.split()
+    assert len(files) == 4
+    for package, file in zip(["stella_bench", *MAPPED], files, strict=True):
+        assert Path(file).is_relative_to(target), (package, file)
+        assert Path(file).parent == target / package.replace(".", "/")

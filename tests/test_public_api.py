@@ -1,0 +1,37 @@
+"""The top-level names are the public API: adding or removing one is a decision, not an accident."""
+
+import stella_bench
+
+
+def test_top_level_names_are_frozen():
+    assert sorted(stella_bench.__all__) == sorted(
+        [
+            "CLUSTER_COLUMNS",
+            "GROUND_TRUTH_COLUMNS",
+            "SPLITS",
+            "TRACK_COLUMNS",
+            "DataFileError",
+            "Dataset",
+            "EventStream",
+            "Manifest",
+            "SequenceEntry",
+            "SequenceFile",
+            "__version__",
+            "open_dataset",
+            "open_sequence",
+            "sequence_entry",
+            "validate_clusters",
+            "validate_ground_truth",
+            "validate_tracks",
+            "verify_dataset",
+            "write_manifest",
+            "write_sequence",
+        ]
+    )
+    assert all(hasattr(stella_bench, name) for name in stella_bench.__all__)
+
+
+def test_version_matches_the_installed_distribution():
+    from importlib.metadata import version
+
+    assert version("stella-bench") == stella_bench.__version__
