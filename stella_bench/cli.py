@@ -63,7 +63,7 @@ def _print_sequence(s: dict[str, Any], indent: str = "") -> None:
         ("sensor", f"{s['width_px']} x {s['height_px']} px"),
         ("duration", f"{s['duration_s']:.6g} s"),
         ("events", f"{s['n_events']:,} (ON {s['n_on']:,}, OFF {s['n_off']:,})"),
-        ("event rate", _si(s["event_rate_hz"], "events/s")),
+        ("event rate", f"{s['event_rate_hz']:,.0f} events/s"),
         ("ground truth", gt),
         ("frames", f"{s['n_frames']:,}" if s["n_frames"] else "none"),
         ("file size", _si(s["file_size_bytes"], "B")),
