@@ -1,7 +1,10 @@
-"""Track matching and scores (installed as ``stella_bench.metrics``): the paper's metrics, HOTA,
-ISBI 2012, detection scores.
+"""Track matching and scores (installed as ``stella_bench.metrics``): the STELLA paper's metrics made
+exact, HOTA, CLEAR MOT and IDF1, the ISBI 2012 measures, and detection-only scores.
 
-Scoring only: may import the core, never ``stella_bench.baselines``. Filled by the metrics issue.
+Scoring only: imports the core, never ``stella_bench.baselines``.
 """
 
-__all__: list[str] = []
+from .evaluate import SequenceScores, evaluate, pool
+from .specs import METRIC_SPECS, METRICS, MetricSpec
+
+__all__ = ["METRICS", "METRIC_SPECS", "MetricSpec", "SequenceScores", "evaluate", "pool"]

@@ -22,17 +22,26 @@ from .registry import REGISTRIES
 __all__ = ["build_parser", "main"]
 
 
+def _direction(spec: Any) -> str:
+    if spec.higher_is_better is None:
+        return "informational" if spec.target is None else f"best at {spec.target:g}"
+    return "higher is better" if spec.higher_is_better else "lower is better"
+
+
+def _list_row(entry) -> dict[str, Any]:
+    try:
+        obj, description = entry.load(), entry.description
+    except ValueError as exc:  # a broken plugin is reported, the listing goes on
+        return {"name": entry.name, "description": f"(cannot be loaded: {exc})"}
+    row: dict[str, Any] = {"name": entry.name, "description": description}
+    if hasattr(obj, "higher_is_better"):  # a metric spec: its unit and direction are part of it
+        row.update(unit=obj.unit, higher_is_better=obj.higher_is_better, target=obj.target)
+        row["details"] = f"[{obj.unit or '-'}; {_direction(obj)}]"
+    return row
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
-    listing: dict[str, list[dict[str, str]]] = {}
-    for plural, registry in REGISTRIES.items():
-        rows = []
-        for entry in registry.entries():
-            try:
-                description = entry.description
-            except ValueError as exc:  # a broken plugin is reported, the listing goes on
-                description = f"(cannot be loaded: {exc})"
-            rows.append({"name": entry.name, "description": description})
-        listing[plural] = rows
+    listing = {plural: [_list_row(e) for e in registry.entries()] for plural, registry in REGISTRIES.items()}
     if args.json:
         print(json.dumps(listing, indent=2))
         return 0
@@ -42,7 +51,8 @@ def _cmd_list(args: argparse.Namespace) -> int:
             print("  (none registered yet)")
         width = max((len(r["name"]) for r in rows), default=0)
         for row in rows:
-            print(f"  {row['name']:<{width}}  {row['description']}")
+            details = f"  {row['details']}" if "details" in row else ""
+            print(f"  {row['name']:<{width}}  {row['description']}{details}")
     return 0
 
 

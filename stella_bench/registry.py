@@ -3,12 +3,16 @@
 Each registry is an explicit table name -> object with a one-line description. Built-ins and
 third-party packages alike register through entry points (group ``stella_bench.<kind>``), loaded
 lazily on first use; a ``module:attr`` string loads an object without any packaging.
+
+Metrics come in suites: a metrics entry point names a mapping name -> `MetricSpec`, and each item
+is registered under its own name (one entry point per metric would repeat the table in
+pyproject.toml).
 """
 
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from typing import Any
@@ -46,6 +50,17 @@ def load_object(spec: str) -> Any:
         except AttributeError:
             raise ValueError(f"module {module_name!r} has no attribute {attr!r}") from None
     return obj
+
+
+def _constant(obj: Any) -> Callable[[], Any]:
+    return lambda: obj
+
+
+def _raiser(exc: Exception) -> Callable[[], Any]:
+    def load() -> Any:
+        raise exc
+
+    return load
 
 
 @dataclass
@@ -87,11 +102,14 @@ class Registry:
         Singular noun used in messages ("detector").
     group : str
         Entry-point group scanned on first use ("stella_bench.detectors").
+    suites : bool, default False
+        Each entry point names a mapping of several components, registered one by one.
     """
 
-    def __init__(self, kind: str, group: str) -> None:
+    def __init__(self, kind: str, group: str, *, suites: bool = False) -> None:
         self.kind = kind
         self.group = group
+        self.suites = suites
         self._entries: dict[str, RegistryEntry] = {}
         self._scanned = False
 
@@ -102,9 +120,23 @@ class Registry:
         if self._scanned:
             return
         self._scanned = True
-        for ep in entry_points(group=self.group):
-            if ep.name not in self._entries:  # an explicit registration wins over a packaged one
+        for ep in sorted(entry_points(group=self.group), key=lambda ep: ep.name):
+            if self.suites:
+                self._scan_suite(ep)
+            elif ep.name not in self._entries:  # an explicit registration wins over a packaged one
                 self._entries[ep.name] = RegistryEntry(ep.name, ep.load, f"entry point {ep.value}")
+
+    def _scan_suite(self, ep) -> None:
+        source = f"entry point {ep.value}"
+        try:
+            suite = ep.load()
+            if not isinstance(suite, Mapping):
+                raise TypeError(f"a {self.kind} suite must be a mapping; got {type(suite).__name__}")
+        except Exception as exc:  # a broken suite shows up under its own name; the rest still load
+            self._entries.setdefault(ep.name, RegistryEntry(ep.name, _raiser(exc), source))
+            return
+        for name, obj in suite.items():
+            self._entries.setdefault(name, RegistryEntry(name, _constant(obj), source))
 
     def register(self, name: str, obj: Any) -> Any:
         """Register ``obj`` under ``name`` and return it (so it also works as a decorator helper)."""
@@ -113,7 +145,7 @@ class Registry:
         self._scan()
         if name in self._entries:
             raise ValueError(f"{self.kind} {name!r} is already registered ({self._entries[name].source})")
-        self._entries[name] = RegistryEntry(name, lambda: obj, "registered in code")
+        self._entries[name] = RegistryEntry(name, _constant(obj), "registered in code")
         return obj
 
     def unregister(self, name: str) -> None:
@@ -127,9 +159,9 @@ class Registry:
         return sorted(self._entries)
 
     def entries(self) -> Iterator[RegistryEntry]:
-        """The entries, sorted by name."""
+        """The entries in registration order (entry points by name, a suite in its own order)."""
         self._scan()
-        return (self._entries[n] for n in sorted(self._entries))
+        return iter(list(self._entries.values()))
 
     def __contains__(self, name: object) -> bool:
         self._scan()
@@ -159,7 +191,7 @@ class Registry:
 PRESETS = Registry("preset", "stella_bench.presets")
 DETECTORS = Registry("detector", "stella_bench.detectors")
 TRACKERS = Registry("tracker", "stella_bench.trackers")
-METRICS = Registry("metric", "stella_bench.metrics")
+METRICS = Registry("metric", "stella_bench.metrics", suites=True)
 
 #: Every registry by its plural name, in the order `stella-bench list` prints them.
 REGISTRIES: dict[str, Registry] = {

@@ -67,3 +67,45 @@ ATTRS = {
     "seed": 7,
     "split": "test",
 }
+
+
+def linear_track(
+    track_id: int,
+    n: int,
+    *,
+    x0: float = 10.0,
+    y0: float = 10.0,
+    u: float = 0.0,
+    v: float = 0.0,
+    k0: int = 0,
+    dt: float = 1e-3,
+) -> pd.DataFrame:
+    """A track at constant velocity (u, v) px/s sampled at t = k dt for k = k0 .. k0 + n - 1."""
+    t = (k0 + np.arange(n)) * dt
+    return pd.DataFrame(
+        {
+            "track_id": np.full(n, track_id, np.int64),
+            "t": t,
+            "x": x0 + u * (t - k0 * dt),
+            "y": y0 + v * (t - k0 * dt),
+            "u": np.full(n, float(u)),
+            "v": np.full(n, float(v)),
+        }
+    )
+
+
+def as_truth(tracks: pd.DataFrame, visible=True) -> pd.DataFrame:
+    """Ground truth from a track table: z = w = 0, sigma 1.5 px, peak 100, ``visible`` as given."""
+    n = len(tracks)
+    return tracks.assign(
+        z=np.zeros(n),
+        w=np.zeros(n),
+        sigma_px=np.full(n, 1.5),
+        peak=np.full(n, 100.0),
+        visible=np.broadcast_to(np.asarray(visible, bool), (n,)).copy(),
+    )
+
+
+def tracks(*parts: pd.DataFrame) -> pd.DataFrame:
+    """Concatenate track tables."""
+    return pd.concat(parts, ignore_index=True)

@@ -1,0 +1,190 @@
+"""Score predicted tracks against ground truth: every metric of `METRIC_SPECS`, per sequence and pooled.
+
+Procedure (per sequence):
+
+1. Outlier rule: drop every predicted track whose maximum speed exceeds ``outlier_factor`` x the
+   median speed of all predicted samples. All later steps see only the kept tracks.
+2. Resample predictions and ground truth on t_k = k * eval_dt_s (linear interpolation inside each
+   track's own span); ground truth only where visible.
+3. At each t_k, pair predictions one-to-one with true particles closer than ``gate_px``: the
+   pairing with the most pairs and, among those, the smallest summed distance.
+4. MedAE_xy, MedAE_u (and relative to the peak velocity), percentiles and skewness over the pairs;
+   t_covered = pairs / visible truth instants; N_tracks/N_GT = kept tracks / truth tracks with a
+   visible instant; detection precision, recall and F1 from the same pairs. HOTA, CLEAR, IDF1 and
+   the ISBI measures use the same gate (their own matching rules, see their modules).
+
+Every score is a function of summable statistics plus the per-pair errors, so pooling sequences
+(`pool`) gives the exact pooled values: medians of all pairs of all sequences, not medians of
+medians. The per-pair errors are kept as float32 (relative round-off below 6e-8) to bound memory.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from stella_bench._validation import check_positive
+from stella_bench.schema import validate_ground_truth, validate_tracks
+
+from .clear import clear_stats, identity_stats
+from .hota import hota_finalize, hota_stats
+from .isbi import isbi_finalize, isbi_stats
+from .matching import assign, candidate_pairs
+from .paper import error_summary, outlier_track_ids
+from .sampling import resample
+from .specs import METRICS
+
+__all__ = ["SequenceScores", "evaluate", "pool"]
+
+_ERROR_KEYS = ("xy", "u", "u_rel")
+
+
+@dataclass
+class SequenceScores:
+    """The scores of one sequence, with what it takes to pool them with others.
+
+    Attributes
+    ----------
+    metrics : dict of str to float
+        Every metric of `METRIC_SPECS` (NaN where undefined, e.g. errors without any pair).
+    stats : dict of str to float or ndarray
+        Summable statistics (counts, sums, per-alpha arrays).
+    errors : dict of str to ndarray of float32
+        Per-pair errors: ``xy`` (px), ``u`` (px/s), ``u_rel`` (u divided by the peak velocity).
+    params : dict
+        The evaluation parameters used.
+    """
+
+    metrics: dict[str, float]
+    stats: dict[str, float | np.ndarray]
+    errors: dict[str, np.ndarray]
+    params: dict[str, float | None] = field(default_factory=dict)
+
+
+def _ratio(num: float, den: float) -> float:
+    return float(num) / float(den) if den > 0 else float("nan")
+
+
+def _finalize(stats: dict, errors: dict[str, np.ndarray]) -> dict[str, float]:
+    n_pairs, n_gt, n_pred = stats["n_pairs"], stats["n_gt_instants"], stats["n_pred_instants"]
+    metrics: dict[str, float] = {
+        **error_summary(errors["xy"], "xy"),
+        **error_summary(errors["u"], "u"),
+        "medae_u_rel": float(np.median(errors["u_rel"])) if len(errors["u_rel"]) else float("nan"),
+        "t_covered": _ratio(n_pairs, n_gt),
+        "n_tracks_over_n_gt": _ratio(stats["n_pred_tracks"], stats["n_gt_tracks"]),
+        "n_dropped_outliers": int(stats["n_dropped_outliers"]),
+        "n_pred_tracks": int(stats["n_pred_tracks"]),
+        "n_gt_tracks": int(stats["n_gt_tracks"]),
+        "n_pairs": int(n_pairs),
+        "det_precision": _ratio(n_pairs, n_pred),
+        "det_recall": _ratio(n_pairs, n_gt),
+        "det_f1": _ratio(2 * n_pairs, n_gt + n_pred),
+        **hota_finalize(stats),
+        "mota": 1.0
+        - _ratio(n_gt - stats["clear_tp"] + n_pred - stats["clear_tp"] + stats["clear_idsw"], n_gt),
+        "idsw": int(stats["clear_idsw"]),
+        "frag": int(stats["clear_frag"]),
+        "idf1": _ratio(2 * stats["id_tp"], n_gt + n_pred),
+        **isbi_finalize(stats),
+    }
+    return {name: metrics[name] for name in METRICS}
+
+
+def _check_params(peak_velocity_px_s, gate_px, eval_dt_s, outlier_factor) -> dict[str, float | None]:
+    params = {
+        "peak_velocity_px_s": check_positive("peak_velocity_px_s", peak_velocity_px_s),
+        "gate_px": check_positive("gate_px", gate_px),
+        "eval_dt_s": check_positive("eval_dt_s", eval_dt_s),
+        "outlier_factor": None
+        if outlier_factor is None
+        else check_positive("outlier_factor", outlier_factor),
+    }
+    return params
+
+
+def evaluate(
+    pred: pd.DataFrame,
+    gt: pd.DataFrame,
+    *,
+    peak_velocity_px_s: float,
+    gate_px: float = 5.0,
+    eval_dt_s: float = 1e-3,
+    outlier_factor: float | None = 2.5,
+) -> SequenceScores:
+    """Score one sequence's predicted tracks against its ground truth.
+
+    Parameters
+    ----------
+    pred : pandas.DataFrame
+        Predicted tracks (`stella_bench.schema.TRACK_COLUMNS`: track_id, t s, x, y px, u, v px/s).
+    gt : pandas.DataFrame
+        Ground truth (`GROUND_TRUTH_COLUMNS`); only ``visible`` instants count.
+    peak_velocity_px_s : float
+        The data set's peak velocity |U^| in px/s (divides MedAE_u into ``medae_u_rel``).
+    gate_px : float, default 5.0
+        Pairs must be closer than this, in px (strictly).
+    eval_dt_s : float, default 1e-3
+        Evaluation grid step in s.
+    outlier_factor : float or None, default 2.5
+        Drop predicted tracks faster than this x the median sample speed; None keeps all.
+
+    Returns
+    -------
+    SequenceScores
+
+    References
+    ----------
+    Sachs et al., STELLA, section 4.1; Luiten et al. 2021 (HOTA); Bernardin and Stiefelhagen 2008
+    (CLEAR MOT); Ristani et al. 2016 (IDF1); Chenouard et al. 2014 (ISBI 2012).
+    """
+    params = _check_params(peak_velocity_px_s, gate_px, eval_dt_s, outlier_factor)
+    validate_tracks(pred)
+    validate_ground_truth(gt)
+    gate_px, dt = params["gate_px"], params["eval_dt_s"]
+
+    dropped = outlier_track_ids(pred, params["outlier_factor"])
+    kept = pred[~pred["track_id"].isin(dropped)] if len(dropped) else pred
+    p = resample(kept, dt)
+    g = resample(gt, dt, visible_only=True)
+    cand = candidate_pairs(p, g, gate_px)
+    paired = assign(cand.pred, cand.gt, cand.d, cand.group, most_pairs=True)
+    ip, ig, d = cand.pred[paired], cand.gt[paired], cand.d[paired]
+    du = np.hypot(p.u[ip] - g.u[ig], p.v[ip] - g.v[ig])
+
+    stats: dict[str, float | np.ndarray] = {
+        "n_pairs": float(len(d)),
+        "n_gt_instants": float(len(g)),
+        "n_pred_instants": float(len(p)),
+        "n_pred_tracks": float(p.n_tracks),
+        "n_gt_tracks": float(np.count_nonzero(g.samples_per_track())),
+        "n_dropped_outliers": float(len(dropped)),
+        **hota_stats(p, g, cand, gate_px),
+        **clear_stats(p, g, cand, gate_px),
+        **identity_stats(p, g, cand),
+        **isbi_stats(p, g, cand, gate_px),
+    }
+    exact = {"xy": d, "u": du, "u_rel": du / params["peak_velocity_px_s"]}
+    return SequenceScores(
+        metrics=_finalize(stats, exact),
+        stats=stats,
+        errors={key: exact[key].astype(np.float32) for key in _ERROR_KEYS},
+        params=params,
+    )
+
+
+def pool(scores: Iterable[SequenceScores]) -> dict[str, float]:
+    """Metrics of several sequences taken together (exact pooled medians and ratios).
+
+    Statistics are summed and per-pair errors concatenated before any score is formed; pooling a
+    single sequence reproduces its metrics up to the float32 rounding of its errors.
+    """
+    scores = list(scores)
+    if not scores:
+        raise ValueError("pool needs at least one SequenceScores; got none")
+    stats = {key: sum(np.asarray(s.stats[key], np.float64) for s in scores) for key in scores[0].stats}
+    errors = {key: np.concatenate([s.errors[key] for s in scores]).astype(np.float64) for key in _ERROR_KEYS}
+    return _finalize(stats, errors)

@@ -1,0 +1,85 @@
+"""Random test scenes: ground truth and a plausible imperfect prediction, from a seeded generator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from builders import as_truth
+
+
+def random_scene(
+    rng: np.random.Generator, *, n_tracks: int = 8, n_instants: int = 40, size: float = 40.0, dt: float = 1e-3
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Particles on random straight paths in a small box (they come within the gate of each other),
+    each visible over a random sub-span; the prediction adds position noise, drops samples, splits
+    tracks, swaps some ids and adds spurious tracks. Times lie on the grid k * dt."""
+    gt_parts, pred_parts = [], []
+    next_id = 100
+    for i in range(n_tracks):
+        k0 = int(rng.integers(0, n_instants // 2))
+        n = int(rng.integers(3, n_instants - k0 + 1))
+        k = k0 + np.arange(n)
+        x0, y0 = rng.uniform(0, size, 2)
+        u, v = rng.uniform(-3000, 3000, 2)
+        t = k * dt
+        x, y = x0 + u * (t - t[0]), y0 + v * (t - t[0])
+        visible = rng.random(n) > 0.1
+        gt_parts.append(
+            as_truth(
+                pd.DataFrame(
+                    {
+                        "track_id": np.full(n, i, np.int64),
+                        "t": t,
+                        "x": x,
+                        "y": y,
+                        "u": np.full(n, u),
+                        "v": np.full(n, v),
+                    }
+                ),
+                visible=visible,
+            )
+        )
+        keep = np.sort(rng.choice(n, size=max(2, int(n * rng.uniform(0.5, 1.0))), replace=False))
+        noise = rng.normal(0, rng.uniform(0.2, 2.5), (len(keep), 2))
+        split = int(rng.integers(1, len(keep))) if rng.random() < 0.4 else len(keep)
+        for part in (slice(0, split), slice(split, None)):
+            idx = keep[part]
+            if len(idx) == 0:
+                continue
+            pred_parts.append(
+                pd.DataFrame(
+                    {
+                        "track_id": np.full(len(idx), next_id, np.int64),
+                        "t": t[idx],
+                        "x": x[idx] + noise[part, 0],
+                        "y": y[idx] + noise[part, 1],
+                        "u": u + rng.normal(0, 50, len(idx)),
+                        "v": v + rng.normal(0, 50, len(idx)),
+                    }
+                )
+            )
+            next_id += 1
+    for _ in range(int(rng.integers(0, 3))):  # spurious tracks
+        n = int(rng.integers(2, 10))
+        k = int(rng.integers(0, n_instants - n)) + np.arange(n)
+        pred_parts.append(
+            pd.DataFrame(
+                {
+                    "track_id": np.full(n, next_id, np.int64),
+                    "t": k * dt,
+                    "x": rng.uniform(0, size, n),
+                    "y": rng.uniform(0, size, n),
+                    "u": np.zeros(n),
+                    "v": np.zeros(n),
+                }
+            )
+        )
+        next_id += 1
+    pred = pd.concat(pred_parts, ignore_index=True)
+    if rng.random() < 0.5 and pred["track_id"].nunique() > 1:  # swap the ids of two tracks' second halves
+        a, b = rng.choice(pred["track_id"].unique(), 2, replace=False)
+        late = pred["t"] > n_instants * dt / 2
+        ia, ib = late & (pred["track_id"] == a), late & (pred["track_id"] == b)
+        pred.loc[ia, "track_id"], pred.loc[ib, "track_id"] = b, a
+        pred = pred.drop_duplicates(["track_id", "t"]).reset_index(drop=True)
+    return pd.concat(gt_parts, ignore_index=True), pred
