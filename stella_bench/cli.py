@@ -2,14 +2,19 @@
 
 Bad input (a missing or damaged file, an invalid parameter) gives one line on stderr and exit
 status 2, never a traceback; set ``STELLA_BENCH_DEBUG=1`` to see the traceback anyway.
+
+The CLI is where the parts meet: commands import ``stella_bench.metrics`` (and later the
+generators and baselines) inside their handlers, so the core never depends on them at import time.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -17,7 +22,8 @@ from ._version import __version__
 from .dataset import verify_dataset
 from .errors import USER_INPUT_ERRORS
 from .info import describe_path
-from .registry import REGISTRIES
+from .registry import METRICS, REGISTRIES
+from .track_files import TRACK_FORMATS, TrackExtentWarning
 
 __all__ = ["build_parser", "main"]
 
@@ -138,6 +144,43 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _json_safe(value: Any) -> Any:
+    return None if isinstance(value, float) and math.isnan(value) else value
+
+
+def _format_metric(value: Any, fmt: str) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "n/a"
+    return format(value, fmt)
+
+
+def _cmd_score_tracks(args: argparse.Namespace) -> int:
+    from stella_bench.metrics.score_file import score_tracks_file
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TrackExtentWarning)  # printed below, in the CLI's own words
+        result = score_tracks_file(
+            args.dataset, args.tracks, sequence=args.sequence, format=args.format, fps=args.fps,
+            peak_velocity_px_s=args.peak_velocity_px_s, gate_px=args.gate_px, eval_dt_s=args.eval_dt_s,
+            outlier_factor=None if args.outlier_factor == 0 else args.outlier_factor,
+        )  # fmt: skip
+    for problem in result["warnings"]:
+        print(f"stella-bench: warning: {problem}", file=sys.stderr)
+    if args.json:
+        print(json.dumps({k: _json_safe(v) for k, v in result.items()}, indent=2, allow_nan=False))
+        return 0
+    print(f"sequence {result['sequence']}  tracks {result['tracks_file']} ({result['format']})")
+    nan_rows, outliers = result["n_dropped_nan_rows"], result["n_dropped_outliers"]
+    print(f"dropped: {nan_rows} rows with NaN, {outliers} outlier tracks")
+    width = max(len(name) for name in METRICS.names())
+    for entry in METRICS.entries():
+        spec = entry.load()
+        if spec.name in result:
+            value = _format_metric(result[spec.name], spec.format)
+            print(f"  {spec.name:<{width}}  {value:>12}  {spec.unit}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand (exposed for docs and tests)."""
     parser = argparse.ArgumentParser(
@@ -162,6 +205,27 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("verify", help="recompute every sha256 of a data set; exit 1 naming each bad file")
     p.add_argument("dataset", help="data set folder (holds manifest.json)")
     p.set_defaults(func=_cmd_verify)
+
+    p = sub.add_parser(
+        "score-tracks",
+        help="score a tracks file from any tracker against a sequence's ground truth",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--dataset", required=True, help="data set folder")
+    p.add_argument("--tracks", required=True, help="tracks file (csv, parquet, h5, STELLA npz, trackpy csv)")
+    p.add_argument(
+        "--sequence", help="sequence name (default: the only one, or the one the file name starts with)"
+    )
+    p.add_argument("--format", default="auto", choices=("auto", *TRACK_FORMATS), help="tracks file format")
+    p.add_argument("--fps", type=float, help="frame rate in Hz (trackpy csv only)")
+    p.add_argument("--gate-px", type=float, default=5.0, help="pairing gate in px")
+    p.add_argument("--eval-dt-s", type=float, default=1e-3, help="evaluation grid step in s")
+    p.add_argument(
+        "--outlier-factor", type=float, default=2.5, help="outlier speed factor; 0 disables the rule"
+    )
+    p.add_argument("--peak-velocity-px-s", type=float, help="peak velocity |U^| (default: the sequence's)")
+    p.add_argument("--json", action="store_true", help="print one JSON object keyed by metric name")
+    p.set_defaults(func=_cmd_score_tracks)
     return parser
 
 

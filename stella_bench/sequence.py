@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 
 from ._atomic import atomic_path
+from ._hdf5 import COMPRESSION, check_table_columns, read_table, write_column, write_table
 from ._validation import check_choice, check_positive, first_index
 from .errors import DataFileError
 from .events import EventStream, validate_event_arrays
@@ -41,9 +42,7 @@ FORMAT_NAME = "stella-bench-sequence"
 FORMAT_VERSION = 1
 
 _EVENT_CHUNK = 1 << 16  # events per chunk: 128 KiB of x, 512 KiB of t before compression
-_TABLE_CHUNK = 1 << 14
 _COUNT_BLOCK = 1 << 24  # events per block when a whole column is scanned
-_COMPRESSION: dict[str, Any] = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
 
 # Attributes with a fixed meaning, and how each is checked on writing.
 _FLOAT_ATTRS = ("duration_s", "peak_velocity_px_s", "gt_rate_hz")
@@ -121,21 +120,6 @@ def _check_frames(frames, width: int, height: int) -> np.ndarray | None:
     return frames
 
 
-def _check_table_columns(ground_truth: pd.DataFrame) -> None:
-    for name in ground_truth.columns:
-        if not isinstance(name, str) or "/" in name:
-            raise ValueError(f"ground_truth column names must be strings without '/'; got {name!r}")
-        dtype = ground_truth[name].dtype
-        if not (pd.api.types.is_numeric_dtype(dtype) and isinstance(dtype, np.dtype)):
-            raise ValueError(f"ground_truth.{name} must be numeric or bool to be stored; got dtype {dtype}")
-
-
-def _column(group: h5py.Group, name: str, data: np.ndarray, chunk: int) -> None:
-    group.create_dataset(
-        name, data=data, chunks=(max(1, min(len(data), chunk)),), maxshape=(None,), **_COMPRESSION
-    )
-
-
 def write_sequence(
     path: str | os.PathLike,
     events: EventStream,
@@ -187,7 +171,7 @@ def write_sequence(
         )
     if ground_truth is not None:
         validate_ground_truth(ground_truth)
-        _check_table_columns(ground_truth)
+        check_table_columns(ground_truth, "ground_truth")
     frames = _check_frames(frames, events.width, events.height)
     n_ms = math.ceil(duration_us / 1000)
 
@@ -201,17 +185,14 @@ def write_sequence(
             f.attrs[key] = clean_attrs[key]
         group = f.create_group("events")
         for name, data in zip("xytp", (x, y, t, p), strict=True):
-            _column(group, name, data, _EVENT_CHUNK)
+            write_column(group, name, data, _EVENT_CHUNK)
         group.create_dataset("ms_to_idx", data=ms_to_idx(t, n_ms))
         f["ms_to_idx"] = group["ms_to_idx"]  # hard link: DSEC readers look for it at the root
         f["t_offset"] = np.int64(0)
         if ground_truth is not None:
-            gt_group = f.create_group("ground_truth")
-            gt_group.attrs["columns"] = json.dumps(list(ground_truth.columns))
-            for name in ground_truth.columns:
-                _column(gt_group, name, ground_truth[name].to_numpy(), _TABLE_CHUNK)
+            write_table(f, "ground_truth", ground_truth)
         if frames is not None:
-            f.create_dataset("frames", data=frames, chunks=(1, *frames.shape[1:]), **_COMPRESSION)
+            f.create_dataset("frames", data=frames, chunks=(1, *frames.shape[1:]), **COMPRESSION)
     return path
 
 
@@ -314,13 +295,10 @@ class SequenceFile:
         """The ground-truth table (all columns, or the named ones), or None when the file has none."""
         if not self.has_ground_truth:
             return None
-        group = self._file["ground_truth"]
-        stored = json.loads(group.attrs["columns"])
-        wanted = stored if columns is None else columns
-        unknown = [c for c in wanted if c not in stored]
-        if unknown:
-            raise ValueError(f"ground truth has no column(s) {unknown}; it has {stored}")
-        return pd.DataFrame({name: self._read(f"ground_truth/{name}") for name in wanted})
+        try:
+            return read_table(self._file["ground_truth"], columns)
+        except (OSError, KeyError) as exc:
+            raise DataFileError(self.path, f"cannot read /ground_truth: {exc}") from None
 
     @property
     def n_frames(self) -> int:

@@ -1,0 +1,59 @@
+"""HDF5 storage shared by the file formats: chunked, gzip-compressed columns and long-form tables.
+
+A table is a group with one 1-D dataset per column and a ``columns`` attribute (JSON list) that
+keeps the column order (HDF5 lists members alphabetically). Any HDF5 tool reads it, no plugin.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import h5py
+import numpy as np
+import pandas as pd
+
+__all__ = ["COMPRESSION", "check_table_columns", "read_table", "table_columns", "write_column", "write_table"]
+
+COMPRESSION: dict[str, Any] = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+TABLE_CHUNK = 1 << 14  # rows per chunk of a table column
+
+
+def write_column(group: h5py.Group, name: str, data: np.ndarray, chunk: int) -> None:
+    """A resizable, chunked, compressed 1-D dataset (an empty one is valid too)."""
+    chunks = (max(1, min(len(data), chunk)),)
+    group.create_dataset(name, data=data, chunks=chunks, maxshape=(None,), **COMPRESSION)
+
+
+def check_table_columns(table: pd.DataFrame, label: str) -> None:
+    """Raise ``ValueError`` unless every column can be stored: a string name without '/', numeric
+    or bool values."""
+    for name in table.columns:
+        if not isinstance(name, str) or "/" in name:
+            raise ValueError(f"{label} column names must be strings without '/'; got {name!r}")
+        dtype = table[name].dtype
+        if not (pd.api.types.is_numeric_dtype(dtype) and isinstance(dtype, np.dtype)):
+            raise ValueError(f"{label}.{name} must be numeric or bool to be stored; got dtype {dtype}")
+
+
+def write_table(parent: h5py.Group, name: str, table: pd.DataFrame) -> None:
+    """Store ``table`` as the group ``parent[name]`` (columns checked with `check_table_columns`)."""
+    group = parent.create_group(name)
+    group.attrs["columns"] = json.dumps(list(table.columns))
+    for column in table.columns:
+        write_column(group, column, table[column].to_numpy(), TABLE_CHUNK)
+
+
+def table_columns(group: h5py.Group) -> list[str]:
+    """The stored column names, in their original order."""
+    return json.loads(group.attrs["columns"])
+
+
+def read_table(group: h5py.Group, columns: list[str] | None = None) -> pd.DataFrame:
+    """Read a table written by `write_table` (all columns, or the named ones)."""
+    stored = table_columns(group)
+    wanted = stored if columns is None else columns
+    unknown = [c for c in wanted if c not in stored]
+    if unknown:
+        raise ValueError(f"table {group.name} has no column(s) {unknown}; it has {stored}")
+    return pd.DataFrame({c: group[c][()] for c in wanted})

@@ -1,0 +1,253 @@
+"""Track files from any tracker, read into the long-form track table (DESIGN.md section 3).
+
+Formats:
+
+``csv``, ``parquet``, ``h5``
+    Our own columns (`TRACK_COLUMNS`: track_id, t s, x, y px, u, v px/s; extra columns kept).
+    ``h5`` is a ``/tracks`` group with one dataset per column, as ground truth is stored.
+``stella-npz``
+    The STELLA GUI's ``<stem>_tracks.npz``: flat arrays ``t`` (us), ``x``, ``y`` (1-based px),
+    ``u``, ``v`` (px/us) and ``trackid``; converted to s, 0-based px and px/s.
+``trackpy-csv``
+    A linked trackpy DataFrame written as CSV (``frame``, ``x``, ``y``, ``particle``): t = frame /
+    fps; trackpy gives no velocities, so u and v are finite differences of the positions in time
+    (central inside a track, one-sided at its ends, 0 for a single-sample track).
+
+Rows with a non-finite value in t, x, y, u or v (STELLA marks rejected points with NaN) are dropped
+and counted.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pandas as pd
+
+from ._atomic import atomic_path
+from ._hdf5 import check_table_columns, read_table, write_table
+from ._validation import check_choice, check_positive
+from .errors import DataFileError
+from .schema import TRACK_COLUMNS, validate_tracks
+
+__all__ = [
+    "TRACK_FORMATS",
+    "TrackExtentWarning",
+    "TrackFile",
+    "read_tracks",
+    "track_extent_problems",
+    "warn_on_extent",
+    "write_tracks",
+]
+
+TRACK_FORMATS: tuple[str, ...] = ("csv", "parquet", "h5", "stella-npz", "trackpy-csv")
+_SUFFIX_FORMAT = {
+    ".csv": "csv",
+    ".parquet": "parquet",
+    ".pq": "parquet",
+    ".h5": "h5",
+    ".hdf5": "h5",
+    ".npz": "stella-npz",
+}
+_COLUMNS = [c.name for c in TRACK_COLUMNS]
+
+
+class TrackExtentWarning(UserWarning):
+    """A tracks file reaches outside the sensor or the time range of the sequence it is scored on."""
+
+
+@dataclass(frozen=True)
+class TrackFile:
+    """A track table read from a file, with what reading it changed."""
+
+    tracks: pd.DataFrame
+    format: str
+    n_dropped_nan: int
+
+
+def _detect_format(path: Path) -> str:
+    fmt = _SUFFIX_FORMAT.get(path.suffix.lower())
+    if fmt is None:
+        raise DataFileError(
+            path, f"cannot tell the track format from the suffix; pass one of {list(TRACK_FORMATS)}"
+        )
+    if fmt == "csv":
+        header = set(pd.read_csv(path, nrows=0).columns)
+        if {"frame", "particle", "x", "y"} <= header and "track_id" not in header:
+            return "trackpy-csv"
+    return fmt
+
+
+def _require(path: Path, columns, needed: list[str], fmt: str) -> None:
+    missing = [c for c in needed if c not in columns]
+    if missing:
+        raise DataFileError(path, f"{fmt} tracks lack column(s) {missing}; found {list(columns)}")
+
+
+def _read_own(path: Path, fmt: str) -> pd.DataFrame:
+    if fmt == "csv":
+        return pd.read_csv(path)
+    if fmt == "parquet":
+        try:
+            return pd.read_parquet(path)
+        except ImportError:
+            raise DataFileError(
+                path, "reading Parquet needs pyarrow: pip install 'stella-bench[parquet]'"
+            ) from None
+    with h5py.File(path, "r") as f:
+        if "tracks" not in f:
+            raise DataFileError(path, "no /tracks group (not a stella-bench tracks file)")
+        return read_table(f["tracks"])
+
+
+def _read_stella_npz(path: Path) -> pd.DataFrame:
+    with np.load(path, allow_pickle=False) as npz:
+        arrays = {key.lower(): npz[key] for key in npz.files}
+    if "track_id" in arrays and "trackid" not in arrays:
+        arrays["trackid"] = arrays["track_id"]
+    _require(path, arrays, ["t", "x", "y", "u", "v", "trackid"], "stella-npz")
+    return pd.DataFrame({
+        "track_id": arrays["trackid"], "t": arrays["t"] * 1e-6,  # us -> s
+        "x": arrays["x"] - 1.0, "y": arrays["y"] - 1.0,  # 1-based -> our 0-based pixel centres
+        "u": arrays["u"] * 1e6, "v": arrays["v"] * 1e6,  # px/us -> px/s
+    })  # fmt: skip
+
+
+def _finite_difference_velocity(df: pd.DataFrame) -> pd.DataFrame:
+    df = df.sort_values(["track_id", "t"], kind="stable").reset_index(drop=True)
+    u, v = np.zeros(len(df)), np.zeros(len(df))
+    bounds = np.flatnonzero(np.diff(df["track_id"].to_numpy())) + 1
+    for idx in np.split(np.arange(len(df)), bounds):
+        if len(idx) > 1:
+            t = df["t"].to_numpy()[idx]
+            u[idx] = np.gradient(df["x"].to_numpy()[idx], t)
+            v[idx] = np.gradient(df["y"].to_numpy()[idx], t)
+    return df.assign(u=u, v=v)
+
+
+def _read_trackpy(path: Path, fps: float) -> pd.DataFrame:
+    raw = pd.read_csv(path)
+    _require(path, raw.columns, ["frame", "x", "y", "particle"], "trackpy-csv")
+    df = pd.DataFrame({"track_id": raw["particle"], "t": raw["frame"] / fps, "x": raw["x"], "y": raw["y"]})
+    df = df[np.isfinite(df[["t", "x", "y"]].to_numpy(float)).all(axis=1)]
+    return _finite_difference_velocity(df)
+
+
+def _coerce(path: Path, df: pd.DataFrame, fmt: str) -> tuple[pd.DataFrame, int]:
+    _require(path, df.columns, _COLUMNS, fmt)
+    values = df[_COLUMNS[1:]].apply(pd.to_numeric, errors="coerce").to_numpy(np.float64)
+    finite = np.isfinite(values).all(axis=1)
+    df = df[finite].copy()
+    ids = pd.to_numeric(df["track_id"], errors="coerce").to_numpy(np.float64)
+    if not (np.isfinite(ids).all() and np.array_equal(ids, np.round(ids))):
+        raise DataFileError(path, "track_id must hold whole numbers")
+    df["track_id"] = ids.astype(np.int64)
+    for name in _COLUMNS[1:]:
+        df[name] = df[name].astype(np.float64)
+    return df.reset_index(drop=True), int((~finite).sum())
+
+
+def read_tracks(path: str | os.PathLike, format: str = "auto", *, fps: float | None = None) -> TrackFile:
+    """Read a tracks file into a validated track table.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    format : {'auto', 'csv', 'parquet', 'h5', 'stella-npz', 'trackpy-csv'}
+        'auto' decides by suffix, and for CSV by the header (trackpy's frame/particle columns).
+    fps : float, optional
+        Frame rate in Hz, needed for trackpy CSV only.
+
+    Returns
+    -------
+    TrackFile
+        The table (columns of `TRACK_COLUMNS` first), the format read and the number of rows
+        dropped for non-finite values.
+
+    Raises
+    ------
+    FileNotFoundError, DataFileError, ValueError
+        A missing file, an unreadable one, missing columns (named), duplicate (track_id, t).
+    """
+    path = Path(path)
+    check_choice("format", format, ("auto", *TRACK_FORMATS))
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file")
+    fmt = _detect_format(path) if format == "auto" else format
+    if fmt == "trackpy-csv":
+        if fps is None:
+            raise ValueError(
+                "trackpy-csv tracks need fps (frames per second) to turn frame numbers into time"
+            )
+        fps = check_positive("fps", fps)
+    try:
+        if fmt == "stella-npz":
+            raw = _read_stella_npz(path)
+        elif fmt == "trackpy-csv":
+            raw = _read_trackpy(path, fps)
+        else:
+            raw = _read_own(path, fmt)
+    except DataFileError:
+        raise
+    except (OSError, ValueError, UnicodeDecodeError, EOFError) as exc:  # ValueError covers parser errors
+        raise DataFileError(path, f"cannot be read as {fmt} tracks ({exc})") from None
+    table, n_dropped = _coerce(path, raw, fmt)
+    table = table[_COLUMNS + [c for c in table.columns if c not in _COLUMNS]]
+    try:
+        validate_tracks(table)
+    except ValueError as exc:
+        raise DataFileError(path, str(exc)) from None
+    return TrackFile(table, fmt, n_dropped)
+
+
+def write_tracks(path: str | os.PathLike, tracks: pd.DataFrame, format: str = "auto") -> Path:
+    """Write a track table atomically as ``csv``, ``parquet`` or ``h5`` ('auto': by suffix)."""
+    path = Path(path)
+    fmt = _SUFFIX_FORMAT.get(path.suffix.lower(), "") if format == "auto" else format
+    check_choice(f"format of {path.name}", fmt, ("csv", "parquet", "h5"))
+    validate_tracks(tracks)
+    with atomic_path(path) as tmp:
+        if fmt == "csv":
+            tracks.to_csv(tmp, index=False, float_format="%.17g")  # round-trips float64 exactly
+        elif fmt == "parquet":
+            tracks.to_parquet(tmp, index=False)
+        else:
+            check_table_columns(tracks, "tracks")
+            with h5py.File(tmp, "w") as f:
+                write_table(f, "tracks", tracks)
+    return path
+
+
+def track_extent_problems(tracks: pd.DataFrame, width: int, height: int, duration_s: float) -> list[str]:
+    """Reasons to suspect that ``tracks`` belong to another sensor or time range (empty if none).
+
+    Positions may reach half a pixel beyond the outer pixel centres; times lie in [0, duration_s].
+    """
+    if len(tracks) == 0:
+        return []
+    problems = []
+    x, y, t = (tracks[c].to_numpy() for c in ("x", "y", "t"))
+    if x.min() < -0.5 or x.max() > width - 0.5 or y.min() < -0.5 or y.max() > height - 0.5:
+        problems.append(
+            f"tracks reach x = {x.min():.1f} .. {x.max():.1f} px, y = {y.min():.1f} .. {y.max():.1f} px, "
+            f"outside the {width} x {height} px sensor: are they for another sensor size?"
+        )
+    if t.min() < 0 or t.max() > duration_s:
+        problems.append(
+            f"tracks span t = {t.min():.6g} .. {t.max():.6g} s, outside the sequence's "
+            f"0 .. {duration_s:g} s: are they for another sequence or time base?"
+        )
+    return problems
+
+
+def warn_on_extent(tracks: pd.DataFrame, width: int, height: int, duration_s: float) -> list[str]:
+    """`track_extent_problems`, each also issued as a `TrackExtentWarning`."""
+    problems = track_extent_problems(tracks, width, height, duration_s)
+    for problem in problems:
+        warnings.warn(problem, TrackExtentWarning, stacklevel=2)
+    return problems
