@@ -35,3 +35,11 @@ def test_version_matches_the_installed_distribution():
     from importlib.metadata import version
 
     assert version("stella-bench") == stella_bench.__version__
+
+
+def test_metrics_names_are_frozen():
+    from stella_bench import metrics
+
+    assert sorted(metrics.__all__) == sorted(
+        ["METRICS", "METRIC_SPECS", "MetricSpec", "SequenceScores", "evaluate", "pool"]
+    )

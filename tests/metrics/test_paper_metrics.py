@@ -177,3 +177,11 @@ def test_missing_columns_and_duplicates_are_refused():
         evaluate(linear_track(0, 3).drop(columns=["u", "v"]), gt, peak_velocity_px_s=PEAK)
     with pytest.raises(ValueError, match=r"repeat an earlier \(track_id, t\) pair"):
         evaluate(tracks(linear_track(0, 3), linear_track(0, 3)), gt, peak_velocity_px_s=PEAK)
+
+
+def test_empty_ground_truth_has_defined_scores():
+    gt = as_truth(linear_track(0, 10), visible=False)  # nothing visible: nothing to find
+    m = score(linear_track(1, 10), gt)
+    assert m["n_gt_tracks"] == 0 and m["n_pairs"] == 0
+    assert np.isnan(m["t_covered"]) and np.isnan(m["n_tracks_over_n_gt"])  # 0 / 0 is undefined
+    assert m["det_precision"] == 0.0 and m["hota"] == 0.0

@@ -84,3 +84,10 @@ def test_nan_rows_are_dropped_and_counted(scored_dataset, tmp_path):
     result = score_tracks_file(directory, path)
     assert result["n_dropped_nan_rows"] == 2
     assert result["t_covered"] == 1.0  # the two holes are interpolated over
+
+
+def test_invalid_gate_on_the_command_line_exits_2(scored_dataset, tmp_path, capsys):
+    directory, gt = scored_dataset
+    pred = write_tracks(tmp_path / "seq_a_t.csv", gt[["track_id", "t", "x", "y", "u", "v"]])
+    assert main(["score-tracks", "--dataset", str(directory), "--tracks", str(pred), "--gate-px", "-1"]) == 2
+    assert "gate_px must be > 0; got -1.0" in capsys.readouterr().err
