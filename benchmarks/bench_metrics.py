@@ -15,11 +15,10 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import resource  # noqa: E402
-import statistics  # noqa: E402
-import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from _timing import timed  # noqa: E402
 from stella_bench.metrics import evaluate  # noqa: E402
 from stella_bench.metrics.clear import clear_stats, identity_stats  # noqa: E402
 from stella_bench.metrics.hota import hota_stats  # noqa: E402
@@ -73,15 +72,6 @@ def scene(n_tracks: int, duration_s: float, gt_rate_hz: float, seed: int = 0):
         }
     )
     return gt, pd.concat([pred, spurious], ignore_index=True)
-
-
-def timed(fn, repeat):
-    times, out = [], None
-    for _ in range(repeat):
-        start = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), out
 
 
 def main() -> None:

@@ -10,24 +10,14 @@ from __future__ import annotations
 
 import argparse
 import resource
-import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from _timing import timed
 
 from stella_bench import EventStream, open_sequence, write_sequence
 from stella_bench.dataset import sha256_file
-
-
-def timed(fn, repeat: int):
-    times, result = [], None
-    for _ in range(repeat):
-        start = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), result
 
 
 def main() -> None:
