@@ -34,8 +34,13 @@ def _previous_instant(samples: GridSamples) -> np.ndarray:
 
 def clear_stats(pred: GridSamples, gt: GridSamples, cand: Candidates, gate_px: float) -> dict[str, float]:
     """Summable ``clear_tp``, ``clear_idsw``, ``clear_frag``, ``clear_n_gt``, ``clear_n_pred``."""
-    stats = {"clear_tp": 0.0, "clear_idsw": 0.0, "clear_frag": 0.0, "clear_n_gt": float(len(gt)),
-             "clear_n_pred": float(len(pred))}  # fmt: skip
+    stats = {
+        "clear_tp": 0.0,
+        "clear_idsw": 0.0,
+        "clear_frag": 0.0,
+        "clear_n_gt": float(len(gt)),
+        "clear_n_pred": float(len(pred)),
+    }
     if len(cand) == 0:
         return stats
     sim = 1.0 - cand.d / gate_px

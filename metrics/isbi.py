@@ -47,11 +47,17 @@ def isbi_stats(pred: GridSamples, gt: GridSamples, cand: Candidates, gate_px: fl
     gt_count = gt.samples_per_track()
     d_x0 = gate_px * len(gt)
     stats = {
-        "isbi_d_xy": d_x0, "isbi_d_x0": d_x0, "isbi_d_ybar0": gate_px * len(pred), "isbi_tp": 0.0,
-        "isbi_n_gt": float(len(gt)), "isbi_n_pred": float(len(pred)), "isbi_sq_sum": 0.0,
-        "isbi_tracks_tp": 0.0, "isbi_tracks_gt": float(np.count_nonzero(gt_count)),
+        "isbi_d_xy": d_x0,
+        "isbi_d_x0": d_x0,
+        "isbi_d_ybar0": gate_px * len(pred),
+        "isbi_tp": 0.0,
+        "isbi_n_gt": float(len(gt)),
+        "isbi_n_pred": float(len(pred)),
+        "isbi_sq_sum": 0.0,
+        "isbi_tracks_tp": 0.0,
+        "isbi_tracks_gt": float(np.count_nonzero(gt_count)),
         "isbi_tracks_pred": float(np.count_nonzero(pred_count)),
-    }  # fmt: skip
+    }
     if len(cand) == 0:
         return stats
     key, pair = np.unique(gt.track[cand.gt] * pred.n_tracks + pred.track[cand.pred], return_inverse=True)

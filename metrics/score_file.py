@@ -75,9 +75,13 @@ def score_tracks_file(
                 )
         problems = warn_on_extent(loaded.tracks, seq.width, seq.height, seq.duration_s)
     scores = evaluate(
-        loaded.tracks, gt, peak_velocity_px_s=peak_velocity_px_s, gate_px=gate_px, eval_dt_s=eval_dt_s,
+        loaded.tracks,
+        gt,
+        peak_velocity_px_s=peak_velocity_px_s,
+        gate_px=gate_px,
+        eval_dt_s=eval_dt_s,
         outlier_factor=outlier_factor,
-    )  # fmt: skip
+    )
     return {
         **scores.metrics,
         "sequence": entry.name,

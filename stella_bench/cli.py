@@ -48,8 +48,14 @@ def _list_row(entry) -> dict[str, Any]:
 
 def _cmd_list(args: argparse.Namespace) -> int:
     listing = {plural: [_list_row(e) for e in registry.entries()] for plural, registry in REGISTRIES.items()}
+    from stella_bench.generators.params import PARAMS, SENSOR_PRESETS
+
+    parameters = [
+        {"name": p.name, "group": p.group, "default": p.default, "unit": p.unit, "description": p.description}
+        for p in PARAMS.values()
+    ]
     if args.json:
-        print(json.dumps(listing, indent=2))
+        print(json.dumps({**listing, "generator_parameters": parameters}, indent=2))
         return 0
     for plural, rows in listing.items():
         print(f"{plural} ({len(rows)})")
@@ -59,6 +65,12 @@ def _cmd_list(args: argparse.Namespace) -> int:
         for row in rows:
             details = f"  {row['details']}" if "details" in row else ""
             print(f"  {row['name']:<{width}}  {row['description']}{details}")
+    sensors = "|".join(SENSOR_PRESETS)
+    print(f"generator parameters ({len(parameters)}; set with --set key=value, or sensor={sensors})")
+    width = max(len(p["name"]) for p in parameters)
+    for p in parameters:
+        default = f"{p['default']} {p['unit']}".strip()
+        print(f"  {p['name']:<{width}}  {default:<16} [{p['group']}] {p['description']}")
     return 0
 
 
@@ -154,16 +166,42 @@ def _format_metric(value: Any, fmt: str) -> str:
     return format(value, fmt)
 
 
+def _cmd_generate(args: argparse.Namespace) -> int:
+    from stella_bench.generators.dataset_gen import generate_dataset
+    from stella_bench.generators.params import parse_set
+
+    overrides = dict(parse_set(item) for item in args.set)
+    manifest = generate_dataset(
+        args.preset,
+        args.out,
+        seed=args.seed,
+        n_sequences=args.sequences,
+        workers=args.workers,
+        overrides=overrides,
+        frames=args.frames,
+        force=args.force,
+        progress=sys.stderr.isatty(),
+    )
+    print(f"wrote {manifest}")
+    return 0
+
+
 def _cmd_score_tracks(args: argparse.Namespace) -> int:
     from stella_bench.metrics.score_file import score_tracks_file
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TrackExtentWarning)  # printed below, in the CLI's own words
         result = score_tracks_file(
-            args.dataset, args.tracks, sequence=args.sequence, format=args.format, fps=args.fps,
-            peak_velocity_px_s=args.peak_velocity_px_s, gate_px=args.gate_px, eval_dt_s=args.eval_dt_s,
+            args.dataset,
+            args.tracks,
+            sequence=args.sequence,
+            format=args.format,
+            fps=args.fps,
+            peak_velocity_px_s=args.peak_velocity_px_s,
+            gate_px=args.gate_px,
+            eval_dt_s=args.eval_dt_s,
             outlier_factor=None if args.outlier_factor == 0 else args.outlier_factor,
-        )  # fmt: skip
+        )
     for problem in result["warnings"]:
         print(f"stella-bench: warning: {problem}", file=sys.stderr)
     if args.json:
@@ -205,6 +243,31 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("verify", help="recompute every sha256 of a data set; exit 1 naming each bad file")
     p.add_argument("dataset", help="data set folder (holds manifest.json)")
     p.set_defaults(func=_cmd_verify)
+
+    p = sub.add_parser(
+        "generate",
+        help="generate a data set from a preset (resumable; same seed, same bytes)",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("preset", help="preset name (see `stella-bench list`)")
+    p.add_argument("--out", required=True, help="data set folder")
+    p.add_argument("--seed", type=int, default=0, help="data set seed")
+    p.add_argument(
+        "--sequences", type=int, help="make only the first N sequences (default: the preset's count)"
+    )
+    p.add_argument("--workers", type=int, default=1, help="processes making sequences in parallel")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a generator parameter (repeatable; sensor=ideal switches non-idealities off)",
+    )
+    p.add_argument("--frames", action="store_true", help="store the rendered frames in the sequence files")
+    p.add_argument(
+        "--force", action="store_true", help="remake every sequence, even in a folder made otherwise"
+    )
+    p.set_defaults(func=_cmd_generate)
 
     p = sub.add_parser(
         "score-tracks",

@@ -4,8 +4,8 @@ Each registry is an explicit table name -> object with a one-line description. B
 third-party packages alike register through entry points (group ``stella_bench.<kind>``), loaded
 lazily on first use; a ``module:attr`` string loads an object without any packaging.
 
-Metrics come in suites: a metrics entry point names a mapping name -> `MetricSpec`, and each item
-is registered under its own name (one entry point per metric would repeat the table in
+Metrics and presets come in suites: such an entry point names a mapping name -> component, and
+each item is registered under its own name (one entry point per metric would repeat the table in
 pyproject.toml).
 """
 
@@ -188,7 +188,7 @@ class Registry:
         return self._entries[name].load()
 
 
-PRESETS = Registry("preset", "stella_bench.presets")
+PRESETS = Registry("preset", "stella_bench.presets", suites=True)
 DETECTORS = Registry("detector", "stella_bench.detectors")
 TRACKERS = Registry("tracker", "stella_bench.trackers")
 METRICS = Registry("metric", "stella_bench.metrics", suites=True)

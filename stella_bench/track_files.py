@@ -110,11 +110,16 @@ def _read_stella_npz(path: Path) -> pd.DataFrame:
     if "track_id" in arrays and "trackid" not in arrays:
         arrays["trackid"] = arrays["track_id"]
     _require(path, arrays, ["t", "x", "y", "u", "v", "trackid"], "stella-npz")
-    return pd.DataFrame({
-        "track_id": arrays["trackid"], "t": arrays["t"] * 1e-6,  # us -> s
-        "x": arrays["x"] - 1.0, "y": arrays["y"] - 1.0,  # 1-based -> our 0-based pixel centres
-        "u": arrays["u"] * 1e6, "v": arrays["v"] * 1e6,  # px/us -> px/s
-    })  # fmt: skip
+    return pd.DataFrame(
+        {
+            "track_id": arrays["trackid"],
+            "t": arrays["t"] * 1e-6,  # us -> s
+            "x": arrays["x"] - 1.0,
+            "y": arrays["y"] - 1.0,  # 1-based -> our 0-based pixel centres
+            "u": arrays["u"] * 1e6,
+            "v": arrays["v"] * 1e6,  # px/us -> px/s
+        }
+    )
 
 
 def _finite_difference_velocity(df: pd.DataFrame) -> pd.DataFrame:

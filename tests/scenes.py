@@ -83,3 +83,22 @@ def random_scene(
         pred.loc[ia, "track_id"], pred.loc[ib, "track_id"] = b, a
         pred = pred.drop_duplicates(["track_id", "t"]).reset_index(drop=True)
     return pd.concat(gt_parts, ignore_index=True), pred
+
+
+def line_scene(
+    speed_px_s, duration_s: float, *, x0=5.0, y0=16.0, vy_px_s=0.0, sigma: float = 1.2, n_samples: int = 2001
+):
+    """Particles moving in straight lines at constant velocity (a `Scene` for the generator's
+    routes): one per entry of ``speed_px_s`` (x velocity), ``x0``, ``y0``, ``vy_px_s`` (scalars
+    broadcast)."""
+    from stella_bench.generators.scene import Scene
+
+    u, x0, y0, v = np.broadcast_arrays(
+        *(np.atleast_1d(np.asarray(a, float)) for a in (speed_px_s, x0, y0, vy_px_s))
+    )
+    t = np.linspace(0.0, duration_s, n_samples)
+    pos = np.zeros((n_samples, len(u), 3))
+    pos[:, :, 0] = x0 + u * t[:, None]
+    pos[:, :, 1] = y0 + v * t[:, None]
+    track = np.broadcast_to(np.arange(len(u)), (n_samples, len(u))).copy()
+    return Scene(t, pos, track, np.full(len(u), sigma), np.full(len(u), 35.0), None, {})

@@ -29,8 +29,13 @@ def test_list_shows_every_registry(capsys):
     assert status == 0
     for section in ("presets", "detectors", "trackers", "metrics"):
         assert section in out
+    assert "generator parameters" in out and "threshold_on" in out
     status, out, _ = run(capsys, "list", "--json")
-    assert set(json.loads(out)) == {"presets", "detectors", "trackers", "metrics"}
+    listing = json.loads(out)
+    assert set(listing) == {"presets", "detectors", "trackers", "metrics", "generator_parameters"}
+    assert {"abc", "abc-ci", "abc-analytic"} <= {p["name"] for p in listing["presets"]}
+    units = {p["name"]: p["unit"] for p in listing["generator_parameters"]}
+    assert units["refractory_us"] == "us" and units["amplitude_px_s"] == "px/s"
 
 
 def test_info_on_a_sequence(capsys, sequence_path, events, ground_truth):

@@ -1,0 +1,192 @@
+"""Write a whole data set from a preset: sequences in a process pool, resumable, deterministic.
+
+Sequence i is seeded by ``SeedSequence(seed).spawn(...)[i]``, so its bytes depend on the seed and
+its index only: not on the number of workers, nor on how many sequences are made. Every file is
+written atomically; an interrupted run leaves complete sequence files, which a rerun with the same
+parameters keeps. A folder made with other parameters is refused unless ``force``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from stella_bench._atomic import atomic_write_text
+from stella_bench._version import __version__
+from stella_bench.dataset import MANIFEST_NAME, Manifest, read_manifest, sequence_entry, write_manifest
+from stella_bench.sequence import open_sequence, write_sequence
+
+from .params import resolve_params
+from .presets import PRESETS
+from .sequence_gen import GENERATOR_NAME, generate_sequence
+
+__all__ = ["generate_dataset", "sequence_seed"]
+
+_PLAN_NAME = ".stella-bench-generate.json"
+
+
+def sequence_seed(seed: int, index: int) -> np.random.SeedSequence:
+    """The seed of sequence ``index`` of a data set seeded with ``seed``."""
+    return np.random.SeedSequence(seed, spawn_key=(index,))
+
+
+def _file_name(index: int) -> str:
+    return f"seq_{index:03d}.h5"
+
+
+def _plan(preset: str, params: dict, seed: int, frames: bool) -> dict[str, Any]:
+    return {
+        "preset": preset,
+        "params": params,
+        "seed": seed,
+        "frames": frames,
+        "generator_version": __version__,
+    }
+
+
+def _check_folder(out: Path, plan: dict[str, Any], force: bool) -> None:
+    """Refuse a folder that holds a data set made with other parameters (unless forced)."""
+    if force or not out.exists():
+        return
+    previous = None
+    if (out / _PLAN_NAME).is_file():
+        previous = json.loads((out / _PLAN_NAME).read_text())
+    elif (out / MANIFEST_NAME).is_file():
+        m = read_manifest(out)
+        previous = _plan(m.preset, m.params.get("params", {}), m.seed, m.params.get("frames", False))
+    elif any(out.iterdir()):
+        raise ValueError(f"{out} is not empty and holds no data set; choose another --out or pass --force")
+    if previous is not None and previous != plan:
+        differ = sorted(k for k in plan if previous.get(k) != plan[k])
+        if "params" in differ:
+            old = previous.get("params", {})
+            differ += sorted(f"params.{k}" for k in plan["params"] if old.get(k) != plan["params"][k])
+        raise ValueError(
+            f"{out} was made with other parameters (differ: {', '.join(differ)}); pass --force to remake it"
+        )
+
+
+def _is_complete(path: Path, params: dict, seed: int, index: int) -> bool:
+    """A sequence file from an earlier run that can be kept."""
+    try:
+        with open_sequence(path) as seq:
+            attrs = seq.attrs
+            stored = {k: v for k, v in attrs.get("params", {}).items() if k != "draws"}
+            return (
+                stored == params
+                and attrs.get("seed") == seed
+                and attrs.get("sequence_index") == index
+                and attrs.get("generator_version") == __version__
+            )
+    except (OSError, ValueError):  # missing, truncated or foreign: make it again
+        return False
+
+
+def _make_sequence(
+    out: str, index: int, params: dict, seed: int, split: str, frames: bool, progress: bool
+) -> int:
+    events, gt, attrs, rendered = generate_sequence(
+        params, sequence_seed(seed, index), frames=frames, progress=progress
+    )
+    attrs = {**attrs, "seed": seed, "sequence_index": index, "split": split}
+    write_sequence(Path(out) / _file_name(index), events, gt, attrs, frames=rendered)
+    return len(events)
+
+
+def generate_dataset(
+    preset: str,
+    out: str | os.PathLike,
+    *,
+    seed: int = 0,
+    n_sequences: int | None = None,
+    workers: int = 1,
+    overrides: dict[str, Any] | None = None,
+    frames: bool = False,
+    force: bool = False,
+    progress: bool = True,
+) -> Path:
+    """Generate (or resume) a data set and write its manifest.
+
+    Parameters
+    ----------
+    preset : str
+        A name of `PRESETS`.
+    out : str or os.PathLike
+        The data set folder.
+    seed : int
+        Data set seed (>= 0).
+    n_sequences : int, optional
+        Make only the first n sequences of the preset (they equal those of the full set).
+    workers : int
+        Processes making sequences in parallel.
+    overrides : dict, optional
+        Parameter values on top of the preset (``--set``).
+    frames : bool
+        Store the rendered frames in each sequence file.
+    force : bool
+        Remake every sequence, even in a folder made with other parameters.
+
+    Returns
+    -------
+    pathlib.Path
+        The manifest's path.
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; valid: {', '.join(PRESETS)}")
+    recipe = PRESETS[preset]
+    params = resolve_params(recipe.overrides, overrides or {})
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
+    n = recipe.n_sequences if n_sequences is None else n_sequences
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"sequences must be an integer >= 1; got {n!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1; got {workers!r}")
+    if frames and params["route"] != "rendered":
+        raise ValueError(
+            "--frames needs the rendered route (route=rendered); the analytic route has no frames"
+        )
+
+    out = Path(out)
+    plan = _plan(preset, params, seed, frames)
+    _check_folder(out, plan, force)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / _PLAN_NAME, json.dumps(plan, indent=2, sort_keys=True))
+    splits = recipe.splits(n)
+    todo = [i for i in range(n) if force or not _is_complete(out / _file_name(i), params, seed, i)]
+
+    bar = tqdm(total=n, initial=n - len(todo), desc=f"generate {preset}", unit="seq", disable=not progress)
+    if workers == 1 or len(todo) <= 1:
+        for i in todo:
+            _make_sequence(str(out), i, params, seed, splits[i], frames, progress)
+            bar.update()
+    else:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+            futures = [
+                pool.submit(_make_sequence, str(out), i, params, seed, splits[i], frames, False) for i in todo
+            ]
+            for future in as_completed(futures):
+                future.result()
+                bar.update()
+    bar.close()
+
+    entries = [sequence_entry(out, _file_name(i), splits[i]) for i in range(n)]
+    manifest = Manifest(
+        name=preset,  # not the folder name: the same seed gives the same bytes wherever it is written
+        generator=GENERATOR_NAME,
+        generator_version=__version__,
+        sequences=entries,
+        preset=preset,
+        params={"params": params, "frames": frames, "n_sequences": n},
+        seed=seed,
+    )
+    path = write_manifest(out, manifest)
+    (out / _PLAN_NAME).unlink(missing_ok=True)
+    return path

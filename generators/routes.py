@@ -1,0 +1,115 @@
+"""The two irradiance sources of the pixel model.
+
+``rendered`` (the paper's route): 8-bit frames at ``frame_rate_hz``; between two frames the log
+intensity of every pixel moves linearly (as ESIM does). `frames_to_events` runs the same path on
+any frame sequence. ``analytic`` (the exact route for fast motion): the irradiance in floating
+point at sub-steps short enough that no spot moves more than ``max_substep_px``, evaluated only on
+pixels lit by a spot at the sub-step or the one before (the scene is sparse).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from stella_bench.events import EventStream
+
+from .dvs import PixelArray, SensorConfig, finish_events
+from .render import SparseCanvas
+from .scene import Scene
+
+__all__ = ["analytic_events", "frames_to_events", "rendered_frames"]
+
+
+def _stream(pixels: PixelArray, duration_us: float, rng: np.random.Generator) -> EventStream:
+    x, y, t, p = finish_events(pixels, duration_us, rng)
+    cfg = pixels.config
+    return EventStream(x, y, t, p, cfg.width, cfg.height, validate=False)
+
+
+def frames_to_events(
+    frames: Iterable[np.ndarray],
+    fps: float,
+    config: SensorConfig,
+    rng: np.random.Generator,
+    *,
+    n_frames: int | None = None,
+    progress: bool = False,
+) -> EventStream:
+    """Events of a sequence of 8-bit frames [height, width] taken at ``fps`` Hz (frame k at k / fps s).
+
+    Pixel values are irradiances in DN; between frames, log irradiance is interpolated linearly.
+    The stream covers [0, (n - 1) / fps) s. Only pixels that change (or have not settled) are
+    processed.
+    """
+    frame_us = 1e6 / fps
+    iterator = iter(frames)
+    first = np.asarray(next(iterator))
+    if first.dtype != np.uint8 or first.shape != (config.height, config.width):
+        raise ValueError(
+            f"frames must be uint8 of shape ({config.height}, {config.width}); "
+            f"got {first.dtype} of shape {first.shape}"
+        )
+    pixels = PixelArray(config, first.ravel().astype(np.float64), rng)
+    previous = first.ravel()
+    count = 0
+    bar = tqdm(
+        total=None if n_frames is None else n_frames - 1,
+        desc="frames",
+        unit="frame",
+        disable=not progress,
+        leave=False,
+    )
+    for count, frame in enumerate(iterator, start=1):
+        current = np.asarray(frame).ravel()
+        idx = np.flatnonzero((current != previous) | pixels.pending)
+        pixels.feed((count - 1) * frame_us, count * frame_us, idx, current[idx].astype(np.float64))
+        previous = current
+        bar.update()
+    bar.close()
+    return _stream(pixels, count * frame_us, rng)
+
+
+def rendered_frames(scene: Scene, params: dict):
+    """The scene's 8-bit frames at ``frame_rate_hz``, from t = 0 to ``duration_s`` (a generator).
+
+    Each frame equals `render_frame` of the scene at its time; only the pixels lit now or in the
+    frame before are recomputed (the rest stay at the background level)."""
+    width, height = params["width_px"], params["height_px"]
+    canvas = SparseCanvas(width, height, params["background"])
+    frame = np.clip(np.rint(canvas.irradiance), 0, 255).astype(np.uint8)
+    for k in range(n_rendered_frames(params)):
+        touched = canvas.paint(*scene.spots_at(k / params["frame_rate_hz"], params))
+        frame[touched] = np.clip(np.rint(canvas.irradiance[touched]), 0, 255).astype(np.uint8)
+        yield frame.reshape(height, width).copy()
+
+
+def n_rendered_frames(params: dict) -> int:
+    return int(np.floor(params["duration_s"] * params["frame_rate_hz"] + 1e-9)) + 1
+
+
+def analytic_events(
+    scene: Scene, params: dict, config: SensorConfig, rng: np.random.Generator, *, progress: bool = False
+) -> EventStream:
+    """Events from the exact irradiance at sub-steps of at most ``max_substep_px`` spot motion."""
+    width, height, background = params["width_px"], params["height_px"], params["background"]
+    duration_us = params["duration_s"] * 1e6
+    step = np.diff(scene.pos[:, :, :2], axis=0) / np.diff(scene.t_s)[:, None, None]  # px/s between samples
+    speed = np.hypot(step[..., 0], step[..., 1])
+    same = scene.track[1:] == scene.track[:-1]  # a re-entry is a jump, not motion
+    fastest = float(speed[same].max()) if same.any() else 0.0
+    n_steps = max(1, int(np.ceil(fastest * params["duration_s"] / params["max_substep_px"])))
+    times_us = np.linspace(0.0, duration_us, n_steps + 1)
+
+    canvas = SparseCanvas(width, height, background)
+    canvas.paint(*scene.spots_at(0.0, params))
+    pixels = PixelArray(config, canvas.irradiance, rng)
+    for k in tqdm(range(1, n_steps + 1), desc="sub-steps", unit="step", disable=not progress, leave=False):
+        touched = canvas.paint(*scene.spots_at(times_us[k] * 1e-6, params))
+        active = pixels.pending.copy()
+        active[touched] = True
+        idx = np.flatnonzero(active)
+        pixels.feed(times_us[k - 1], times_us[k], idx, canvas.irradiance[idx])
+    return _stream(pixels, duration_us, rng)

@@ -1,0 +1,169 @@
+"""The particle scene of one sequence: draws, advection with periodic boundaries, ground truth.
+
+Per sequence (uniform draws within mean +- spread): lambda_xy, lambda_z, A, the particle count N
+and the mean diameter; per particle: its diameter (mean x (1 + N(0, diameter_rel_sigma)), clipped
+at 1 % of the mean), the image-size scale p_r ~ U(p_r_min, p_r_max) and a uniform start position in
+the domain x in [-0.5, W - 0.5), y in [-0.5, H - 0.5), z in [-z_range/2, z_range/2).
+
+Advection: RK4 with a step of at most ``integrator_step_s`` that divides the ground-truth
+interval. A particle leaving the domain re-enters on the opposite side as a new track; one that
+would leave again within the next step (a corner) is re-seeded at a uniform random position, also
+as a new track. The particle count stays N throughout.
+
+Visibility: a sample is visible when the brightest pixel of its spot (centred on a pixel) can
+trigger an ON event at the nominal threshold: ln((B + d + E_max) / (B + d)) >= threshold_on, with B
+the background, d the dark level and E_max the pixel-integrated peak after the light sheet.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from .flow import AbcFlow
+from .optics import centred_peak_pixel, light_sheet, particle_sigma_px
+
+__all__ = ["Scene", "simulate_scene"]
+
+
+@dataclass
+class Scene:
+    """Trajectories sampled at the ground-truth rate.
+
+    Attributes
+    ----------
+    t_s : (S,) ndarray
+        Sample times in s, k / gt_rate_hz.
+    pos : (S, N, 3) ndarray
+        x, y, z in px of each particle at each sample (inside the domain).
+    track : (S, N) ndarray of int64
+        Ground-truth track id of each particle at each sample.
+    sigma_px, diameter_um : (N,) ndarray
+        Image size and diameter of each particle.
+    flow : AbcFlow
+    draws : dict
+        The per-sequence draws (lambda_xy_px, lambda_z_px, amplitude_px_s, n_particles, ...).
+    """
+
+    t_s: np.ndarray
+    pos: np.ndarray
+    track: np.ndarray
+    sigma_px: np.ndarray
+    diameter_um: np.ndarray
+    flow: AbcFlow
+    draws: dict
+
+    def peak(self, z: np.ndarray, params: dict) -> np.ndarray:
+        """Spot peak irradiance (DN) at heights z (px)."""
+        return params["peak_irradiance"] * light_sheet(z, params["sheet_sigma_px"])
+
+    def spots_at(self, t_s: float, params: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Spot centres x, y (px), std (px) and peak (DN) at time ``t_s``, linearly interpolated
+        between samples; a particle that changes track between two samples takes the nearer one."""
+        s = np.clip(np.searchsorted(self.t_s, t_s, side="right") - 1, 0, len(self.t_s) - 2)
+        w = np.clip((t_s - self.t_s[s]) / (self.t_s[s + 1] - self.t_s[s]), 0.0, 1.0)
+        a, b = self.pos[s], self.pos[s + 1]
+        same = self.track[s] == self.track[s + 1]
+        p = np.where(same[:, None], a + w * (b - a), a if w < 0.5 else b)
+        return p[:, 0], p[:, 1], self.sigma_px, self.peak(p[:, 2], params)
+
+    def ground_truth(self, params: dict) -> pd.DataFrame:
+        """The long-form ground-truth table (DESIGN.md section 3), sorted by (track_id, t)."""
+        n_s, n_p = self.track.shape
+        # Track by track in time order: one integer key (track ids and sample indices are bounded).
+        order = np.argsort(self.track.ravel() * n_s + np.repeat(np.arange(n_s), n_p), kind="stable")
+        x, y, z = (self.pos[:, :, i].ravel()[order] for i in range(3))
+        u, v, w = self.flow.velocity(x, y, z)
+        sigma = np.tile(self.sigma_px, n_s)[order]
+        peak = self.peak(z, params)
+        level = params["background"] + params["dark_level"]
+        visible = np.log1p(centred_peak_pixel(peak, sigma) / level) >= params["threshold_on"]
+        return pd.DataFrame(
+            {
+                "track_id": self.track.ravel()[order],
+                "t": np.repeat(self.t_s, n_p)[order],
+                "x": x,
+                "y": y,
+                "u": u,
+                "v": v,
+                "z": z,
+                "w": w,
+                "sigma_px": sigma,
+                "peak": peak,
+                "visible": visible,
+            }
+        )
+
+
+def _uniform(rng: np.random.Generator, mean: float, spread: float) -> float:
+    return float(rng.uniform(mean - spread, mean + spread)) if spread > 0 else float(mean)
+
+
+def _random_positions(rng: np.random.Generator, n: int, lo: np.ndarray, size: np.ndarray) -> np.ndarray:
+    return lo[:, None] + rng.random((3, n)) * size[:, None]
+
+
+def simulate_scene(params: dict, rng: np.random.Generator) -> Scene:
+    """Draw one sequence's flow and particles from ``params`` and advect them for ``duration_s``."""
+    flow = AbcFlow(
+        lambda_xy_px=_uniform(rng, params["lambda_xy_px"], params["lambda_xy_spread_px"]),
+        lambda_z_px=_uniform(rng, params["lambda_z_px"], params["lambda_z_spread_px"]),
+        amplitude_px_s=_uniform(rng, params["amplitude_px_s"], params["amplitude_spread_px_s"]),
+        a_z=params["a_z"],
+    )
+    spread = params["n_particles_spread"]
+    n = int(rng.integers(params["n_particles"] - spread, params["n_particles"] + spread + 1))
+    mean_d = _uniform(rng, params["diameter_um"], params["diameter_spread_um"])
+    diameter = np.maximum(mean_d * (1 + params["diameter_rel_sigma"] * rng.standard_normal(n)), 0.01 * mean_d)
+    p_r = rng.uniform(params["p_r_min"], params["p_r_max"], n)
+    sigma = particle_sigma_px(
+        diameter,
+        p_r,
+        magnification=params["magnification"],
+        pixel_pitch_um=params["pixel_pitch_um"],
+        f_number=params["f_number"],
+        wavelength_um=params["wavelength_um"],
+    )
+
+    lo = np.array([-0.5, -0.5, -0.5 * params["z_range_px"]])
+    size = np.array([params["width_px"], params["height_px"], params["z_range_px"]], float)
+    gt_dt = 1.0 / params["gt_rate_hz"]
+    substeps = max(1, int(np.ceil(gt_dt / params["integrator_step_s"] - 1e-9)))
+    h = gt_dt / substeps
+    n_samples = int(np.floor(params["duration_s"] * params["gt_rate_hz"] + 1e-9)) + 1
+
+    pos = _random_positions(rng, n, lo, size)
+    ids = np.arange(n, dtype=np.int64)
+    next_id = n
+    out_pos = np.empty((n_samples, n, 3))
+    out_track = np.empty((n_samples, n), np.int64)
+    out_pos[0], out_track[0] = pos.T, ids
+    for k in range(1, n_samples):
+        for _ in range(substeps):
+            pos = flow.rk4_step(pos, h)
+            left = (pos < lo[:, None]) | (pos >= (lo + size)[:, None])
+            moved = left.any(axis=0)
+            if not moved.any():
+                continue
+            wrapped = np.mod(pos - lo[:, None], size[:, None])  # periodic re-entry
+            wrapped[wrapped >= size[:, None]] = 0.0  # mod of a tiny negative can round up to size
+            pos = lo[:, None] + wrapped
+            ahead = pos[:, moved] + h * np.stack(flow.velocity(*pos[:, moved]))
+            again = ((ahead < lo[:, None]) | (ahead >= (lo + size)[:, None])).any(axis=0)
+            if again.any():  # would leave at once: re-seed anywhere in the domain
+                reseed = np.flatnonzero(moved)[again]
+                pos[:, reseed] = _random_positions(rng, len(reseed), lo, size)
+            ids[moved] = next_id + np.arange(int(moved.sum()))
+            next_id += int(moved.sum())
+        out_pos[k], out_track[k] = pos.T, ids
+    draws = {
+        "lambda_xy_px": flow.lambda_xy_px,
+        "lambda_z_px": flow.lambda_z_px,
+        "amplitude_px_s": flow.amplitude_px_s,
+        "n_particles": n,
+        "mean_diameter_um": mean_d,
+    }
+    t_s = np.arange(n_samples) * gt_dt
+    return Scene(t_s, out_pos, out_track, sigma, diameter, flow, draws)

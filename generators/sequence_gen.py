@@ -1,0 +1,67 @@
+"""One sequence end to end: scene, ground truth, events by the chosen route, file attributes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from stella_bench._version import __version__
+from stella_bench.events import EventStream
+
+from .dvs import SensorConfig
+from .routes import analytic_events, frames_to_events, n_rendered_frames, rendered_frames
+from .scene import simulate_scene
+
+__all__ = ["GENERATOR_NAME", "generate_sequence"]
+
+GENERATOR_NAME = "stella-bench.abc"
+
+
+def generate_sequence(
+    params: dict, seed: np.random.SeedSequence, *, frames: bool = False, progress: bool = False
+) -> tuple[EventStream, pd.DataFrame, dict, np.ndarray | None]:
+    """Simulate one sequence.
+
+    Parameters
+    ----------
+    params : dict
+        Full parameters (`resolve_params`).
+    seed : numpy.random.SeedSequence
+        The sequence's own seed (spawned from the data set seed); the only source of randomness.
+    frames : bool
+        Also return the rendered frames (rendered route only; held in memory).
+
+    Returns
+    -------
+    events, ground_truth, attrs, frames
+        ``attrs`` are the sequence-file attributes (without split); ``frames`` is None unless asked.
+    """
+    rng = np.random.default_rng(seed)
+    scene = simulate_scene(params, rng)
+    gt = scene.ground_truth(params)
+    config = SensorConfig.from_params(params, params["width_px"], params["height_px"])
+    kept_frames = None
+    if params["route"] == "rendered":
+        source = rendered_frames(scene, params)
+        if frames:
+            kept_frames = np.stack(list(source))
+            source = iter(kept_frames)
+        events = frames_to_events(
+            source,
+            params["frame_rate_hz"],
+            config,
+            rng,
+            n_frames=n_rendered_frames(params),
+            progress=progress,
+        )
+    else:
+        events = analytic_events(scene, params, config, rng, progress=progress)
+    attrs = {
+        "duration_s": params["duration_s"],
+        "peak_velocity_px_s": params["peak_velocity_px_s"],
+        "gt_rate_hz": params["gt_rate_hz"],
+        "generator": GENERATOR_NAME,
+        "generator_version": __version__,
+        "params": {**params, "draws": scene.draws},
+    }
+    return events, gt, attrs, kept_frames

@@ -1,0 +1,131 @@
+"""`stella-bench generate`: presets, determinism, resume, refusals, bad input."""
+
+import numpy as np
+import pytest
+import stella_bench.generators.dataset_gen as dataset_gen
+from stella_bench.generators import PRESETS, generate_dataset
+
+from stella_bench import open_dataset, open_sequence, verify_dataset
+from stella_bench.cli import main
+
+TINY = {"width_px": 96, "height_px": 64, "n_particles": 8, "n_particles_spread": 2, "duration_s": 0.03}
+
+
+def file_bytes(directory):
+    return {p.name: p.read_bytes() for p in sorted(directory.glob("*.h5"))} | {
+        "manifest.json": (directory / "manifest.json").read_bytes()
+    }
+
+
+def test_splits_of_the_paper_preset():
+    splits = PRESETS["abc"].splits()
+    assert (splits.count("train"), splits.count("val"), splits.count("test")) == (
+        100,
+        14,
+        28,
+    )  # 142 sequences
+    assert PRESETS["abc-ci"].splits() == ["train", "val", "test"]
+
+
+def test_abc_ci_data_set(tmp_path):
+    manifest = generate_dataset("abc-ci", tmp_path / "ci", seed=3, progress=False)
+    ds = open_dataset(manifest.parent)
+    assert [e.split for e in ds] == ["train", "val", "test"] and verify_dataset(ds.path) == []
+    with ds.open(ds.sequences("test")[0]) as seq:
+        ev = seq.events()
+        gt = seq.ground_truth()
+        assert (seq.width, seq.height) == (256, 192) and len(ev) > 10_000
+        assert seq.attrs["peak_velocity_px_s"] == 600.0 and seq.attrs["seed"] == 3
+        assert seq.attrs["params"]["route"] == "rendered" and "draws" in seq.attrs["params"]
+        # Every pixel keeps the refractory period between its events.
+        pix = ev.y.astype(np.int64) * seq.width + ev.x
+        order = np.lexsort((ev.t, pix))
+        same = pix[order][1:] == pix[order][:-1]
+        assert np.diff(ev.t[order])[same].min() >= 100
+        assert gt["visible"].any() and gt["t"].max() == pytest.approx(0.25)
+
+
+def test_same_seed_same_bytes_whatever_the_worker_count(tmp_path):
+    one = generate_dataset("abc-ci", tmp_path / "w1", seed=1, overrides=TINY, progress=False).parent
+    two = generate_dataset(
+        "abc-ci", tmp_path / "w2", seed=1, overrides=TINY, workers=2, progress=False
+    ).parent
+    other = generate_dataset("abc-ci", tmp_path / "s2", seed=2, overrides=TINY, progress=False).parent
+    assert file_bytes(one) == file_bytes(two)
+    assert file_bytes(one)["seq_000.h5"] != file_bytes(other)["seq_000.h5"]
+
+
+def test_fewer_sequences_are_the_first_ones_of_the_full_set(tmp_path):
+    full = generate_dataset("abc-ci", tmp_path / "full", seed=4, overrides=TINY, progress=False).parent
+    part = generate_dataset(
+        "abc-ci", tmp_path / "part", seed=4, overrides=TINY, n_sequences=2, progress=False
+    ).parent
+    assert (part / "seq_000.h5").read_bytes() == (full / "seq_000.h5").read_bytes()
+    assert not (part / "seq_002.h5").exists()
+
+
+def test_a_killed_run_resumes_to_the_same_files(tmp_path, monkeypatch):
+    reference = generate_dataset("abc-ci", tmp_path / "ref", seed=5, overrides=TINY, progress=False).parent
+    made = []
+    original = dataset_gen._make_sequence
+
+    def dies_after_one(out, index, *args):
+        if made:
+            raise KeyboardInterrupt  # as if the process were killed while making the second
+        made.append(index)
+        return original(out, index, *args)
+
+    monkeypatch.setattr(dataset_gen, "_make_sequence", dies_after_one)
+    with pytest.raises(KeyboardInterrupt):
+        generate_dataset("abc-ci", tmp_path / "run", seed=5, overrides=TINY, progress=False)
+    run = tmp_path / "run"
+    assert sorted(p.name for p in run.glob("*.h5")) == ["seq_000.h5"] and not (run / "manifest.json").exists()
+    kept = (run / "seq_000.h5").stat().st_mtime_ns
+    monkeypatch.setattr(dataset_gen, "_make_sequence", original)
+    generate_dataset("abc-ci", run, seed=5, overrides=TINY, progress=False)
+    assert (run / "seq_000.h5").stat().st_mtime_ns == kept  # finished work is kept, not redone
+    assert file_bytes(run) == file_bytes(reference)
+
+
+def test_a_folder_made_with_other_parameters_is_refused_unless_forced(tmp_path):
+    out = generate_dataset("abc-ci", tmp_path / "ds", seed=0, overrides=TINY, progress=False).parent
+    with pytest.raises(
+        ValueError, match=r"made with other parameters \(differ: params, params\.threshold_on\)"
+    ):
+        generate_dataset("abc-ci", out, seed=0, overrides={**TINY, "threshold_on": 0.3}, progress=False)
+    generate_dataset(
+        "abc-ci", out, seed=0, overrides={**TINY, "threshold_on": 0.3}, force=True, progress=False
+    )
+    with open_sequence(out / "seq_000.h5") as seq:
+        assert seq.attrs["params"]["threshold_on"] == 0.3
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["generate", "nope"], "unknown preset 'nope'; valid: abc, abc-analytic, abc-ci"),
+        (["generate", "abc-ci", "--set", "speed=3"], "unknown parameter 'speed'; valid: sensor, width_px"),
+        (["generate", "abc-ci", "--set", "threshold_on=0"], "threshold_on must be > 0 log; got 0.0"),
+        (["generate", "abc-ci", "--set", "refractory_us=-5"], "refractory_us must be >= 0 us; got -5.0"),
+        (["generate", "abc-ci", "--set", "n_particles=0"], "n_particles must be > 0 particles; got 0"),
+        (["generate", "abc-ci", "--set", "max_substep_px=1"], "max_substep_px must be < 1 px"),
+        (["generate", "abc-ci", "--set", "route=magic"], "route must be one of rendered, analytic"),
+        (["generate", "abc-ci", "--set", "lowpass=maybe"], "lowpass must be true or false"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, argv, message):
+    out = tmp_path / "out"
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_command_line_generate_and_ideal_sensor(tmp_path, capsys):
+    out = tmp_path / "cli"
+    sets = [item for k, v in {**TINY, "sensor": "ideal"}.items() for item in ("--set", f"{k}={v}")]
+    assert main(["generate", "abc-ci", "--out", str(out), "--sequences", "1", *sets]) == 0
+    assert "manifest.json" in capsys.readouterr().out
+    with open_sequence(out / "seq_000.h5") as seq:
+        p = seq.attrs["params"]
+        assert (p["noise"], p["mismatch"], p["lowpass"], p["refractory"]) == (False, False, False, False)
