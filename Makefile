@@ -20,7 +20,9 @@ test: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/stella-bench --version
-	$(BIN)/stella-bench list
+	$(BIN)/stella-bench generate abc-ci --out demo-output/abc-ci
+	$(BIN)/stella-bench info demo-output/abc-ci
+	$(BIN)/stella-bench verify demo-output/abc-ci
 
 lint: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,dev]'
@@ -30,6 +32,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_sequence_io.py
 	$(BIN)/python benchmarks/bench_metrics.py
+	$(BIN)/python benchmarks/bench_generate.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis
+	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis demo-output

@@ -263,7 +263,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="override a generator parameter (repeatable; sensor=ideal switches non-idealities off)",
     )
-    p.add_argument("--frames", action="store_true", help="store the rendered frames in the sequence files")
+    p.add_argument(
+        "--frames",
+        action="store_true",
+        help="store the rendered frames in the sequence files (held in memory: ~1 MB per 1280 x 720 frame)",
+    )
     p.add_argument(
         "--force", action="store_true", help="remake every sequence, even in a folder made otherwise"
     )

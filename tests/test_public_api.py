@@ -43,3 +43,23 @@ def test_metrics_names_are_frozen():
     assert sorted(metrics.__all__) == sorted(
         ["METRICS", "METRIC_SPECS", "MetricSpec", "SequenceScores", "evaluate", "pool"]
     )
+
+
+def test_generators_names_are_frozen():
+    from stella_bench import generators
+
+    assert sorted(generators.__all__) == sorted(
+        [
+            "PARAMS",
+            "PRESETS",
+            "SENSOR_PRESETS",
+            "PixelArray",
+            "Preset",
+            "SensorConfig",
+            "frames_to_events",
+            "generate_dataset",
+            "generate_sequence",
+            "resolve_params",
+            "sequence_seed",
+        ]
+    )

@@ -111,3 +111,13 @@ def test_draws_stay_in_their_ranges():
         assert 333.3 - 56 <= draws["lambda_xy_px"] <= 333.3 + 56
         assert 400 <= draws["amplitude_px_s"] <= 600
         assert 35 <= draws["n_particles"] <= 45
+
+
+@pytest.mark.slow
+def test_median_track_lasts_between_0_2_and_1_s_at_the_papers_parameters():
+    # The light sheet and the z range were chosen for this (issue: 0.2 .. 1.0 s); a 1 kHz
+    # ground truth is enough to measure durations and keeps the test at one 2 s advection.
+    params = resolve_params({"gt_rate_hz": 1000.0})
+    gt = simulate_scene(params, np.random.default_rng(0)).ground_truth(params)
+    durations = gt.groupby("track_id")["t"].agg(lambda t: t.max() - t.min())
+    assert 0.2 <= durations.median() <= 1.0
