@@ -20,11 +20,12 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
-from stella_bench import open_sequence, write_sequence  # noqa: E402
 from stella_bench.generators import resolve_params  # noqa: E402
 from stella_bench.generators.dataset_gen import sequence_seed  # noqa: E402
 from stella_bench.generators.presets import PRESETS  # noqa: E402
 from stella_bench.generators.sequence_gen import generate_sequence  # noqa: E402
+
+from stella_bench import open_sequence, write_sequence  # noqa: E402
 
 
 def main() -> None:
