@@ -64,8 +64,8 @@ def main() -> None:
         f"{len(events) / (wall_gen + wall_write) / 1e6:.2f} M events/s generated and written"
     )
     print(
-        f"ground truth: {len(gt):,} samples, {gt['track_id'].nunique()} tracks, median track {d.median():.3f} s, "
-        f"visible {gt['visible'].mean():.1%}"
+        f"ground truth: {len(gt):,} samples, {gt['track_id'].nunique()} tracks, "
+        f"median track {d.median():.3f} s, visible {gt['visible'].mean():.1%}"
     )
     print(f"peak RSS: {peak_mb:.0f} MB")
     assert np.all(np.diff(events.t) >= 0)
