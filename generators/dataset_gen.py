@@ -53,6 +53,8 @@ def _plan(preset: str, params: dict, seed: int, frames: bool) -> dict[str, Any]:
 
 def _check_folder(out: Path, plan: dict[str, Any], force: bool) -> None:
     """Refuse a folder that holds a data set made with other parameters (unless forced)."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out} is a file; --out must name a folder")
     if force or not out.exists():
         return
     previous = None

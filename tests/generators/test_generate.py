@@ -121,6 +121,12 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, argv,
     assert not out.exists()
 
 
+def test_out_naming_a_file_is_refused(tmp_path, capsys):
+    (tmp_path / "f").write_text("x")
+    assert main(["generate", "abc-ci", "--out", str(tmp_path / "f")]) == 2
+    assert "is a file; --out must name a folder" in capsys.readouterr().err
+
+
 def test_command_line_generate_and_ideal_sensor(tmp_path, capsys):
     out = tmp_path / "cli"
     sets = [item for k, v in {**TINY, "sensor": "ideal"}.items() for item in ("--set", f"{k}={v}")]
