@@ -40,6 +40,10 @@ def _list_row(entry) -> dict[str, Any]:
     except ValueError as exc:  # a broken plugin is reported, the listing goes on
         return {"name": entry.name, "description": f"(cannot be loaded: {exc})"}
     row: dict[str, Any] = {"name": entry.name, "description": description}
+    if hasattr(obj, "describe"):  # a detector or tracker: its parameters, defaults and units
+        row["parameters"] = [
+            {k: p[k] for k in ("name", "default", "unit", "description")} for p in obj.describe()
+        ]
     if hasattr(obj, "higher_is_better"):  # a metric spec: its unit and direction are part of it
         row.update(unit=obj.unit, higher_is_better=obj.higher_is_better, target=obj.target)
         row["details"] = f"[{obj.unit or '-'}; {_direction(obj)}]"
@@ -65,6 +69,9 @@ def _cmd_list(args: argparse.Namespace) -> int:
         for row in rows:
             details = f"  {row['details']}" if "details" in row else ""
             print(f"  {row['name']:<{width}}  {row['description']}{details}")
+            for p in row.get("parameters", []):
+                default = f"{p['default']} {p['unit']}".strip()
+                print(f"      {p['name']} = {default}: {p['description']}")
     sensors = "|".join(SENSOR_PRESETS)
     print(f"generator parameters ({len(parameters)}; set with --set key=value, or sensor={sensors})")
     width = max(len(p["name"]) for p in parameters)

@@ -1,0 +1,134 @@
+"""The plugin interface: detectors and trackers, configured by a parameter dataclass.
+
+A detector turns an `EventStream` into a cluster table (the whole time-stepping scheme: windows,
+local clusters, matching to global clusters); a tracker turns a cluster table into a track
+table. Subclasses declare ``name``, a ``Params`` dataclass whose fields carry a unit and a
+one-line meaning (`param`), and implement one method, ``_detect`` or ``_track``; the public
+``run`` validates what goes in and what comes out, so a plugin cannot hand the runner a malformed
+table.
+
+Examples
+--------
+>>> from dataclasses import dataclass
+>>> @dataclass(frozen=True)
+... class MyParams:
+...     eps_px: float = param(4.0, "px", "neighbourhood radius")
+>>> class MyDetector(Detector):
+...     name = "mine"
+...     Params = MyParams
+...     def _detect(self, events):
+...         return empty_table(CLUSTER_COLUMNS)
+>>> MyDetector(eps_px=3).params.eps_px
+3.0
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar, get_type_hints
+
+import pandas as pd
+
+from .events import EventStream
+from .schema import CLUSTER_COLUMNS, empty_table, validate_clusters, validate_tracks
+
+__all__ = ["Detector", "Tracker", "describe_params", "param"]
+
+
+def param(default: Any, unit: str, description: str) -> Any:
+    """A dataclass field with its unit ('' for none) and one-line meaning, for a ``Params`` class."""
+    return dataclasses.field(default=default, metadata={"unit": unit, "description": description})
+
+
+def describe_params(params_cls: type) -> list[dict[str, Any]]:
+    """Name, type, default, unit and description of every field of a ``Params`` dataclass."""
+    hints = get_type_hints(params_cls)
+    return [
+        {
+            "name": f.name,
+            "type": getattr(hints[f.name], "__name__", str(hints[f.name])),
+            "default": f.default,
+            "unit": f.metadata.get("unit", ""),
+            "description": f.metadata.get("description", ""),
+        }
+        for f in dataclasses.fields(params_cls)
+    ]
+
+
+def _coerce(kind: str, owner: str, name: str, value: Any, expected: Any) -> Any:
+    """Check ``value`` against the field's annotated type (float accepts int); name it on failure."""
+    where = f"{kind} {owner!r} parameter {name!r}"
+    if expected is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"{where} must be true or false; got {value!r}")
+        return value
+    if expected is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"{where} must be a number; got {value!r}")
+        return float(value)
+    if expected is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{where} must be an integer; got {value!r}")
+        return value
+    if isinstance(expected, type) and not isinstance(value, expected):
+        raise ValueError(f"{where} must be a {expected.__name__}; got {value!r}")
+    return value
+
+
+class _Configured(ABC):
+    kind: ClassVar[str] = "plugin"
+    name: ClassVar[str]
+    description: ClassVar[str] = ""  # one line for listings
+    Params: ClassVar[type]
+
+    def __init__(self, **params: Any) -> None:
+        hints = get_type_hints(self.Params)
+        names = [f.name for f in dataclasses.fields(self.Params)]
+        unknown = sorted(set(params) - set(names))
+        if unknown:
+            valid = ", ".join(names) or "none"
+            raise ValueError(f"{self.kind} {self.name!r} has no parameter(s) {unknown}; valid: {valid}")
+        values = {k: _coerce(self.kind, self.name, k, v, hints[k]) for k, v in params.items()}
+        self.params = self.Params(**values)  # the dataclass's __post_init__ checks ranges
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.params})"
+
+    @classmethod
+    def describe(cls) -> list[dict[str, Any]]:
+        """The parameters with defaults and units (what ``stella-bench list`` prints)."""
+        return describe_params(cls.Params)
+
+
+class Detector(_Configured):
+    """Events in, cluster table out (`stella_bench.schema.CLUSTER_COLUMNS`)."""
+
+    kind = "detector"
+
+    def run(self, events: EventStream) -> pd.DataFrame:
+        """Detect clusters in ``events``; the result is validated before it is returned."""
+        if not isinstance(events, EventStream):
+            raise ValueError(f"detector {self.name!r} needs an EventStream; got {type(events).__name__}")
+        if len(events) == 0:
+            return empty_table(CLUSTER_COLUMNS)
+        return validate_clusters(self._detect(events))
+
+    @abstractmethod
+    def _detect(self, events: EventStream) -> pd.DataFrame:
+        """The detector's own work, on a non-empty stream."""
+
+
+class Tracker(_Configured):
+    """Cluster table in, track table out (`stella_bench.schema.TRACK_COLUMNS`)."""
+
+    kind = "tracker"
+
+    def run(self, clusters: pd.DataFrame, events: EventStream | None = None) -> pd.DataFrame:
+        """Turn each cluster into track samples; the result is validated before it is returned."""
+        validate_clusters(clusters)
+        return validate_tracks(self._track(clusters, events))
+
+    @abstractmethod
+    def _track(self, clusters: pd.DataFrame, events: EventStream | None) -> pd.DataFrame:
+        """The tracker's own work (``clusters`` may be empty)."""

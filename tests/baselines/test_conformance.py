@@ -1,0 +1,113 @@
+"""One kit every registered detector and tracker runs (the registry is the list of cases)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from stella_bench.events import EventStream
+from stella_bench.plugins import Detector, Tracker
+from stella_bench.registry import DETECTORS, TRACKERS
+from stella_bench.schema import CLUSTER_COLUMNS, empty_table
+
+from .conftest import HEIGHT, WIDTH
+
+
+@pytest.fixture(scope="module")
+def spot_clusters(one_spot):
+    events, _ = one_spot
+    return {name: DETECTORS.get(name)().run(events) for name in DETECTORS.names()}
+
+
+@pytest.mark.parametrize("name", DETECTORS.names())
+def test_detector_declares_itself(name):
+    cls = DETECTORS.get(name)
+    assert issubclass(cls, Detector) and cls.name == name and cls.description
+    assert dataclasses.is_dataclass(cls.Params)
+    for field in cls.describe():
+        assert field["description"] and "unit" in field, field
+
+
+@pytest.mark.parametrize("name", TRACKERS.names())
+def test_tracker_declares_itself(name):
+    cls = TRACKERS.get(name)
+    assert issubclass(cls, Tracker) and cls.name == name and cls.description
+    for field in cls.describe():
+        assert field["description"] and "unit" in field, field
+
+
+@pytest.mark.parametrize("name", DETECTORS.names())
+def test_detector_finds_one_cluster_per_spot(name, spot_clusters, two_spots):
+    assert spot_clusters[name]["cluster_id"].nunique() == 1
+    assert DETECTORS.get(name)().run(two_spots)["cluster_id"].nunique() == 2
+
+
+@pytest.mark.parametrize("name", DETECTORS.names())
+def test_detector_on_empty_and_noise_only_streams(name):
+    detector = DETECTORS.get(name)()
+    assert len(detector.run(EventStream.empty(WIDTH, HEIGHT))) == 0
+    rng = np.random.default_rng(1)
+    n = 3000  # 3000 events scattered over 100 ms: no particle anywhere
+    noise = EventStream(
+        rng.integers(0, WIDTH, n),
+        rng.integers(0, HEIGHT, n),
+        np.sort(rng.integers(0, 100_000, n)),
+        rng.integers(0, 2, n),
+        WIDTH,
+        HEIGHT,
+    )
+    assert detector.run(noise)["cluster_id"].nunique() <= 1
+
+
+@pytest.mark.parametrize("name", DETECTORS.names())
+def test_crossing_spots_do_not_merge_into_one_track(name, crossing_spots):
+    clusters = DETECTORS.get(name)().run(crossing_spots)
+    assert clusters["cluster_id"].nunique() >= 2
+    # Once the spots are apart again, no cluster holds events of both at the same time. (Which
+    # path a cluster continues after the crossing is the matcher's business: an identity swap is
+    # allowed, a merge is not.)
+    x, y, t = clusters["x"].to_numpy(), clusters["y"].to_numpy(), clusters["t"].to_numpy()
+    apart = np.abs(t - 0.06) > 0.015  # 7.5 px or more from the crossing point
+    horizontal = np.abs(y - 32) < 4
+    vertical = np.abs(x - 64) < 4
+    window = np.floor(t / 2e-3).astype(int)
+    for (_, _), rows in clusters[apart].groupby([clusters["cluster_id"][apart], window[apart]]):
+        idx = rows.index.to_numpy()
+        assert horizontal[idx].all() or vertical[idx].all()
+
+
+@pytest.mark.parametrize("tracker", TRACKERS.names())
+@pytest.mark.parametrize("detector", DETECTORS.names())
+def test_tracker_follows_the_spot(tracker, detector, spot_clusters, one_spot):
+    events, speed = one_spot
+    clusters = spot_clusters[detector]
+    kind = clusters["kind"].iloc[0]
+    options = {"correction": True} if kind == "events" else {}  # event clusters lead the spot
+    tracks = TRACKERS.get(tracker)(**options).run(clusters, events)
+    x_true = 10.0 + speed * tracks["t"]
+    inside = (x_true > 20) & (x_true < 80)  # away from where the spot enters and leaves
+    error = np.hypot(tracks["x"][inside] - x_true[inside], tracks["y"][inside] - 30.0)
+    assert inside.sum() > 20
+    assert np.median(error) < 0.5
+    assert np.median(np.abs(tracks["u"][inside] - speed)) < 0.02 * speed
+    assert np.median(np.abs(tracks["v"][inside])) < 0.02 * speed
+
+
+@pytest.mark.parametrize("name", TRACKERS.names())
+def test_tracker_on_no_clusters(name):
+    assert len(TRACKERS.get(name)().run(empty_table(CLUSTER_COLUMNS), None)) == 0
+
+
+@pytest.mark.parametrize("name", [*DETECTORS.names(), *TRACKERS.names()])
+def test_a_wrong_parameter_name_or_type_is_named(name):
+    cls = DETECTORS.get(name) if name in DETECTORS else TRACKERS.get(name)
+    with pytest.raises(
+        ValueError, match=rf"{cls.kind} '{name}' has no parameter\(s\) \['dtt_s'\]; valid: dt_s"
+    ):
+        cls(dtt_s=1.0)
+    with pytest.raises(
+        ValueError, match=rf"{cls.kind} '{name}' parameter 'dt_s' must be a number; got 'fast'"
+    ):
+        cls(dt_s="fast")
+    with pytest.raises(ValueError, match=r"dt_s must be > 0; got -1\.0"):
+        cls(dt_s=-1)

@@ -1,0 +1,172 @@
+"""Representations, the windowing scheme, stitching, the Kalman filter and the position correction,
+each on a case worked out by hand."""
+
+import importlib.metadata
+import textwrap
+
+import numpy as np
+import pandas as pd
+import pytest
+from stella_bench.baselines.correction import correct_positions
+from stella_bench.baselines.kalman import KalmanTracker
+from stella_bench.baselines.representations import event_tensor, pseudo_frame
+from stella_bench.baselines.scheme import match_nearest, stitch_and_prune, windows
+
+from stella_bench.events import EventStream
+from stella_bench.registry import Registry
+
+
+def stream():
+    # Events at (1, 0) t=0, (2, 1) t=5 OFF, (2, 1) t=10, (3, 2) t=19 (us); 4 x 3 px.
+    return EventStream(x=[1, 2, 2, 3], y=[0, 1, 1, 2], t=[0, 5, 10, 19], p=[1, 0, 1, 1], width=4, height=3)
+
+
+def test_pseudo_frame_marks_pixels_with_an_event():
+    frame = pseudo_frame(stream(), 0, 10)  # t = 0 and 5 only
+    expected = np.ones((3, 4), np.uint8)
+    expected[0, 1] = expected[1, 2] = 255
+    assert np.array_equal(frame, expected)
+
+
+def test_event_tensor_counts_per_bin_and_polarity():
+    tensor = event_tensor(stream(), 0, n_bins=2, bin_us=10)  # bins [0, 10), [10, 20)
+    assert tensor.shape == (2, 3, 4) and tensor.dtype == np.uint32
+    assert tensor[0, 0, 1] == 1 and tensor[0, 1, 2] == 1 and tensor[1, 1, 2] == 1 and tensor[1, 2, 3] == 1
+    assert tensor.sum() == 4
+    by_polarity = event_tensor(stream(), 0, n_bins=2, bin_us=10, polarity=True)
+    assert by_polarity.shape == (2, 2, 3, 4)
+    assert by_polarity[0, 0, 1, 2] == 1 and by_polarity[0, 1, 1, 2] == 0  # the OFF event at t = 5
+    with pytest.raises(ValueError, match="n_bins and bin_us must be >= 1"):
+        event_tensor(stream(), 0, n_bins=0, bin_us=10)
+
+
+def test_windows_are_half_open_on_a_grid_from_zero():
+    ev = EventStream(x=[0] * 4, y=[0] * 4, t=[2500, 3999, 4000, 9000], p=[1] * 4, width=1, height=1)
+    got = [(k, t0, t1, w.t.tolist()) for k, t0, t1, w in windows(ev, 2000)]
+    assert got == [
+        (1, 2000, 4000, [2500, 3999]),
+        (2, 4000, 6000, [4000]),
+        (3, 6000, 8000, []),
+        (4, 8000, 10000, [9000]),
+    ]
+
+
+def test_match_nearest_closest_pair_wins():
+    # a0 is 1 px from b0 and 2 px from b1; a1 is 1.5 px from b0 only: a0-b0 first, then a1 has none
+    # left within its gate and a0 cannot take b1.
+    a, b = np.array([[0.0, 0.0], [2.5, 0.0]]), np.array([[1.0, 0.0], [-2.0, 0.0]])
+    ia, ib = match_nearest(a, b, gate_px=2.5)
+    assert list(zip(ia.tolist(), ib.tolist(), strict=True)) == [(0, 0)]
+
+
+def clusters_table(rows):
+    df = pd.DataFrame(rows, columns=["cluster_id", "window", "x", "y", "n"])
+    df = df.loc[df.index.repeat(df["n"])].reset_index(drop=True)
+    return df.assign(t=(df["window"] + 0.5) * 2e-3, weight=1.0, kind="events").drop(columns="n")
+
+
+def test_stitching_joins_an_end_to_the_next_windows_start_and_pruning_drops_small_clusters():
+    table = clusters_table(
+        [
+            (0, 4, 10.0, 10.0, 10),
+            (0, 5, 11.0, 10.0, 10),  # A: windows 4-5, ends at (11, 10)
+            (1, 6, 13.0, 10.0, 10),
+            (1, 7, 14.0, 10.0, 10),  # B: starts 2 px away in window 6: joins A
+            (2, 9, 15.0, 10.0, 10),
+            (2, 10, 16.0, 10.0, 10),
+            (2, 11, 17.0, 10.0, 10),  # C: a gap of one window
+            (3, 1, 50.0, 50.0, 5),
+            (3, 2, 50.0, 50.0, 5),
+            (3, 3, 50.0, 50.0, 5),  # D: 3 windows, only 15 events
+        ]
+    )
+    out = stitch_and_prune(table, stitch_px=5.0, min_windows=3, min_events=20)
+    sizes = out.groupby("cluster_id").size().to_dict()
+    assert sizes == {0: 40, 1: 30}  # A+B (40 events, 4 windows) and C; D dropped for its 15 events
+    assert out.loc[out["cluster_id"] == 0, "window"].tolist() == [4] * 10 + [5] * 10 + [6] * 10 + [7] * 10
+
+
+def points(n=50, dt=2e-3, x0=5.0, u=300.0, v=-40.0):
+    t = (np.arange(n) + 0.5) * dt
+    return pd.DataFrame(
+        {
+            "cluster_id": np.zeros(n, np.int64),
+            "t": t,
+            "x": x0 + u * t,
+            "y": 20.0 + v * t,
+            "weight": 1.0,
+            "kind": "points",
+        }
+    )
+
+
+def test_kalman_on_exact_points_at_constant_velocity_recovers_them():
+    tracks = KalmanTracker().run(points(), None)
+    assert tracks["t"].tolist() == pytest.approx(points()["t"].tolist())  # one sample per window centre
+    late = tracks.iloc[10:]
+    assert np.abs(late["x"] - (5 + 300 * late["t"])).max() < 0.05
+    assert np.abs(late["u"] - 300).max() < 3 and np.abs(late["v"] + 40).max() < 3
+
+
+def test_correction_moves_against_the_motion_by_beta_sigma_perp():
+    # Events spread 1 px (std) across a motion along +x: x* = x - 0.8 * 1 px.
+    t = np.full(4, 0.001)
+    rows = pd.DataFrame(
+        {
+            "cluster_id": np.zeros(4, np.int64),
+            "t": t,
+            "x": [10.0] * 4,
+            "y": [9.0, 11.0, 9.0, 11.0],
+            "weight": 1.0,
+            "kind": "events",
+        }
+    )
+    track = pd.DataFrame({"track_id": [0], "t": [0.001], "x": [10.0], "y": [10.0], "u": [200.0], "v": [0.0]})
+    out = correct_positions(track, rows, 2e-3, 0.8)
+    assert out["x"].iloc[0] == pytest.approx(10.0 - 0.8 * 1.0) and out["y"].iloc[0] == 10.0
+
+
+def test_correction_reduces_the_error_on_the_moving_spot(one_spot):
+    from stella_bench.baselines.dbscan import DbscanDetector
+
+    events, speed = one_spot
+    clusters = DbscanDetector().run(events)
+    errors = {}
+    for on in (False, True):
+        tracks = KalmanTracker(correction=on).run(clusters, events)
+        dx = tracks["x"] - (10.0 + speed * tracks["t"])
+        inside = (tracks["x"] > 20) & (tracks["x"] < 80)
+        errors[on] = dx[inside].median()
+    assert errors[False] > 1.0  # uncorrected, event positions lead the spot
+    assert 0 <= errors[True] < errors[False] - 0.5  # the correction moves them back, not past
+
+
+def test_a_plugin_from_a_throwaway_package_is_registered(tmp_path, monkeypatch):
+    (tmp_path / "throwaway_det.py").write_text(
+        textwrap.dedent("""
+        from dataclasses import dataclass
+        from stella_bench.plugins import Detector, param
+        from stella_bench.schema import CLUSTER_COLUMNS, empty_table
+
+        @dataclass(frozen=True)
+        class Params:
+            dt_s: float = param(1e-3, "s", "window")
+
+        class Nothing(Detector):
+            name = "nothing"
+            description = "finds nothing"
+            Params = Params
+            def _detect(self, events):
+                return empty_table(CLUSTER_COLUMNS)
+    """)
+    )
+    dist = tmp_path / "throwaway_det-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: throwaway-det\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[stella_bench.detectors]\nnothing = throwaway_det:Nothing\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.invalidate_caches()
+    registry = Registry("detector", "stella_bench.detectors")  # a fresh scan of the installed entry points
+    assert {"nothing", "dbscan", "kdtree"} <= set(registry.names())
+    detector = registry.get("nothing")(dt_s=0.002)
+    assert detector.params.dt_s == 0.002 and detector.run(stream()).empty
