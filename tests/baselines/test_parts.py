@@ -170,3 +170,43 @@ def test_a_plugin_from_a_throwaway_package_is_registered(tmp_path, monkeypatch):
     assert {"nothing", "dbscan", "kdtree"} <= set(registry.names())
     detector = registry.get("nothing")(dt_s=0.002)
     assert detector.params.dt_s == 0.002 and detector.run(stream()).empty
+
+
+def test_spline_recovers_a_parabolic_path_and_its_velocity_exactly():
+    from stella_bench.baselines.spline import SplineTracker
+
+    t = (np.arange(60) + 0.5) * 2e-3
+    df = pd.DataFrame(
+        {
+            "cluster_id": np.zeros(60, np.int64),
+            "t": t,
+            "x": 5 + 300 * t + 2000 * t**2,
+            "y": 20 - 50 * t,
+            "weight": 1.0,
+            "kind": "points",
+        }
+    )
+    tracks = SplineTracker().run(df, None)
+    # A cubic fits a parabola with no residual, so the search stops at its first, smoothest fit.
+    assert np.abs(tracks["x"] - (5 + 300 * tracks["t"] + 2000 * tracks["t"] ** 2)).max() < 1e-6
+    assert np.abs(tracks["u"] - (300 + 4000 * tracks["t"])).max() < 1e-4
+    assert np.abs(tracks["v"] + 50).max() < 1e-6
+
+
+def test_spline_collapses_repeated_timestamps_to_their_median():
+    from stella_bench.baselines.spline import SplineParams, fit_axis
+
+    t = np.repeat(np.arange(10) * 1e-3, 3)  # three samples per time: 0, 1 and 5 px above the line
+    z = 2.0 + 100 * t + np.tile([0.0, 1.0, 5.0], 10)
+    fit = fit_axis(t, z, SplineParams())
+    assert fit(0.005) == pytest.approx(2.0 + 0.5 + 1.0, abs=1e-6)  # the medians lie 1 px above the line
+
+
+@pytest.mark.parametrize("name", ["hybrid-xk-us", "hybrid-xk-uks", "hybrid-xks-uks"])
+def test_hybrids_on_exact_points(name):
+    from stella_bench.registry import TRACKERS
+
+    tracks = TRACKERS.get(name)().run(points(), None)
+    late = tracks.iloc[10:-5]
+    assert np.abs(late["x"] - (5 + 300 * late["t"])).max() < 0.05
+    assert np.abs(late["u"] - 300).max() < 3

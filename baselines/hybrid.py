@@ -1,0 +1,93 @@
+"""The paper's hybrid trackers: Kalman positions with spline velocities, in three combinations.
+
+- ``hybrid-xk-us``: positions from the Kalman filter, velocities from a spline on the raw cluster data;
+- ``hybrid-xk-uks``: Kalman positions, velocities from a spline fitted to the Kalman positions;
+- ``hybrid-xks-uks``: positions and velocities from the spline fitted to the Kalman positions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import pandas as pd
+
+from stella_bench.events import EventStream
+from stella_bench.plugins import Tracker, param
+
+from .correction import correct_positions
+from .kalman import KalmanParams, KalmanTracker
+from .spline import SplineParams, samples_per_cluster, spline_samples
+
+__all__ = ["HybridParams", "HybridXkUks", "HybridXkUs", "HybridXksUks"]
+
+_SPLINE_ONLY = ("target_rmse_px", "smoothing_factor", "overshoot_px", "max_iterations")
+
+
+@dataclass(frozen=True)
+class HybridParams(KalmanParams):
+    target_rmse_px: float = param(3.0, "px", "spline: lower the smoothing until the fit's RMSE reaches this")
+    smoothing_factor: float = param(2.0, "", "spline: the smoothing factor s is divided by this at each step")
+    overshoot_px: float = param(
+        5.0, "px", "spline: a fit leaving the data's range by more than this is rejected"
+    )
+    max_iterations: int = param(30, "steps", "spline: cap on the smoothing search")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.spline()  # validates the spline fields
+
+    def spline(self) -> SplineParams:
+        return SplineParams(dt_s=self.dt_s, beta=self.beta, **{k: getattr(self, k) for k in _SPLINE_ONLY})
+
+    def kalman(self) -> dict:
+        """The Kalman tracker's own parameters (its correction off: applied once, at the end)."""
+        names = {f.name for f in fields(KalmanParams)}
+        return {k: getattr(self, k) for k in names if k != "correction"}
+
+
+class _Hybrid(Tracker):
+    Params = HybridParams
+
+    def _track(self, clusters: pd.DataFrame, events: EventStream | None) -> pd.DataFrame:
+        p = self.params
+        kalman = KalmanTracker(**p.kalman()).run(clusters, events)
+        if len(kalman) == 0:
+            return kalman
+        tracks = self._combine(clusters, kalman, p.spline())
+        return correct_positions(tracks, clusters, p.dt_s, p.beta) if p.correction else tracks
+
+    def _combine(self, clusters: pd.DataFrame, kalman: pd.DataFrame, sp: SplineParams) -> pd.DataFrame:
+        raise NotImplementedError
+
+
+def _on_kalman(kalman: pd.DataFrame, sp: SplineParams) -> pd.DataFrame:
+    """A spline fitted to each track's Kalman positions, evaluated at the same window centres."""
+    return samples_per_cluster(kalman, sp.dt_s, lambda t, x, y, out_t: spline_samples(t, x, y, out_t, sp))
+
+
+class HybridXkUs(_Hybrid):
+    name = "hybrid-xk-us"
+    description = "Kalman positions, velocities from a spline on the raw cluster data"
+
+    def _combine(self, clusters, kalman, sp):
+        raw = samples_per_cluster(
+            clusters, sp.dt_s, lambda t, x, y, out_t: spline_samples(t, x, y, out_t, sp)
+        )
+        return kalman.assign(u=raw["u"].to_numpy(), v=raw["v"].to_numpy())
+
+
+class HybridXkUks(_Hybrid):
+    name = "hybrid-xk-uks"
+    description = "Kalman positions, velocities from a spline fitted to the Kalman positions"
+
+    def _combine(self, clusters, kalman, sp):
+        smooth = _on_kalman(kalman, sp)
+        return kalman.assign(u=smooth["u"].to_numpy(), v=smooth["v"].to_numpy())
+
+
+class HybridXksUks(_Hybrid):
+    name = "hybrid-xks-uks"
+    description = "positions and velocities from a spline fitted to the Kalman positions"
+
+    def _combine(self, clusters, kalman, sp):
+        return _on_kalman(kalman, sp)
