@@ -12,11 +12,11 @@ from dataclasses import dataclass, fields
 import pandas as pd
 
 from stella_bench.events import EventStream
-from stella_bench.plugins import Tracker, param
+from stella_bench.plugins import Tracker, measurements, param
 
 from .correction import correct_positions
 from .kalman import KalmanParams, KalmanTracker
-from .spline import SplineParams, samples_per_cluster, spline_samples
+from .spline import SplineParams, spline_tracks
 
 __all__ = ["HybridParams", "HybridXkUks", "HybridXkUs", "HybridXksUks"]
 
@@ -62,7 +62,7 @@ class _Hybrid(Tracker):
 
 def _on_kalman(kalman: pd.DataFrame, sp: SplineParams) -> pd.DataFrame:
     """A spline fitted to each track's Kalman positions, evaluated at the same window centres."""
-    return samples_per_cluster(kalman, sp.dt_s, lambda t, x, y, out_t: spline_samples(t, x, y, out_t, sp))
+    return spline_tracks(kalman, sp)
 
 
 class HybridXkUs(_Hybrid):
@@ -70,9 +70,7 @@ class HybridXkUs(_Hybrid):
     description = "Kalman positions, velocities from a spline on the raw cluster data"
 
     def _combine(self, clusters, kalman, sp):
-        raw = samples_per_cluster(
-            clusters, sp.dt_s, lambda t, x, y, out_t: spline_samples(t, x, y, out_t, sp)
-        )
+        raw = spline_tracks(measurements(clusters), sp)
         return kalman.assign(u=raw["u"].to_numpy(), v=raw["v"].to_numpy())
 
 

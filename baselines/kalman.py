@@ -19,12 +19,12 @@ import numpy as np
 import pandas as pd
 
 from stella_bench.events import EventStream
-from stella_bench.plugins import Tracker, param
+from stella_bench.plugins import Tracker, measurements, param
 from stella_bench.schema import TRACK_COLUMNS, empty_table
 
 from .correction import correct_positions
 
-__all__ = ["KalmanParams", "KalmanTracker"]
+__all__ = ["KalmanParams", "KalmanRtsTracker", "KalmanTracker"]
 
 
 @dataclass(frozen=True)
@@ -84,6 +84,55 @@ def _filter(t, z, start, stop, out_t, out_start, x0, v0, q, r, p0):  # pragma: n
     return pos, vel
 
 
+@numba.njit(cache=True)
+def _smooth(t, z, start, stop, out_t, out_start, x0, v0, q, r, p0):  # pragma: no cover - compiled
+    """The same filter followed by a Rauch-Tung-Striebel backward pass over each cluster's
+    measurements; each output time takes the smoothed state of the last measurement before it
+    (or the first one), propagated to the output time."""
+    pos = np.empty(len(out_t))
+    vel = np.empty(len(out_t))
+    for c in range(len(start)):
+        a, b = start[c], stop[c]
+        m = b - a
+        filt = np.empty((m, 3))
+        cov = np.empty((m, 3, 3))
+        pred = np.empty((m, 3))
+        pcov = np.empty((m, 3, 3))
+        s = np.array([x0[c], v0[c], 0.0])
+        P = np.eye(3) * p0
+        t_last = t[a]
+        for i in range(m):
+            h = t[a + i] - t_last
+            F = np.array([[1.0, h, 0.5 * h * h], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
+            s = F @ s
+            P = F @ P @ F.T
+            for k in range(3):
+                P[k, k] += q[k]
+            pred[i] = s
+            pcov[i] = P
+            S = P[0, 0] + r
+            K = P[:, 0] / S
+            s = s + K * (z[a + i] - s[0])
+            P = P - np.outer(K, P[0, :])
+            filt[i] = s
+            cov[i] = P
+            t_last = t[a + i]
+        smooth = filt.copy()
+        for i in range(m - 2, -1, -1):
+            h = t[a + i + 1] - t[a + i]
+            F = np.array([[1.0, h, 0.5 * h * h], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
+            C = cov[i] @ F.T @ np.linalg.inv(pcov[i + 1])
+            smooth[i] = filt[i] + C @ (smooth[i + 1] - pred[i + 1])
+        i = 0
+        for j in range(out_start[c], out_start[c + 1]):
+            while i + 1 < m and t[a + i + 1] <= out_t[j]:
+                i += 1
+            h = out_t[j] - t[a + i]
+            pos[j] = smooth[i, 0] + smooth[i, 1] * h + 0.5 * smooth[i, 2] * h * h
+            vel[j] = smooth[i, 1] + smooth[i, 2] * h
+    return pos, vel
+
+
 def _initial_state(group_t: np.ndarray, group_z: np.ndarray) -> tuple[float, float]:
     """Mean position at the first measurement time and least-squares slope (px, px/s)."""
     if len(group_t) < 2 or np.ptp(group_t) == 0:
@@ -99,12 +148,13 @@ class KalmanTracker(Tracker):
     name = "kalman"
     description = "constant-acceleration Kalman filter over every cluster event, one sample per window"
     Params = KalmanParams
+    _kernel = staticmethod(_filter)
 
     def _track(self, clusters: pd.DataFrame, events: EventStream | None) -> pd.DataFrame:
         p = self.params
         if len(clusters) == 0:
             return empty_table(TRACK_COLUMNS)
-        c = clusters.sort_values(["cluster_id", "t"], kind="stable")
+        c = measurements(clusters).sort_values(["cluster_id", "t"], kind="stable")
         cid, t = c["cluster_id"].to_numpy(), c["t"].to_numpy(np.float64)
         x, y = c["x"].to_numpy(np.float64), c["y"].to_numpy(np.float64)
         # Windows [k dt, (k + 1) dt) on the grid from t = 0 (the detectors' scheme).
@@ -129,11 +179,21 @@ class KalmanTracker(Tracker):
             ]
         )
         q = np.array([p.q_position, p.q_velocity, p.q_acceleration])
-        px, vx = _filter(t, x, start, stop, out_t, out_start, state[:, 0], state[:, 1], q, p.r_px2, p.p0)
-        py, vy = _filter(t, y, start, stop, out_t, out_start, state[:, 2], state[:, 3], q, p.r_px2, p.p0)
+        kernel = type(self)._kernel
+        px, vx = kernel(t, x, start, stop, out_t, out_start, state[:, 0], state[:, 1], q, p.r_px2, p.p0)
+        py, vy = kernel(t, y, start, stop, out_t, out_start, state[:, 2], state[:, 3], q, p.r_px2, p.p0)
         tracks = pd.DataFrame(
             {"track_id": ids[out_track].astype(np.int64), "t": out_t, "x": px, "y": py, "u": vx, "v": vy}
         )
         if p.correction:
-            tracks = correct_positions(tracks, c, p.dt_s, p.beta)
+            tracks = correct_positions(tracks, clusters, p.dt_s, p.beta)
         return tracks
+
+
+class KalmanRtsTracker(KalmanTracker):
+    """The same filter with a Rauch-Tung-Striebel smoother (not in STELLA, whose Kalman is forward
+    only): every sample uses the cluster's measurements after it as well."""
+
+    name = "kalman-rts"
+    description = "the Kalman filter followed by a Rauch-Tung-Striebel smoother over each cluster"
+    _kernel = staticmethod(_smooth)

@@ -110,6 +110,11 @@ class ClusterBook:
             window,
         )
 
+    @property
+    def last_ids(self) -> np.ndarray:
+        """Global ids of the local clusters of the window added last, in local order."""
+        return self._live_ids
+
     def table(self, kind: str) -> pd.DataFrame:
         """The cluster table (t in s) with an extra ``window`` column, rows in the order added."""
         if not self._parts:

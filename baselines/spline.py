@@ -19,12 +19,12 @@ import pandas as pd
 from scipy.interpolate import UnivariateSpline
 
 from stella_bench.events import EventStream
-from stella_bench.plugins import Tracker, param
+from stella_bench.plugins import Tracker, measurements, param
 from stella_bench.schema import TRACK_COLUMNS, empty_table
 
 from .correction import correct_positions
 
-__all__ = ["SplineParams", "SplineTracker", "fit_axis", "window_centres"]
+__all__ = ["SplineParams", "SplineTracker", "fit_axis", "spline_tracks", "window_centres"]
 
 
 @dataclass(frozen=True)
@@ -125,6 +125,11 @@ def samples_per_cluster(table: pd.DataFrame, dt_s: float, fit) -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True) if parts else empty_table(TRACK_COLUMNS)
 
 
+def spline_tracks(table: pd.DataFrame, p: SplineParams) -> pd.DataFrame:
+    """Smoothing-spline track samples of every cluster (or track) of ``table``, at window centres."""
+    return samples_per_cluster(table, p.dt_s, lambda t, x, y, out_t: spline_samples(t, x, y, out_t, p))
+
+
 class SplineTracker(Tracker):
     name = "spline"
     description = "cubic smoothing spline per axis, smoothing lowered until the RMSE target"
@@ -134,7 +139,5 @@ class SplineTracker(Tracker):
         p = self.params
         if len(clusters) == 0:
             return empty_table(TRACK_COLUMNS)
-        tracks = samples_per_cluster(
-            clusters, p.dt_s, lambda t, x, y, out_t: spline_samples(t, x, y, out_t, p)
-        )
+        tracks = spline_tracks(measurements(clusters), p)
         return correct_positions(tracks, clusters, p.dt_s, p.beta) if p.correction else tracks

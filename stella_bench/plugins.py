@@ -33,7 +33,7 @@ import pandas as pd
 from .events import EventStream
 from .schema import CLUSTER_COLUMNS, empty_table, validate_clusters, validate_tracks
 
-__all__ = ["Detector", "Tracker", "describe_params", "param"]
+__all__ = ["Detector", "Tracker", "describe_params", "measurements", "param"]
 
 
 def param(default: Any, unit: str, description: str) -> Any:
@@ -117,6 +117,17 @@ class Detector(_Configured):
     @abstractmethod
     def _detect(self, events: EventStream) -> pd.DataFrame:
         """The detector's own work, on a non-empty stream."""
+
+
+def measurements(clusters: pd.DataFrame) -> pd.DataFrame:
+    """The rows a tracker measures: a cluster's detections (kind 'points') where it has any, else its
+    events. A point detector may keep the events under its detections (kind 'events') in the same
+    cluster, for the position correction; they are not measurements then."""
+    is_point = (clusters["kind"] == "points").to_numpy()
+    if not is_point.any():
+        return clusters
+    has_points = clusters["cluster_id"].isin(clusters.loc[is_point, "cluster_id"]).to_numpy()
+    return clusters[is_point | ~has_points]
 
 
 class Tracker(_Configured):

@@ -1,0 +1,130 @@
+"""The image-based detector (the paper's pseudo-frame pipeline).
+
+Per window of dt: pseudo-frame (255 where an event fell, 1 elsewhere), a normalised disc
+(circular averaging) filter of radius ``disc_radius_px``, Otsu's threshold, 8-connected
+components, regions of more than ``min_area_px`` pixels; the region's centroid at the window's
+centre time is the detection. Detections are matched frame to frame by a Hungarian assignment
+within ``match_px``. The events inside each region stay with the cluster (kind 'events') for the
+position correction; trackers measure the detections (kind 'points').
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pandas as pd
+from scipy.optimize import linear_sum_assignment
+
+from stella_bench.events import EventStream
+from stella_bench.plugins import Detector, param
+
+from .dbscan import SchemeParams
+from .representations import pseudo_frame
+from .scheme import ClusterBook, stitch_and_prune, windows
+
+__all__ = ["ImageDetector", "ImageParams", "match_hungarian"]
+
+
+@dataclass(frozen=True)
+class ImageParams(SchemeParams):
+    disc_radius_px: int = param(3, "px", "radius of the circular averaging filter")
+    min_area_px: int = param(5, "px", "regions must be larger than this many pixels")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.disc_radius_px < 0 or self.min_area_px < 0:
+            raise ValueError(
+                f"disc_radius_px and min_area_px must be >= 0; got {self.disc_radius_px}, {self.min_area_px}"
+            )
+
+
+def _disc(radius: int) -> np.ndarray:
+    offsets = np.arange(-radius, radius + 1)
+    kernel = (offsets[:, None] ** 2 + offsets[None, :] ** 2 <= radius**2).astype(np.float32)
+    return kernel / kernel.sum()
+
+
+def match_hungarian(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Optimal one-to-one matching of points ``a`` to ``b`` minimising summed distance, pairs within
+    the gate only (index pairs)."""
+    if len(a) == 0 or len(b) == 0:
+        return np.empty(0, np.int64), np.empty(0, np.int64)
+    d = np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])
+    cost = np.where(d < gate_px, d, 1e6)
+    ia, ib = linear_sum_assignment(cost)
+    ok = d[ia, ib] < gate_px
+    return ia[ok].astype(np.int64), ib[ok].astype(np.int64)
+
+
+class ImageDetector(Detector):
+    name = "image"
+    description = "pseudo-frames, disc filter, Otsu threshold, connected regions, Hungarian matching"
+    Params = ImageParams
+
+    def _detect(self, events: EventStream) -> pd.DataFrame:
+        p = self.params
+        stream = events.on() if p.on_only else events
+        kernel = _disc(p.disc_radius_px)
+        dt_us = round(p.dt_s * 1e6)
+        points, support = ClusterBook(), []
+        for k, t0, t1, window in windows(stream, dt_us):
+            if len(window) == 0:
+                continue
+            frame = pseudo_frame(window)
+            smooth = cv2.filter2D(frame, -1, kernel, borderType=cv2.BORDER_CONSTANT)
+            _, binary = cv2.threshold(smooth, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+            n, labels, stats, centroids = cv2.connectedComponentsWithStats(binary, connectivity=8)
+            keep = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] > p.min_area_px) + 1
+            if not len(keep):
+                continue
+            centres = centroids[keep]
+            live_ids, live_pos = points.live(k)
+            continues = np.full(len(keep), -1, np.int64)
+            i_new, i_live = match_hungarian(centres, live_pos, p.match_px)
+            continues[i_new] = live_ids[i_live]
+            t_mid = np.full(len(keep), (t0 + t1) / 2)
+            points.add_window(
+                k,
+                np.arange(len(keep)),
+                centres,
+                continues,
+                t_mid,
+                centres[:, 0],
+                centres[:, 1],
+                np.ones(len(keep)),
+            )
+            # The events under each kept region, for the position correction.
+            region = np.full(n, -1, np.int64)
+            region[keep] = np.arange(len(keep))
+            under = region[labels[window.y, window.x]]
+            support.append(
+                (
+                    points.last_ids[under[under >= 0]],
+                    window.t[under >= 0],
+                    window.x[under >= 0],
+                    window.y[under >= 0],
+                    k,
+                )
+            )
+        table = points.table("points")
+        if support:
+            ids, t, x, y = (np.concatenate([s[i] for s in support]) for i in range(4))
+            win = np.concatenate([np.full(len(s[1]), s[4], np.int64) for s in support])
+            extra = pd.DataFrame(
+                {
+                    "cluster_id": ids,
+                    "t": t * 1e-6,
+                    "x": x.astype(float),
+                    "y": y.astype(float),
+                    "weight": 0.0,
+                    "kind": "events",
+                    "window": win,
+                }
+            )
+            table = pd.concat([table, extra], ignore_index=True)
+        # Pruning counts events, as for the other detectors: the supporting events are the count.
+        return stitch_and_prune(
+            table, stitch_px=p.stitch_px, min_windows=p.min_windows, min_events=p.min_events
+        )

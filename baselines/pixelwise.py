@@ -1,0 +1,127 @@
+"""The pixelwise-extension detector: connected regions of active pixels, continued by overlap.
+
+Per window of dt, extended backwards by ``overlap`` x dt: the mask of pixels with at least one
+event, 4-connected regions of at least ``min_pixels`` pixels. A region continues the clusters whose
+active pixels of the previous window it overlaps; a region overlapping several is split among them
+pixel by pixel by the nearest previous centre; a region without overlap starts a new cluster. The
+window's own events (not the extension's) on a region's pixels belong to its cluster.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from stella_bench.events import EventStream
+from stella_bench.plugins import Detector, param
+
+from .dbscan import SchemeParams
+from .scheme import ClusterBook, stitch_and_prune, windows
+
+__all__ = ["PixelwiseDetector", "PixelwiseParams"]
+
+
+@dataclass(frozen=True)
+class PixelwiseParams(SchemeParams):
+    overlap: float = param(0.4, "", "backward extension of each window, as a fraction of dt")
+    min_pixels: int = param(5, "px", "regions need at least this many active pixels")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not 0 <= self.overlap < 1:
+            raise ValueError(f"overlap must lie in [0, 1); got {self.overlap!r}")
+        if self.min_pixels < 1:
+            raise ValueError(f"min_pixels must be >= 1; got {self.min_pixels!r}")
+
+
+class PixelwiseDetector(Detector):
+    name = "pixelwise"
+    description = "active-pixel regions per window (extended backwards), continued by pixel overlap"
+    Params = PixelwiseParams
+
+    def _detect(self, events: EventStream) -> pd.DataFrame:
+        p = self.params
+        stream = events.on() if p.on_only else events
+        width, height = stream.width, stream.height
+        dt_us = round(p.dt_s * 1e6)
+        extend = round(p.overlap * dt_us)
+        book = ClusterBook()
+        owner = np.full(width * height, -1, np.int64)  # previous window's cluster of each active pixel
+        centre = {}  # previous window's cluster centres
+        previous_window = -2
+        for k, t0, t1, window in windows(stream, dt_us):
+            extended = stream.window(t0 - extend, t1)
+            mask = np.zeros((height, width), np.uint8)
+            mask[extended.y, extended.x] = 1
+            _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=4)
+            big = stats[:, cv2.CC_STAT_AREA] >= p.min_pixels
+            big[0] = False  # the background
+            label = labels.ravel()
+            pixels = np.flatnonzero(big[label])
+            if previous_window != k - 1:
+                owner[:] = -1
+            if not len(pixels):
+                owner[:] = -1
+                previous_window = k
+                continue
+            region = label[pixels]
+            before = owner[pixels]
+            # Per pixel, the cluster it continues: by overlap, split by nearest previous centre.
+            cluster = np.full(len(pixels), -1, np.int64)
+            overlap = before >= 0
+            pairs = np.unique(np.column_stack([region[overlap], before[overlap]]), axis=0)
+            if len(pairs):
+                regions_with, n_parents = np.unique(pairs[:, 0], return_counts=True)
+                single = dict(
+                    zip(
+                        regions_with[n_parents == 1].tolist(),
+                        pairs[np.isin(pairs[:, 0], regions_with[n_parents == 1]), 1].tolist(),
+                        strict=True,
+                    )
+                )
+                for r, parent in single.items():
+                    cluster[region == r] = parent
+                for r in regions_with[n_parents > 1]:
+                    parents = pairs[pairs[:, 0] == r, 1]
+                    at = np.flatnonzero(region == r)
+                    px, py = pixels[at] % width, pixels[at] // width
+                    centres = np.array([centre[c] for c in parents])
+                    nearest = np.argmin(
+                        np.hypot(px[:, None] - centres[None, :, 0], py[:, None] - centres[None, :, 1]), axis=1
+                    )
+                    cluster[at] = parents[nearest]
+            # Regions without overlap: one new cluster each (local ids below the global ones).
+            local_keys = np.where(cluster >= 0, cluster, -1 - region)
+            keys, local = np.unique(local_keys, return_inverse=True)
+            continues = np.where(keys >= 0, keys, -1)
+            px, py = pixels % width, pixels // width
+            centres = np.column_stack(
+                [np.bincount(local, px) / np.bincount(local), np.bincount(local, py) / np.bincount(local)]
+            )
+            # This window's own events on the regions' pixels.
+            flat = window.y.astype(np.int64) * width + window.x
+            pixel_local = np.full(width * height, -1, np.int64)
+            pixel_local[pixels] = local
+            row_local = pixel_local[flat]
+            rows = row_local >= 0
+            book.add_window(
+                k,
+                row_local[rows],
+                centres,
+                continues,
+                window.t[rows],
+                window.x[rows].astype(float),
+                window.y[rows].astype(float),
+                np.ones(int(rows.sum())),
+            )
+            owner[:] = -1
+            owner[pixels] = book.last_ids[local]
+            centre = dict(zip(book.last_ids.tolist(), centres.tolist(), strict=True))
+            previous_window = k
+        table = book.table("events")
+        return stitch_and_prune(
+            table, stitch_px=p.stitch_px, min_windows=p.min_windows, min_events=p.min_events
+        )
