@@ -11,7 +11,7 @@ from sklearn.cluster import DBSCAN
 from stella_bench.events import EventStream
 from stella_bench.plugins import Detector, param
 
-from .scheme import ClusterBook, match_nearest, stitch_and_prune, windows
+from .scheme import ClusterBook, group_median, match_nearest, stitch_and_prune, windows
 
 __all__ = ["DbscanDetector", "DbscanParams", "SchemeParams"]
 
@@ -54,13 +54,10 @@ class DbscanParams(SchemeParams):
 def local_clusters(xy: np.ndarray, eps_px: float, min_samples: int) -> tuple[np.ndarray, np.ndarray]:
     """DBSCAN labels (-1 noise, else 0 .. L-1) of points (N, 2) and the median (x, y) of each cluster."""
     labels = DBSCAN(eps=eps_px, min_samples=min_samples).fit_predict(xy)
-    n = labels.max() + 1 if len(labels) else 0
+    n = int(labels.max()) + 1 if len(labels) else 0
     keep = labels >= 0
-    order = np.argsort(labels[keep], kind="stable")
-    grouped = xy[keep][order]
-    bounds = np.searchsorted(labels[keep][order], np.arange(n + 1))
-    centres = np.array([np.median(grouped[bounds[i] : bounds[i + 1]], axis=0) for i in range(n)]).reshape(
-        -1, 2
+    centres = np.column_stack(
+        [group_median(labels[keep], xy[keep, 0], n), group_median(labels[keep], xy[keep, 1], n)]
     )
     return labels, centres
 

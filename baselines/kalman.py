@@ -52,12 +52,15 @@ class KalmanParams:
 
 @numba.njit(cache=True)
 def _filter(t, z, start, stop, out_t, out_start, x0, v0, q, r, p0):  # pragma: no cover - compiled
-    """Run one axis's filter for every cluster; returns position and velocity at the output times."""
+    """Run one axis's filter for every cluster; returns position and velocity at the output times.
+
+    Written out in scalars (the covariance is symmetric: six numbers), so the per-event step
+    allocates nothing."""
     pos = np.empty(len(out_t))
     vel = np.empty(len(out_t))
     for c in range(len(start)):
-        s = np.array([x0[c], v0[c], 0.0])
-        P = np.eye(3) * p0
+        s0, s1, s2 = x0[c], v0[c], 0.0
+        p00, p01, p02, p11, p12, p22 = p0, 0.0, 0.0, p0, 0.0, p0
         t_last = t[start[c]]
         j = out_start[c]
         j_end = out_start[c + 1]
@@ -65,21 +68,26 @@ def _filter(t, z, start, stop, out_t, out_start, x0, v0, q, r, p0):  # pragma: n
             # Report every output time before this measurement (after the last one: all that remain).
             while j < j_end and (i == stop[c] or out_t[j] < t[i]):
                 h = out_t[j] - t_last
-                pos[j] = s[0] + s[1] * h + 0.5 * s[2] * h * h
-                vel[j] = s[1] + s[2] * h
+                pos[j] = s0 + s1 * h + 0.5 * s2 * h * h
+                vel[j] = s1 + s2 * h
                 j += 1
             if i == stop[c]:
                 break
-            h = t[i] - t_last
-            F = np.array([[1.0, h, 0.5 * h * h], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
-            s = F @ s
-            P = F @ P @ F.T
-            for k in range(3):
-                P[k, k] += q[k]
-            S = P[0, 0] + r
-            K = P[:, 0] / S
-            s = s + K * (z[i] - s[0])
-            P = P - np.outer(K, P[0, :])
+            a = t[i] - t_last
+            b = 0.5 * a * a
+            # Predict: s = F s, P = F P F^T + Q with F = [[1, a, b], [0, 1, a], [0, 0, 1]].
+            s0, s1 = s0 + a * s1 + b * s2, s1 + a * s2
+            r00, r01, r02 = p00 + a * p01 + b * p02, p01 + a * p11 + b * p12, p02 + a * p12 + b * p22
+            r11, r12 = p11 + a * p12, p12 + a * p22
+            p00, p01, p02 = r00 + a * r01 + b * r02 + q[0], r01 + a * r02, r02
+            p11, p12 = r11 + a * r12 + q[1], r12
+            p22 = p22 + q[2]
+            # Update with the position measurement z[i] (H = [1, 0, 0], noise r).
+            k0, k1, k2 = p00 / (p00 + r), p01 / (p00 + r), p02 / (p00 + r)
+            e = z[i] - s0
+            s0, s1, s2 = s0 + k0 * e, s1 + k1 * e, s2 + k2 * e
+            p11, p12, p22 = p11 - k1 * p01, p12 - k1 * p02, p22 - k2 * p02
+            p00, p01, p02 = p00 - k0 * p00, p01 - k0 * p01, p02 - k0 * p02
             t_last = t[i]
     return pos, vel
 
@@ -133,12 +141,18 @@ def _smooth(t, z, start, stop, out_t, out_start, x0, v0, q, r, p0):  # pragma: n
     return pos, vel
 
 
-def _initial_state(group_t: np.ndarray, group_z: np.ndarray) -> tuple[float, float]:
-    """Mean position at the first measurement time and least-squares slope (px, px/s)."""
-    if len(group_t) < 2 or np.ptp(group_t) == 0:
-        return float(np.mean(group_z)), 0.0
-    slope, intercept = np.polyfit(group_t - group_t[0], group_z, 1)
-    return float(intercept), float(slope)
+def _initial_state(group: np.ndarray, t: np.ndarray, z: np.ndarray, t0: np.ndarray, n_groups: int):
+    """Per group, the least-squares line z = z0 + v (t - t0): (z0 px, v px/s); with fewer than two
+    distinct times, the mean position and no velocity. Closed form from per-group sums."""
+    dt = t - t0[group]
+    n = np.bincount(group, minlength=n_groups).astype(float)
+    st, sz = np.bincount(group, dt, n_groups), np.bincount(group, z, n_groups)
+    stt, stz = np.bincount(group, dt * dt, n_groups), np.bincount(group, dt * z, n_groups)
+    denom = n * stt - st * st
+    ok = denom > 1e-12 * np.maximum(n * stt, 1e-300)
+    slope = np.divide(n * stz - st * sz, denom, out=np.zeros(n_groups), where=ok)
+    intercept = (sz - slope * st) / np.maximum(n, 1)
+    return intercept, slope
 
 
 class KalmanTracker(Tracker):
@@ -169,15 +183,10 @@ class KalmanTracker(Tracker):
         out_t = (first_w[out_track] + np.arange(out_start[-1]) - out_start[out_track] + 0.5) * p.dt_s
 
         init = window < np.repeat(first_w, count) + p.init_windows
-        state = np.array(
-            [
-                [
-                    *_initial_state(t[a:b][init[a:b]], x[a:b][init[a:b]]),
-                    *_initial_state(t[a:b][init[a:b]], y[a:b][init[a:b]]),
-                ]
-                for a, b in zip(start, stop, strict=True)
-            ]
-        )
+        member = np.repeat(np.arange(len(ids)), count)[init]
+        x0, vx0 = _initial_state(member, t[init], x[init], t[start], len(ids))
+        y0, vy0 = _initial_state(member, t[init], y[init], t[start], len(ids))
+        state = np.column_stack([x0, vx0, y0, vy0])
         q = np.array([p.q_position, p.q_velocity, p.q_acceleration])
         kernel = type(self)._kernel
         px, vx = kernel(t, x, start, stop, out_t, out_start, state[:, 0], state[:, 1], q, p.r_px2, p.p0)

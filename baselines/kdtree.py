@@ -13,7 +13,7 @@ from stella_bench.events import EventStream
 from stella_bench.plugins import Detector, param
 
 from .dbscan import DbscanParams, local_clusters
-from .scheme import ClusterBook, stitch_and_prune, windows
+from .scheme import ClusterBook, group_median, stitch_and_prune, windows
 
 __all__ = ["KdtreeDetector", "KdtreeParams"]
 
@@ -70,7 +70,13 @@ class KdtreeDetector(Detector):
             )  # a cluster too thin to continue frees its events
             local = np.full(len(xy), -1, np.int64)
             local[owner >= 0] = np.searchsorted(kept, owner[owner >= 0])
-            centres = [np.median(xy[owner == c], axis=0) for c in kept]
+            mine = owner >= 0
+            rank = np.searchsorted(kept, owner[mine])
+            centres = list(
+                np.column_stack(
+                    [group_median(rank, xy[mine, 0], len(kept)), group_median(rank, xy[mine, 1], len(kept))]
+                )
+            )
             continues = list(live_ids[kept])
             rest = np.flatnonzero(owner < 0)
             if len(rest) >= p.min_samples:

@@ -11,7 +11,22 @@ import pandas as pd
 
 from stella_bench.events import EventStream
 
-__all__ = ["ClusterBook", "match_nearest", "stitch_and_prune", "windows"]
+__all__ = ["ClusterBook", "group_median", "match_nearest", "stitch_and_prune", "windows"]
+
+
+def group_median(group: np.ndarray, values: np.ndarray, n_groups: int) -> np.ndarray:
+    """Median of ``values`` within each group 0 .. n_groups-1 (numpy's median: the mean of the two
+    middle values for an even count; NaN for an empty group), without a Python loop per group."""
+    order = np.lexsort((values, group))
+    g, v = group[order], values[order]
+    start = np.searchsorted(g, np.arange(n_groups))
+    count = np.bincount(g, minlength=n_groups)
+    out = np.full(n_groups, np.nan)
+    has = count > 0
+    lo = start[has] + (count[has] - 1) // 2
+    hi = start[has] + count[has] // 2
+    out[has] = 0.5 * (v[lo] + v[hi])
+    return out
 
 
 def windows(events: EventStream, dt_us: int) -> Iterator[tuple[int, int, int, EventStream]]:

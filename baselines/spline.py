@@ -23,6 +23,7 @@ from stella_bench.plugins import Tracker, measurements, param
 from stella_bench.schema import TRACK_COLUMNS, empty_table
 
 from .correction import correct_positions
+from .scheme import group_median
 
 __all__ = ["SplineParams", "SplineTracker", "fit_axis", "spline_tracks", "window_centres"]
 
@@ -56,12 +57,12 @@ def window_centres(t: np.ndarray, dt_s: float) -> np.ndarray:
 
 
 def _collapse(t: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    order = np.argsort(t, kind="stable")
-    t, z = t[order], z[order]
-    unique, start = np.unique(t, return_index=True)
+    """Distinct times, sorted, with the median of the values sharing each."""
+    unique, group = np.unique(t, return_inverse=True)
     if len(unique) == len(t):
-        return t, z
-    return unique, np.array([np.median(part) for part in np.split(z, start[1:])])
+        order = np.argsort(t, kind="stable")
+        return t[order], z[order]
+    return unique, group_median(group, z, len(unique))
 
 
 def fit_axis(t: np.ndarray, z: np.ndarray, p: SplineParams):
