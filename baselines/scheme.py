@@ -8,6 +8,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pandas as pd
+from scipy.spatial import cKDTree
 
 from stella_bench.events import EventStream
 
@@ -166,13 +167,21 @@ def stitch_and_prune(
         return rows.groupby("cluster_id")[["x", "y"]].median().reindex(ids).to_numpy()
 
     end_pos, start_pos = position_in(last_w), position_in(first_w)
-    # Candidates: B starts in the window right after A ends.
-    follows = first_w.to_numpy()[None, :] - last_w.to_numpy()[:, None] == 1
-    d = np.hypot(end_pos[:, None, 0] - start_pos[None, :, 0], end_pos[:, None, 1] - start_pos[None, :, 1])
-    ia, ib = np.nonzero(follows & (d < stitch_px))
+    # Candidates: B starts in the window right after A ends, within stitch_px. One KD-tree query
+    # over (x, y, window * stride), stride > stitch_px, pairs only ends and starts of one boundary
+    # (an all-pairs matrix over thousands of clusters would not fit in memory).
+    stride = 4.0 * stitch_px
+    ends = np.column_stack([end_pos, (last_w.to_numpy() + 1) * stride])
+    starts = np.column_stack([start_pos, first_w.to_numpy() * stride])
+    found = cKDTree(ends).sparse_distance_matrix(cKDTree(starts), stitch_px, output_type="ndarray")
+    ia, ib = found["i"].astype(np.int64), found["j"].astype(np.int64)
+    same = last_w.to_numpy()[ia] + 1 == first_w.to_numpy()[ib]
+    ia, ib = ia[same], ib[same]
+    pair_d = np.hypot(end_pos[ia, 0] - start_pos[ib, 0], end_pos[ia, 1] - start_pos[ib, 1])
+    ia, ib, pair_d = ia[pair_d < stitch_px], ib[pair_d < stitch_px], pair_d[pair_d < stitch_px]
     parent = {int(c): int(c) for c in ids}
     used_a, used_b = set(), set()
-    for i in np.argsort(d[ia, ib], kind="stable"):
+    for i in np.argsort(pair_d, kind="stable"):
         a, b = int(ids[ia[i]]), int(ids[ib[i]])
         if a not in used_a and b not in used_b:
             used_a.add(a)
