@@ -68,31 +68,7 @@ class PixelwiseDetector(Detector):
                 previous_window = k
                 continue
             region = label[pixels]
-            before = owner[pixels]
-            # Per pixel, the cluster it continues: by overlap, split by nearest previous centre.
-            cluster = np.full(len(pixels), -1, np.int64)
-            overlap = before >= 0
-            pairs = np.unique(np.column_stack([region[overlap], before[overlap]]), axis=0)
-            if len(pairs):
-                regions_with, n_parents = np.unique(pairs[:, 0], return_counts=True)
-                single = dict(
-                    zip(
-                        regions_with[n_parents == 1].tolist(),
-                        pairs[np.isin(pairs[:, 0], regions_with[n_parents == 1]), 1].tolist(),
-                        strict=True,
-                    )
-                )
-                for r, parent in single.items():
-                    cluster[region == r] = parent
-                for r in regions_with[n_parents > 1]:
-                    parents = pairs[pairs[:, 0] == r, 1]
-                    at = np.flatnonzero(region == r)
-                    px, py = pixels[at] % width, pixels[at] // width
-                    centres = np.array([centre[c] for c in parents])
-                    nearest = np.argmin(
-                        np.hypot(px[:, None] - centres[None, :, 0], py[:, None] - centres[None, :, 1]), axis=1
-                    )
-                    cluster[at] = parents[nearest]
+            cluster = self._continued(region, owner[pixels], pixels, width, len(stats), centre)
             # Regions without overlap: one new cluster each (local ids below the global ones).
             local_keys = np.where(cluster >= 0, cluster, -1 - region)
             keys, local = np.unique(local_keys, return_inverse=True)
@@ -125,3 +101,38 @@ class PixelwiseDetector(Detector):
         return stitch_and_prune(
             table, stitch_px=p.stitch_px, min_windows=p.min_windows, min_events=p.min_events
         )
+
+    @staticmethod
+    def _continued(region, before, pixels, width, n_labels, centre) -> np.ndarray:
+        """Per pixel of this window's regions, the previous cluster it continues, or -1.
+
+        A region continues the previous clusters whose active pixels it overlaps. When several
+        regions overlap one previous cluster (it split), the one overlapping most continues it.
+        A region overlapping several is split among them, pixel by pixel, by nearest centre."""
+        cluster = np.full(len(pixels), -1, np.int64)
+        overlap = before >= 0
+        if not overlap.any():
+            return cluster
+        pairs, count = np.unique(
+            np.column_stack([region[overlap], before[overlap]]), axis=0, return_counts=True
+        )
+        # Each previous cluster goes to its largest overlapping region only.
+        order = np.lexsort((-count, pairs[:, 1]))
+        first = np.ones(len(order), bool)
+        first[1:] = pairs[order[1:], 1] != pairs[order[:-1], 1]
+        pairs = pairs[order[first]]
+        regions_with, n_parents = np.unique(pairs[:, 0], return_counts=True)
+        parent_of = np.full(n_labels, -1, np.int64)
+        singles = np.isin(pairs[:, 0], regions_with[n_parents == 1])
+        parent_of[pairs[singles, 0]] = pairs[singles, 1]
+        cluster = parent_of[region]
+        for r in regions_with[n_parents > 1]:  # rare: particles meeting
+            parents = pairs[pairs[:, 0] == r, 1]
+            at = np.flatnonzero(region == r)
+            px, py = pixels[at] % width, pixels[at] // width
+            centres = np.array([centre[c] for c in parents])
+            nearest = np.argmin(
+                np.hypot(px[:, None] - centres[None, :, 0], py[:, None] - centres[None, :, 1]), axis=1
+            )
+            cluster[at] = parents[nearest]
+        return cluster
