@@ -16,25 +16,36 @@ __all__ = ["correct_positions", "perpendicular_spread"]
 
 
 def perpendicular_spread(tracks: pd.DataFrame, clusters: pd.DataFrame, dt_s: float) -> np.ndarray:
-    """sigma_perp (px) of each track sample: std of the cluster's rows within +-dt/2 of the sample
-    time, along the unit normal of its velocity; NaN where fewer than two rows or no motion."""
+    """sigma_perp (px) of each track sample: std of the cluster's events (rows of kind 'events')
+    within +-dt/2 of the sample time, along the unit normal of its velocity; NaN where fewer than
+    two events or no motion.
+
+    The trackers report at window centres, so +-dt/2 is the sample's own window [k dt, (k+1) dt):
+    events and samples are paired by (cluster, window) in one vectorised join."""
     out = np.full(len(tracks), np.nan)
-    rows = clusters.sort_values(["cluster_id", "t"], kind="stable")
-    cid, t = rows["cluster_id"].to_numpy(), rows["t"].to_numpy()
-    x, y = rows["x"].to_numpy(), rows["y"].to_numpy()
-    ids, start = np.unique(cid, return_index=True)
-    stop = np.append(start[1:], len(cid))
-    where = dict(zip(ids.tolist(), zip(start, stop, strict=True), strict=True))
-    for n, (track, ts, u, v) in enumerate(tracks[["track_id", "t", "u", "v"]].itertuples(index=False)):
-        speed = np.hypot(u, v)
-        if track not in where or speed == 0:
-            continue
-        a, b = where[track]
-        lo, hi = np.searchsorted(t[a:b], [ts - dt_s / 2, ts + dt_s / 2])
-        if hi - lo < 2:
-            continue
-        normal = (-v / speed, u / speed)
-        out[n] = np.std(x[a + lo : a + hi] * normal[0] + y[a + lo : a + hi] * normal[1])
+    rows = clusters[clusters["kind"] == "events"]
+    if len(rows) == 0 or len(tracks) == 0:
+        return out
+    u, v = tracks["u"].to_numpy(float), tracks["v"].to_numpy(float)
+    speed = np.hypot(u, v)
+    sample_key = pd.MultiIndex.from_arrays(
+        [tracks["track_id"].to_numpy(), np.floor(tracks["t"].to_numpy() / dt_s + 1e-9).astype(np.int64)]
+    )
+    event_key = pd.MultiIndex.from_arrays(
+        [rows["cluster_id"].to_numpy(), np.floor(rows["t"].to_numpy() / dt_s + 1e-9).astype(np.int64)]
+    )
+    sample_of = pd.Index(sample_key).get_indexer(event_key)  # -1: no sample in that window
+    has = sample_of >= 0
+    s = sample_of[has]
+    moving = speed[s] > 0
+    s = s[moving]
+    nx, ny = -v[s] / speed[s], u[s] / speed[s]
+    proj = rows["x"].to_numpy(float)[has][moving] * nx + rows["y"].to_numpy(float)[has][moving] * ny
+    n = np.bincount(s, minlength=len(tracks)).astype(float)
+    mean = np.divide(np.bincount(s, proj, len(tracks)), n, out=np.zeros(len(tracks)), where=n > 0)
+    sq = np.divide(np.bincount(s, proj * proj, len(tracks)), n, out=np.zeros(len(tracks)), where=n > 0)
+    enough = n >= 2
+    out[enough] = np.sqrt(np.maximum(sq[enough] - mean[enough] ** 2, 0.0))
     return out
 
 
