@@ -9,9 +9,9 @@ import pandas as pd
 from sklearn.cluster import DBSCAN
 
 from stella_bench.events import EventStream
-from stella_bench.plugins import Detector, param
+from stella_bench.plugins import Detector, check_fields, param
 
-from .scheme import ClusterBook, group_median, match_nearest, stitch_and_prune, windows
+from .scheme import ClusterBook, group_median, match_nearest, prune, scheme_windows
 
 __all__ = ["DbscanDetector", "DbscanParams", "SchemeParams"]
 
@@ -28,14 +28,11 @@ class SchemeParams:
     on_only: bool = param(True, "", "use ON events only, as the paper does")
 
     def __post_init__(self) -> None:
-        for name in ("dt_s", "match_px", "stitch_px"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0; got {getattr(self, name)!r}")
+        check_fields(
+            self, positive=("dt_s", "match_px", "stitch_px"), at_least_one=("min_windows", "min_events")
+        )
         if self.dt_s * 1e6 < 1:
             raise ValueError(f"dt_s must be at least 1 us; got {self.dt_s!r}")
-        for name in ("min_windows", "min_events"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1; got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -45,10 +42,7 @@ class DbscanParams(SchemeParams):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not self.eps_px > 0:
-            raise ValueError(f"eps_px must be > 0; got {self.eps_px!r}")
-        if self.min_samples < 1:
-            raise ValueError(f"min_samples must be >= 1; got {self.min_samples!r}")
+        check_fields(self, positive=("eps_px",), at_least_one=("min_samples",))
 
 
 def local_clusters(xy: np.ndarray, eps_px: float, min_samples: int) -> tuple[np.ndarray, np.ndarray]:
@@ -72,9 +66,9 @@ class DbscanDetector(Detector):
 
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
-        stream = events.on() if p.on_only else events
+        _, steps = scheme_windows(events, p)
         book = ClusterBook()
-        for k, _, _, window in windows(stream, round(p.dt_s * 1e6)):
+        for k, _, _, window in steps:
             if len(window) < p.min_samples:
                 continue
             xy = np.column_stack([window.x, window.y]).astype(float)
@@ -97,6 +91,4 @@ class DbscanDetector(Detector):
                 np.ones(int(rows.sum())),
             )
         table = book.table("events")
-        return stitch_and_prune(
-            table, stitch_px=p.stitch_px, min_windows=p.min_windows, min_events=p.min_events
-        )
+        return prune(table, p)

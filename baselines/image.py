@@ -18,11 +18,11 @@ import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
 from stella_bench.events import EventStream
-from stella_bench.plugins import Detector, param
+from stella_bench.plugins import Detector, check_fields, param
 
 from .dbscan import SchemeParams
 from .representations import pseudo_frame
-from .scheme import ClusterBook, stitch_and_prune, windows
+from .scheme import ClusterBook, prune, scheme_windows
 
 __all__ = ["ImageDetector", "ImageParams", "match_hungarian"]
 
@@ -34,10 +34,7 @@ class ImageParams(SchemeParams):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.disc_radius_px < 0 or self.min_area_px < 0:
-            raise ValueError(
-                f"disc_radius_px and min_area_px must be >= 0; got {self.disc_radius_px}, {self.min_area_px}"
-            )
+        check_fields(self, non_negative=("disc_radius_px", "min_area_px"))
 
 
 def _disc(radius: int) -> np.ndarray:
@@ -65,11 +62,10 @@ class ImageDetector(Detector):
 
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
-        stream = events.on() if p.on_only else events
+        _, steps = scheme_windows(events, p)
         kernel = _disc(p.disc_radius_px)
-        dt_us = round(p.dt_s * 1e6)
         points, support = ClusterBook(), []
-        for k, t0, t1, window in windows(stream, dt_us):
+        for k, t0, t1, window in steps:
             if len(window) == 0:
                 continue
             frame = pseudo_frame(window)
@@ -125,6 +121,4 @@ class ImageDetector(Detector):
             )
             table = pd.concat([table, extra], ignore_index=True)
         # Pruning counts events, as for the other detectors: the supporting events are the count.
-        return stitch_and_prune(
-            table, stitch_px=p.stitch_px, min_windows=p.min_windows, min_events=p.min_events
-        )
+        return prune(table, p)

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from stella_bench.events import EventStream
-from stella_bench.plugins import Tracker, measurements, param
+from stella_bench.plugins import Tracker, check_fields, measurements, param
 from stella_bench.schema import TRACK_COLUMNS, empty_table
 
 from .correction import correct_positions
@@ -40,14 +40,12 @@ class KalmanParams:
     beta: float = param(0.8, "", "factor of the position correction")
 
     def __post_init__(self) -> None:
-        for name in ("dt_s", "r_px2", "p0"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0; got {getattr(self, name)!r}")
-        for name in ("q_position", "q_velocity", "q_acceleration", "beta"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0; got {getattr(self, name)!r}")
-        if self.init_windows < 1:
-            raise ValueError(f"init_windows must be >= 1; got {self.init_windows!r}")
+        check_fields(
+            self,
+            positive=("dt_s", "r_px2", "p0"),
+            at_least_one=("init_windows",),
+            non_negative=("q_position", "q_velocity", "q_acceleration", "beta"),
+        )
 
 
 @numba.njit(cache=True)

@@ -10,10 +10,10 @@ import pandas as pd
 from scipy.spatial import cKDTree
 
 from stella_bench.events import EventStream
-from stella_bench.plugins import Detector, param
+from stella_bench.plugins import Detector, check_fields, param
 
 from .dbscan import DbscanParams, local_clusters
-from .scheme import ClusterBook, group_median, stitch_and_prune, windows
+from .scheme import ClusterBook, group_median, prune, scheme_windows
 
 __all__ = ["KdtreeDetector", "KdtreeParams"]
 
@@ -27,8 +27,7 @@ class KdtreeParams(DbscanParams):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.ball_extra_px < 0:
-            raise ValueError(f"ball_extra_px must be >= 0; got {self.ball_extra_px!r}")
+        check_fields(self, non_negative=("ball_extra_px",), at_least_one=("min_ball_events",))
 
 
 def claim(xy: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
@@ -56,10 +55,10 @@ class KdtreeDetector(Detector):
 
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
-        stream = events.on() if p.on_only else events
+        _, steps = scheme_windows(events, p)
         book = ClusterBook()
         radius = p.eps_px + p.ball_extra_px
-        for k, _, _, window in windows(stream, round(p.dt_s * 1e6)):
+        for k, _, _, window in steps:
             xy = np.column_stack([window.x, window.y]).astype(float)
             live_ids, live_pos = book.live(k)
             owner = claim(xy, live_pos, radius)
@@ -98,6 +97,4 @@ class KdtreeDetector(Detector):
                 np.ones(int(rows.sum())),
             )
         table = book.table("events")
-        return stitch_and_prune(
-            table, stitch_px=p.stitch_px, min_windows=p.min_windows, min_events=p.min_events
-        )
+        return prune(table, p)

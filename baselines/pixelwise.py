@@ -16,10 +16,10 @@ import numpy as np
 import pandas as pd
 
 from stella_bench.events import EventStream
-from stella_bench.plugins import Detector, param
+from stella_bench.plugins import Detector, check_fields, param
 
 from .dbscan import SchemeParams
-from .scheme import ClusterBook, stitch_and_prune, windows
+from .scheme import ClusterBook, prune, scheme_windows
 
 __all__ = ["PixelwiseDetector", "PixelwiseParams"]
 
@@ -33,8 +33,7 @@ class PixelwiseParams(SchemeParams):
         super().__post_init__()
         if not 0 <= self.overlap < 1:
             raise ValueError(f"overlap must lie in [0, 1); got {self.overlap!r}")
-        if self.min_pixels < 1:
-            raise ValueError(f"min_pixels must be >= 1; got {self.min_pixels!r}")
+        check_fields(self, at_least_one=("min_pixels",))
 
 
 class PixelwiseDetector(Detector):
@@ -44,15 +43,14 @@ class PixelwiseDetector(Detector):
 
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
-        stream = events.on() if p.on_only else events
+        stream, steps = scheme_windows(events, p)
         width, height = stream.width, stream.height
-        dt_us = round(p.dt_s * 1e6)
-        extend = round(p.overlap * dt_us)
+        extend = round(p.overlap * p.dt_s * 1e6)
         book = ClusterBook()
         owner = np.full(width * height, -1, np.int64)  # previous window's cluster of each active pixel
         centre = {}  # previous window's cluster centres
         previous_window = -2
-        for k, t0, t1, window in windows(stream, dt_us):
+        for k, t0, t1, window in steps:
             extended = stream.window(t0 - extend, t1)
             mask = np.zeros((height, width), np.uint8)
             mask[extended.y, extended.x] = 1
@@ -98,9 +96,7 @@ class PixelwiseDetector(Detector):
             centre = dict(zip(book.last_ids.tolist(), centres.tolist(), strict=True))
             previous_window = k
         table = book.table("events")
-        return stitch_and_prune(
-            table, stitch_px=p.stitch_px, min_windows=p.min_windows, min_events=p.min_events
-        )
+        return prune(table, p)
 
     @staticmethod
     def _continued(region, before, pixels, width, n_labels, centre) -> np.ndarray:

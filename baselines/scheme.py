@@ -12,7 +12,15 @@ from scipy.spatial import cKDTree
 
 from stella_bench.events import EventStream
 
-__all__ = ["ClusterBook", "group_median", "match_nearest", "stitch_and_prune", "windows"]
+__all__ = [
+    "ClusterBook",
+    "group_median",
+    "match_nearest",
+    "prune",
+    "scheme_windows",
+    "stitch_and_prune",
+    "windows",
+]
 
 
 def group_median(group: np.ndarray, values: np.ndarray, n_groups: int) -> np.ndarray:
@@ -39,6 +47,22 @@ def windows(events: EventStream, dt_us: int) -> Iterator[tuple[int, int, int, Ev
     for k in range(int(events.t[0]) // dt_us, int(events.t[-1]) // dt_us + 1):
         t0 = k * dt_us
         yield k, t0, t0 + dt_us, events.window(t0, t0 + dt_us)
+
+
+def scheme_windows(
+    events: EventStream, params
+) -> tuple[EventStream, Iterator[tuple[int, int, int, EventStream]]]:
+    """The stream a detector works on (ON events only unless ``params.on_only`` is false) and its
+    windows of ``params.dt_s``."""
+    stream = events.on() if params.on_only else events
+    return stream, windows(stream, round(params.dt_s * 1e6))
+
+
+def prune(table: pd.DataFrame, params) -> pd.DataFrame:
+    """`stitch_and_prune` with a detector's ``stitch_px``, ``min_windows`` and ``min_events``."""
+    return stitch_and_prune(
+        table, stitch_px=params.stitch_px, min_windows=params.min_windows, min_events=params.min_events
+    )
 
 
 def match_nearest(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray]:

@@ -19,7 +19,7 @@ import pandas as pd
 from scipy.interpolate import UnivariateSpline
 
 from stella_bench.events import EventStream
-from stella_bench.plugins import Tracker, measurements, param
+from stella_bench.plugins import Tracker, check_fields, measurements, param
 from stella_bench.schema import TRACK_COLUMNS, empty_table
 
 from .correction import correct_positions
@@ -39,15 +39,14 @@ class SplineParams:
     beta: float = param(0.8, "", "factor of the position correction")
 
     def __post_init__(self) -> None:
-        for name in ("dt_s", "target_rmse_px", "overshoot_px"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0; got {getattr(self, name)!r}")
+        check_fields(
+            self,
+            positive=("dt_s", "target_rmse_px", "overshoot_px"),
+            non_negative=("beta",),
+            at_least_one=("max_iterations",),
+        )
         if not self.smoothing_factor > 1:
             raise ValueError(f"smoothing_factor must be > 1; got {self.smoothing_factor!r}")
-        if self.max_iterations < 1:
-            raise ValueError(f"max_iterations must be >= 1; got {self.max_iterations!r}")
-        if self.beta < 0:
-            raise ValueError(f"beta must be >= 0; got {self.beta!r}")
 
 
 def window_centres(t: np.ndarray, dt_s: float) -> np.ndarray:

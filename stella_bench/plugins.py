@@ -33,12 +33,31 @@ import pandas as pd
 from .events import EventStream
 from .schema import CLUSTER_COLUMNS, empty_table, validate_clusters, validate_tracks
 
-__all__ = ["Detector", "Tracker", "describe_params", "measurements", "param"]
+__all__ = ["Detector", "Tracker", "check_fields", "describe_params", "measurements", "param"]
 
 
 def param(default: Any, unit: str, description: str) -> Any:
     """A dataclass field with its unit ('' for none) and one-line meaning, for a ``Params`` class."""
     return dataclasses.field(default=default, metadata={"unit": unit, "description": description})
+
+
+def check_fields(
+    params: Any,
+    *,
+    positive: tuple[str, ...] = (),
+    non_negative: tuple[str, ...] = (),
+    at_least_one: tuple[str, ...] = (),
+) -> None:
+    """Range checks for a ``Params.__post_init__``; the message names the field and the value."""
+    for rule, names, ok in (
+        ("> 0", positive, lambda v: v > 0),
+        (">= 0", non_negative, lambda v: v >= 0),
+        (">= 1", at_least_one, lambda v: v >= 1),
+    ):
+        for name in names:
+            value = getattr(params, name)
+            if not ok(value):
+                raise ValueError(f"{name} must be {rule}; got {value!r}")
 
 
 def describe_params(params_cls: type) -> list[dict[str, Any]]:
