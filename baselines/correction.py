@@ -28,12 +28,13 @@ def perpendicular_spread(tracks: pd.DataFrame, clusters: pd.DataFrame, dt_s: flo
         return out
     u, v = tracks["u"].to_numpy(float), tracks["v"].to_numpy(float)
     speed = np.hypot(u, v)
-    sample_key = pd.MultiIndex.from_arrays(
-        [tracks["track_id"].to_numpy(), np.floor(tracks["t"].to_numpy() / dt_s + 1e-9).astype(np.int64)]
-    )
-    event_key = pd.MultiIndex.from_arrays(
-        [rows["cluster_id"].to_numpy(), np.floor(rows["t"].to_numpy() / dt_s + 1e-9).astype(np.int64)]
-    )
+    sample_window = np.floor(tracks["t"].to_numpy() / dt_s + 1e-9).astype(np.int64)
+    event_window = np.floor(rows["t"].to_numpy() / dt_s + 1e-9).astype(np.int64)
+    lo = min(sample_window.min(), event_window.min())
+    span = max(sample_window.max(), event_window.max()) - lo + 1
+    # One integer key per (cluster, window): a hash lookup on int64, not on tuples.
+    sample_key = tracks["track_id"].to_numpy(np.int64) * span + (sample_window - lo)
+    event_key = rows["cluster_id"].to_numpy(np.int64) * span + (event_window - lo)
     sample_of = pd.Index(sample_key).get_indexer(event_key)  # -1: no sample in that window
     has = sample_of >= 0
     s = sample_of[has]
