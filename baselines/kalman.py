@@ -29,7 +29,7 @@ __all__ = ["KalmanParams", "KalmanRtsTracker", "KalmanTracker"]
 
 @dataclass(frozen=True)
 class KalmanParams:
-    dt_s: float = param(2e-3, "s", "output interval (the detector's window length)")
+    dt_s: float = param(2e-3, "s", "output interval; use the detector's window length")
     q_position: float = param(2e-6, "px^2", "process noise added to the position variance per update")
     q_velocity: float = param(1.0, "px^2/s^2", "process noise of the velocity per update")
     q_acceleration: float = param(4e5, "px^2/s^4", "process noise of the acceleration per update")
@@ -184,11 +184,10 @@ class KalmanTracker(Tracker):
         member = np.repeat(np.arange(len(ids)), count)[init]
         x0, vx0 = _initial_state(member, t[init], x[init], t[start], len(ids))
         y0, vy0 = _initial_state(member, t[init], y[init], t[start], len(ids))
-        state = np.column_stack([x0, vx0, y0, vy0])
         q = np.array([p.q_position, p.q_velocity, p.q_acceleration])
         kernel = type(self)._kernel
-        px, vx = kernel(t, x, start, stop, out_t, out_start, state[:, 0], state[:, 1], q, p.r_px2, p.p0)
-        py, vy = kernel(t, y, start, stop, out_t, out_start, state[:, 2], state[:, 3], q, p.r_px2, p.p0)
+        px, vx = kernel(t, x, start, stop, out_t, out_start, x0, vx0, q, p.r_px2, p.p0)
+        py, vy = kernel(t, y, start, stop, out_t, out_start, y0, vy0, q, p.r_px2, p.p0)
         tracks = pd.DataFrame(
             {"track_id": ids[out_track].astype(np.int64), "t": out_t, "x": px, "y": py, "u": vx, "v": vy}
         )
