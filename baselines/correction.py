@@ -9,10 +9,26 @@ motion does not smear.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pandas as pd
 
-__all__ = ["correct_positions", "perpendicular_spread"]
+from stella_bench.plugins import check_fields, param
+
+__all__ = ["TrackerParams", "correct_positions", "perpendicular_spread"]
+
+
+@dataclass(frozen=True)
+class TrackerParams:
+    """What every tracker has: its output interval and the position correction."""
+
+    dt_s: float = param(2e-3, "s", "output interval; use the detector's window length")
+    correction: bool = param(False, "", "shift positions against the motion by beta sigma_perp (paper eq. 1)")
+    beta: float = param(0.8, "", "factor of the position correction")
+
+    def __post_init__(self) -> None:
+        check_fields(self, positive=("dt_s",), non_negative=("beta",))
 
 
 def perpendicular_spread(tracks: pd.DataFrame, clusters: pd.DataFrame, dt_s: float) -> np.ndarray:

@@ -22,29 +22,27 @@ from stella_bench.events import EventStream
 from stella_bench.plugins import Tracker, check_fields, measurements, param
 from stella_bench.schema import TRACK_COLUMNS, empty_table
 
-from .correction import correct_positions
+from .correction import TrackerParams, correct_positions
 
 __all__ = ["KalmanParams", "KalmanRtsTracker", "KalmanTracker"]
 
 
 @dataclass(frozen=True)
-class KalmanParams:
-    dt_s: float = param(2e-3, "s", "output interval; use the detector's window length")
+class KalmanParams(TrackerParams):
     q_position: float = param(2e-6, "px^2", "process noise added to the position variance per update")
     q_velocity: float = param(1.0, "px^2/s^2", "process noise of the velocity per update")
     q_acceleration: float = param(4e5, "px^2/s^4", "process noise of the acceleration per update")
     r_px2: float = param(1.0, "px^2", "measurement noise variance of an event position")
     p0: float = param(1e9, "", "initial state covariance (times identity)")
     init_windows: int = param(2, "windows", "windows used for the initial position and velocity")
-    correction: bool = param(False, "", "shift positions against the motion by beta sigma_perp (paper eq. 1)")
-    beta: float = param(0.8, "", "factor of the position correction")
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         check_fields(
             self,
-            positive=("dt_s", "r_px2", "p0"),
+            positive=("r_px2", "p0"),
             at_least_one=("init_windows",),
-            non_negative=("q_position", "q_velocity", "q_acceleration", "beta"),
+            non_negative=("q_position", "q_velocity", "q_acceleration"),
         )
 
 

@@ -22,29 +22,22 @@ from stella_bench.events import EventStream
 from stella_bench.plugins import Tracker, check_fields, measurements, param
 from stella_bench.schema import TRACK_COLUMNS, empty_table
 
-from .correction import correct_positions
+from .correction import TrackerParams, correct_positions
 from .scheme import group_median
 
 __all__ = ["SplineParams", "SplineTracker", "fit_axis", "spline_tracks", "window_centres"]
 
 
 @dataclass(frozen=True)
-class SplineParams:
-    dt_s: float = param(2e-3, "s", "output interval (the detector's window length)")
+class SplineParams(TrackerParams):
     target_rmse_px: float = param(3.0, "px", "lower the smoothing until the fit's RMSE reaches this")
     smoothing_factor: float = param(2.0, "", "the smoothing factor s is divided by this at each step")
     overshoot_px: float = param(5.0, "px", "a fit leaving the data's range by more than this is rejected")
     max_iterations: int = param(30, "steps", "cap on the smoothing search")
-    correction: bool = param(False, "", "shift positions against the motion by beta sigma_perp (paper eq. 1)")
-    beta: float = param(0.8, "", "factor of the position correction")
 
     def __post_init__(self) -> None:
-        check_fields(
-            self,
-            positive=("dt_s", "target_rmse_px", "overshoot_px"),
-            non_negative=("beta",),
-            at_least_one=("max_iterations",),
-        )
+        super().__post_init__()
+        check_fields(self, positive=("target_rmse_px", "overshoot_px"), at_least_one=("max_iterations",))
         if not self.smoothing_factor > 1:
             raise ValueError(f"smoothing_factor must be > 1; got {self.smoothing_factor!r}")
 
