@@ -103,7 +103,7 @@ class PixelArray:
     def feed(self, t0_us: float, t1_us: float, idx: np.ndarray, irradiance1: np.ndarray) -> None:
         """Advance pixels ``idx`` over [t0_us, t1_us], their irradiance going linearly in log from its
         current value to ``irradiance1`` (DN). Pixels not named keep their input constant and must
-        be settled (see `pending_pixels`)."""
+        be settled (see ``pending``)."""
         cfg = self.config
         idx = np.asarray(idx, np.int64)
         h = t1_us - t0_us

@@ -1,8 +1,8 @@
 """Irradiance of the scene on the sensor: sums of pixel-integrated Gaussian spots over a background.
 
 Only pixels within 4 sigma of a spot centre receive light (each spot's box is ceil(4 sigma) px
-around its nearest pixel); overlapping spots add. `spot_irradiance` returns the lit pixels
-sparsely, `render_frame` a dense 8-bit frame (saturating at 255).
+around its nearest pixel); overlapping spots add. `SparseCanvas` keeps an irradiance image up to
+date only where spots were or are; `render_frame` gives a dense 8-bit frame (saturating at 255).
 """
 
 from __future__ import annotations
@@ -11,41 +11,17 @@ import numpy as np
 
 from .optics import spot_profile
 
-__all__ = ["SparseCanvas", "render_frame", "spot_irradiance"]
+__all__ = ["SparseCanvas", "render_frame"]
 
 _SUPPORT_SIGMAS = 4.0
 
 
-def spot_irradiance(
-    x: np.ndarray, y: np.ndarray, sigma: np.ndarray, peak: np.ndarray, width: int, height: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Lit pixels and the irradiance the spots add to them.
-
-    Parameters
-    ----------
-    x, y : (N,) ndarray
-        Spot centres in px (pixel centres at integers).
-    sigma : (N,) ndarray
-        Gaussian standard deviations in px.
-    peak : (N,) ndarray
-        Peak irradiances in DN.
-    width, height : int
-        Sensor size in px.
-
-    Returns
-    -------
-    idx : (M,) ndarray of int64
-        Unique row-major pixel indices (y * width + x), sorted.
-    added : (M,) ndarray of float64
-        Irradiance added to each, in DN (the background is not included).
-    """
-    flat, values = _spot_values(x, y, sigma, peak, width, height)
-    idx, inverse = np.unique(flat, return_inverse=True)
-    return idx, np.bincount(inverse, values, minlength=len(idx))
-
-
 def _spot_values(x, y, sigma, peak, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """Pixel index and added irradiance of every (spot, pixel) pair inside the sensor (repeats)."""
+    """Row-major pixel index (y * width + x) and added irradiance (DN) of every (spot, pixel) pair
+    inside the sensor; a pixel lit by several spots appears once per spot.
+
+    x, y: (N,) spot centres in px; sigma: (N,) Gaussian std in px; peak: (N,) peak irradiance in DN.
+    """
     if len(x) == 0:
         return np.empty(0, np.int64), np.empty(0)
     radius = int(np.ceil(_SUPPORT_SIGMAS * float(sigma.max())))

@@ -148,11 +148,6 @@ class Registry:
         self._entries[name] = RegistryEntry(name, _constant(obj), "registered in code")
         return obj
 
-    def unregister(self, name: str) -> None:
-        """Remove ``name`` (tests and interactive sessions use it)."""
-        self._scan()
-        self._entries.pop(name, None)
-
     def names(self) -> list[str]:
         """Registered names, sorted."""
         self._scan()
