@@ -1,4 +1,8 @@
-"""The DBSCAN detector (STELLA's default): per window, scikit-learn DBSCAN on event positions."""
+"""The DBSCAN detector (STELLA's default): per window, DBSCAN on event positions.
+
+DBSCAN runs on the pixel grid (`pixel_grid.PixelGrid.dbscan`), equal to scikit-learn's on the
+events and about a hundred times faster per window; see that module for why.
+"""
 
 from __future__ import annotations
 
@@ -6,11 +10,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from sklearn.cluster import DBSCAN
 
 from stella_bench.events import EventStream
 from stella_bench.plugins import Detector, check_fields, param
 
+from .pixel_grid import PixelGrid
 from .scheme import ClusterBook, group_median, match_nearest, prune, scheme_windows
 
 __all__ = ["DbscanDetector", "DbscanParams", "SchemeParams"]
@@ -45,13 +49,22 @@ class DbscanParams(SchemeParams):
         check_fields(self, positive=("eps_px",), at_least_one=("min_samples",))
 
 
-def local_clusters(xy: np.ndarray, eps_px: float, min_samples: int) -> tuple[np.ndarray, np.ndarray]:
-    """DBSCAN labels (-1 noise, else 0 .. L-1) of points (N, 2) and the median (x, y) of each cluster."""
-    labels = DBSCAN(eps=eps_px, min_samples=min_samples).fit_predict(xy)
-    n = int(labels.max()) + 1 if len(labels) else 0
+def local_clusters(
+    grid: PixelGrid, x: np.ndarray, y: np.ndarray, eps_px: float, min_samples: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """DBSCAN labels (-1 noise, else 0 .. L-1) of events at integer pixels (x, y), (N,) each, and
+    the median (x, y) of each cluster's events, (L, 2) px."""
+    if len(x) == 0:
+        return np.empty(0, np.int64), np.empty((0, 2))
+    keys, pixel_of, events_at = np.unique(grid.keys(x, y), return_inverse=True, return_counts=True)
+    pixel_labels, n = grid.dbscan(keys, events_at, eps_px, min_samples)
+    labels = pixel_labels[pixel_of]
     keep = labels >= 0
     centres = np.column_stack(
-        [group_median(labels[keep], xy[keep, 0], n), group_median(labels[keep], xy[keep, 1], n)]
+        [
+            group_median(labels[keep], np.asarray(x)[keep], n),
+            group_median(labels[keep], np.asarray(y)[keep], n),
+        ]
     )
     return labels, centres
 
@@ -67,12 +80,11 @@ class DbscanDetector(Detector):
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
         _, steps = scheme_windows(events, p)
-        book = ClusterBook()
+        book, grid = ClusterBook(), PixelGrid(events.width, events.height)
         for k, _, _, window in steps:
             if len(window) < p.min_samples:
                 continue
-            xy = np.column_stack([window.x, window.y]).astype(float)
-            labels, centres = local_clusters(xy, p.eps_px, p.min_samples)
+            labels, centres = local_clusters(grid, window.x, window.y, p.eps_px, p.min_samples)
             if not len(centres):
                 continue
             live_ids, live_pos = book.live(k)
@@ -86,9 +98,8 @@ class DbscanDetector(Detector):
                 centres,
                 continues,
                 window.t[rows],
-                xy[rows, 0],
-                xy[rows, 1],
+                window.x[rows].astype(float),
+                window.y[rows].astype(float),
                 np.ones(int(rows.sum())),
             )
-        table = book.table("events")
-        return prune(table, p)
+        return prune(book.columns(), "events", p)

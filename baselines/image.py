@@ -3,25 +3,33 @@
 Per window of dt: pseudo-frame (255 where an event fell, 1 elsewhere), a normalised disc
 (circular averaging) filter of radius ``disc_radius_px``, Otsu's threshold, 8-connected
 components, regions of more than ``min_area_px`` pixels; the region's centroid at the window's
-centre time is the detection. Detections are matched frame to frame by a Hungarian assignment
-within ``match_px``. The events inside each region stay with the cluster (kind 'events') for the
-position correction; trackers measure the detections (kind 'points').
+centre time is the detection.
+
+The filter, the threshold and the labelling are computed sparsely (`pixel_grid`): the filtered
+frame is 1 + 254 c / K at a pixel that c of the disc's K pixels cover with events, and exactly 1
+everywhere else, so Otsu's threshold follows from the covered pixels' counts and the number of
+untouched ones. Outside the sensor the pseudo-frame counts as background (1), and Otsu works on
+the K + 1 exact grey levels rather than their 8-bit roundings.
+
+Detections are matched frame to frame by a Hungarian assignment within ``match_px``. The events
+inside each region stay with the cluster (kind 'events') for the position correction; trackers
+measure the detections (kind 'points').
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
 from stella_bench.events import EventStream
 from stella_bench.plugins import Detector, check_fields, param
+from stella_bench.schema import CLUSTER_KINDS
 
 from .dbscan import SchemeParams
-from .representations import pseudo_frame
+from .pixel_grid import PixelGrid
 from .scheme import ClusterBook, prune, scheme_windows
 
 __all__ = ["ImageDetector", "ImageParams", "match_hungarian"]
@@ -35,12 +43,6 @@ class ImageParams(SchemeParams):
     def __post_init__(self) -> None:
         super().__post_init__()
         check_fields(self, non_negative=("disc_radius_px", "min_area_px"))
-
-
-def _disc(radius: int) -> np.ndarray:
-    offsets = np.arange(-radius, radius + 1)
-    kernel = (offsets[:, None] ** 2 + offsets[None, :] ** 2 <= radius**2).astype(np.float32)
-    return kernel / kernel.sum()
 
 
 def match_hungarian(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray]:
@@ -63,38 +65,31 @@ class ImageDetector(Detector):
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
         _, steps = scheme_windows(events, p)
-        kernel = _disc(p.disc_radius_px)
+        grid = PixelGrid(events.width, events.height)
         points, support = ClusterBook(), []
         for k, t0, t1, window in steps:
             if len(window) == 0:
                 continue
-            frame = pseudo_frame(window)
-            smooth = cv2.filter2D(frame, -1, kernel, borderType=cv2.BORDER_CONSTANT)
-            _, binary = cv2.threshold(smooth, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-            n, labels, stats, centroids = cv2.connectedComponentsWithStats(binary, connectivity=8)
-            keep = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] > p.min_area_px) + 1
-            if not len(keep):
+            centres, under = grid.disc_regions(grid.keys(window.x, window.y), p.disc_radius_px, p.min_area_px)
+            if not len(centres):
                 continue
-            centres = centroids[keep]
+            n = len(centres)
             live_ids, live_pos = points.live(k)
-            continues = np.full(len(keep), -1, np.int64)
+            continues = np.full(n, -1, np.int64)
             i_new, i_live = match_hungarian(centres, live_pos, p.match_px)
             continues[i_new] = live_ids[i_live]
-            t_mid = np.full(len(keep), (t0 + t1) / 2)
+            t_mid = np.full(n, (t0 + t1) / 2)
             points.add_window(
                 k,
-                np.arange(len(keep)),
+                np.arange(n),
                 centres,
                 continues,
                 t_mid,
                 centres[:, 0],
                 centres[:, 1],
-                np.ones(len(keep)),
+                np.ones(n),
             )
             # The events under each kept region, for the position correction.
-            region = np.full(n, -1, np.int64)
-            region[keep] = np.arange(len(keep))
-            under = region[labels[window.y, window.x]]
             support.append(
                 (
                     points.last_ids[under[under >= 0]],
@@ -104,21 +99,14 @@ class ImageDetector(Detector):
                     k,
                 )
             )
-        table = points.table("points")
+        # One table: the detections (kind 'points') and the events under them (kind 'events').
+        parts = [points.columns()]
         if support:
             ids, t, x, y = (np.concatenate([s[i] for s in support]) for i in range(4))
             win = np.concatenate([np.full(len(s[1]), s[4], np.int64) for s in support])
-            extra = pd.DataFrame(
-                {
-                    "cluster_id": ids,
-                    "t": t * 1e-6,
-                    "x": x.astype(float),
-                    "y": y.astype(float),
-                    "weight": 0.0,
-                    "kind": "events",
-                    "window": win,
-                }
-            )
-            table = pd.concat([table, extra], ignore_index=True)
+            parts.append((ids, t.astype(float), x.astype(float), y.astype(float), np.zeros(len(ids)), win))
+        codes = np.array([CLUSTER_KINDS.index("points"), CLUSTER_KINDS.index("events")], np.int8)
+        kinds = np.repeat(codes[: len(parts)], [len(part[0]) for part in parts])
+        columns = tuple(np.concatenate(c) for c in zip(*parts, strict=True))
         # Pruning counts events, as for the other detectors: the supporting events are the count.
-        return prune(table, p)
+        return prune(columns, kinds, p)

@@ -1,5 +1,9 @@
 """The KD-tree detector: live clusters grab the events in a ball around their last position; the
-events left over are clustered by DBSCAN into new clusters."""
+events left over are clustered by DBSCAN into new clusters.
+
+STELLA queries a KD-tree for each ball; here the balls are walked on the pixel grid
+(`pixel_grid.PixelGrid.claim`), which gives the same events without building a tree per window.
+"""
 
 from __future__ import annotations
 
@@ -7,12 +11,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from scipy.spatial import cKDTree
 
 from stella_bench.events import EventStream
 from stella_bench.plugins import Detector, check_fields, param
 
 from .dbscan import DbscanParams, local_clusters
+from .pixel_grid import PixelGrid
 from .scheme import ClusterBook, group_median, prune, scheme_windows
 
 __all__ = ["KdtreeDetector", "KdtreeParams"]
@@ -30,22 +34,13 @@ class KdtreeParams(DbscanParams):
         check_fields(self, non_negative=("ball_extra_px",), at_least_one=("min_ball_events",))
 
 
-def claim(xy: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
-    """For each point (N, 2), the index of the nearest centre (L, 2) within ``radius``, or -1."""
-    owner = np.full(len(xy), -1, np.int64)
-    if len(xy) == 0 or len(centres) == 0:
-        return owner
-    balls = cKDTree(xy).query_ball_point(centres, radius)
-    point = np.concatenate([np.asarray(b, np.int64) for b in balls])
-    centre = np.repeat(np.arange(len(centres)), [len(b) for b in balls])
-    if not len(point):
-        return owner
-    d = np.hypot(xy[point, 0] - centres[centre, 0], xy[point, 1] - centres[centre, 1])
-    order = np.lexsort((d, point))  # per point, the nearest claiming centre first
-    first = np.ones(len(order), bool)
-    first[1:] = point[order][1:] != point[order][:-1]
-    owner[point[order][first]] = centre[order][first]
-    return owner
+def claim(grid: PixelGrid, x: np.ndarray, y: np.ndarray, centres: np.ndarray, radius_px: float) -> np.ndarray:
+    """For each event at integer pixel (x, y), the index of the nearest centre (L, 2) within
+    ``radius_px`` (inclusive; ties to the lower index), or -1."""
+    if len(x) == 0 or len(centres) == 0:
+        return np.full(len(x), -1, np.int64)
+    keys, pixel_of = np.unique(grid.keys(x, y), return_inverse=True)
+    return grid.claim(keys, centres, radius_px)[pixel_of]
 
 
 class KdtreeDetector(Detector):
@@ -56,45 +51,48 @@ class KdtreeDetector(Detector):
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
         _, steps = scheme_windows(events, p)
-        book = ClusterBook()
+        book, grid = ClusterBook(), PixelGrid(events.width, events.height)
         radius = p.eps_px + p.ball_extra_px
         for k, _, _, window in steps:
-            xy = np.column_stack([window.x, window.y]).astype(float)
             live_ids, live_pos = book.live(k)
-            owner = claim(xy, live_pos, radius)
+            owner = claim(grid, window.x, window.y, live_pos, radius)
             counts = np.bincount(owner[owner >= 0], minlength=len(live_ids))
             kept = np.flatnonzero(counts > p.min_ball_events)
             owner = np.where(
                 np.isin(owner, kept), owner, -1
             )  # a cluster too thin to continue frees its events
-            local = np.full(len(xy), -1, np.int64)
+            local = np.full(len(window), -1, np.int64)
             local[owner >= 0] = np.searchsorted(kept, owner[owner >= 0])
             mine = owner >= 0
             rank = np.searchsorted(kept, owner[mine])
-            centres = list(
+            centres = [
                 np.column_stack(
-                    [group_median(rank, xy[mine, 0], len(kept)), group_median(rank, xy[mine, 1], len(kept))]
+                    [
+                        group_median(rank, window.x[mine], len(kept)),
+                        group_median(rank, window.y[mine], len(kept)),
+                    ]
                 )
-            )
-            continues = list(live_ids[kept])
+            ]
+            continues = [live_ids[kept]]
             rest = np.flatnonzero(owner < 0)
             if len(rest) >= p.min_samples:
-                labels, new_centres = local_clusters(xy[rest], p.eps_px, p.min_samples)
+                labels, new_centres = local_clusters(
+                    grid, window.x[rest], window.y[rest], p.eps_px, p.min_samples
+                )
                 local[rest[labels >= 0]] = len(kept) + labels[labels >= 0]
-                centres += list(new_centres)
-                continues += [-1] * len(new_centres)
+                centres.append(new_centres)
+                continues.append(np.full(len(new_centres), -1, np.int64))
             rows = local >= 0
             if not rows.any():
                 continue
             book.add_window(
                 k,
                 local[rows],
-                np.array(centres).reshape(-1, 2),
-                np.array(continues, np.int64),
+                np.vstack(centres),
+                np.concatenate(continues),
                 window.t[rows],
-                xy[rows, 0],
-                xy[rows, 1],
+                window.x[rows].astype(float),
+                window.y[rows].astype(float),
                 np.ones(int(rows.sum())),
             )
-        table = book.table("events")
-        return prune(table, p)
+        return prune(book.columns(), "events", p)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 import pandas as pd
 
@@ -19,6 +18,7 @@ from stella_bench.events import EventStream
 from stella_bench.plugins import Detector, check_fields, param
 
 from .dbscan import SchemeParams
+from .pixel_grid import PixelGrid, lookup
 from .scheme import ClusterBook, prune, scheme_windows
 
 __all__ = ["PixelwiseDetector", "PixelwiseParams"]
@@ -44,42 +44,37 @@ class PixelwiseDetector(Detector):
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
         stream, steps = scheme_windows(events, p)
-        width, height = stream.width, stream.height
+        grid = PixelGrid(stream.width, stream.height)
         extend = round(p.overlap * p.dt_s * 1e6)
         book = ClusterBook()
-        owner = np.full(width * height, -1, np.int64)  # previous window's cluster of each active pixel
-        centre = {}  # previous window's cluster centres
+        # The previous window's region pixels (sorted keys), their clusters, and the clusters' centres.
+        owned_keys, owners, centre = np.empty(0, np.int64), np.empty(0, np.int64), {}
         previous_window = -2
         for k, t0, t1, window in steps:
             extended = stream.window(t0 - extend, t1)
-            mask = np.zeros((height, width), np.uint8)
-            mask[extended.y, extended.x] = 1
-            _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=4)
-            big = stats[:, cv2.CC_STAT_AREA] >= p.min_pixels
-            big[0] = False  # the background
-            label = labels.ravel()
-            pixels = np.flatnonzero(big[label])
+            active = np.unique(grid.keys(extended.x, extended.y))
+            labels, n = grid.components(active, 4)
+            big = np.bincount(labels, minlength=n) >= p.min_pixels
+            pixels = active[big[labels]]
             if previous_window != k - 1:
-                owner[:] = -1
+                owned_keys, owners = np.empty(0, np.int64), np.empty(0, np.int64)
+            previous_window = k
             if not len(pixels):
-                owner[:] = -1
-                previous_window = k
+                owned_keys, owners = np.empty(0, np.int64), np.empty(0, np.int64)
                 continue
-            region = label[pixels]
-            cluster = self._continued(region, owner[pixels], pixels, width, len(stats), centre)
+            region = labels[big[labels]]
+            before = lookup(owned_keys, owners, pixels)
+            cluster = self._continued(region, before, pixels, stream.width, n, centre)
             # Regions without overlap: one new cluster each (local ids below the global ones).
             local_keys = np.where(cluster >= 0, cluster, -1 - region)
             keys, local = np.unique(local_keys, return_inverse=True)
             continues = np.where(keys >= 0, keys, -1)
-            px, py = pixels % width, pixels // width
+            px, py = grid.xy(pixels)
             centres = np.column_stack(
                 [np.bincount(local, px) / np.bincount(local), np.bincount(local, py) / np.bincount(local)]
             )
             # This window's own events on the regions' pixels.
-            flat = window.y.astype(np.int64) * width + window.x
-            pixel_local = np.full(width * height, -1, np.int64)
-            pixel_local[pixels] = local
-            row_local = pixel_local[flat]
+            row_local = lookup(pixels, local, grid.keys(window.x, window.y))
             rows = row_local >= 0
             book.add_window(
                 k,
@@ -91,12 +86,9 @@ class PixelwiseDetector(Detector):
                 window.y[rows].astype(float),
                 np.ones(int(rows.sum())),
             )
-            owner[:] = -1
-            owner[pixels] = book.last_ids[local]
+            owned_keys, owners = pixels, book.last_ids[local]
             centre = dict(zip(book.last_ids.tolist(), centres.tolist(), strict=True))
-            previous_window = k
-        table = book.table("events")
-        return prune(table, p)
+        return prune(book.columns(), "events", p)
 
     @staticmethod
     def _continued(region, before, pixels, width, n_labels, centre) -> np.ndarray:
@@ -109,9 +101,9 @@ class PixelwiseDetector(Detector):
         overlap = before >= 0
         if not overlap.any():
             return cluster
-        pairs, count = np.unique(
-            np.column_stack([region[overlap], before[overlap]]), axis=0, return_counts=True
-        )
+        # Distinct (region, previous cluster) pairs, packed in one int64 (unique over rows is slow).
+        packed, count = np.unique((region[overlap] << 32) | before[overlap], return_counts=True)
+        pairs = np.column_stack([packed >> 32, packed & 0xFFFFFFFF])
         # Each previous cluster goes to its largest overlapping region only.
         order = np.lexsort((-count, pairs[:, 1]))
         first = np.ones(len(order), bool)

@@ -11,6 +11,7 @@ import pandas as pd
 from scipy.spatial import cKDTree
 
 from stella_bench.events import EventStream
+from stella_bench.schema import CLUSTER_KINDS
 
 __all__ = [
     "ClusterBook",
@@ -19,6 +20,7 @@ __all__ = [
     "prune",
     "scheme_windows",
     "stitch_and_prune",
+    "surviving_clusters",
     "windows",
 ]
 
@@ -26,8 +28,16 @@ __all__ = [
 def group_median(group: np.ndarray, values: np.ndarray, n_groups: int) -> np.ndarray:
     """Median of ``values`` within each group 0 .. n_groups-1 (numpy's median: the mean of the two
     middle values for an even count; NaN for an empty group), without a Python loop per group."""
-    order = np.lexsort((values, group))
-    g, v = group[order], values[order]
+    group = np.asarray(group, np.int64)
+    values = np.asarray(values)
+    if values.dtype.kind in "iu" and (len(values) == 0 or (values.min() >= 0 and values.max() < 2**31)):
+        # Pixel coordinates: one sort of (group, value) packed in an int64, several times faster
+        # than lexsort.
+        key = np.sort((group << 32) | values.astype(np.int64))
+        g, v = key >> 32, (key & 0xFFFFFFFF).astype(float)
+    else:
+        order = np.lexsort((values, group))
+        g, v = group[order], values[order].astype(float)
     start = np.searchsorted(g, np.arange(n_groups))
     count = np.bincount(g, minlength=n_groups)
     out = np.full(n_groups, np.nan)
@@ -58,23 +68,37 @@ def scheme_windows(
     return stream, windows(stream, round(params.dt_s * 1e6))
 
 
-def prune(table: pd.DataFrame, params) -> pd.DataFrame:
-    """`stitch_and_prune` with a detector's ``stitch_px``, ``min_windows`` and ``min_events``."""
-    return stitch_and_prune(
-        table, stitch_px=params.stitch_px, min_windows=params.min_windows, min_events=params.min_events
+def prune(columns: tuple[np.ndarray, ...], kinds: str | np.ndarray, params) -> pd.DataFrame:
+    """The detector's cluster table: `surviving_clusters` with its ``stitch_px``, ``min_windows``
+    and ``min_events`` applied to `ClusterBook.columns` arrays, and only the kept rows made into
+    a DataFrame (building the full table first cost a detector a fifth of its time).
+
+    ``kinds``: one kind for every row, or each row's index into `CLUSTER_KINDS`."""
+    ids, _, x, y, _, window = columns
+    keep, new_ids = surviving_clusters(
+        ids,
+        window,
+        x,
+        y,
+        stitch_px=params.stitch_px,
+        min_windows=params.min_windows,
+        min_events=params.min_events,
     )
+    if isinstance(kinds, str):
+        codes = np.full(int(keep.sum()), CLUSTER_KINDS.index(kinds), np.int8)
+    else:
+        codes = np.asarray(kinds, np.int8)[keep]
+    return ClusterBook.frame((new_ids, *(c[keep] for c in columns[1:])), codes)
 
 
 def match_nearest(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray]:
-    """One-to-one nearest-neighbour matching of points ``a`` (N, 2) to ``b`` (M, 2) within the gate:
-    the closest pair is matched first, then the closest of the rest ("closest wins").
+    """One-to-one nearest-neighbour matching of points ``a`` (N, 2) to ``b`` (M, 2) within the gate
+    (distance < gate_px): the closest pair is matched first, then the closest of the rest
+    ("closest wins"); equal distances go to the lower index of ``a``, then of ``b``.
 
     Returns the matched index pairs (ia, ib)."""
-    if len(a) == 0 or len(b) == 0:
-        return np.empty(0, np.int64), np.empty(0, np.int64)
-    d = np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])
-    ia, ib = np.nonzero(d < gate_px)
-    order = np.argsort(d[ia, ib], kind="stable")
+    ia, ib, d = _pairs_within(a, b, gate_px)
+    order = np.lexsort((ib, ia, d))
     used_a, used_b = np.zeros(len(a), bool), np.zeros(len(b), bool)
     keep = []
     for i in order:
@@ -83,6 +107,19 @@ def match_nearest(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndar
             keep.append(i)
     keep = np.asarray(keep, np.int64)
     return ia[keep], ib[keep]
+
+
+def _pairs_within(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Index pairs (ia, ib) of points closer than ``gate_px`` and their distances, from two KD-trees
+    (a dense N x M matrix cost most of a window's time with hundreds of live clusters)."""
+    a, b = np.asarray(a, float).reshape(-1, 2), np.asarray(b, float).reshape(-1, 2)
+    if len(a) == 0 or len(b) == 0:
+        return np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0)
+    found = cKDTree(a).sparse_distance_matrix(cKDTree(b), gate_px, output_type="ndarray")
+    ia, ib = found["i"].astype(np.int64), found["j"].astype(np.int64)
+    d = np.hypot(a[ia, 0] - b[ib, 0], a[ia, 1] - b[ib, 1])
+    close = d < gate_px
+    return ia[close], ib[close], d[close]
 
 
 class ClusterBook:
@@ -155,22 +192,34 @@ class ClusterBook:
         """Global ids of the local clusters of the window added last, in local order."""
         return self._live_ids
 
+    def columns(self) -> tuple[np.ndarray, ...]:
+        """The rows as arrays (cluster id, t in us, x, y, weight, window), in the order added."""
+        if not self._parts:
+            return (np.empty(0, np.int64),) + (np.empty(0),) * 4 + (np.empty(0, np.int64),)
+        return tuple(np.concatenate(c) for c in zip(*self._parts, strict=True))
+
     def table(self, kind: str) -> pd.DataFrame:
         """The cluster table (t in s) with an extra ``window`` column, rows in the order added."""
-        if not self._parts:
-            cols = [np.empty(0, np.int64)] + [np.empty(0)] * 4 + [np.empty(0, np.int64)]
-        else:
-            cols = [np.concatenate(c) for c in zip(*self._parts, strict=True)]
+        columns = self.columns()
+        return self.frame(columns, np.full(len(columns[0]), CLUSTER_KINDS.index(kind), np.int8))
+
+    @staticmethod
+    def frame(columns, kind_codes: np.ndarray) -> pd.DataFrame:
+        """A cluster table from arrays (cluster id, t in us, x, y, weight, window) and the index of
+        each row's kind in `CLUSTER_KINDS` (a categorical column: a million strings cost pandas a
+        tenth of a second, a categorical nothing)."""
+        ids, t_us, x, y, weight, window = columns
         return pd.DataFrame(
             {
-                "cluster_id": cols[0],
-                "t": cols[1] * 1e-6,
-                "x": cols[2],
-                "y": cols[3],
-                "weight": cols[4],
-                "kind": np.full(len(cols[0]), kind, dtype=object),
-                "window": cols[5],
-            }
+                "cluster_id": ids,
+                "t": t_us * 1e-6,
+                "x": x,
+                "y": y,
+                "weight": weight,
+                "kind": pd.Categorical.from_codes(kind_codes, categories=CLUSTER_KINDS),
+                "window": window,
+            },
+            copy=False,  # fresh arrays: consolidating them into one block costs 0.1 s per million rows
         )
 
 
@@ -179,48 +228,99 @@ def stitch_and_prune(
 ) -> pd.DataFrame:
     """Join a cluster that ends to one that starts in the next window within ``stitch_px`` (closest
     first, one-to-one, chains allowed), then drop clusters with fewer than ``min_windows`` windows
-    or fewer than ``min_events`` rows. Cluster ids are renumbered 0 .. n-1 in order of appearance."""
+    or fewer than ``min_events`` rows. Cluster ids are renumbered 0 .. n-1 in order of appearance.
+
+    Works on numpy arrays throughout (`surviving_clusters`): pandas' groupby and reindex took a
+    quarter of a detector's time on a million rows."""
     if len(table) == 0:
         return table
-    g = table.groupby("cluster_id", sort=True)
-    first_w, last_w = g["window"].min(), g["window"].max()
-    ids = first_w.index.to_numpy()
+    keep, new_ids = surviving_clusters(
+        table["cluster_id"].to_numpy(),
+        table["window"].to_numpy(),
+        table["x"].to_numpy(),
+        table["y"].to_numpy(),
+        stitch_px=stitch_px,
+        min_windows=min_windows,
+        min_events=min_events,
+    )
+    out = table[keep].reset_index(drop=True)
+    out["cluster_id"] = new_ids
+    return out
 
-    def position_in(window_of: pd.Series) -> np.ndarray:  # median (x, y) of each cluster in one window
-        rows = table[table["window"].to_numpy() == window_of.reindex(table["cluster_id"]).to_numpy()]
-        return rows.groupby("cluster_id")[["x", "y"]].median().reindex(ids).to_numpy()
+
+def surviving_clusters(
+    cluster_id: np.ndarray,
+    window: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    *,
+    stitch_px: float,
+    min_windows: int,
+    min_events: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """`stitch_and_prune` on the rows' arrays (N,): the mask of rows kept and their new cluster
+    ids (0 .. n-1 in order of appearance)."""
+    if len(cluster_id) == 0:
+        return np.zeros(0, bool), np.empty(0, np.int64)
+    cluster_id = np.asarray(cluster_id)
+    if cluster_id.dtype.kind in "iu" and cluster_id.min() >= 0 and cluster_id.max() < 4 * len(cluster_id):
+        cid = cluster_id.astype(np.int64)  # a detector's ids, 0 .. n-1: no sort needed
+        n = int(cid.max()) + 1
+    else:
+        _, cid = np.unique(cluster_id, return_inverse=True)
+        n = int(cid.max()) + 1
+    present = np.flatnonzero(np.bincount(cid, minlength=n))
+    first_w = np.full(n, np.iinfo(np.int64).max)
+    last_w = np.full(n, np.iinfo(np.int64).min)
+    np.minimum.at(first_w, cid, window)
+    np.maximum.at(last_w, cid, window)
+
+    def position_in(window_of: np.ndarray) -> np.ndarray:  # median (x, y) of each cluster in one window
+        rows = window == window_of[cid]
+        return np.column_stack([group_median(cid[rows], x[rows], n), group_median(cid[rows], y[rows], n)])
 
     end_pos, start_pos = position_in(last_w), position_in(first_w)
     # Candidates: B starts in the window right after A ends, within stitch_px. One KD-tree query
     # over (x, y, window * stride), stride > stitch_px, pairs only ends and starts of one boundary
     # (an all-pairs matrix over thousands of clusters would not fit in memory).
     stride = 4.0 * stitch_px
-    ends = np.column_stack([end_pos, (last_w.to_numpy() + 1) * stride])
-    starts = np.column_stack([start_pos, first_w.to_numpy() * stride])
+    ends = np.column_stack([end_pos, (last_w + 1) * stride])[present]
+    starts = np.column_stack([start_pos, first_w * stride])[present]
     found = cKDTree(ends).sparse_distance_matrix(cKDTree(starts), stitch_px, output_type="ndarray")
-    ia, ib = found["i"].astype(np.int64), found["j"].astype(np.int64)
-    same = last_w.to_numpy()[ia] + 1 == first_w.to_numpy()[ib]
+    ia, ib = present[found["i"].astype(np.int64)], present[found["j"].astype(np.int64)]
+    same = last_w[ia] + 1 == first_w[ib]
     ia, ib = ia[same], ib[same]
     pair_d = np.hypot(end_pos[ia, 0] - start_pos[ib, 0], end_pos[ia, 1] - start_pos[ib, 1])
-    ia, ib, pair_d = ia[pair_d < stitch_px], ib[pair_d < stitch_px], pair_d[pair_d < stitch_px]
-    parent = {int(c): int(c) for c in ids}
-    used_a, used_b = set(), set()
-    for i in np.argsort(pair_d, kind="stable"):
-        a, b = int(ids[ia[i]]), int(ids[ib[i]])
-        if a not in used_a and b not in used_b:
-            used_a.add(a)
-            used_b.add(b)
+    close = pair_d < stitch_px
+    ia, ib, pair_d = ia[close], ib[close], pair_d[close]
+    parent = np.arange(n)
+    used_a, used_b = np.zeros(n, bool), np.zeros(n, bool)
+    for i in np.lexsort((ib, ia, pair_d)):  # closest first; ties to the lower ids
+        a, b = ia[i], ib[i]
+        if not used_a[a] and not used_b[b]:
+            used_a[a] = used_b[b] = True
             parent[b] = a
-
-    def root(c: int) -> int:
-        while parent[c] != c:
-            c = parent[c]
-        return c
-
-    merged = table["cluster_id"].map({c: root(c) for c in parent}).to_numpy()
-    table = table.assign(cluster_id=merged)
-    g = table.groupby("cluster_id")
-    keep = (g["window"].nunique() >= min_windows) & (g.size() >= min_events)
-    table = table[table["cluster_id"].isin(keep.index[keep.to_numpy()])]
-    new_ids = {c: i for i, c in enumerate(pd.unique(table["cluster_id"]))}
-    return table.assign(cluster_id=table["cluster_id"].map(new_ids).astype(np.int64)).reset_index(drop=True)
+    root = parent.copy()
+    while True:  # follow chains A <- B <- C to their first cluster
+        nxt = parent[root]
+        if np.array_equal(nxt, root):
+            break
+        root = nxt
+    merged = root[cid]
+    # Windows per merged cluster: distinct (cluster, window) pairs.
+    w = window - window.min()
+    span = int(w.max()) + 1
+    pair = merged * span + w
+    distinct = np.ones(len(pair), bool)  # rows come window by window: drop repeats of the row before
+    distinct[1:] = pair[1:] != pair[:-1]
+    n_windows = np.bincount(np.unique(pair[distinct]) // span, minlength=n)
+    keep_cluster = (n_windows >= min_windows) & (np.bincount(merged, minlength=n) >= min_events)
+    keep = keep_cluster[merged]
+    kept = merged[keep]
+    # New ids 0 .. m-1 in order of each kept cluster's first row.
+    first_row = np.full(n, len(kept))
+    np.minimum.at(first_row, kept, np.arange(len(kept)))
+    survivors = np.flatnonzero(first_row < len(kept))
+    rank = np.empty(n, np.int64)
+    rank[survivors[np.argsort(first_row[survivors], kind="stable")]] = np.arange(len(survivors))
+    return keep, rank[kept]
