@@ -68,12 +68,19 @@ def _ratio(num: float, den: float) -> float:
     return float(num) / float(den) if den > 0 else float("nan")
 
 
-def _finalize(stats: dict, errors: dict[str, np.ndarray]) -> dict[str, float]:
-    n_pairs, n_gt, n_pred = stats["n_pairs"], stats["n_gt_instants"], stats["n_pred_instants"]
-    metrics: dict[str, float] = {
+def error_metrics(errors: dict[str, np.ndarray]) -> dict[str, float]:
+    """The metrics that are order statistics of the per-pair errors (medians, percentiles, skewness)."""
+    return {
         **error_summary(errors["xy"], "xy"),
         **error_summary(errors["u"], "u"),
         "medae_u_rel": float(np.median(errors["u_rel"])) if len(errors["u_rel"]) else float("nan"),
+    }
+
+
+def stat_metrics(stats: dict) -> dict[str, float]:
+    """The metrics that are functions of the summable statistics alone."""
+    n_pairs, n_gt, n_pred = stats["n_pairs"], stats["n_gt_instants"], stats["n_pred_instants"]
+    return {
         "t_covered": _ratio(n_pairs, n_gt),
         "n_tracks_over_n_gt": _ratio(stats["n_pred_tracks"], stats["n_gt_tracks"]),
         "n_dropped_outliers": int(stats["n_dropped_outliers"]),
@@ -91,6 +98,10 @@ def _finalize(stats: dict, errors: dict[str, np.ndarray]) -> dict[str, float]:
         "idf1": _ratio(2 * stats["id_tp"], n_gt + n_pred),
         **isbi_finalize(stats),
     }
+
+
+def _finalize(stats: dict, errors: dict[str, np.ndarray]) -> dict[str, float]:
+    metrics = {**error_metrics(errors), **stat_metrics(stats)}
     return {name: metrics[name] for name in METRICS}
 
 
