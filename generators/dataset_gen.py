@@ -19,8 +19,10 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from stella_bench._atomic import atomic_write_text
+from stella_bench._validation import check_choice
 from stella_bench._version import __version__
 from stella_bench.dataset import MANIFEST_NAME, Manifest, read_manifest, sequence_entry, write_manifest
+from stella_bench.executors import EXECUTORS, dask_client
 from stella_bench.sequence import open_sequence, write_sequence
 
 from .params import resolve_params
@@ -109,6 +111,8 @@ def generate_dataset(
     seed: int = 0,
     n_sequences: int | None = None,
     workers: int = 1,
+    executor: str = "local",
+    scheduler: str | None = None,
     overrides: dict[str, Any] | None = None,
     frames: bool = False,
     force: bool = False,
@@ -127,7 +131,12 @@ def generate_dataset(
     n_sequences : int, optional
         Make only the first n sequences of the preset (they equal those of the full set).
     workers : int
-        Processes making sequences in parallel.
+        Processes making sequences in parallel (local), or LocalCluster workers (dask).
+    executor : {'local', 'dask'}
+        Where the sequences are made: a local process pool, or a Dask cluster (`scheduler`, or a
+        LocalCluster when None). The folder must be on a file system the Dask workers share.
+    scheduler : str, optional
+        A ``distributed`` scheduler address (executor 'dask').
     overrides : dict, optional
         Parameter values on top of the preset (``--set``).
     frames : bool
@@ -151,6 +160,9 @@ def generate_dataset(
         raise ValueError(f"sequences must be an integer >= 1; got {n!r}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an integer >= 1; got {workers!r}")
+    check_choice("executor", executor, EXECUTORS)
+    if scheduler is not None and executor != "dask":
+        raise ValueError("--scheduler needs --executor dask")
     if frames and params["route"] != "rendered":
         raise ValueError(
             "--frames needs the rendered route (route=rendered); the analytic route has no frames"
@@ -165,7 +177,20 @@ def generate_dataset(
     todo = [i for i in range(n) if force or not _is_complete(out / _file_name(i), params, seed, i)]
 
     bar = tqdm(total=n, initial=n - len(todo), desc=f"generate {preset}", unit="seq", disable=not progress)
-    if workers == 1 or len(todo) <= 1:
+    if executor == "dask" and todo:
+        with dask_client(scheduler, workers) as client:
+            from distributed import as_completed as dask_completed
+
+            futures = [
+                client.submit(
+                    _make_sequence, str(out.resolve()), i, params, seed, splits[i], frames, False, pure=False
+                )
+                for i in todo
+            ]
+            for future in dask_completed(futures):
+                future.result()
+                bar.update()
+    elif workers == 1 or len(todo) <= 1:
         for i in todo:
             _make_sequence(str(out), i, params, seed, splits[i], frames, progress)
             bar.update()

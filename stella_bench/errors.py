@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["USER_INPUT_ERRORS", "DataFileError"]
+__all__ = ["USER_INPUT_ERRORS", "DataFileError", "InvalidOutputError"]
 
 
 class DataFileError(ValueError):
@@ -26,6 +26,13 @@ class DataFileError(ValueError):
         self.path = os.fspath(path)
         self.problem = problem
         super().__init__(f"{self.path}: {problem}")
+
+
+class InvalidOutputError(ValueError):
+    """A plugin returned a table that fails its schema (a missing column, a wrong dtype, NaN).
+
+    The runner records such a cell as ``invalid`` rather than ``failed``: the plugin ran, but what
+    it produced cannot be scored."""
 
 
 #: What the CLI reports in one line with exit status 2. ``ValueError`` covers the validation of

@@ -26,14 +26,24 @@ from __future__ import annotations
 
 import dataclasses
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from typing import Any, ClassVar, get_type_hints
 
 import pandas as pd
 
+from .errors import InvalidOutputError
 from .events import EventStream
 from .schema import CLUSTER_COLUMNS, empty_table, validate_clusters, validate_tracks
 
-__all__ = ["Detector", "Tracker", "check_fields", "describe_params", "measurements", "param"]
+__all__ = [
+    "Detector",
+    "Tracker",
+    "check_fields",
+    "checked_output",
+    "describe_params",
+    "measurements",
+    "param",
+]
 
 
 def param(default: Any, unit: str, description: str) -> Any:
@@ -95,6 +105,14 @@ def _coerce(kind: str, owner: str, name: str, value: Any, expected: Any) -> Any:
     return value
 
 
+def checked_output(kind: str, name: str, validate: Callable[[Any], Any], table: Any) -> Any:
+    """``validate(table)``, its ``ValueError`` raised as `InvalidOutputError` naming the plugin."""
+    try:
+        return validate(table)
+    except ValueError as exc:
+        raise InvalidOutputError(f"{kind} {name!r} returned an invalid table: {exc}") from None
+
+
 class _Configured(ABC):
     kind: ClassVar[str] = "plugin"
     name: ClassVar[str]
@@ -131,7 +149,7 @@ class Detector(_Configured):
             raise ValueError(f"detector {self.name!r} needs an EventStream; got {type(events).__name__}")
         if len(events) == 0:
             return empty_table(CLUSTER_COLUMNS)
-        return validate_clusters(self._detect(events))
+        return checked_output("detector", self.name, validate_clusters, self._detect(events))
 
     @abstractmethod
     def _detect(self, events: EventStream) -> pd.DataFrame:
@@ -157,7 +175,7 @@ class Tracker(_Configured):
     def run(self, clusters: pd.DataFrame, events: EventStream | None = None) -> pd.DataFrame:
         """Turn each cluster into track samples; the result is validated before it is returned."""
         validate_clusters(clusters)
-        return validate_tracks(self._track(clusters, events))
+        return checked_output("tracker", self.name, validate_tracks, self._track(clusters, events))
 
     @abstractmethod
     def _track(self, clusters: pd.DataFrame, events: EventStream | None) -> pd.DataFrame:

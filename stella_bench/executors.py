@@ -1,0 +1,266 @@
+"""Executors: run a grid's tasks on local worker processes or on a Dask cluster.
+
+Both take the detection tasks and the tracking tasks (each naming the detection it needs) and call
+``on_done(task, status)`` as tasks finish. Detections run first; a tracking task starts once its
+detection is stored. Results go to the results store by the task itself, so the order in which
+tasks finish never changes what is written: same data, same results, whatever the executor or
+the number of workers.
+
+``local``: worker processes of our own rather than ``concurrent.futures``, because a task that
+hangs must be stopped: the worker running it is killed at the timeout, the task recorded as
+``timeout``, and a fresh worker takes its place. A worker that dies (a plugin's segfault or
+``os._exit``) costs only its task, recorded as ``failed``.
+
+``dask``: the same tasks on a ``distributed`` scheduler. A Dask worker cannot be killed from the
+client, so there a task runs in a thread of the worker and is recorded as ``timeout`` when it
+overruns; the thread of a plugin that truly hangs keeps that worker slot busy until it returns
+(restart the cluster's workers afterwards).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from multiprocessing.connection import wait
+from typing import Any
+
+from .tasks import DetectTask, TrackTask, execute, record_timeout
+
+__all__ = ["EXECUTORS", "dask_client", "run_dask", "run_local"]
+
+EXECUTORS = ("local", "dask")
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+OnDone = Callable[[Any, str], None]
+
+
+@contextlib.contextmanager
+def _one_thread_per_worker() -> Iterator[None]:
+    """Children inherit single-threaded numeric libraries: N workers on N cores, not N x N threads."""
+    saved = {var: os.environ.get(var) for var in _THREAD_VARS}
+    for var in _THREAD_VARS:
+        os.environ.setdefault(var, "1")
+    try:
+        yield
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
+
+
+def _worker_main(conn) -> None:  # pragma: no cover - runs in the child process
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            return
+        try:
+            result = execute(task)["status"]
+        except BaseException as exc:  # the store itself failed (disk full, ...): report, go on
+            result = f"error: {type(exc).__name__}: {exc}"
+        try:
+            conn.send(result)
+        except (BrokenPipeError, OSError):
+            return
+
+
+class _Worker:
+    def __init__(self, ctx) -> None:
+        self.conn, child = ctx.Pipe()
+        with _one_thread_per_worker():
+            self.process = ctx.Process(target=_worker_main, args=(child,), daemon=True)
+            self.process.start()
+        child.close()
+        self.task: Any = None
+        self.started = 0.0
+
+    def give(self, task) -> None:
+        self.task, self.started = task, time.monotonic()
+        self.conn.send(task)
+
+    def stop(self, kill: bool = False) -> None:
+        if kill:
+            self.process.kill()
+        else:
+            with contextlib.suppress(OSError, BrokenPipeError):
+                self.conn.send(None)
+        self.process.join(timeout=5)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join()
+        self.conn.close()
+
+
+class _Schedule:
+    """Detections first; a tracking task becomes ready when its detection is stored."""
+
+    def __init__(self, detections: Sequence[DetectTask], cells: Sequence[TrackTask]) -> None:
+        pending = {d.path for d in detections}
+        self.ready: deque = deque(detections)
+        self.waiting: dict[str, list[TrackTask]] = {}
+        for cell in cells:
+            if cell.detection_path in pending:
+                self.waiting.setdefault(cell.detection_path, []).append(cell)
+            else:
+                self.ready.append(cell)
+
+    def finished(self, task) -> None:
+        if isinstance(task, DetectTask):
+            self.ready.extend(self.waiting.pop(task.path, []))
+
+
+def run_local(
+    detections: Sequence[DetectTask],
+    cells: Sequence[TrackTask],
+    *,
+    workers: int,
+    timeout_s: float | None,
+    on_done: OnDone,
+) -> None:
+    """Run the tasks on ``workers`` local processes (spawned: safe beside numba's and OpenMP's
+    threads), stopping any task that runs longer than ``timeout_s``."""
+    schedule = _Schedule(detections, cells)
+    n_tasks = len(detections) + len(cells)
+    if n_tasks == 0:
+        return
+    ctx = multiprocessing.get_context("spawn")
+    pool = [_Worker(ctx) for _ in range(max(1, min(workers, n_tasks)))]
+    try:
+        while True:
+            for worker in pool:
+                if worker.task is None and schedule.ready:
+                    worker.give(schedule.ready.popleft())
+            busy = [w for w in pool if w.task is not None]
+            if not busy:
+                break
+            wait_s = 1.0
+            if timeout_s is not None:
+                wait_s = max(0.01, min(wait_s, min(w.started + timeout_s for w in busy) - time.monotonic()))
+            ready = wait([w.conn for w in busy], timeout=wait_s)
+            for i, worker in enumerate(pool):
+                if worker.task is None:
+                    continue
+                task = worker.task
+                if worker.conn in ready:
+                    try:
+                        status = worker.conn.recv()
+                    except (EOFError, OSError):  # the worker died with the task
+                        code = worker.process.exitcode if worker.process.join(5) is None else None
+                        record_timeout(task, 0, note=f"the worker process died (exit code {code})")
+                        status = "failed"
+                        worker.stop(kill=True)
+                        pool[i] = _Worker(ctx)
+                    else:
+                        worker.task = None
+                elif timeout_s is not None and time.monotonic() - worker.started > timeout_s:
+                    worker.stop(kill=True)
+                    record_timeout(task, timeout_s)
+                    status = "timeout"
+                    pool[i] = _Worker(ctx)
+                else:
+                    continue
+                schedule.finished(task)
+                on_done(task, status)
+    finally:
+        for worker in pool:
+            worker.stop(kill=worker.task is not None)
+
+
+def _execute_with_deadline(
+    task, timeout_s: float | None, *_dependencies
+) -> str:  # pragma: no cover - on a Dask worker
+    """A Dask task: `execute` in a thread, recorded as timeout when it overruns."""
+    result: dict[str, str] = {}
+
+    def target() -> None:
+        try:
+            result["status"] = execute(task)["status"]
+        except BaseException as exc:
+            result["status"] = f"error: {type(exc).__name__}: {exc}"
+
+    thread = threading.Thread(target=target, daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    if thread.is_alive():
+        record_timeout(task, timeout_s)
+        return "timeout"
+    return result["status"]
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None, workers: int, connect_timeout_s: float = 10.0) -> Iterator[Any]:
+    """A ``distributed`` client of the scheduler at ``scheduler``, or of a LocalCluster of
+    ``workers`` single-threaded processes when no address is given (closed afterwards).
+
+    Raises
+    ------
+    ValueError
+        When the dask extra is missing, or the scheduler does not answer within the timeout.
+    """
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ValueError(
+            "the dask executor needs the optional extra: pip install 'stella-bench[dask]'"
+        ) from None
+    if scheduler is None:
+        with _one_thread_per_worker():
+            cluster = LocalCluster(
+                n_workers=max(1, workers), threads_per_worker=1, processes=True, dashboard_address=None
+            )
+        try:
+            with Client(cluster) as client:
+                yield client
+        finally:
+            cluster.close()
+        return
+    try:
+        client = Client(scheduler, timeout=connect_timeout_s)
+    except (OSError, TimeoutError) as exc:
+        raise ValueError(
+            f"cannot reach the Dask scheduler at {scheduler} within {connect_timeout_s:g} s ({exc})"
+        ) from None
+    with client:
+        yield client
+
+
+def run_dask(
+    detections: Sequence[DetectTask],
+    cells: Sequence[TrackTask],
+    *,
+    scheduler: str | None,
+    workers: int,
+    timeout_s: float | None,
+    on_done: OnDone,
+    connect_timeout_s: float = 10.0,
+) -> None:
+    """Run the tasks on a Dask cluster (`dask_client`). The results folder and the data set must
+    be on a file system the workers share."""
+    with dask_client(scheduler, workers, connect_timeout_s) as client:
+        from distributed import as_completed
+
+        by_detection, submitted = {}, {}
+        for task in detections:
+            future = client.submit(_execute_with_deadline, task, timeout_s, key=f"detect-{_key(task)}")
+            by_detection[task.path] = future
+            submitted[future] = task
+        for task in cells:
+            deps = [by_detection[task.detection_path]] if task.detection_path in by_detection else []
+            future = client.submit(_execute_with_deadline, task, timeout_s, *deps, key=f"cell-{_key(task)}")
+            submitted[future] = task
+        for future in as_completed(list(submitted)):
+            on_done(submitted[future], future.result())
+
+
+def _key(task) -> str:
+    """A Dask key unique to the task's result folder."""
+    return os.path.basename(os.path.dirname(task.path)) + "/" + os.path.basename(task.path)

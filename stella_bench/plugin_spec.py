@@ -1,0 +1,156 @@
+"""A detector or tracker as the runner sees it: name, parameter overrides, resolved parameters and
+identity (what a result's path is derived from).
+
+A registered name or a ``module:Class`` string is resolved once, in the process that plans the
+grid, so that a bad name, a class without ``run`` or a bad parameter fails before any work starts.
+The workers rebuild the instance from the same name and overrides.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import inspect
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .registry import DETECTORS, TRACKERS
+
+__all__ = ["PluginSpec", "parse_plugin_sets", "parse_value", "resolve_plugin"]
+
+_REGISTRIES = {"detector": DETECTORS, "tracker": TRACKERS}
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set`` value: JSON where it parses (numbers, true/false, null, quoted strings), else the
+    text itself."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def parse_plugin_sets(items: list[str] | None) -> dict[tuple[str, str], dict[str, Any]]:
+    """``detector.NAME.param=value`` / ``tracker.NAME.param=value`` options, by (kind, name).
+
+    NAME may itself contain dots or a ``module:Class``; the parameter is the text after the last
+    dot before ``=``."""
+    out: dict[tuple[str, str], dict[str, Any]] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        kind, _, rest = key.partition(".")
+        name, dot, param = rest.rpartition(".")
+        if not sep or kind not in _REGISTRIES or not dot or not name or not param:
+            raise ValueError(
+                f"--set {item!r}: expected detector.NAME.param=value or tracker.NAME.param=value"
+            )
+        out.setdefault((kind, name), {})[param] = parse_value(value)
+    return out
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    return repr(value)
+
+
+def _source_sha256(obj: Any) -> str | None:
+    """sha256 of the file defining a plugin from outside stella-bench, so that editing it makes
+    new results rather than reusing stale ones (stella-bench's own are covered by its version)."""
+    module = getattr(obj, "__module__", "") or ""
+    if module.split(".")[0] == "stella_bench":
+        return None
+    try:
+        path = inspect.getsourcefile(obj)
+    except TypeError:
+        return None
+    if not path or not Path(path).is_file():
+        return None
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+@dataclass(frozen=True)
+class PluginSpec:
+    """A configured detector or tracker.
+
+    Attributes
+    ----------
+    kind : str
+        'detector' or 'tracker'.
+    name : str
+        The registered name, or ``module:Class``.
+    overrides : dict
+        Parameters given by the user (``--set``), passed to the class as keyword arguments.
+    params : dict
+        Every parameter's effective value (defaults included), for the result's identity.
+    source_sha256 : str or None
+        For plugins outside stella-bench, the sha256 of their source file.
+    """
+
+    kind: str
+    name: str
+    overrides: dict[str, Any] = field(default_factory=dict)
+    params: dict[str, Any] = field(default_factory=dict)
+    source_sha256: str | None = None
+
+    @property
+    def label(self) -> str:
+        """The name, with the overridden parameters in brackets: ``dbscan[eps_px=5.0]``."""
+        if not self.overrides:
+            return self.name
+        shown = ",".join(f"{k}={self.params.get(k, v)}" for k, v in sorted(self.overrides.items()))
+        return f"{self.name}[{shown}]"
+
+    def identity(self) -> dict[str, Any]:
+        return {"name": self.name, "params": self.params, "source_sha256": self.source_sha256}
+
+    def instantiate(self) -> Any:
+        """A fresh instance (in the worker that runs it)."""
+        return _REGISTRIES[self.kind].get(self.name)(**self.overrides)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def resolve_plugin(kind: str, name: str, overrides: dict[str, Any] | None = None) -> PluginSpec:
+    """Load ``name`` (registered, or ``module:Class``), build it once with ``overrides`` and record
+    its effective parameters.
+
+    Raises
+    ------
+    ValueError
+        One line: an unknown name (listing the registered ones), a module that does not import,
+        an object without a ``run`` method, or a parameter the class refuses.
+    """
+    registry = _REGISTRIES[kind]
+    overrides = dict(overrides or {})
+    obj = registry.get(name)
+    if not inspect.isclass(obj):
+        raise ValueError(f"{kind} {name!r} must be a class with a run method; got {type(obj).__name__}")
+    if not callable(getattr(obj, "run", None)):
+        raise ValueError(f"{kind} {name!r} has no run method; a {kind} is a class with run()")
+    try:
+        instance = obj(**overrides)
+    except ValueError:
+        raise
+    except TypeError as exc:  # a class that is not a stella_bench plugin refusing a keyword
+        raise ValueError(
+            f"{kind} {name!r} does not accept the parameters {sorted(overrides)}: {exc}"
+        ) from None
+    params = getattr(instance, "params", None)
+    if dataclasses.is_dataclass(params) and not isinstance(params, type):
+        resolved = dataclasses.asdict(params)
+    elif isinstance(params, dict):
+        resolved = dict(params)
+    else:
+        resolved = dict(overrides)
+    return PluginSpec(kind, name, _jsonable(overrides), _jsonable(resolved), _source_sha256(obj))

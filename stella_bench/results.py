@@ -1,0 +1,273 @@
+"""The results store: one folder per grid cell, its path derived from what produced it.
+
+Layout of a results folder::
+
+    store.json                                        the data set the results belong to
+    detections/<sequence>/<detector>-<key>/           clusters.npz, detection.json
+    cells/<sequence>/<detector>+<tracker>-<key>/      tracks.npz, scores.npz, metrics.json, cell.json
+
+A key is the first 16 hex digits of the sha256 of the canonical JSON of everything that produced
+the result: the data set's manifest sha256, the sequence, the detector's name and effective
+parameters (and, for a plugin from outside stella-bench, its source file's sha256), the tracker's
+likewise, the scoring parameters and the stella-bench version. Equal inputs, equal path: a result
+that exists is reused; anything that changes makes a new one.
+
+Every folder is written under a temporary name (``.<name>.<random>.part``) and renamed into place
+when complete, so a reader (or a run killed with SIGKILL and started again) sees whole results or
+none. Files hold no pickles: ``.npz`` read with ``allow_pickle=False`` and JSON.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import hashlib
+import json
+import math
+import os
+import re
+import secrets
+import shutil
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ._atomic import _fsync_path, atomic_write_text
+from ._version import __version__
+from .dataset import MANIFEST_NAME, sha256_file
+from .errors import DataFileError
+from .schema import CLUSTER_KINDS
+
+__all__ = [
+    "STATUSES",
+    "ResultsStore",
+    "commit_folder",
+    "digest",
+    "read_json",
+    "read_table_npz",
+    "write_json",
+    "write_table_npz",
+]
+
+STORE_FORMAT = 1
+STORE_FILE = "store.json"
+#: A cell's outcome: scored, the plugin raised, it ran past the timeout, or its output failed the schema.
+STATUSES = ("ok", "failed", "timeout", "invalid")
+_LABEL_CHARS = re.compile(r"[^A-Za-z0-9._=,\[\]-]+")
+
+
+def digest(identity: dict[str, Any]) -> str:
+    """16 hex digits of the sha256 of ``identity`` as canonical JSON."""
+    text = json.dumps(identity, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _safe(label: str) -> str:
+    """A plugin label as a folder-name part (``module:Class`` has a colon)."""
+    return _LABEL_CHARS.sub("_", label)[:80]
+
+
+def _json_safe(value: Any) -> Any:
+    """NaN and infinities as null (strict JSON), numpy scalars as Python numbers."""
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_json(path: Path, data: Any) -> None:
+    """Strict JSON (NaN written as null), sorted keys, atomically."""
+    atomic_write_text(path, json.dumps(_json_safe(data), indent=2, sort_keys=True, allow_nan=False) + "\n")
+
+
+def read_json(path: Path) -> Any:
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DataFileError(path, f"cannot be read as JSON ({exc})") from None
+
+
+def write_table_npz(path: Path, table: pd.DataFrame) -> None:
+    """A DataFrame of numeric, bool or ``kind`` (cluster kind) columns as ``.npz``, column order kept."""
+    arrays: dict[str, np.ndarray] = {}
+    for name in table.columns:
+        column = table[name]
+        if name == "kind":  # a cluster table's kind, as codes into CLUSTER_KINDS
+            arrays["kind"] = np.asarray(pd.Categorical(column, categories=CLUSTER_KINDS).codes, np.int8)
+        else:
+            arrays[name] = column.to_numpy()
+    arrays["__columns__"] = np.array(list(table.columns))
+    with open(path, "wb") as f:
+        np.savez(f, **arrays)
+
+
+def read_table_npz(path: Path) -> pd.DataFrame:
+    with np.load(path, allow_pickle=False) as data:
+        columns = [str(c) for c in data["__columns__"]]
+        out = {}
+        for name in columns:
+            if name == "kind":
+                out[name] = pd.Categorical.from_codes(data["kind"], categories=CLUSTER_KINDS)
+            else:
+                out[name] = data[name]
+    return pd.DataFrame(out, columns=columns)
+
+
+def commit_folder(final: Path, write: Callable[[Path], None], *, replace: bool = False) -> bool:
+    """Write a folder under a temporary name with ``write(tmp)``, then rename it to ``final``.
+
+    Returns False (and discards the new folder) when ``final`` already exists and ``replace`` is
+    false: another worker finished the same result first."""
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.parent / f".{final.name}.{secrets.token_hex(4)}.part"
+    tmp.mkdir()
+    try:
+        write(tmp)
+        for child in tmp.iterdir():
+            _fsync_path(child)
+        if replace and final.exists():
+            old = final.parent / f".{final.name}.{secrets.token_hex(4)}.old.part"
+            os.rename(final, old)
+            os.rename(tmp, final)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            try:
+                os.rename(tmp, final)
+            except OSError as exc:
+                if exc.errno not in (errno.EEXIST, errno.ENOTEMPTY):
+                    raise
+                shutil.rmtree(tmp, ignore_errors=True)
+                return False
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    _fsync_path(final.parent, directory=True)
+    return True
+
+
+class ResultsStore:
+    """A results folder tied to one data set (see the module docstring for its layout).
+
+    Parameters
+    ----------
+    root : path
+        The results folder (created when missing).
+    dataset_dir : path
+        The data set the results belong to.
+    force : bool
+        Take over a folder that holds results of another data set (they stay, but are not read).
+    """
+
+    def __init__(
+        self, root: str | os.PathLike, dataset_dir: str | os.PathLike, *, force: bool = False
+    ) -> None:
+        self.root = Path(root)
+        self.dataset_dir = Path(dataset_dir)
+        manifest = self.dataset_dir / MANIFEST_NAME
+        if not manifest.is_file():
+            raise DataFileError(self.dataset_dir, f"is not a data set folder (no {MANIFEST_NAME})")
+        self.manifest_sha256 = sha256_file(manifest)
+        self.dataset_name = read_json(manifest).get("name", self.dataset_dir.name)
+        if self.root.exists() and not self.root.is_dir():
+            raise ValueError(f"{self.root} is a file; --out must name a folder")
+        info = self.root / STORE_FILE
+        mine = {
+            "format": STORE_FORMAT,
+            "dataset": {"name": self.dataset_name, "manifest_sha256": self.manifest_sha256},
+        }
+        if info.is_file():
+            held = read_json(info).get("dataset", {})
+            if held.get("manifest_sha256") != self.manifest_sha256 and not force:
+                raise ValueError(
+                    f"{self.root} holds results of data set {held.get('name')!r} "
+                    f"(manifest {str(held.get('manifest_sha256'))[:12]}), not of {self.dataset_dir}; "
+                    "choose another --out or pass --force"
+                )
+        elif self.root.is_dir() and any(p for p in self.root.iterdir() if not p.name.startswith(".")):
+            raise ValueError(f"{self.root} is not empty and is not a results folder; choose another --out")
+        self.root.mkdir(parents=True, exist_ok=True)
+        if not info.is_file() or read_json(info) != mine:
+            write_json(info, mine)
+
+    @staticmethod
+    def open_existing(root: str | os.PathLike) -> dict[str, Any]:
+        """The ``store.json`` of an existing results folder (for reading results without the data)."""
+        info = Path(root) / STORE_FILE
+        if not info.is_file():
+            raise DataFileError(root, f"is not a results folder (no {STORE_FILE})")
+        return read_json(info)
+
+    # --- identities and paths -------------------------------------------------------------------
+
+    def detection_identity(self, sequence: str, detector) -> dict[str, Any]:
+        return {
+            "dataset": self.manifest_sha256,
+            "sequence": sequence,
+            "detector": detector.identity(),
+            "version": __version__,
+        }
+
+    def detection_path(self, sequence: str, detector) -> Path:
+        key = digest(self.detection_identity(sequence, detector))
+        return self.root / "detections" / _safe(sequence) / f"{_safe(detector.label)}-{key}"
+
+    def cell_identity(self, sequence: str, detector, tracker, scoring: dict[str, Any]) -> dict[str, Any]:
+        return {
+            **self.detection_identity(sequence, detector),
+            "tracker": tracker.identity(),
+            "scoring": scoring,
+        }
+
+    def cell_path(self, sequence: str, detector, tracker, scoring: dict[str, Any]) -> Path:
+        key = digest(self.cell_identity(sequence, detector, tracker, scoring))
+        name = f"{_safe(detector.label)}+{_safe(tracker.label)}-{key}"
+        return self.root / "cells" / _safe(sequence) / name
+
+    # --- housekeeping ---------------------------------------------------------------------------
+
+    @contextlib.contextmanager
+    def lock(self) -> Iterator[None]:
+        """Hold the folder for one run at a time (released by the kernel if the run is killed)."""
+        with open(self.root / ".lock", "a+") as handle:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise ValueError(f"{self.root} is in use by another stella-bench run") from None
+            try:
+                yield
+            finally:
+                fcntl.flock(handle, fcntl.LOCK_UN)
+
+    def remove_partial(self) -> int:
+        """Delete the temporary folders an interrupted run left behind; returns how many."""
+        n = 0
+        for top in ("detections", "cells"):
+            for part in (self.root / top).glob("*/.*.part"):
+                shutil.rmtree(part, ignore_errors=True)
+                n += 1
+        return n
+
+    def cell_folders(self) -> list[Path]:
+        """Every complete cell folder of this store, in a stable order."""
+        return sorted(p.parent for p in (self.root / "cells").glob("*/*/cell.json"))
+
+
+def iter_cells(root: str | os.PathLike) -> Iterator[dict[str, Any]]:
+    """The ``cell.json`` of every complete cell under ``root`` belonging to its current data set,
+    with ``path`` added, in a stable order."""
+    info = ResultsStore.open_existing(root)
+    sha = info["dataset"]["manifest_sha256"]
+    for path in sorted(Path(root).glob("cells/*/*/cell.json")):
+        cell = read_json(path)
+        if cell.get("dataset", {}).get("manifest_sha256") == sha:
+            cell["path"] = str(path.parent)
+            yield cell

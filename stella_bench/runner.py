@@ -1,0 +1,224 @@
+"""Run the grid: data set x sequences x detectors x trackers, resumable, into a results store.
+
+`plan_grid` turns names into tasks, skipping every result already stored (unless ``force``);
+`run_grid` runs them on an executor with a progress bar over cells. Detection is the expensive
+stage: it runs once per (sequence, detector, parameters) and every tracker reuses it.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from tqdm.auto import tqdm
+
+from ._validation import check_choice
+from .dataset import open_dataset
+from .executors import EXECUTORS, run_dask, run_local
+from .plugin_spec import PluginSpec, resolve_plugin
+from .registry import DETECTORS, TRACKERS
+from .results import ResultsStore, read_json
+from .schema import SPLITS
+from .tasks import CELL_FILE, DETECTION_FILE, DetectTask, TrackTask
+
+__all__ = ["DEFAULT_SCORING", "GridPlan", "check_run_options", "plan_grid", "resolve_names", "run_grid"]
+
+#: The evaluation parameters every cell is scored with (`stella_bench.metrics.evaluate`'s defaults).
+DEFAULT_SCORING: dict[str, Any] = {"gate_px": 5.0, "eval_dt_s": 1e-3, "outlier_factor": 2.5}
+SPLIT_CHOICES = (*SPLITS, "all")
+
+
+def resolve_names(kind: str, names: str | list[str], sets: dict[tuple[str, str], dict]) -> list[PluginSpec]:
+    """Plugin specs for ``names`` ('all', a comma-separated string or a list) with their ``--set``
+    overrides. A ``--set`` for a plugin that is not in the run is refused (a typo would otherwise
+    silently run the defaults)."""
+    registry = {"detector": DETECTORS, "tracker": TRACKERS}[kind]
+    if isinstance(names, str):
+        names = registry.names() if names == "all" else [n.strip() for n in names.split(",") if n.strip()]
+    if not names:
+        raise ValueError(f"no {kind}s given; name them or pass 'all'")
+    specs = [resolve_plugin(kind, n, sets.get((kind, n), {})) for n in dict.fromkeys(names)]
+    for set_kind, set_name in sets:
+        if set_kind == kind and set_name not in names:
+            raise ValueError(f"--set {kind}.{set_name}...: {set_name!r} is not among the {kind}s of this run")
+    return specs
+
+
+@dataclass
+class GridPlan:
+    """The tasks of a run and what was found already done."""
+
+    store: ResultsStore
+    detections: list[DetectTask]
+    cells: list[TrackTask]
+    cell_paths: list[Path]  # every cell of the grid, done or to do
+    n_cached_cells: int = 0
+    n_cached_detections: int = 0
+    sequences: list[str] = field(default_factory=list)
+
+
+def plan_grid(
+    dataset_dir: str | os.PathLike,
+    out: str | os.PathLike,
+    detectors: list[PluginSpec],
+    trackers: list[PluginSpec],
+    *,
+    split: str = "test",
+    n_sequences: int | None = None,
+    force: bool = False,
+    scoring: dict[str, Any] | None = None,
+) -> GridPlan:
+    """The tasks that make the grid's missing results (all of them with ``force``).
+
+    Parameters
+    ----------
+    dataset_dir, out : path
+        The data set and the results folder.
+    detectors, trackers : list of PluginSpec
+        From `resolve_names`.
+    split : str
+        'train', 'val', 'test' or 'all'.
+    n_sequences : int, optional
+        Only the first n sequences of the split (in manifest order).
+    force : bool
+        Redo every result, and take over a results folder of another data set.
+    """
+    check_choice("split", split, SPLIT_CHOICES)
+    if n_sequences is not None and (
+        isinstance(n_sequences, bool) or not isinstance(n_sequences, int) or n_sequences < 1
+    ):
+        raise ValueError(f"sequences must be an integer >= 1; got {n_sequences!r}")
+    scoring = {**DEFAULT_SCORING, **(scoring or {})}
+    dataset = open_dataset(dataset_dir)
+    entries = dataset.sequences(None if split == "all" else split)
+    if not entries:
+        raise ValueError(f"data set {dataset.manifest.name!r} has no sequence in split {split!r}")
+    entries = entries[:n_sequences]
+    store = ResultsStore(out, dataset_dir, force=force)
+    ds = {"name": store.dataset_name, "manifest_sha256": store.manifest_sha256}
+    plan = GridPlan(store, [], [], [], sequences=[e.name for e in entries])
+    for entry in entries:
+        for det in detectors:
+            det_path = store.detection_path(entry.name, det)
+            det_needed = False
+            for trk in trackers:
+                cell_path = store.cell_path(entry.name, det, trk, scoring)
+                plan.cell_paths.append(cell_path)
+                if not force and (cell_path / CELL_FILE).is_file():
+                    plan.n_cached_cells += 1
+                    continue
+                det_needed = True
+                plan.cells.append(
+                    TrackTask(
+                        str(dataset.path.resolve()),
+                        ds,
+                        entry.name,
+                        entry.split,
+                        det,
+                        trk,
+                        str(det_path),
+                        str(cell_path),
+                        scoring,
+                        replace=force,
+                    )
+                )
+            if not det_needed:
+                continue
+            if not force and (det_path / DETECTION_FILE).is_file():
+                plan.n_cached_detections += 1
+            else:
+                plan.detections.append(
+                    DetectTask(
+                        str(dataset.path.resolve()),
+                        ds,
+                        entry.name,
+                        entry.split,
+                        det,
+                        str(det_path),
+                        replace=force,
+                    )
+                )
+    return plan
+
+
+def check_run_options(
+    *, executor: str = "local", workers: int | None = None, scheduler: str | None = None, timeout_s=None
+) -> int:
+    """Validate `run_grid`'s options (before any folder is made); returns the worker count."""
+    check_choice("executor", executor, EXECUTORS)
+    if scheduler is not None and executor != "dask":
+        raise ValueError("--scheduler needs --executor dask")
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1; got {workers!r}")
+    if timeout_s is not None and not timeout_s > 0:
+        raise ValueError(f"timeout must be > 0 s; got {timeout_s!r}")
+    return workers
+
+
+def run_grid(
+    plan: GridPlan,
+    *,
+    executor: str = "local",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    timeout_s: float | None = 1800.0,
+    progress: bool = True,
+) -> Counter:
+    """Run the plan's tasks; returns the count of cell statuses over the whole grid (cached included).
+
+    Parameters
+    ----------
+    executor : {'local', 'dask'}
+    workers : int, optional
+        Local processes (default: the CPU count), or LocalCluster workers for 'dask' without a
+        scheduler address.
+    scheduler : str, optional
+        A ``distributed`` scheduler address (executor 'dask' only).
+    timeout_s : float or None
+        A task running longer is stopped and recorded as ``timeout``; None waits forever.
+    """
+    workers = check_run_options(executor=executor, workers=workers, scheduler=scheduler, timeout_s=timeout_s)
+    statuses: Counter = Counter()
+    n_cells = len(plan.cell_paths)
+    bar = tqdm(
+        total=n_cells,
+        initial=n_cells - len(plan.cells),
+        desc=f"run {plan.store.dataset_name}",
+        unit="cell",
+        disable=not progress,
+    )
+    detections_left = [len(plan.detections)]
+
+    def on_done(task, status: str) -> None:
+        if isinstance(task, DetectTask):
+            detections_left[0] -= 1
+            bar.set_postfix_str(f"detections left {detections_left[0]}")
+        else:
+            bar.update()
+
+    with plan.store.lock():
+        plan.store.remove_partial()
+        try:
+            if executor == "local":
+                run_local(plan.detections, plan.cells, workers=workers, timeout_s=timeout_s, on_done=on_done)
+            else:
+                run_dask(
+                    plan.detections,
+                    plan.cells,
+                    scheduler=scheduler,
+                    workers=workers,
+                    timeout_s=timeout_s,
+                    on_done=on_done,
+                    connect_timeout_s=min(10.0, timeout_s or 10.0),
+                )
+        finally:
+            bar.close()
+    for path in plan.cell_paths:
+        cell = path / CELL_FILE
+        statuses[read_json(cell)["status"] if cell.is_file() else "missing"] += 1
+    return statuses

@@ -1,0 +1,288 @@
+"""The units of work of a grid run and what a worker does with each.
+
+A `DetectTask` runs one detector on one sequence and stores its cluster table; a `TrackTask` runs
+one tracker on a stored detection, scores the tracks against the ground truth and stores the cell.
+Both are plain data (picklable, executor-independent): the local process pool and a Dask cluster
+run the same `execute`. A plugin's exception, a schema failure of its output or (set by the
+executor) a timeout becomes the result's status; nothing a plugin does stops the grid.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._version import __version__
+from .dataset import open_dataset
+from .errors import InvalidOutputError
+from .plugin_spec import PluginSpec
+from .plugins import checked_output
+from .results import commit_folder, read_json, read_table_npz, write_json, write_table_npz
+from .schema import validate_clusters, validate_tracks
+
+__all__ = ["DetectTask", "TrackTask", "execute", "record_timeout"]
+
+DETECTION_FILE = "detection.json"
+CELL_FILE = "cell.json"
+
+
+@dataclass(frozen=True)
+class DetectTask:
+    """Run ``detector`` on ``sequence`` of the data set; store the clusters at ``path``."""
+
+    dataset_dir: str
+    dataset: dict[str, str]  # name, manifest_sha256
+    sequence: str
+    split: str
+    detector: PluginSpec
+    path: str
+    replace: bool = False
+
+    @property
+    def label(self) -> str:
+        return f"{self.sequence}: detect {self.detector.label}"
+
+
+@dataclass(frozen=True)
+class TrackTask:
+    """Run ``tracker`` on the detection stored at ``detection_path``, score it, store the cell."""
+
+    dataset_dir: str
+    dataset: dict[str, str]
+    sequence: str
+    split: str
+    detector: PluginSpec
+    tracker: PluginSpec
+    detection_path: str
+    path: str
+    scoring: dict[str, Any] = field(default_factory=dict)
+    replace: bool = False
+
+    @property
+    def label(self) -> str:
+        return f"{self.sequence}: {self.detector.label} + {self.tracker.label}"
+
+
+def _peak_rss_reset() -> bool:
+    """Reset the kernel's peak-RSS mark for this process (Linux), so each stage reports its own."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def _peak_rss_mb() -> float:
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # since the process started
+
+
+class _Stage:
+    """Wall and CPU seconds and peak RSS of one stage."""
+
+    def __enter__(self) -> _Stage:
+        self.rss_is_stage = _peak_rss_reset()
+        self.wall0, self.cpu0 = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.wall_s = time.perf_counter() - self.wall0
+        self.cpu_s = time.process_time() - self.cpu0
+        self.peak_rss_mb = _peak_rss_mb()
+
+    def summary(self, events_in: int) -> dict[str, Any]:
+        return {
+            "wall_s": self.wall_s,
+            "cpu_s": self.cpu_s,
+            "events_in": int(events_in),
+            "events_per_s": events_in / self.wall_s if self.wall_s > 0 else None,
+            "peak_rss_mb": self.peak_rss_mb,
+            "peak_rss_scope": "stage" if self.rss_is_stage else "process",
+        }
+
+
+def _error(exc: BaseException, stage: str) -> dict[str, str]:
+    lines = traceback.format_exception(type(exc), exc, exc.__traceback__)
+    return {
+        "stage": stage,
+        "type": type(exc).__name__,
+        "message": str(exc)[:2000],
+        "traceback": "".join(lines[-12:])[-4000:],  # the end is where the plugin failed
+    }
+
+
+def _status_of(exc: BaseException) -> str:
+    return "invalid" if isinstance(exc, InvalidOutputError) else "failed"
+
+
+def _detection_record(task: DetectTask) -> dict[str, Any]:
+    return {
+        "kind": "detection",
+        "dataset": task.dataset,
+        "sequence": task.sequence,
+        "split": task.split,
+        "detector": task.detector.to_dict(),
+        "detector_label": task.detector.label,
+        "version": __version__,
+    }
+
+
+def _run_detection(task: DetectTask) -> dict[str, Any]:
+    record = _detection_record(task)
+    clusters = None
+    n_events = 0
+    stage = "loading"
+    try:
+        dataset = open_dataset(task.dataset_dir)
+        with dataset.open(task.sequence) as seq:
+            events = seq.events()
+        n_events = len(events)
+        detector = task.detector.instantiate()
+        stage = "detection"
+        with _Stage() as timing:
+            clusters = detector.run(events)
+            clusters = checked_output("detector", task.detector.label, validate_clusters, clusters)
+        record.update(
+            status="ok", timing=timing.summary(n_events), n_clusters=int(clusters["cluster_id"].nunique())
+        )
+    except Exception as exc:
+        record.update(status=_status_of(exc), error=_error(exc, stage))
+        clusters = None
+    record["events_in"] = n_events
+
+    def write(folder: Path) -> None:
+        if clusters is not None:
+            write_table_npz(folder / "clusters.npz", clusters)
+        write_json(folder / DETECTION_FILE, record)
+
+    commit_folder(Path(task.path), write, replace=task.replace)
+    return {"status": record["status"]}
+
+
+def _cell_record(task: TrackTask) -> dict[str, Any]:
+    return {
+        "kind": "cell",
+        "dataset": task.dataset,
+        "sequence": task.sequence,
+        "split": task.split,
+        "detector": task.detector.to_dict(),
+        "tracker": task.tracker.to_dict(),
+        "detector_label": task.detector.label,
+        "tracker_label": task.tracker.label,
+        "scoring": task.scoring,
+        "version": __version__,
+    }
+
+
+def _run_cell(task: TrackTask) -> dict[str, Any]:
+    from stella_bench.metrics import evaluate  # scoring is a subpackage: imported where it is used
+
+    record = _cell_record(task)
+    detection = read_json(Path(task.detection_path) / DETECTION_FILE)
+    record["timing"] = {"detection": detection.get("timing")}
+    record["events_in"] = detection.get("events_in", 0)
+    tracks = scores = None
+    if detection["status"] != "ok":
+        error = dict(detection.get("error") or {"message": f"detection {detection['status']}"})
+        error["stage"] = "detection"
+        record.update(status=detection["status"], error=error)
+    else:
+        stage = "loading"
+        try:
+            clusters = read_table_npz(Path(task.detection_path) / "clusters.npz")
+            dataset = open_dataset(task.dataset_dir)
+            with dataset.open(task.sequence) as seq:
+                events = seq.events()
+                gt = seq.ground_truth()
+                peak = seq.attrs.get("peak_velocity_px_s")
+            tracker = task.tracker.instantiate()
+            stage = "tracking"
+            with _Stage() as timing:
+                tracks = tracker.run(clusters, events)
+                tracks = checked_output("tracker", task.tracker.label, validate_tracks, tracks)
+            record["timing"]["tracking"] = timing.summary(len(events))
+            record["n_cluster_rows"] = len(clusters)
+            stage = "scoring"
+            if gt is None:
+                raise ValueError(f"sequence {task.sequence!r} has no ground truth to score against")
+            if peak is None:
+                raise ValueError(f"sequence {task.sequence!r} records no peak_velocity_px_s")
+            with _Stage() as timing:
+                scores = evaluate(tracks, gt, peak_velocity_px_s=float(peak), **task.scoring)
+            record["timing"]["scoring"] = timing.summary(len(tracks))
+            record.update(status="ok", metrics=scores.metrics, n_track_rows=len(tracks))
+        except Exception as exc:
+            record.update(status=_status_of(exc), error=_error(exc, stage))
+            scores = None
+
+    def write(folder: Path) -> None:
+        if tracks is not None:
+            write_table_npz(folder / "tracks.npz", tracks)
+        if scores is not None:
+            save_scores(folder / "scores.npz", scores)
+            write_json(folder / "metrics.json", scores.metrics)
+        write_json(folder / CELL_FILE, record)
+
+    commit_folder(Path(task.path), write, replace=task.replace)
+    return {"status": record["status"]}
+
+
+def save_scores(path: Path, scores) -> None:
+    """A `SequenceScores`' statistics and per-pair errors as ``.npz`` (what exact pooling needs)."""
+    arrays = {f"stats/{k}": np.asarray(v, np.float64) for k, v in scores.stats.items()}
+    arrays.update({f"errors/{k}": np.asarray(v, np.float32) for k, v in scores.errors.items()})
+    with open(path, "wb") as f:
+        np.savez(f, **arrays)
+
+
+def load_scores(folder: str | os.PathLike):
+    """The `SequenceScores` of a stored ``ok`` cell."""
+    from stella_bench.metrics import SequenceScores
+
+    folder = Path(folder)
+    with np.load(folder / "scores.npz", allow_pickle=False) as data:
+        stats = {
+            k[6:]: (data[k] if data[k].ndim else float(data[k])) for k in data.files if k.startswith("stats/")
+        }
+        errors = {k[7:]: data[k] for k in data.files if k.startswith("errors/")}
+    metrics = read_json(folder / "metrics.json")
+    metrics = {k: (float("nan") if v is None else v) for k, v in metrics.items()}
+    return SequenceScores(metrics=metrics, stats=stats, errors=errors)
+
+
+def execute(task: DetectTask | TrackTask) -> dict[str, Any]:
+    """Run one task and store its result; returns ``{"status": ...}``."""
+    if isinstance(task, DetectTask):
+        return _run_detection(task)
+    return _run_cell(task)
+
+
+def record_timeout(task: DetectTask | TrackTask, timeout_s: float, note: str = "") -> None:
+    """Store ``timeout`` (or, with ``note``, ``failed``) as the task's result when the executor had
+    to stop it: past its time limit, or its worker died."""
+    status = "failed" if note else "timeout"
+    message = note or f"ran longer than the timeout of {timeout_s:g} s and was stopped"
+    error = {
+        "stage": "tracking" if isinstance(task, TrackTask) else "detection",
+        "type": status,
+        "message": message,
+    }
+    if isinstance(task, DetectTask):
+        record = {**_detection_record(task), "status": status, "error": error, "events_in": 0}
+        commit_folder(Path(task.path), lambda f: write_json(f / DETECTION_FILE, record), replace=True)
+    else:
+        record = {**_cell_record(task), "status": status, "error": error, "timing": {}}
+        commit_folder(Path(task.path), lambda f: write_json(f / CELL_FILE, record), replace=True)

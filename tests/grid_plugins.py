@@ -1,0 +1,68 @@
+"""Misbehaving plugins for the runner's tests, loaded by ``grid_plugins:Class`` in worker processes
+(tests/ is on sys.path, and spawned workers inherit it)."""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from stella_bench.plugins import Detector, Tracker, param
+
+
+@dataclass(frozen=True)
+class NoParams:
+    pass
+
+
+@dataclass(frozen=True)
+class SleepParams:
+    seconds: float = param(60.0, "s", "how long to hang")
+
+
+class FailingTracker(Tracker):
+    name = "failing"
+    Params = NoParams
+
+    def _track(self, clusters, events):
+        raise RuntimeError("this tracker always fails")
+
+
+class HangingTracker(Tracker):
+    name = "hanging"
+    Params = SleepParams
+
+    def _track(self, clusters, events):
+        time.sleep(self.params.seconds)
+        raise AssertionError("should have been stopped")
+
+
+class InvalidTracker(Tracker):
+    name = "invalid"
+    Params = NoParams
+
+    def _track(self, clusters, events):
+        return pd.DataFrame({"track_id": [0], "t": [np.nan], "x": [1.0], "y": [1.0], "u": [0.0], "v": [0.0]})
+
+
+class CrashingTracker(Tracker):
+    name = "crashing"
+    Params = NoParams
+
+    def _track(self, clusters, events):
+        os._exit(3)  # the worker process dies without a word
+
+
+class FailingDetector(Detector):
+    name = "failing-detector"
+    Params = NoParams
+
+    def _detect(self, events):
+        raise ValueError("this detector always fails")
+
+
+class NoRun:
+    """Not a plugin: no run method."""

@@ -1,0 +1,145 @@
+"""The grid runner and its results store: statuses, caching, identity of results, resumption."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from stella_bench.results import ResultsStore, read_json
+from stella_bench.runner import plan_grid, resolve_names, run_grid
+from stella_bench.tasks import load_scores
+
+
+def specs(kind, names, sets=None):
+    return resolve_names(kind, names, sets or {})
+
+
+def cells_by_tracker(out):
+    found = {}
+    for path in sorted(out.glob("cells/*/*/cell.json")):
+        cell = read_json(path)
+        found.setdefault(cell["tracker_label"], []).append(cell)
+    return found
+
+
+def test_a_failing_hanging_invalid_or_crashing_plugin_never_stops_the_grid(tiny_dataset, tmp_path):
+    trackers = specs(
+        "tracker",
+        [
+            "kalman",
+            "grid_plugins:FailingTracker",
+            "grid_plugins:HangingTracker",
+            "grid_plugins:InvalidTracker",
+            "grid_plugins:CrashingTracker",
+        ],
+    )
+    plan = plan_grid(tiny_dataset, tmp_path / "r", specs("detector", ["dbscan"]), trackers, split="test")
+    statuses = run_grid(plan, workers=2, timeout_s=4.0, progress=False)
+    assert statuses == {"ok": 1, "failed": 2, "timeout": 1, "invalid": 1}
+    by = cells_by_tracker(tmp_path / "r")
+    assert by["kalman"][0]["status"] == "ok"
+    failing = by["grid_plugins:FailingTracker"][0]
+    assert failing["status"] == "failed" and failing["error"]["type"] == "RuntimeError"
+    assert "always fails" in failing["error"]["message"] and "Traceback" in failing["error"]["traceback"]
+    assert by["grid_plugins:HangingTracker"][0]["status"] == "timeout"
+    assert by["grid_plugins:InvalidTracker"][0]["status"] == "invalid"
+    crashed = by["grid_plugins:CrashingTracker"][0]
+    assert crashed["status"] == "failed" and "died" in crashed["error"]["message"]
+
+
+def test_a_failed_detection_marks_every_cell_of_it(tiny_dataset, tmp_path):
+    plan = plan_grid(
+        tiny_dataset,
+        tmp_path / "r",
+        specs("detector", ["grid_plugins:FailingDetector"]),
+        specs("tracker", ["kalman", "spline"]),
+        split="test",
+    )
+    assert run_grid(plan, workers=1, progress=False) == {"failed": 2}
+    for cells in cells_by_tracker(tmp_path / "r").values():
+        assert cells[0]["error"]["stage"] == "detection" and "always fails" in cells[0]["error"]["message"]
+
+
+def test_stored_results_are_skipped_and_detections_reused_and_force_redoes(tiny_dataset, tmp_path):
+    det, out = specs("detector", ["dbscan"]), tmp_path / "r"
+    plan = plan_grid(tiny_dataset, out, det, specs("tracker", ["kalman"]), split="all")
+    assert (len(plan.detections), len(plan.cells)) == (3, 3)
+    run_grid(plan, workers=2, progress=False)
+    again = plan_grid(tiny_dataset, out, det, specs("tracker", ["kalman"]), split="all")
+    assert (len(again.detections), len(again.cells), again.n_cached_cells) == (0, 0, 3)
+    # A new tracker reuses the stored detections.
+    more = plan_grid(tiny_dataset, out, det, specs("tracker", ["kalman", "spline"]), split="all")
+    assert (len(more.detections), len(more.cells), more.n_cached_detections) == (0, 3, 3)
+    forced = plan_grid(tiny_dataset, out, det, specs("tracker", ["kalman"]), split="all", force=True)
+    assert (len(forced.detections), len(forced.cells)) == (3, 3)
+    before = {p: p.stat().st_mtime_ns for p in out.glob("cells/*/*/cell.json")}
+    run_grid(forced, workers=1, progress=False)
+    after = {p: p.stat().st_mtime_ns for p in out.glob("cells/*/*/cell.json")}
+    assert set(before) == set(after) and sum(before[p] != after[p] for p in before) == 3
+
+
+def test_a_result_path_follows_from_what_produced_it(tiny_dataset, tmp_path, monkeypatch):
+    store = ResultsStore(tmp_path / "r", tiny_dataset)
+    dbscan, kalman = specs("detector", ["dbscan"])[0], specs("tracker", ["kalman"])[0]
+    scoring = {"gate_px": 5.0}
+    path = store.cell_path("seq_000", dbscan, kalman, scoring)
+    assert path == store.cell_path("seq_000", specs("detector", ["dbscan"])[0], kalman, scoring)
+    changed = specs("detector", ["dbscan"], {("detector", "dbscan"): {"eps_px": 5}})[0]
+    assert changed.label == "dbscan[eps_px=5.0]"
+    others = {
+        store.cell_path("seq_001", dbscan, kalman, scoring),
+        store.cell_path("seq_000", changed, kalman, scoring),
+        store.cell_path("seq_000", dbscan, specs("tracker", ["spline"])[0], scoring),
+        store.cell_path("seq_000", dbscan, kalman, {"gate_px": 3.0}),
+    }
+    monkeypatch.setattr("stella_bench.results.__version__", "99.0")
+    others.add(store.cell_path("seq_000", dbscan, kalman, scoring))
+    assert path not in others and len(others) == 5
+
+
+def test_a_results_folder_of_another_data_set_is_refused_unless_forced(tiny_dataset, tmp_path):
+    out = tmp_path / "r"
+    ResultsStore(out, tiny_dataset)
+    other = tmp_path / "other"
+    other.mkdir()
+    manifest = json.loads((tiny_dataset / "manifest.json").read_text())
+    manifest["name"] = "another"
+    (other / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match=r"holds results of data set 'abc-ci'.*pass --force"):
+        ResultsStore(out, other)
+    ResultsStore(out, other, force=True)
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="not empty and is not a results folder"):
+        ResultsStore(tmp_path / "junk", tiny_dataset)
+
+
+def test_a_cell_stores_tracks_scores_metrics_and_timings(tiny_dataset, tmp_path):
+    plan = plan_grid(
+        tiny_dataset, tmp_path / "r", specs("detector", ["dbscan"]), specs("tracker", ["kalman"])
+    )
+    run_grid(plan, workers=1, progress=False)
+    (folder,) = [p.parent for p in (tmp_path / "r").glob("cells/*/*/cell.json")]
+    assert {p.name for p in folder.iterdir()} == {"cell.json", "metrics.json", "scores.npz", "tracks.npz"}
+    cell = read_json(folder / "cell.json")
+    for stage in ("detection", "tracking", "scoring"):
+        timing = cell["timing"][stage]
+        assert timing["wall_s"] > 0 and timing["cpu_s"] >= 0 and timing["peak_rss_mb"] > 0
+    assert cell["timing"]["detection"]["events_in"] == cell["events_in"] > 0
+    scores = load_scores(folder)
+    assert scores.metrics["medae_xy"] == pytest.approx(cell["metrics"]["medae_xy"])
+    assert len(scores.errors["xy"]) == cell["metrics"]["n_pairs"]
+
+
+def test_bad_plugin_names_and_parameters_fail_before_any_work(tiny_dataset):
+    with pytest.raises(ValueError, match="unknown detector 'nope'; valid: dbscan"):
+        specs("detector", ["nope"])
+    with pytest.raises(ValueError, match="cannot import module 'no_such_module'"):
+        specs("tracker", ["no_such_module:Thing"])
+    with pytest.raises(ValueError, match="has no run method"):
+        specs("tracker", ["grid_plugins:NoRun"])
+    with pytest.raises(ValueError, match="parameter 'eps_px' must be a number"):
+        specs("detector", ["dbscan"], {("detector", "dbscan"): {"eps_px": "wide"}})
+    with pytest.raises(ValueError, match="'kdtree' is not among the detectors of this run"):
+        specs("detector", ["dbscan"], {("detector", "kdtree"): {"eps_px": 3}})
