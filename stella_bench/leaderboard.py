@@ -1,0 +1,327 @@
+"""Leaderboards from a results folder: one row per data set x detector x tracker.
+
+Metrics are pooled exactly over the split's sequences (statistics summed, per-pair errors taken
+together, `stella_bench.metrics.pool`), and only for a pair whose every sequence is ``ok``: a pair
+that failed, timed out or returned invalid output on some sequence shows its status counts and no
+scores, since scores over the sequences it survived would not compare with the others. Beside the
+pooled value, MedAE_xy, MedAE_u/|U^| and t_covered get a 95 % bootstrap interval over sequences.
+
+Written from the stored results alone (no data set needed): ``leaderboard.csv`` (every column),
+``leaderboard.json`` (rows plus column units and descriptions), ``leaderboard.md`` (the main
+columns) and, by `stella_bench.report`, ``leaderboard.html`` and the two figures.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ._atomic import atomic_path, atomic_write_text
+from ._validation import check_choice
+from .registry import METRICS
+from .results import STATUSES, ResultsStore, iter_cells
+
+__all__ = [
+    "INTERVAL_METRICS",
+    "TIMING_COLUMNS",
+    "build_leaderboard",
+    "compare_deterministic",
+    "sort_key",
+    "write_leaderboard",
+]
+
+#: Metrics with a bootstrap interval in the leaderboard (columns ``<metric>_lo`` and ``<metric>_hi``).
+INTERVAL_METRICS = ("medae_xy", "medae_u_rel", "t_covered")
+#: Columns that depend on the machine, left out when leaderboards are compared.
+TIMING_COLUMNS = ("detect_s_per_mevent", "track_s_per_mevent", "events_per_s", "peak_rss_mb")
+IDENTITY_COLUMNS = ("dataset", "split", "detector", "tracker")
+#: Columns of the Markdown table, in order.
+MARKDOWN_METRICS = ("medae_xy", "medae_u_rel", "t_covered", "n_tracks_over_n_gt", "hota", "idf1", "mota")
+DEFAULT_SORT = "hota"
+
+_EXTRA_COLUMNS: dict[str, tuple[str, str]] = {
+    "n_sequences": ("", "sequences of the split in this row"),
+    **{f"n_{s}": ("", f"sequences whose result is {s!r}") for s in STATUSES},
+    "status": ("", "'ok' when every sequence is; else the counts"),
+    "error": ("", "the first error of a sequence that is not ok"),
+    "detect_s_per_mevent": ("s", "detection wall time per million events of the sequences"),
+    "track_s_per_mevent": ("s", "tracking wall time per million events of the sequences"),
+    "events_per_s": ("1/s", "events of the sequences per second of detection plus tracking"),
+    "peak_rss_mb": ("MB", "largest peak memory of one stage"),
+}
+
+
+def _specs() -> dict[str, Any]:
+    return {e.name: e.load() for e in METRICS.entries()}
+
+
+def sort_key(metric: str) -> tuple[str, float | None]:
+    """How ``metric`` orders rows: ('desc' | 'asc' | 'target', target)."""
+    specs = _specs()
+    if metric not in specs:
+        raise ValueError(f"unknown metric {metric!r} to sort by; valid: {', '.join(specs)}")
+    spec = specs[metric]
+    if spec.higher_is_better is True:
+        return "desc", None
+    if spec.higher_is_better is False:
+        return "asc", None
+    if spec.target is not None:
+        return "target", spec.target
+    raise ValueError(
+        f"metric {metric!r} is informational (neither higher nor lower is better); sort by another"
+    )
+
+
+def _sorted(table: pd.DataFrame, metric: str) -> pd.DataFrame:
+    how, target = sort_key(metric)
+    value = table[metric].astype(float)
+    key = {"desc": -value, "asc": value, "target": (value - (target or 0.0)).abs()}[how]
+    order = np.lexsort(
+        (table["tracker"].to_numpy(), table["detector"].to_numpy(), key.fillna(np.inf).to_numpy())
+    )
+    return table.iloc[order].reset_index(drop=True)
+
+
+def _status_text(counts: dict[str, int]) -> str:
+    if counts.get("ok", 0) and all(counts.get(s, 0) == 0 for s in STATUSES if s != "ok"):
+        return "ok"
+    return ", ".join(f"{counts[s]} {s}" for s in STATUSES if counts.get(s, 0))
+
+
+def build_leaderboard(
+    results_dir: str | os.PathLike,
+    *,
+    split: str = "test",
+    sort: str = DEFAULT_SORT,
+    n_boot: int = 1000,
+    seed: int = 0,
+) -> pd.DataFrame:
+    """The leaderboard table of a results folder (see the module docstring).
+
+    Parameters
+    ----------
+    split : str
+        'train', 'val', 'test' or 'all': the sequences pooled.
+    sort : str
+        Metric ordering the rows (best first; rows without scores last).
+    n_boot, seed : int
+        Bootstrap resamples and their seed (fixed, so the table is reproducible).
+    """
+    from stella_bench.metrics import pool
+    from stella_bench.metrics.intervals import bootstrap_intervals
+
+    from .tasks import load_scores
+
+    check_choice("split", split, ("train", "val", "test", "all"))
+    sort_key(sort)
+    info = ResultsStore.open_existing(results_dir)
+    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    for cell in iter_cells(results_dir):
+        if split == "all" or cell["split"] == split:
+            groups[(cell["detector_label"], cell["tracker_label"])].append(cell)
+    metric_names = list(_specs())
+    rows = []
+    for (detector, tracker), cells in sorted(groups.items()):
+        cells = sorted(cells, key=lambda c: c["sequence"])
+        counts = {s: sum(c["status"] == s for c in cells) for s in STATUSES}
+        row: dict[str, Any] = {
+            "dataset": info["dataset"]["name"],
+            "split": split,
+            "detector": detector,
+            "tracker": tracker,
+            "n_sequences": len(cells),
+            **{f"n_{s}": counts[s] for s in STATUSES},
+            "status": _status_text(counts),
+            "error": next((_error_line(c) for c in cells if c["status"] != "ok"), ""),
+        }
+        row.update({m: math.nan for m in metric_names})
+        row.update({f"{m}_{end}": math.nan for m in INTERVAL_METRICS for end in ("lo", "hi")})
+        if counts["ok"] == len(cells):
+            scores = [load_scores(c["path"]) for c in cells]
+            row.update(pool(scores))
+            for m, (lo, hi) in bootstrap_intervals(
+                scores, metrics=INTERVAL_METRICS, n_boot=n_boot, seed=seed
+            ).items():
+                row[f"{m}_lo"], row[f"{m}_hi"] = lo, hi
+        row.update(_timing_columns(cells))
+        rows.append(row)
+    columns = [
+        *IDENTITY_COLUMNS,
+        "n_sequences",
+        *(f"n_{s}" for s in STATUSES),
+        "status",
+        *metric_names,
+        *(f"{m}_{end}" for m in INTERVAL_METRICS for end in ("lo", "hi")),
+        *TIMING_COLUMNS,
+        "error",
+    ]
+    table = pd.DataFrame(rows, columns=columns)
+    return _sorted(table, sort) if len(table) else table
+
+
+def _error_line(cell: dict) -> str:
+    error = cell.get("error") or {}
+    text = f"{cell['sequence']}: {cell['status']} in {error.get('stage', '?')}"
+    if error.get("type") and error.get("type") != cell["status"]:
+        text += f" ({error['type']}: {error.get('message', '')})"
+    elif error.get("message"):
+        text += f" ({error['message']})"
+    return text.replace("\n", " ")[:300]
+
+
+def _timing_columns(cells: list[dict]) -> dict[str, float]:
+    detect_s, track_s, events, rss = 0.0, 0.0, 0, 0.0
+    for cell in cells:
+        timing = cell.get("timing") or {}
+        detection, tracking = timing.get("detection") or {}, timing.get("tracking") or {}
+        detect_s += detection.get("wall_s") or 0.0  # every cell of a sequence shares one detection
+        track_s += tracking.get("wall_s") or 0.0
+        events += cell.get("events_in") or 0
+        rss = max(rss, detection.get("peak_rss_mb") or 0.0, tracking.get("peak_rss_mb") or 0.0)
+    if events == 0:
+        return {c: math.nan for c in TIMING_COLUMNS}
+    return {
+        "detect_s_per_mevent": detect_s / events * 1e6,
+        "track_s_per_mevent": track_s / events * 1e6,
+        "events_per_s": events / (detect_s + track_s) if detect_s + track_s > 0 else math.nan,
+        "peak_rss_mb": rss or math.nan,
+    }
+
+
+def column_docs() -> dict[str, dict[str, str]]:
+    """Unit and one-line description of every leaderboard column."""
+    docs = {
+        "dataset": {"unit": "", "description": "data set name (from its manifest)"},
+        "split": {"unit": "", "description": "the sequences pooled"},
+        "detector": {"unit": "", "description": "detector name, with any overridden parameters"},
+        "tracker": {"unit": "", "description": "tracker name, with any overridden parameters"},
+    }
+    for name, spec in _specs().items():
+        docs[name] = {"unit": spec.unit, "description": spec.description}
+    for m in INTERVAL_METRICS:
+        for end, word in (("lo", "lower"), ("hi", "upper")):
+            docs[f"{m}_{end}"] = {
+                "unit": docs[m]["unit"],
+                "description": f"{word} end of the 95 % bootstrap interval of {m}",
+            }
+    for name, (unit, description) in _EXTRA_COLUMNS.items():
+        docs[name] = {"unit": unit, "description": description}
+    return docs
+
+
+def _format(value: Any, fmt: str) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    return format(value, fmt)
+
+
+def markdown_table(table: pd.DataFrame, sort: str = DEFAULT_SORT) -> str:
+    """The main columns as a Markdown table, intervals in brackets."""
+    specs = _specs()
+    head = ["#", "detector", "tracker", "status", *MARKDOWN_METRICS, "det s/M ev", "trk s/M ev"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for i, row in enumerate(table.to_dict("records"), 1):
+        cells = [str(i), _md(row["detector"]), _md(row["tracker"]), _md(row["status"])]
+        for m in MARKDOWN_METRICS:
+            text = _format(row[m], specs[m].format)
+            if m in INTERVAL_METRICS and text != "-" and not math.isnan(row[f"{m}_lo"]):
+                lo, hi = (_format(row[f"{m}_{end}"], specs[m].format) for end in ("lo", "hi"))
+                text += f" [{lo}, {hi}]"
+            cells.append(text)
+        cells += [_format(row["detect_s_per_mevent"], ".3g"), _format(row["track_s_per_mevent"], ".3g")]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _md(text: str) -> str:
+    """Plugin-given text in a Markdown cell: no pipes, no markup, no line breaks."""
+    return (
+        str(text)
+        .replace("\\", "\\\\")
+        .replace("|", "\\|")
+        .replace("\n", " ")
+        .replace("<", "&lt;")
+        .replace(">", "&gt;")
+    )
+
+
+def write_leaderboard(
+    results_dir: str | os.PathLike,
+    out: str | os.PathLike,
+    *,
+    split: str = "test",
+    sort: str = DEFAULT_SORT,
+    n_boot: int = 1000,
+    seed: int = 0,
+) -> dict[str, Path]:
+    """Build the leaderboard and write every file of it into ``out``; returns the paths by kind."""
+    from .report import write_figures, write_html
+
+    table = build_leaderboard(results_dir, split=split, sort=sort, n_boot=n_boot, seed=seed)
+    if table.empty:
+        raise ValueError(f"{results_dir} has no results for split {split!r}; run `stella-bench run` first")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "csv": out / "leaderboard.csv",
+        "json": out / "leaderboard.json",
+        "md": out / "leaderboard.md",
+        "html": out / "leaderboard.html",
+    }
+    with atomic_path(paths["csv"]) as tmp:
+        table.to_csv(tmp, index=False, float_format="%.17g", lineterminator="\n")
+    meta = {"dataset": table["dataset"].iloc[0], "split": split, "sort": sort, "n_boot": n_boot, "seed": seed}
+    records = json.loads(table.to_json(orient="records", double_precision=15))
+    atomic_write_text(
+        paths["json"], json.dumps({**meta, "columns": column_docs(), "rows": records}, indent=2) + "\n"
+    )
+    title = f"# stella-bench leaderboard: {_md(meta['dataset'])}, split {split}, sorted by {sort}\n\n"
+    atomic_write_text(paths["md"], title + markdown_table(table, sort))
+    figures = write_figures(table, out)
+    write_html(table, paths["html"], meta, figures, column_docs())
+    return {**paths, **{f"figure {k}": v for k, v in figures.items()}}
+
+
+def compare_deterministic(current: pd.DataFrame, reference: pd.DataFrame, *, rtol: float = 1e-9) -> list[str]:
+    """Differences between two leaderboards in every column but the timings: rows present in one
+    only, and values that differ (relative tolerance ``rtol``; NaN equals NaN). Empty when equal."""
+    skip = set(TIMING_COLUMNS)
+    problems = []
+    columns_a, columns_b = (
+        [c for c in current.columns if c not in skip],
+        [c for c in reference.columns if c not in skip],
+    )
+    if columns_a != columns_b:
+        problems.append(f"columns differ: {sorted(set(columns_a) ^ set(columns_b))}")
+        return problems
+    key = list(IDENTITY_COLUMNS)
+    a, b = current.set_index(key), reference.set_index(key)
+    for row in sorted(set(a.index) ^ set(b.index)):
+        problems.append(
+            f"row {'/'.join(map(str, row))} is only in the "
+            f"{'new' if row in a.index else 'committed'} leaderboard"
+        )
+    for row in sorted(set(a.index) & set(b.index)):
+        for column in columns_a:
+            if column in key:
+                continue
+            x, y = a.at[row, column], b.at[row, column]
+            if _differs(x, y, rtol):
+                problems.append(f"{'/'.join(map(str, row))}: {column} {y!r} -> {x!r}")
+    return problems
+
+
+def _differs(x: Any, y: Any, rtol: float) -> bool:
+    x_missing, y_missing = pd.isna(x), pd.isna(y)
+    if x_missing or y_missing:
+        return bool(x_missing) != bool(y_missing)
+    if isinstance(x, int | float | np.number) and isinstance(y, int | float | np.number):
+        return not math.isclose(float(x), float(y), rel_tol=rtol, abs_tol=1e-300)
+    return str(x) != str(y)

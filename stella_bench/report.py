@@ -1,0 +1,205 @@
+"""The leaderboard's figures (the paper's Fig. 7 a/b) and its self-contained HTML page.
+
+Fig. 7a: MedAE_u/|U^| against MedAE_xy, both lower is better. Fig. 7b: t_covered against
+N_tracks/N_GT, t_covered higher is better and N_tracks/N_GT best at 1, taken as |log(N_tracks/N_GT)|
+(too many tracks and too few count alike: 2 and 0.5 are equally far from 1). Colour = detector,
+marker = tracker; the Pareto front (the pairs no other pair beats in both) is circled and joined.
+
+The page embeds the figures as base64 PNG and needs no server, script or network; every name that
+comes from a plugin or a data set is HTML-escaped.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ._atomic import atomic_path, atomic_write_text
+
+__all__ = ["pareto_front", "write_figures", "write_html"]
+
+_MARKERS = ("o", "s", "^", "v", "D", "P", "X", "<", ">", "*", "h", "p", "8", "H", "d")
+FIGURES = {
+    "fig7a": ("medae_xy", "medae_u_rel", "MedAE_xy (px)", "MedAE_u / |U^|"),
+    "fig7b": ("n_tracks_over_n_gt", "t_covered", "N_tracks / N_GT", "t_covered"),
+}
+
+
+def pareto_front(costs: np.ndarray) -> np.ndarray:
+    """Mask of the rows of ``costs`` (N, k), lower is better in every column, that no other row
+    dominates (at least as good in all, better in one). Rows with a NaN are never on the front."""
+    costs = np.asarray(costs, float)
+    finite = np.all(np.isfinite(costs), axis=1)
+    front = finite.copy()
+    for i in np.flatnonzero(finite):
+        others = costs[finite]
+        dominated = np.all(others <= costs[i], axis=1) & np.any(others < costs[i], axis=1)
+        front[i] = not dominated.any()
+    return front
+
+
+def _costs(table: pd.DataFrame, figure: str) -> np.ndarray:
+    if figure == "fig7a":
+        return table[["medae_xy", "medae_u_rel"]].to_numpy(float)
+    ratio = table["n_tracks_over_n_gt"].to_numpy(float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        spread = np.abs(np.log(ratio))
+    return np.column_stack([spread, -table["t_covered"].to_numpy(float)])
+
+
+def _figure_png(table: pd.DataFrame, figure: str) -> bytes:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    x_col, y_col, x_label, y_label = FIGURES[figure]
+    detectors = sorted(table["detector"].unique())
+    trackers = sorted(table["tracker"].unique())
+    colours = plt.get_cmap("tab10")
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=110)
+    x, y = table[x_col].to_numpy(float), table[y_col].to_numpy(float)
+    for i, row in enumerate(table.itertuples(index=False)):
+        if not (math.isfinite(x[i]) and math.isfinite(y[i])):
+            continue
+        ax.scatter(
+            x[i],
+            y[i],
+            color=colours(detectors.index(row.detector) % 10),
+            marker=_MARKERS[trackers.index(row.tracker) % len(_MARKERS)],
+            s=46,
+            zorder=3,
+        )
+    front = pareto_front(_costs(table, figure))
+    if front.any():
+        order = np.argsort(x[front])
+        ax.plot(x[front][order], y[front][order], color="0.3", lw=1, ls="--", zorder=2, label="Pareto front")
+        ax.scatter(x[front], y[front], s=150, facecolors="none", edgecolors="black", lw=1.2, zorder=4)
+    if figure == "fig7b":
+        ax.axvline(1.0, color="0.7", lw=0.8, zorder=1)
+    ax.set_xlabel(x_label)
+    ax.set_ylabel(y_label)
+    ax.grid(True, color="0.9", zorder=0)
+    handles = [
+        plt.Line2D([], [], color=colours(i % 10), marker="o", ls="", label=str(d))
+        for i, d in enumerate(detectors)
+    ] + [
+        plt.Line2D([], [], color="0.4", marker=_MARKERS[i % len(_MARKERS)], ls="", label=str(t))
+        for i, t in enumerate(trackers)
+    ]
+    ax.legend(handles=handles, fontsize=6, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    plt.close(fig)
+    return buffer.getvalue()
+
+
+def write_figures(table: pd.DataFrame, out: Path) -> dict[str, Path]:
+    """``fig7a.png`` and ``fig7b.png`` in ``out``; returns their paths."""
+    paths = {}
+    for figure in FIGURES:
+        path = Path(out) / f"{figure}.png"
+        data = _figure_png(table, figure)
+        with atomic_path(path) as tmp:
+            tmp.write_bytes(data)
+        paths[figure] = path
+    return paths
+
+
+_STYLE = """
+body { font-family: system-ui, sans-serif; margin: 2em; color: #222; }
+table { border-collapse: collapse; font-size: 13px; }
+th, td { border: 1px solid #ccc; padding: 3px 7px; text-align: right; white-space: nowrap; }
+th { background: #f3f3f3; } td.name { text-align: left; }
+tr.notok td { color: #a33; }
+figure { display: inline-block; margin: 1em 1em 0 0; }
+figcaption { font-size: 13px; max-width: 42em; }
+"""
+_COLUMNS = (
+    "medae_xy",
+    "medae_u_rel",
+    "t_covered",
+    "n_tracks_over_n_gt",
+    "hota",
+    "deta",
+    "assa",
+    "mota",
+    "idf1",
+    "isbi_jsc",
+)
+
+
+def _cell(value: Any, fmt: str) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    return html.escape(format(value, fmt))
+
+
+def write_html(
+    table: pd.DataFrame, path: Path, meta: dict[str, Any], figures: dict[str, Path], docs: dict[str, dict]
+) -> None:
+    """The self-contained leaderboard page."""
+    from .leaderboard import INTERVAL_METRICS, _specs
+
+    specs = _specs()
+    esc = html.escape
+    head = "".join(
+        f'<th title="{esc(docs[c]["description"])}">{esc(c)}</th>'
+        for c in ("detector", "tracker", "status", *_COLUMNS, "detect_s_per_mevent", "track_s_per_mevent")
+    )
+    head = "<th>#</th>" + head
+    rows = []
+    for i, row in enumerate(table.to_dict("records"), 1):
+        cells = [
+            f"<td>{i}</td>",
+            f'<td class="name">{esc(str(row["detector"]))}</td>',
+            f'<td class="name">{esc(str(row["tracker"]))}</td>',
+            f'<td class="name" title="{esc(str(row["error"]))}">{esc(str(row["status"]))}</td>',
+        ]
+        for c in _COLUMNS:
+            text = _cell(row[c], specs[c].format)
+            if c in INTERVAL_METRICS and text != "-" and not math.isnan(row[f"{c}_lo"]):
+                lo, hi = (_cell(row[f"{c}_{end}"], specs[c].format) for end in ("lo", "hi"))
+                text += f"<br><small>[{lo}, {hi}]</small>"
+            cells.append(f"<td>{text}</td>")
+        cells += [
+            f"<td>{_cell(row['detect_s_per_mevent'], '.3g')}</td>",
+            f"<td>{_cell(row['track_s_per_mevent'], '.3g')}</td>",
+        ]
+        css = "" if row["status"] == "ok" else ' class="notok"'
+        rows.append(f'<tr{css} data-rank="{i}">' + "".join(cells) + "</tr>")
+    images = []
+    for name, figure_path in figures.items():
+        data = base64.b64encode(Path(figure_path).read_bytes()).decode("ascii")
+        x_col, y_col = FIGURES[name][:2]
+        caption = (
+            f"{name}: {esc(y_col)} against {esc(x_col)}; colour = detector, marker = tracker, "
+            "circled = Pareto front."
+        )
+        images.append(
+            f'<figure><img id="{name}" alt="{name}" src="data:image/png;base64,{data}">'
+            f"<figcaption>{caption}</figcaption></figure>"
+        )
+    title = f"stella-bench leaderboard: {esc(str(meta['dataset']))}"
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{title}</title><style>{_STYLE}</style></head>
+<body>
+<h1>{title}</h1>
+<p>Split <b>{esc(str(meta["split"]))}</b>, sorted by <b>{esc(str(meta["sort"]))}</b>. Metrics pooled over the
+split's sequences (exact pooled medians); brackets: 95 % bootstrap interval over sequences
+({int(meta["n_boot"])} resamples, seed {int(meta["seed"])}). Hover a column name for its definition.</p>
+{"".join(images)}
+<table id="leaderboard"><thead><tr>{head}</tr></thead><tbody>
+{chr(10).join(rows)}
+</tbody></table>
+</body></html>
+"""
+    atomic_write_text(path, page)

@@ -1,0 +1,129 @@
+"""Leaderboards: exact pooling, intervals, ordering, files, escaping, and comparison with a
+committed leaderboard."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from stella_bench.metrics import pool
+
+from stella_bench.leaderboard import build_leaderboard, compare_deterministic, write_leaderboard
+from stella_bench.report import pareto_front
+from stella_bench.runner import plan_grid, resolve_names, run_grid
+from stella_bench.tasks import load_scores
+
+
+@pytest.fixture(scope="module")
+def results(tiny_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("results")
+    plan = plan_grid(
+        tiny_dataset,
+        out,
+        resolve_names("detector", ["dbscan", "pixelwise"], {}),
+        resolve_names("tracker", ["kalman", "kalman-corr", "grid_plugins:FailingTracker"], {}),
+        split="all",
+    )
+    run_grid(plan, workers=2, progress=False)
+    return out
+
+
+def test_rows_pool_the_split_exactly_and_carry_intervals(results):
+    table = build_leaderboard(results, split="all", n_boot=200)
+    assert len(table) == 6
+    row = table[(table["detector"] == "dbscan") & (table["tracker"] == "kalman")].iloc[0]
+    cells = sorted(c for c in results.glob("cells/*/*") if c.name.rsplit("-", 1)[0] == "dbscan+kalman")
+    assert len(cells) == 3 and row["n_sequences"] == 3 and row["status"] == "ok"
+    pooled = pool([load_scores(c) for c in cells])
+    for metric in ("medae_xy", "t_covered", "hota", "idf1"):
+        assert row[metric] == pytest.approx(pooled[metric], rel=1e-12)
+    for metric in ("medae_xy", "medae_u_rel", "t_covered"):
+        assert row[f"{metric}_lo"] <= row[metric] <= row[f"{metric}_hi"]
+    assert row["detect_s_per_mevent"] > 0 and row["events_per_s"] > 0
+
+
+def test_a_pair_that_failed_somewhere_has_its_status_and_no_scores(results):
+    table = build_leaderboard(results, split="all", n_boot=10)
+    failed = table[table["tracker"] == "grid_plugins:FailingTracker"]
+    assert len(failed) == 2
+    assert (failed["status"] == "3 failed").all() and failed["medae_xy"].isna().all()
+    assert failed["error"].str.contains("always fails").all()
+    assert list(table.index[table["status"] != "ok"]) == [4, 5]  # scored rows first
+
+
+def test_rows_are_ordered_by_the_sort_metric_in_its_direction(results):
+    by_hota = build_leaderboard(results, split="all", n_boot=10, sort="hota")
+    scored = by_hota[by_hota["status"] == "ok"]
+    assert list(scored["hota"]) == sorted(scored["hota"], reverse=True)
+    by_error = build_leaderboard(results, split="all", n_boot=10, sort="medae_xy")
+    scored = by_error[by_error["status"] == "ok"]
+    assert list(scored["medae_xy"]) == sorted(scored["medae_xy"])
+    by_ratio = build_leaderboard(results, split="all", n_boot=10, sort="n_tracks_over_n_gt")
+    scored = by_ratio[by_ratio["status"] == "ok"]
+    assert list((scored["n_tracks_over_n_gt"] - 1).abs()) == sorted((scored["n_tracks_over_n_gt"] - 1).abs())
+    with pytest.raises(ValueError, match="informational"):
+        build_leaderboard(results, sort="skew_xy")
+    with pytest.raises(ValueError, match="unknown metric"):
+        build_leaderboard(results, sort="speed")
+
+
+def test_a_split_pools_only_its_sequences(results):
+    table = build_leaderboard(results, split="test", n_boot=10)
+    assert (table["n_sequences"] == 1).all()
+
+
+def test_files_are_written_and_the_html_stands_alone(results, tmp_path):
+    paths = write_leaderboard(results, tmp_path / "lb", split="all", n_boot=50)
+    assert {p.name for p in (tmp_path / "lb").iterdir()} == {
+        "leaderboard.csv",
+        "leaderboard.json",
+        "leaderboard.md",
+        "leaderboard.html",
+        "fig7a.png",
+        "fig7b.png",
+    }
+    csv = pd.read_csv(paths["csv"])
+    assert len(csv) == 6 and {"medae_xy_lo", "detect_s_per_mevent", "n_timeout"} <= set(csv.columns)
+    doc = json.loads(paths["json"].read_text())
+    assert len(doc["rows"]) == 6 and doc["columns"]["medae_xy"]["unit"] == "px"
+    assert doc["rows"][-1]["medae_xy"] is None  # NaN is written as null: strict JSON
+    page = paths["html"].read_text()
+    assert page.count("<tr") == 7 and page.count('src="data:image/png;base64,') == 2
+    assert "http" not in page.replace("http-equiv", "")  # nothing to fetch
+    assert paths["md"].read_text().count("\n| ") == 7
+
+
+def test_names_from_plugins_and_data_sets_are_escaped(results, tmp_path, monkeypatch):
+    store = json.loads((results / "store.json").read_text())
+    copy = tmp_path / "copy"
+    import shutil
+
+    shutil.copytree(results, copy)
+    store["dataset"]["name"] = "<script>alert(1)</script>"
+    (copy / "store.json").write_text(json.dumps(store))
+    paths = write_leaderboard(copy, tmp_path / "lb", split="all", n_boot=10)
+    page = paths["html"].read_text()
+    assert "<script>" not in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
+    assert "<script>" not in paths["md"].read_text()
+
+
+def test_comparison_ignores_timings_and_reports_any_metric_change(results):
+    table = build_leaderboard(results, split="all", n_boot=20)
+    same = table.copy()
+    same["detect_s_per_mevent"] *= 3
+    assert compare_deterministic(same, table) == []
+    moved = table.copy()
+    moved.loc[0, "hota"] += 1e-6
+    (problem,) = compare_deterministic(moved, table)
+    assert problem.startswith(f"abc-ci/all/{table.loc[0, 'detector']}/{table.loc[0, 'tracker']}: hota")
+    fewer = table.iloc[1:]
+    assert "only in the committed leaderboard" in compare_deterministic(fewer, table)[0]
+
+
+def test_pareto_front_by_hand():
+    costs = np.array([[1.0, 5.0], [2.0, 2.0], [3.0, 3.0], [5.0, 1.0], [math.nan, 0.0], [2.0, 2.0]])
+    # (3, 3) is beaten by (2, 2); ties are not domination; NaN never on the front.
+    assert list(pareto_front(costs)) == [True, True, False, True, False, True]
