@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stella-bench-installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test ci-leaderboard lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -19,10 +19,19 @@ test: $(STAMP)
 	$(BIN)/python -m pytest
 
 demo: $(STAMP)
-	$(BIN)/stella-bench --version
-	$(BIN)/stella-bench generate abc-ci --out demo-output/abc-ci
-	$(BIN)/stella-bench info demo-output/abc-ci
-	$(BIN)/stella-bench verify demo-output/abc-ci
+	$(BIN)/stella-bench demo --out demo-output
+
+# The CI leaderboard: abc-ci (seed 0), every registered pair, all three sequences, written to
+# leaderboards/ci/. Every metric must equal the committed leaderboard.csv (timings excepted); a change
+# that moves a score fails here until the commit also updates that file.
+CI_OUT := ci-output
+ci-leaderboard: $(STAMP)
+	rm -rf $(CI_OUT)
+	mkdir -p $(CI_OUT)
+	cp leaderboards/ci/leaderboard.csv $(CI_OUT)/committed.csv
+	$(BIN)/stella-bench generate abc-ci --out $(CI_OUT)/abc-ci --seed 0
+	$(BIN)/stella-bench run $(CI_OUT)/abc-ci --out $(CI_OUT)/results --split all
+	$(BIN)/stella-bench leaderboard $(CI_OUT)/results --out leaderboards/ci --split all --check $(CI_OUT)/committed.csv
 
 lint: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,dev]'
@@ -36,4 +45,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_baselines.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis demo-output
+	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis demo-output $(CI_OUT)

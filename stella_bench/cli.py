@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from ._version import __version__
+from .cli_grid import add_grid_commands
 from .dataset import verify_dataset
 from .errors import USER_INPUT_ERRORS
 from .info import describe_path
@@ -184,6 +185,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         seed=args.seed,
         n_sequences=args.sequences,
         workers=args.workers,
+        executor=args.executor,
+        scheduler=args.scheduler,
         overrides=overrides,
         frames=args.frames,
         force=args.force,
@@ -263,6 +266,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--sequences", type=int, help="make only the first N sequences (default: the preset's count)"
     )
     p.add_argument("--workers", type=int, default=1, help="processes making sequences in parallel")
+    p.add_argument("--executor", default="local", choices=("local", "dask"), help="where sequences are made")
+    p.add_argument("--scheduler", help="Dask scheduler address (executor dask; default: a LocalCluster)")
     p.add_argument(
         "--set",
         action="append",
@@ -300,6 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--peak-velocity-px-s", type=float, help="peak velocity |U^| (default: the sequence's)")
     p.add_argument("--json", action="store_true", help="print one JSON object keyed by metric name")
     p.set_defaults(func=_cmd_score_tracks)
+    add_grid_commands(sub)
     return parser
 
 

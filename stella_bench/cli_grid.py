@@ -1,0 +1,246 @@
+"""The grid commands of the command line: ``run``, ``leaderboard``, ``score`` and ``demo``."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from .errors import DataFileError
+from .executors import EXECUTORS
+from .leaderboard import DEFAULT_SORT, compare_deterministic, write_leaderboard
+from .plugin_spec import parse_plugin_sets
+from .runner import SPLIT_CHOICES, check_run_options, plan_grid, resolve_names, run_grid
+
+__all__ = ["add_grid_commands"]
+
+DEMO_SEED = 0
+
+
+def _progress() -> bool:
+    return sys.stderr.isatty()
+
+
+def _timeout(value: float) -> float | None:
+    return None if value == 0 else value
+
+
+def _run_options(args: argparse.Namespace) -> dict[str, Any]:
+    return {
+        "executor": args.executor,
+        "workers": args.workers,
+        "scheduler": args.scheduler,
+        "timeout_s": _timeout(args.timeout),
+    }
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
+def _print_statuses(statuses, out: Path) -> None:
+    counts = ", ".join(f"{n} {status}" for status, n in sorted(statuses.items()))
+    print(f"cells: {counts}; results in {out}")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    check_run_options(**_run_options(args))
+    sets = parse_plugin_sets(args.set)
+    detectors = resolve_names("detector", args.detectors, sets)
+    trackers = resolve_names("tracker", args.trackers, sets)
+    plan = plan_grid(
+        args.dataset,
+        args.out,
+        detectors,
+        trackers,
+        split=args.split,
+        n_sequences=args.sequences,
+        force=args.force,
+    )
+    print(
+        f"{len(plan.cell_paths)} cells ({_count(len(plan.sequences), 'sequence')} x "
+        f"{_count(len(detectors), 'detector')} x {_count(len(trackers), 'tracker')}): "
+        f"{plan.n_cached_cells} stored, {len(plan.cells)} to run, "
+        f"{len(plan.detections)} detections to run",
+        file=sys.stderr,
+    )
+    statuses = run_grid(plan, progress=_progress(), **_run_options(args))
+    _print_statuses(statuses, Path(args.out))
+    print(f"next: stella-bench leaderboard {args.out} --out DIR --split {args.split}")
+    return 0
+
+
+def _cmd_leaderboard(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    reference = None
+    if args.check:  # read first: the check file may be the one about to be rewritten
+        if not Path(args.check).is_file():
+            raise FileNotFoundError(f"{args.check}: no such file to check against")
+        try:
+            reference = pd.read_csv(args.check)
+        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+            raise DataFileError(args.check, f"is not a leaderboard CSV ({exc})") from None
+        missing = [c for c in ("dataset", "split", "detector", "tracker") if c not in reference.columns]
+        if missing:
+            raise DataFileError(args.check, f"is not a leaderboard CSV (no column {missing[0]!r})")
+    paths = write_leaderboard(args.results, args.out, split=args.split, sort=args.sort, n_boot=args.n_boot)
+    print(Path(paths["md"]).read_text(), end="")
+    for kind, path in paths.items():
+        print(f"{kind}: {path}")
+    if reference is not None:
+        problems = compare_deterministic(pd.read_csv(paths["csv"]), reference)
+        if problems:
+            print(f"the leaderboard differs from {args.check} in {len(problems)} value(s):", file=sys.stderr)
+            for problem in problems[:50]:
+                print(f"  {problem}", file=sys.stderr)
+            print(
+                "if the change is intended, commit the new leaderboard.csv with it",
+                file=sys.stderr,
+            )
+            return 1
+        print(f"every metric equals {args.check}")
+    return 0
+
+
+def _fmt(value: Any, fmt: str) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "n/a"
+    if fmt.endswith("d") and not float(value).is_integer():  # a count's interval end or difference
+        return format(value, ".4g")
+    return format(int(value) if fmt.endswith("d") else value, fmt)
+
+
+def _cmd_score(args: argparse.Namespace) -> int:
+    from .compare import check_fail_metrics, compare_pairs, worse_metrics
+    from .leaderboard import _specs
+
+    check_run_options(**_run_options(args))
+    fail = check_fail_metrics([m.strip() for m in (args.fail_if_worse or "").split(",") if m.strip()])
+    out = args.out or str(Path("stella-results") / Path(args.dataset).resolve().name)
+    comparison = compare_pairs(
+        args.dataset,
+        out,
+        args.detector,
+        args.tracker,
+        baseline=args.baseline,
+        sets=parse_plugin_sets(args.set),
+        split=args.split,
+        n_sequences=args.sequences,
+        n_boot=args.n_boot,
+        run_options=_run_options(args),
+        progress=_progress(),
+    )
+    new_label, base_label = f"{args.detector}/{args.tracker}", "/".join(comparison.baseline_pair)
+    print(f"new: {new_label}; baseline: {base_label} ({comparison.baseline_reason})")
+    print(f"split {args.split}, {comparison.n_sequences} sequences; [95 % bootstrap interval over sequences]")
+    specs = _specs()
+    worse = set(worse_metrics(comparison, list(specs)))
+    print(f"{'metric':<20}{'new':>28}{'baseline':>28}{'new - baseline':>16}  intervals")
+    for name, spec in specs.items():
+        a, b = comparison.new[name], comparison.baseline[name]
+        (alo, ahi), (blo, bhi) = comparison.intervals_new[name], comparison.intervals_baseline[name]
+        left = f"{_fmt(a, spec.format)} [{_fmt(alo, spec.format)}, {_fmt(ahi, spec.format)}]"
+        right = f"{_fmt(b, spec.format)} [{_fmt(blo, spec.format)}, {_fmt(bhi, spec.format)}]"
+        diff = a - b if all(isinstance(v, int | float) for v in (a, b)) else math.nan
+        overlap = (
+            "n/a"
+            if math.isnan(alo + ahi + blo + bhi)
+            else ("overlap" if alo <= bhi and blo <= ahi else "apart")
+        )
+        mark = "  WORSE" if name in worse else ""
+        print(f"{name:<20}{left:>28}{right:>28}{_fmt(diff, spec.format):>16}  {overlap}{mark}")
+    failed = [m for m in fail if m in worse]
+    if failed:
+        print(f"worse than the baseline beyond the intervals: {', '.join(failed)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from stella_bench.generators.dataset_gen import generate_dataset
+
+    out = Path(args.out)
+    dataset, results, board = out / "abc-ci", out / "results", out / "leaderboard"
+    generate_dataset("abc-ci", dataset, seed=DEMO_SEED, workers=args.workers or 1, progress=_progress())
+    detectors = resolve_names("detector", "all", {})
+    trackers = resolve_names("tracker", "all", {})
+    plan = plan_grid(dataset, results, detectors, trackers, split="all")
+    statuses = run_grid(plan, workers=args.workers, timeout_s=600.0, progress=_progress())
+    paths = write_leaderboard(results, board, split="all", sort=DEFAULT_SORT)
+    print(Path(paths["md"]).read_text(), end="")
+    _print_statuses(statuses, results)
+    print(f"data set: {dataset}")
+    for kind, path in paths.items():
+        print(f"{kind}: {path}")
+    return 0
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--split", default="test", choices=SPLIT_CHOICES, help="sequences to run and pool")
+    p.add_argument("--sequences", type=int, help="only the first N sequences of the split")
+    p.add_argument("--workers", type=int, help="worker processes (default: the CPU count)")
+    p.add_argument("--executor", default="local", choices=EXECUTORS, help="where the cells run")
+    p.add_argument("--scheduler", help="Dask scheduler address (executor dask; default: a LocalCluster)")
+    p.add_argument(
+        "--timeout", type=float, default=1800.0, help="seconds a detection or a cell may run (0: no limit)"
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KIND.NAME.PARAM=VALUE",
+        help="a plugin parameter: detector.NAME.param=value or tracker.NAME.param=value (repeatable)",
+    )
+
+
+def add_grid_commands(sub) -> None:
+    """Add ``run``, ``leaderboard``, ``score`` and ``demo`` to the CLI's subparsers."""
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    p = sub.add_parser(
+        "run", help="run detectors x trackers on a data set into a results folder", formatter_class=fmt
+    )
+    p.add_argument("dataset", help="data set folder")
+    p.add_argument("--out", required=True, help="results folder (created; resumed when it exists)")
+    p.add_argument("--detectors", default="all", help="comma-separated names or module:Class, or all")
+    p.add_argument("--trackers", default="all", help="comma-separated names or module:Class, or all")
+    p.add_argument(
+        "--force", action="store_true", help="redo stored results; take over another data set's folder"
+    )
+    _add_run_options(p)
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser(
+        "leaderboard",
+        help="leaderboard files (md, csv, json, html, figures) from a results folder",
+        formatter_class=fmt,
+    )
+    p.add_argument("results", help="results folder written by `stella-bench run`")
+    p.add_argument("--out", required=True, help="folder for the leaderboard files")
+    p.add_argument("--split", default="test", choices=SPLIT_CHOICES, help="sequences pooled")
+    p.add_argument("--sort", default=DEFAULT_SORT, help="metric that orders the rows (best first)")
+    p.add_argument("--n-boot", type=int, default=1000, help="bootstrap resamples for the intervals")
+    p.add_argument("--check", metavar="CSV", help="exit 1 if any metric differs from this leaderboard.csv")
+    p.set_defaults(func=_cmd_leaderboard)
+
+    p = sub.add_parser(
+        "score", help="score a new detector x tracker against a registered baseline", formatter_class=fmt
+    )
+    p.add_argument("dataset", help="data set folder")
+    p.add_argument("--detector", required=True, help="detector name or module:Class")
+    p.add_argument("--tracker", required=True, help="tracker name or module:Class")
+    p.add_argument("--baseline", metavar="DETECTOR/TRACKER", help="default: the best registered pair stored")
+    p.add_argument("--fail-if-worse", metavar="METRIC,...", help="exit 1 if one is worse beyond its interval")
+    p.add_argument("--out", help="results folder (default: stella-results/<data set folder name>)")
+    p.add_argument("--n-boot", type=int, default=1000, help="bootstrap resamples for the intervals")
+    _add_run_options(p)
+    p.set_defaults(func=_cmd_score)
+
+    p = sub.add_parser(
+        "demo", help="generate abc-ci, run every pair, write and print the leaderboard", formatter_class=fmt
+    )
+    p.add_argument("--out", default="demo-output", help="folder for the data set, results and leaderboard")
+    p.add_argument("--workers", type=int, help="worker processes (default: the CPU count)")
+    p.set_defaults(func=_cmd_demo)

@@ -1,0 +1,166 @@
+"""Score a new detector x tracker pair against a registered baseline on the same data.
+
+Both pairs run through the same grid machinery (cached results are reused), are pooled over the
+same sequences, and get bootstrap intervals over sequences for every metric. A metric counts as
+worse only when the new pair's value is worse than the baseline's and the two intervals do not
+overlap: a difference inside the sequences' own spread is not evidence.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .leaderboard import DEFAULT_SORT, _specs, build_leaderboard, sort_key
+from .plugin_spec import PluginSpec
+from .registry import DETECTORS, TRACKERS
+from .results import iter_cells
+from .runner import plan_grid, resolve_names, run_grid
+
+__all__ = ["DEFAULT_BASELINE", "Comparison", "compare_pairs", "parse_pair", "worse_metrics"]
+
+#: STELLA's default pipeline, the baseline when a results folder has no leaderboard to pick from.
+DEFAULT_BASELINE = ("dbscan", "kalman")
+
+
+def parse_pair(text: str) -> tuple[str, str]:
+    """``DETECTOR/TRACKER`` (names or module:Class) as a pair."""
+    detector, sep, tracker = text.partition("/")
+    if not sep or not detector or not tracker:
+        raise ValueError(f"--baseline must be DETECTOR/TRACKER; got {text!r}")
+    return detector, tracker
+
+
+@dataclass
+class Comparison:
+    """The two pairs' pooled metrics and intervals, by metric name."""
+
+    new: dict[str, Any]
+    baseline: dict[str, Any]
+    intervals_new: dict[str, tuple[float, float]]
+    intervals_baseline: dict[str, tuple[float, float]]
+    baseline_pair: tuple[str, str]
+    baseline_reason: str
+    n_sequences: int
+
+
+def best_registered_pair(
+    results_dir: str | os.PathLike, split: str, sort: str = DEFAULT_SORT
+) -> tuple[str, str] | None:
+    """The best fully ``ok`` pair of registered plugins (default parameters) stored in ``results_dir``."""
+    if not (Path(results_dir) / "store.json").is_file() or not any(iter_cells(results_dir)):
+        return None
+    table = build_leaderboard(results_dir, split=split, sort=sort, n_boot=1)
+    registered = table["detector"].isin(DETECTORS.names()) & table["tracker"].isin(TRACKERS.names())
+    scored = table[registered & (table["status"] == "ok") & table[sort].notna()]
+    if scored.empty:
+        return None
+    return str(scored["detector"].iloc[0]), str(scored["tracker"].iloc[0])
+
+
+def _pair_scores(results_dir, split: str, detector: PluginSpec, tracker: PluginSpec, n_boot: int):
+    from stella_bench.metrics import pool
+    from stella_bench.metrics.intervals import bootstrap_intervals
+
+    from .tasks import load_scores
+
+    cells = [
+        c
+        for c in iter_cells(results_dir)
+        if c["detector_label"] == detector.label
+        and c["tracker_label"] == tracker.label
+        and (split == "all" or c["split"] == split)
+    ]
+    bad = [c for c in cells if c["status"] != "ok"]
+    if bad:
+        first = bad[0]
+        error = (first.get("error") or {}).get("message", "")
+        raise ValueError(
+            f"{detector.label}/{tracker.label} is {first['status']} on {len(bad)} of {len(cells)} sequences "
+            f"(first: {first['sequence']}: {error}); see {first['path']}"
+        )
+    scores = [load_scores(c["path"]) for c in sorted(cells, key=lambda c: c["sequence"])]
+    return pool(scores), bootstrap_intervals(scores, n_boot=n_boot), len(scores)
+
+
+def compare_pairs(
+    dataset_dir: str | os.PathLike,
+    results_dir: str | os.PathLike,
+    detector: str,
+    tracker: str,
+    *,
+    baseline: str | None = None,
+    sets: dict | None = None,
+    split: str = "test",
+    n_sequences: int | None = None,
+    n_boot: int = 1000,
+    run_options: dict[str, Any] | None = None,
+    progress: bool = True,
+) -> Comparison:
+    """Run (or reuse) the new pair and the baseline on the data set and compare them."""
+    sets = sets or {}
+    for kind, name in sets:
+        if (kind, name) not in (("detector", detector), ("tracker", tracker)):
+            raise ValueError(f"--set {kind}.{name}...: {name!r} is not the {kind} being scored")
+    new_det = resolve_names(
+        "detector", [detector], {k: v for k, v in sets.items() if k == ("detector", detector)}
+    )[0]
+    new_trk = resolve_names(
+        "tracker", [tracker], {k: v for k, v in sets.items() if k == ("tracker", tracker)}
+    )[0]
+    if baseline is not None:
+        pair, reason = parse_pair(baseline), "given"
+    else:
+        best = best_registered_pair(results_dir, split)
+        if best is not None:
+            pair, reason = best, f"the best registered pair by {DEFAULT_SORT} in {results_dir}"
+        else:
+            pair = DEFAULT_BASELINE
+            reason = (
+                "STELLA's default pipeline (no leaderboard in the results folder yet to pick the best from)"
+            )
+    base_det = resolve_names("detector", [pair[0]], {})[0]
+    base_trk = resolve_names("tracker", [pair[1]], {})[0]
+    for det, trk in ((new_det, new_trk), (base_det, base_trk)):
+        plan = plan_grid(dataset_dir, results_dir, [det], [trk], split=split, n_sequences=n_sequences)
+        run_grid(plan, progress=progress, **(run_options or {}))
+    new, new_iv, n = _pair_scores(results_dir, split, new_det, new_trk, n_boot)
+    base, base_iv, _ = _pair_scores(results_dir, split, base_det, base_trk, n_boot)
+    return Comparison(new, base, new_iv, base_iv, pair, reason, n)
+
+
+def worse_metrics(comparison: Comparison, metrics: list[str]) -> list[str]:
+    """The named metrics on which the new pair is worse beyond both intervals (informational
+    metrics, which have no better direction, are never worse)."""
+    worse = []
+    for m in metrics:
+        try:
+            how, target = sort_key(m)
+        except ValueError:  # informational: neither better nor worse
+            continue
+        a, b = comparison.new[m], comparison.baseline[m]
+        (alo, ahi), (blo, bhi) = comparison.intervals_new[m], comparison.intervals_baseline[m]
+        if any(isinstance(v, float) and math.isnan(v) for v in (a, b)):
+            continue
+        if how == "desc":
+            is_worse = a < b and ahi < blo
+        elif how == "asc":
+            is_worse = a > b and alo > bhi
+        else:  # best at a target: farther from it, and the intervals apart
+            is_worse = abs(a - target) > abs(b - target) and (ahi < blo or alo > bhi)
+        if is_worse:
+            worse.append(m)
+    return worse
+
+
+def check_fail_metrics(names: list[str]) -> list[str]:
+    """Refuse ``--fail-if-worse`` metrics that are unknown or have no better direction."""
+    specs = _specs()
+    for name in names:
+        if name not in specs:
+            raise ValueError(f"--fail-if-worse: unknown metric {name!r}; valid: {', '.join(specs)}")
+        sort_key(name)
+    return names

@@ -1,0 +1,174 @@
+"""The grid commands end to end: run, leaderboard, score, bad input, a run killed with SIGKILL, and
+the Dask executor against the local pool."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from stella_bench.cli import main
+from stella_bench.leaderboard import compare_deterministic
+from stella_bench.results import read_json
+
+pytestmark = pytest.mark.slow
+GRID = ["--detectors", "dbscan,pixelwise", "--trackers", "kalman,kalman-corr", "--split", "all"]
+TESTS = Path(__file__).resolve().parents[1]
+
+
+def cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(TESTS)}
+    return subprocess.run(
+        [sys.executable, "-m", "stella_bench", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
+
+
+def metrics_by_cell(out: Path) -> dict[str, dict]:
+    return {str(p.parent.relative_to(out)): read_json(p) for p in sorted(out.glob("cells/*/*/metrics.json"))}
+
+
+def test_run_then_leaderboard_then_check(tiny_dataset, tmp_path, capsys):
+    out, board = tmp_path / "r", tmp_path / "lb"
+    assert main(["run", str(tiny_dataset), "--out", str(out), "--workers", "2", *GRID]) == 0
+    assert "cells: 12 ok" in capsys.readouterr().out
+    assert main(["leaderboard", str(out), "--out", str(board), "--split", "all", "--n-boot", "50"]) == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith("# stella-bench leaderboard: abc-ci, split all") and "html:" in printed
+    committed = tmp_path / "committed.csv"
+    committed.write_text((board / "leaderboard.csv").read_text())
+    args = ["leaderboard", str(out), "--out", str(board), "--split", "all", "--n-boot", "50", "--check"]
+    assert main([*args, str(committed)]) == 0
+    table = pd.read_csv(committed)
+    table.loc[0, "medae_xy"] *= 1.01
+    table.to_csv(committed, index=False)
+    assert main([*args, str(committed)]) == 1
+    assert "medae_xy" in capsys.readouterr().err
+
+
+def test_score_prints_both_pairs_and_fails_only_when_worse_beyond_the_intervals(
+    tiny_dataset, tmp_path, capsys
+):
+    base = ["score", str(tiny_dataset), "--out", str(tmp_path / "r"), "--split", "all", "--workers", "2"]
+    corrected = ["--detector", "dbscan", "--tracker", "kalman-corr", "--baseline", "dbscan/kalman"]
+    assert main([*base, *corrected, "--fail-if-worse", "medae_xy"]) == 0
+    printed = capsys.readouterr().out
+    assert "new: dbscan/kalman-corr; baseline: dbscan/kalman (given)" in printed
+    assert "medae_xy" in printed and "apart" in printed
+    # The uncorrected Kalman leads the spot by its ON-event lead: worse beyond the intervals.
+    plain = ["--detector", "dbscan", "--tracker", "kalman", "--baseline", "dbscan/kalman-corr"]
+    assert main([*base, *plain, "--fail-if-worse", "medae_xy"]) == 1
+    assert "worse than the baseline beyond the intervals: medae_xy" in capsys.readouterr().err
+    # Without --baseline, the best registered pair stored is the baseline.
+    assert main([*base, "--detector", "dbscan", "--tracker", "kalman"]) == 0
+    assert "the best registered pair by hota" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--detectors", "nope"], "unknown detector 'nope'; valid: dbscan"),
+        (["--trackers", "no_such_module:Thing"], "cannot import module 'no_such_module'"),
+        (["--trackers", "grid_plugins:NoRun"], "has no run method"),
+        (["--set", "detector.dbscan.eps=3"], "has no parameter(s) ['eps']"),
+        (["--set", "tracker.kalman"], "expected detector.NAME.param=value"),
+        (["--workers", "0"], "workers must be an integer >= 1"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(tiny_dataset, tmp_path, args, message):
+    result = cli("run", str(tiny_dataset), "--out", str(tmp_path / "r"), *args)
+    assert result.returncode == 2, result.stderr
+    assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_a_run_killed_with_sigkill_resumes_to_the_same_leaderboard(tiny_dataset, tmp_path):
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    assert cli("run", str(tiny_dataset), "--out", str(whole), "--workers", "2", *GRID).returncode == 0
+    env = {**os.environ, "PYTHONPATH": str(TESTS)}
+    command = [
+        sys.executable,
+        "-m",
+        "stella_bench",
+        "run",
+        str(tiny_dataset),
+        "--out",
+        str(killed),
+        "--workers",
+        "2",
+    ]
+    process = subprocess.Popen(
+        [*command, *GRID],
+        start_new_session=True,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 120
+    while len(list(killed.glob("cells/*/*/cell.json"))) < 3 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    os.killpg(process.pid, signal.SIGKILL)  # the run and its workers, mid-grid
+    process.wait()
+    done = list(killed.glob("cells/*/*/cell.json"))
+    assert 3 <= len(done) < 12
+    for folder in killed.glob("cells/*/*"):  # no half-written cell under a final name
+        assert folder.name.startswith(".") or (folder / "cell.json").is_file()
+    result = cli("run", str(tiny_dataset), "--out", str(killed), "--workers", "2", *GRID)
+    assert result.returncode == 0 and "cells: 12 ok" in result.stdout
+    assert not list(killed.glob("*/*/.*.part"))
+    boards = []
+    for out in (whole, killed):
+        assert cli("leaderboard", str(out), "--out", str(out / "lb"), "--split", "all").returncode == 0
+        boards.append(pd.read_csv(out / "lb" / "leaderboard.csv"))
+    assert compare_deterministic(boards[1], boards[0]) == []
+    assert metrics_by_cell(whole) == metrics_by_cell(killed)
+
+
+def test_the_dask_executor_gives_the_local_pools_results(tiny_dataset, tmp_path):
+    pytest.importorskip("distributed", reason="the dask extra is not installed")
+    local, dask = tmp_path / "local", tmp_path / "dask"
+    assert cli("run", str(tiny_dataset), "--out", str(local), "--workers", "2", *GRID).returncode == 0
+    result = cli("run", str(tiny_dataset), "--out", str(dask), "--executor", "dask", "--workers", "2", *GRID)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "cells: 12 ok" in result.stdout
+    assert metrics_by_cell(local) == metrics_by_cell(dask) and len(metrics_by_cell(local)) == 12
+
+
+def test_a_scheduler_that_does_not_answer_is_named_within_the_timeout(tiny_dataset, tmp_path):
+    pytest.importorskip("distributed", reason="the dask extra is not installed")
+    start = time.monotonic()
+    result = cli(
+        "run", str(tiny_dataset), "--out", str(tmp_path / "r"), "--executor", "dask",
+        "--scheduler", "tcp://127.0.0.1:9", "--timeout", "3", *GRID,
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert "cannot reach the Dask scheduler at tcp://127.0.0.1:9 within 3 s" in result.stderr
+    assert time.monotonic() - start < 60
+
+
+def test_generate_on_dask_writes_the_same_bytes_as_locally(tmp_path):
+    pytest.importorskip("distributed", reason="the dask extra is not installed")
+    tiny = [
+        "--set",
+        "width_px=64",
+        "--set",
+        "height_px=48",
+        "--set",
+        "n_particles=4",
+        "--set",
+        "n_particles_spread=0",
+    ]
+    tiny += ["--set", "duration_s=0.02"]
+    local, dask = tmp_path / "local", tmp_path / "dask"
+    assert cli("generate", "abc-ci", "--out", str(local), *tiny).returncode == 0
+    result = cli("generate", "abc-ci", "--out", str(dask), "--executor", "dask", "--workers", "2", *tiny)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert (local / "manifest.json").read_text() == (dask / "manifest.json").read_text()
