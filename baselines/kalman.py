@@ -46,12 +46,35 @@ class KalmanParams(TrackerParams):
         )
 
 
+@numba.njit(cache=True, inline="always")
+def _predict(s0, s1, s2, p00, p01, p02, p11, p12, p22, a, q):  # pragma: no cover - compiled
+    """s = F s, P = F P F^T + Q with F = [[1, a, a^2/2], [0, 1, a], [0, 0, 1]] (P symmetric: six numbers)."""
+    b = 0.5 * a * a
+    s0, s1 = s0 + a * s1 + b * s2, s1 + a * s2
+    r00, r01, r02 = p00 + a * p01 + b * p02, p01 + a * p11 + b * p12, p02 + a * p12 + b * p22
+    r11, r12 = p11 + a * p12, p12 + a * p22
+    p00, p01, p02 = r00 + a * r01 + b * r02 + q[0], r01 + a * r02, r02
+    p11, p12 = r11 + a * r12 + q[1], r12
+    p22 = p22 + q[2]
+    return s0, s1, s2, p00, p01, p02, p11, p12, p22
+
+
+@numba.njit(cache=True, inline="always")
+def _update(s0, s1, s2, p00, p01, p02, p11, p12, p22, z, r):  # pragma: no cover - compiled
+    """The update with a position measurement z (H = [1, 0, 0], noise r)."""
+    k0, k1, k2 = p00 / (p00 + r), p01 / (p00 + r), p02 / (p00 + r)
+    e = z - s0
+    s0, s1, s2 = s0 + k0 * e, s1 + k1 * e, s2 + k2 * e
+    p11, p12, p22 = p11 - k1 * p01, p12 - k1 * p02, p22 - k2 * p02
+    p00, p01, p02 = p00 - k0 * p00, p01 - k0 * p01, p02 - k0 * p02
+    return s0, s1, s2, p00, p01, p02, p11, p12, p22
+
+
 @numba.njit(cache=True)
 def _filter(t, z, start, stop, out_t, out_start, x0, v0, q, r, p0):  # pragma: no cover - compiled
     """Run one axis's filter for every cluster; returns position and velocity at the output times.
 
-    Written out in scalars (the covariance is symmetric: six numbers), so the per-event step
-    allocates nothing."""
+    Written out in scalars, so the per-event step allocates nothing."""
     pos = np.empty(len(out_t))
     vel = np.empty(len(out_t))
     for c in range(len(start)):
@@ -69,71 +92,103 @@ def _filter(t, z, start, stop, out_t, out_start, x0, v0, q, r, p0):  # pragma: n
                 j += 1
             if i == stop[c]:
                 break
-            a = t[i] - t_last
-            b = 0.5 * a * a
-            # Predict: s = F s, P = F P F^T + Q with F = [[1, a, b], [0, 1, a], [0, 0, 1]].
-            s0, s1 = s0 + a * s1 + b * s2, s1 + a * s2
-            r00, r01, r02 = p00 + a * p01 + b * p02, p01 + a * p11 + b * p12, p02 + a * p12 + b * p22
-            r11, r12 = p11 + a * p12, p12 + a * p22
-            p00, p01, p02 = r00 + a * r01 + b * r02 + q[0], r01 + a * r02, r02
-            p11, p12 = r11 + a * r12 + q[1], r12
-            p22 = p22 + q[2]
-            # Update with the position measurement z[i] (H = [1, 0, 0], noise r).
-            k0, k1, k2 = p00 / (p00 + r), p01 / (p00 + r), p02 / (p00 + r)
-            e = z[i] - s0
-            s0, s1, s2 = s0 + k0 * e, s1 + k1 * e, s2 + k2 * e
-            p11, p12, p22 = p11 - k1 * p01, p12 - k1 * p02, p22 - k2 * p02
-            p00, p01, p02 = p00 - k0 * p00, p01 - k0 * p01, p02 - k0 * p02
+            s0, s1, s2, p00, p01, p02, p11, p12, p22 = _predict(
+                s0, s1, s2, p00, p01, p02, p11, p12, p22, t[i] - t_last, q
+            )
+            s0, s1, s2, p00, p01, p02, p11, p12, p22 = _update(
+                s0, s1, s2, p00, p01, p02, p11, p12, p22, z[i], r
+            )
             t_last = t[i]
     return pos, vel
+
+
+@numba.njit(cache=True, inline="always")
+def _solve_spd(a00, a01, a02, a11, a12, a22, d0, d1, d2):  # pragma: no cover - compiled
+    """w = A^-1 d for a symmetric positive definite 3 x 3 A, by Cholesky (no allocation)."""
+    l00 = np.sqrt(a00)
+    l10, l20 = a01 / l00, a02 / l00
+    l11 = np.sqrt(a11 - l10 * l10)
+    l21 = (a12 - l20 * l10) / l11
+    l22 = np.sqrt(a22 - l20 * l20 - l21 * l21)
+    y0 = d0 / l00
+    y1 = (d1 - l10 * y0) / l11
+    y2 = (d2 - l20 * y0 - l21 * y1) / l22
+    w2 = y2 / l22
+    w1 = (y1 - l21 * w2) / l11
+    w0 = (y0 - l10 * w1 - l20 * w2) / l00
+    return w0, w1, w2
 
 
 @numba.njit(cache=True)
 def _smooth(t, z, start, stop, out_t, out_start, x0, v0, q, r, p0):  # pragma: no cover - compiled
     """The same filter followed by a Rauch-Tung-Striebel backward pass over each cluster's
     measurements; each output time takes the smoothed state of the last measurement before it
-    (or the first one), propagated to the output time."""
+    (or the first one), propagated to the output time.
+
+    Backward step: x_s[i] = x_f[i] + P_f[i] F^T P_p[i+1]^-1 (x_s[i+1] - x_p[i+1]), computed as
+    P_f[i] (F^T w) with w from one Cholesky solve, in scalars like the forward pass."""
     pos = np.empty(len(out_t))
     vel = np.empty(len(out_t))
+    n = len(t)
+    filt = np.empty((n, 3))  # filtered state at each measurement
+    cov = np.empty((n, 6))  # its covariance (p00, p01, p02, p11, p12, p22)
+    pred = np.empty((n, 3))  # predicted state before each measurement's update
+    pcov = np.empty((n, 6))
     for c in range(len(start)):
         a, b = start[c], stop[c]
-        m = b - a
-        filt = np.empty((m, 3))
-        cov = np.empty((m, 3, 3))
-        pred = np.empty((m, 3))
-        pcov = np.empty((m, 3, 3))
-        s = np.array([x0[c], v0[c], 0.0])
-        P = np.eye(3) * p0
+        s0, s1, s2 = x0[c], v0[c], 0.0
+        p00, p01, p02, p11, p12, p22 = p0, 0.0, 0.0, p0, 0.0, p0
         t_last = t[a]
-        for i in range(m):
-            h = t[a + i] - t_last
-            F = np.array([[1.0, h, 0.5 * h * h], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
-            s = F @ s
-            P = F @ P @ F.T
-            for k in range(3):
-                P[k, k] += q[k]
-            pred[i] = s
-            pcov[i] = P
-            S = P[0, 0] + r
-            K = P[:, 0] / S
-            s = s + K * (z[a + i] - s[0])
-            P = P - np.outer(K, P[0, :])
-            filt[i] = s
-            cov[i] = P
-            t_last = t[a + i]
-        smooth = filt.copy()
-        for i in range(m - 2, -1, -1):
-            h = t[a + i + 1] - t[a + i]
-            F = np.array([[1.0, h, 0.5 * h * h], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
-            C = cov[i] @ F.T @ np.linalg.inv(pcov[i + 1])
-            smooth[i] = filt[i] + C @ (smooth[i + 1] - pred[i + 1])
-        i = 0
+        for i in range(a, b):
+            s0, s1, s2, p00, p01, p02, p11, p12, p22 = _predict(
+                s0, s1, s2, p00, p01, p02, p11, p12, p22, t[i] - t_last, q
+            )
+            pred[i, 0], pred[i, 1], pred[i, 2] = s0, s1, s2
+            pcov[i, 0], pcov[i, 1], pcov[i, 2], pcov[i, 3], pcov[i, 4], pcov[i, 5] = (
+                p00,
+                p01,
+                p02,
+                p11,
+                p12,
+                p22,
+            )
+            s0, s1, s2, p00, p01, p02, p11, p12, p22 = _update(
+                s0, s1, s2, p00, p01, p02, p11, p12, p22, z[i], r
+            )
+            filt[i, 0], filt[i, 1], filt[i, 2] = s0, s1, s2
+            cov[i, 0], cov[i, 1], cov[i, 2], cov[i, 3], cov[i, 4], cov[i, 5] = p00, p01, p02, p11, p12, p22
+            t_last = t[i]
+        # Backward pass, in place: filt[i] becomes the smoothed state.
+        for i in range(b - 2, a - 1, -1):
+            h = t[i + 1] - t[i]
+            d0, d1, d2 = (
+                filt[i + 1, 0] - pred[i + 1, 0],
+                filt[i + 1, 1] - pred[i + 1, 1],
+                filt[i + 1, 2] - pred[i + 1, 2],
+            )
+            w0, w1, w2 = _solve_spd(
+                pcov[i + 1, 0],
+                pcov[i + 1, 1],
+                pcov[i + 1, 2],
+                pcov[i + 1, 3],
+                pcov[i + 1, 4],
+                pcov[i + 1, 5],
+                d0,
+                d1,
+                d2,
+            )
+            f0, f1, f2 = w0, h * w0 + w1, 0.5 * h * h * w0 + h * w1 + w2  # F^T w
+            c00, c01, c02, c11, c12, c22 = cov[i, 0], cov[i, 1], cov[i, 2], cov[i, 3], cov[i, 4], cov[i, 5]
+            filt[i, 0] += c00 * f0 + c01 * f1 + c02 * f2
+            filt[i, 1] += c01 * f0 + c11 * f1 + c12 * f2
+            filt[i, 2] += c02 * f0 + c12 * f1 + c22 * f2
+        i = a
         for j in range(out_start[c], out_start[c + 1]):
-            while i + 1 < m and t[a + i + 1] <= out_t[j]:
+            while i + 1 < b and t[i + 1] <= out_t[j]:
                 i += 1
-            h = out_t[j] - t[a + i]
-            pos[j] = smooth[i, 0] + smooth[i, 1] * h + 0.5 * smooth[i, 2] * h * h
-            vel[j] = smooth[i, 1] + smooth[i, 2] * h
+            h = out_t[j] - t[i]
+            pos[j] = filt[i, 0] + filt[i, 1] * h + 0.5 * filt[i, 2] * h * h
+            vel[j] = filt[i, 1] + filt[i, 2] * h
     return pos, vel
 
 
