@@ -13,10 +13,28 @@ import h5py
 import numpy as np
 import pandas as pd
 
-__all__ = ["COMPRESSION", "check_table_columns", "read_table", "table_columns", "write_column", "write_table"]
+__all__ = [
+    "COMPRESSION",
+    "check_table_columns",
+    "create_file",
+    "read_table",
+    "table_columns",
+    "write_column",
+    "write_table",
+]
 
 COMPRESSION: dict[str, Any] = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
 TABLE_CHUNK = 1 << 14  # rows per chunk of a table column
+
+
+def create_file(path) -> h5py.File:
+    """A new HDF5 file for writing whose bytes depend on its content only.
+
+    The chunk cache is off (``rdcc_nbytes=0``), so each chunk is placed in the file when it is
+    written. With a cache, chunks are placed when their dataset is closed, that is when Python
+    drops the last reference to it: a Dask worker's profiler thread, holding frames for a moment,
+    changed that order and with it the file's bytes (same data, other layout)."""
+    return h5py.File(path, "w", rdcc_nbytes=0)
 
 
 def write_column(group: h5py.Group, name: str, data: np.ndarray, chunk: int) -> None:

@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from ._atomic import atomic_path
-from ._hdf5 import COMPRESSION, check_table_columns, read_table, write_column, write_table
+from ._hdf5 import COMPRESSION, check_table_columns, create_file, read_table, write_column, write_table
 from ._validation import check_choice, check_positive, first_index
 from .errors import DataFileError
 from .events import EventStream, validate_event_arrays
@@ -176,7 +176,7 @@ def write_sequence(
     n_ms = math.ceil(duration_us / 1000)
 
     path = Path(path)
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+    with atomic_path(path) as tmp, create_file(tmp) as f:
         f.attrs["format"] = FORMAT_NAME
         f.attrs["format_version"] = FORMAT_VERSION
         f.attrs["width"] = events.width

@@ -29,7 +29,7 @@ import numpy as np
 import pandas as pd
 
 from ._atomic import atomic_path
-from ._hdf5 import check_table_columns, read_table, write_table
+from ._hdf5 import check_table_columns, create_file, read_table, write_table
 from ._validation import check_choice, check_positive
 from .errors import DataFileError
 from .schema import TRACK_COLUMNS, validate_tracks
@@ -223,7 +223,7 @@ def write_tracks(path: str | os.PathLike, tracks: pd.DataFrame, format: str = "a
             tracks.to_parquet(tmp, index=False)
         else:
             check_table_columns(tracks, "tracks")
-            with h5py.File(tmp, "w") as f:
+            with create_file(tmp) as f:
                 write_table(f, "tracks", tracks)
     return path
 
