@@ -30,7 +30,7 @@ from stella_bench.schema import CLUSTER_KINDS
 
 from .dbscan import SchemeParams
 from .pixel_grid import PixelGrid
-from .scheme import ClusterBook, prune, scheme_windows
+from .scheme import ClusterBook, pairs_within, prune, scheme_windows
 
 __all__ = ["ImageDetector", "ImageParams", "match_hungarian"]
 
@@ -46,15 +46,30 @@ class ImageParams(SchemeParams):
 
 
 def match_hungarian(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray]:
-    """Optimal one-to-one matching of points ``a`` to ``b`` minimising summed distance, pairs within
-    the gate only (index pairs)."""
-    if len(a) == 0 or len(b) == 0:
-        return np.empty(0, np.int64), np.empty(0, np.int64)
-    d = np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])
-    cost = np.where(d < gate_px, d, 1e6)
-    ia, ib = linear_sum_assignment(cost)
-    ok = d[ia, ib] < gate_px
-    return ia[ok].astype(np.int64), ib[ok].astype(np.int64)
+    """Optimal one-to-one matching of points ``a`` (N, 2) to ``b`` (M, 2) within the gate: the most
+    pairs closer than ``gate_px``, and among those the smallest summed distance (index pairs).
+
+    A candidate pair that shares its points with no other pair is matched as it is; the rest go
+    to one assignment over just their points. Same optimum as one assignment over the dense N x M
+    matrix, which cost most of a window's matching time with hundreds of detections."""
+    ia, ib, d = pairs_within(a, b, gate_px)
+    if len(ia) == 0:
+        return ia, ib
+    alone = (np.bincount(ia, minlength=len(a))[ia] == 1) & (np.bincount(ib, minlength=len(b))[ib] == 1)
+    out_a, out_b = [ia[alone]], [ib[alone]]
+    if not alone.all():
+        rows, row = np.unique(ia[~alone], return_inverse=True)
+        cols, col = np.unique(ib[~alone], return_inverse=True)
+        cost = np.full((len(rows), len(cols)), _NO_PAIR)
+        cost[row, col] = d[~alone]
+        r, c = linear_sum_assignment(cost)
+        ok = cost[r, c] < _NO_PAIR
+        out_a.append(rows[r[ok]])
+        out_b.append(cols[c[ok]])
+    return np.concatenate(out_a).astype(np.int64), np.concatenate(out_b).astype(np.int64)
+
+
+_NO_PAIR = 1e6  # cost of a pair outside the gate: far above any sum of gated distances
 
 
 class ImageDetector(Detector):

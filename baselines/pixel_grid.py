@@ -283,6 +283,18 @@ def _disc_regions(event_keys, dxs, dys, levels, n_pixels, min_area, width, heigh
     return centres, under
 
 
+@numba.njit(cache=True)
+def _values_at(keys, values, query, missing, index):
+    _mark(index, keys)
+    out = np.full(len(query), missing, np.int64)
+    for q in range(len(query)):
+        j = index[query[q]]
+        if j >= 0:
+            out[q] = values[j]
+    _clear(index, keys)
+    return out
+
+
 class PixelGrid:
     """Sparse pixel-grid operations for one sensor of ``width`` x ``height`` px.
 
@@ -304,11 +316,28 @@ class PixelGrid:
         """Integer (x, y) of flat keys."""
         return keys % self.width, keys // self.width
 
-    def components(self, keys: np.ndarray, connectivity: int, member: np.ndarray | None = None):
-        """Connected components of the pixels ``keys`` (sorted, unique), 4- or 8-connected.
+    def distinct(self, keys: np.ndarray) -> np.ndarray:
+        """The distinct pixels of ``keys``, in order of first appearance (no sort)."""
+        return _distinct(np.asarray(keys, np.int64), self._index)
 
-        Returns labels (0 .. n-1 in raster order of each component's first pixel; -1 where
-        ``member`` is false) and n."""
+    def values_at(
+        self, keys: np.ndarray, values: np.ndarray, query: np.ndarray, missing: int = -1
+    ) -> np.ndarray:
+        """``values`` (int) of the pixels ``keys`` (unique, any order) at the pixels ``query``;
+        ``missing`` where a queried pixel is not among ``keys``."""
+        return _values_at(
+            np.asarray(keys, np.int64),
+            np.asarray(values, np.int64),
+            np.asarray(query, np.int64),
+            missing,
+            self._index,
+        )
+
+    def components(self, keys: np.ndarray, connectivity: int, member: np.ndarray | None = None):
+        """Connected components of the pixels ``keys`` (unique), 4- or 8-connected.
+
+        Returns labels (0 .. n-1 in the order of each component's first pixel in ``keys``: raster
+        order for sorted keys; -1 where ``member`` is false) and n."""
         dxs, dys = {4: FOUR, 8: EIGHT}[connectivity]
         member = np.ones(len(keys), np.bool_) if member is None else np.asarray(member, np.bool_)
         return _components(keys, member, dxs, dys, self.width, self.height, self._index)
@@ -368,11 +397,3 @@ class PixelGrid:
             self.height,
             self._index,
         )
-
-
-def lookup(sorted_keys: np.ndarray, values: np.ndarray, keys: np.ndarray, missing: int = -1) -> np.ndarray:
-    """``values`` at ``keys`` by their position in ``sorted_keys``; ``missing`` where absent."""
-    if len(sorted_keys) == 0:
-        return np.full(len(keys), missing, np.int64)
-    at = np.minimum(np.searchsorted(sorted_keys, keys), len(sorted_keys) - 1)
-    return np.where(sorted_keys[at] == keys, values[at], missing)

@@ -18,7 +18,7 @@ from stella_bench.events import EventStream
 from stella_bench.plugins import Detector, check_fields, param
 
 from .dbscan import SchemeParams
-from .pixel_grid import PixelGrid, lookup
+from .pixel_grid import PixelGrid
 from .scheme import ClusterBook, prune, scheme_windows
 
 __all__ = ["PixelwiseDetector", "PixelwiseParams"]
@@ -47,12 +47,12 @@ class PixelwiseDetector(Detector):
         grid = PixelGrid(stream.width, stream.height)
         extend = round(p.overlap * p.dt_s * 1e6)
         book = ClusterBook()
-        # The previous window's region pixels (sorted keys), their clusters, and the clusters' centres.
+        # The previous window's region pixels, their clusters, and the clusters' centres.
         owned_keys, owners, centre = np.empty(0, np.int64), np.empty(0, np.int64), {}
         previous_window = -2
         for k, t0, t1, window in steps:
             extended = stream.window(t0 - extend, t1)
-            active = np.unique(grid.keys(extended.x, extended.y))
+            active = grid.distinct(grid.keys(extended.x, extended.y))
             labels, n = grid.components(active, 4)
             big = np.bincount(labels, minlength=n) >= p.min_pixels
             pixels = active[big[labels]]
@@ -63,7 +63,7 @@ class PixelwiseDetector(Detector):
                 owned_keys, owners = np.empty(0, np.int64), np.empty(0, np.int64)
                 continue
             region = labels[big[labels]]
-            before = lookup(owned_keys, owners, pixels)
+            before = grid.values_at(owned_keys, owners, pixels)
             cluster = self._continued(region, before, pixels, stream.width, n, centre)
             # Regions without overlap: one new cluster each (local ids below the global ones).
             local_keys = np.where(cluster >= 0, cluster, -1 - region)
@@ -74,7 +74,7 @@ class PixelwiseDetector(Detector):
                 [np.bincount(local, px) / np.bincount(local), np.bincount(local, py) / np.bincount(local)]
             )
             # This window's own events on the regions' pixels.
-            row_local = lookup(pixels, local, grid.keys(window.x, window.y))
+            row_local = grid.values_at(pixels, local, grid.keys(window.x, window.y))
             rows = row_local >= 0
             book.add_window(
                 k,

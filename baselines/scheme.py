@@ -17,6 +17,7 @@ __all__ = [
     "ClusterBook",
     "group_median",
     "match_nearest",
+    "pairs_within",
     "prune",
     "scheme_windows",
     "stitch_and_prune",
@@ -97,7 +98,7 @@ def match_nearest(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndar
     ("closest wins"); equal distances go to the lower index of ``a``, then of ``b``.
 
     Returns the matched index pairs (ia, ib)."""
-    ia, ib, d = _pairs_within(a, b, gate_px)
+    ia, ib, d = pairs_within(a, b, gate_px)
     order = np.lexsort((ib, ia, d))
     used_a, used_b = np.zeros(len(a), bool), np.zeros(len(b), bool)
     keep = []
@@ -109,7 +110,7 @@ def match_nearest(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndar
     return ia[keep], ib[keep]
 
 
-def _pairs_within(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def pairs_within(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Index pairs (ia, ib) of points closer than ``gate_px`` and their distances, from two KD-trees
     (a dense N x M matrix cost most of a window's time with hundreds of live clusters)."""
     a, b = np.asarray(a, float).reshape(-1, 2), np.asarray(b, float).reshape(-1, 2)

@@ -210,3 +210,23 @@ def test_hybrids_on_exact_points(name):
     late = tracks.iloc[10:-5]
     assert np.abs(late["x"] - (5 + 300 * late["t"])).max() < 0.05
     assert np.abs(late["u"] - 300).max() < 3
+
+
+def test_hungarian_matching_per_group_reaches_the_dense_optimum():
+    from scipy.optimize import linear_sum_assignment
+    from stella_bench.baselines.image import match_hungarian
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        a, b = rng.uniform(0, 60, (40, 2)), rng.uniform(0, 60, (35, 2))
+        ia, ib = match_hungarian(a, b, 7.5)
+        assert len(set(ia)) == len(ia) and len(set(ib)) == len(ib)
+        d = np.hypot(*(a[ia] - b[ib]).T)
+        assert np.all(d < 7.5)
+        dense = np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])
+        cost = np.where(dense < 7.5, dense, 1e6)
+        r, c = linear_sum_assignment(cost)
+        ok = dense[r, c] < 7.5
+        assert len(ia) == ok.sum()  # as many pairs as the dense optimum
+        assert d.sum() == pytest.approx(dense[r[ok], c[ok]].sum(), rel=1e-12)  # and as short
+    assert [len(x) for x in match_hungarian(np.empty((0, 2)), b, 7.5)] == [0, 0]
