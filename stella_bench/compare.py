@@ -162,5 +162,9 @@ def check_fail_metrics(names: list[str]) -> list[str]:
     for name in names:
         if name not in specs:
             raise ValueError(f"--fail-if-worse: unknown metric {name!r}; valid: {', '.join(specs)}")
-        sort_key(name)
+        spec = specs[name]
+        if spec.higher_is_better is None and spec.target is None:
+            raise ValueError(
+                f"--fail-if-worse: {name!r} is informational (neither higher nor lower is better)"
+            )
     return names

@@ -154,7 +154,8 @@ def run_local(
                     try:
                         status = worker.conn.recv()
                     except (EOFError, OSError):  # the worker died with the task
-                        code = worker.process.exitcode if worker.process.join(5) is None else None
+                        worker.process.join(5)
+                        code = worker.process.exitcode
                         record_timeout(task, 0, note=f"the worker process died (exit code {code})")
                         status = "failed"
                         worker.stop(kill=True)
