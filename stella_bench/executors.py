@@ -77,7 +77,8 @@ class _Worker:
     def __init__(self, ctx) -> None:
         self.conn, child = ctx.Pipe()
         with _one_thread_per_worker():
-            self.process = ctx.Process(target=_worker_main, args=(child,), daemon=True)
+            # Not a daemon: a plugin may start processes of its own. Workers are stopped explicitly.
+            self.process = ctx.Process(target=_worker_main, args=(child,), daemon=False)
             self.process.start()
         child.close()
         self.task: Any = None

@@ -47,6 +47,7 @@ __all__ = [
     "ResultsStore",
     "commit_folder",
     "digest",
+    "iter_cells",
     "read_json",
     "read_table_npz",
     "write_json",
@@ -262,12 +263,27 @@ class ResultsStore:
 
 
 def iter_cells(root: str | os.PathLike) -> Iterator[dict[str, Any]]:
-    """The ``cell.json`` of every complete cell under ``root`` belonging to its current data set,
-    with ``path`` added, in a stable order."""
+    """The ``cell.json`` of every current cell under ``root``, with ``path`` added, in a stable order.
+
+    Current: of the folder's data set and of this stella-bench version (older versions' results
+    are not comparable and are skipped), and, where several cells share a sequence, plugin labels
+    and scoring (a plugin's source was edited, so its key changed), the one written last."""
     info = ResultsStore.open_existing(root)
     sha = info["dataset"]["manifest_sha256"]
+    latest: dict[tuple, tuple[int, str, dict]] = {}
     for path in sorted(Path(root).glob("cells/*/*/cell.json")):
         cell = read_json(path)
-        if cell.get("dataset", {}).get("manifest_sha256") == sha:
-            cell["path"] = str(path.parent)
-            yield cell
+        if cell.get("dataset", {}).get("manifest_sha256") != sha or cell.get("version") != __version__:
+            continue
+        cell["path"] = str(path.parent)
+        slot = (
+            cell["sequence"],
+            cell["detector_label"],
+            cell["tracker_label"],
+            json.dumps(cell.get("scoring"), sort_keys=True),
+        )
+        stamp = (path.stat().st_mtime_ns, str(path))
+        if slot not in latest or stamp > latest[slot][:2]:
+            latest[slot] = (*stamp, cell)
+    for _, _, cell in sorted(latest.values(), key=lambda item: item[2]["path"]):
+        yield cell

@@ -143,3 +143,27 @@ def test_bad_plugin_names_and_parameters_fail_before_any_work(tiny_dataset):
         specs("detector", ["dbscan"], {("detector", "dbscan"): {"eps_px": "wide"}})
     with pytest.raises(ValueError, match="'kdtree' is not among the detectors of this run"):
         specs("detector", ["dbscan"], {("detector", "kdtree"): {"eps_px": 3}})
+
+
+def test_an_edited_plugin_is_rerun_and_only_its_latest_results_are_read(tiny_dataset, tmp_path, monkeypatch):
+    from stella_bench.leaderboard import build_leaderboard
+
+    source = tmp_path / "my_tracker.py"
+    code = (
+        "from stella_bench.baselines.kalman import KalmanTracker\n"
+        "class MyTracker(KalmanTracker):\n"
+        "    name = 'mine'\n"
+        "    # {}\n"
+    )
+    source.write_text(code.format("first version"))
+    monkeypatch.syspath_prepend(str(tmp_path))  # spawned workers inherit sys.path
+    out, det = tmp_path / "r", specs("detector", ["dbscan"])
+    plan = plan_grid(tiny_dataset, out, det, specs("tracker", ["my_tracker:MyTracker"]), split="all")
+    run_grid(plan, workers=2, progress=False)
+    source.write_text(code.format("second version"))
+    again = plan_grid(tiny_dataset, out, det, specs("tracker", ["my_tracker:MyTracker"]), split="all")
+    assert len(again.cells) == 3 and again.n_cached_cells == 0  # a new source, new results
+    run_grid(again, workers=2, progress=False)
+    assert len(list(out.glob("cells/*/*/cell.json"))) == 6
+    (row,) = build_leaderboard(out, split="all", n_boot=10).itertuples()
+    assert row.n_sequences == 3 and row.status == "ok"
