@@ -1,0 +1,270 @@
+"""Event files in and out: Prophesee RAW (EVT 2.0, 2.1, 3.0), DAT, our sequence HDF5 (which is
+DSEC-style: DSEC's own files and Prophesee's HDF5 are read too), CSV and NPZ.
+
+One entry point, `read_events`, returns an `EventStream`; `read_recording` adds the external
+triggers of a RAW file; `iter_event_windows` walks a large file window by window without holding
+it. RAW files are decoded in chunks (16 MiB of words) with the decoder state carried across.
+
+Events come out sorted by time (stable): a RAW stream's TIME_LOW may step back by a few us, which
+is taken literally, so its events are re-ordered where that happens.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import DataFileError
+from ..events import EventStream
+from .dat import read_dat, write_dat
+from .hdf5_events import hdf5_kind, read_dsec, read_prophesee_hdf5
+from .raw import iter_raw, write_raw
+from .text import read_csv_events, read_npz_events, write_csv_events, write_npz_events
+
+__all__ = [
+    "READ_FORMATS",
+    "WRITE_FORMATS",
+    "Recording",
+    "detect_format",
+    "iter_event_windows",
+    "read_events",
+    "read_recording",
+    "write_events",
+]
+
+#: What `read_events` reads ('raw' reads the version its header names; 'evt3', 'evt2', 'evt21' force one).
+READ_FORMATS = ("auto", "raw", "evt3", "evt2", "evt21", "h5", "dat", "csv", "npz")
+#: What `write_events` writes.
+WRITE_FORMATS = ("auto", "evt3", "evt2", "h5", "dat", "csv", "npz")
+_FORCED_EVT = {"evt3": "3.0", "evt2": "2.0", "evt21": "2.1"}
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+@dataclass
+class Recording:
+    """Events of a file, its external triggers (RAW only) and what its header said."""
+
+    events: EventStream
+    triggers: np.ndarray = field(default_factory=lambda: np.empty((0, 3), np.int64))  # t us, channel, edge
+    format: str = ""
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+
+def detect_format(path: str | os.PathLike) -> str:
+    """The format of ``path`` from its first bytes and suffix."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file")
+    with open(path, "rb") as f:
+        head = f.read(8)
+    if head == _HDF5_SIGNATURE:
+        return "h5"
+    suffix = path.suffix.lower()
+    if suffix == ".dat":  # DAT headers also start with '% '
+        return "dat"
+    if head.startswith(b"% ") or suffix == ".raw":
+        return "raw"
+    if suffix in (".csv", ".txt"):
+        return "csv"
+    if suffix == ".npz":
+        return "npz"
+    raise DataFileError(path, "is not an event file stella-bench reads (RAW, DAT, HDF5, CSV or NPZ)")
+
+
+def _sorted_stream(x, y, t, p, width, height) -> EventStream:
+    t = np.asarray(t, np.int64)
+    if len(t) > 1 and np.any(t[1:] < t[:-1]):
+        order = np.argsort(t, kind="stable")
+        x, y, t, p = x[order], y[order], t[order], p[order]
+    return EventStream(x, y, t, p, width, height)
+
+
+def _select(columns, t0_us, t1_us):
+    x, y, t, p = columns
+    keep = np.ones(len(t), bool)
+    if t0_us is not None:
+        keep &= t >= t0_us
+    if t1_us is not None:
+        keep &= t < t1_us
+    return x[keep], y[keep], t[keep], p[keep]
+
+
+def _read_raw(path, evt, t0_us, t1_us, width, height) -> Recording:
+    header, chunks = iter_raw(path, width=width, height=height, evt=evt)
+    parts, triggers = [], []
+    for chunk in chunks:
+        parts.append(_select((chunk.x, chunk.y, chunk.t, chunk.p), t0_us, t1_us))
+        trig = chunk.triggers
+        if t0_us is not None:
+            trig = trig[trig[:, 0] >= t0_us]
+        if t1_us is not None:
+            trig = trig[trig[:, 0] < t1_us]
+        triggers.append(trig)
+    if parts:
+        x, y, t, p = (np.concatenate(c) for c in zip(*parts, strict=True))
+    else:
+        x, y, t, p = (
+            np.empty(0, np.uint16),
+            np.empty(0, np.uint16),
+            np.empty(0, np.int64),
+            np.empty(0, np.int8),
+        )
+    stream = _sorted_stream(x, y, t, p, header.width, header.height)
+    metadata = {
+        "header": header.fields,
+        "evt": evt or header.evt,
+        "width": header.width,
+        "height": header.height,
+    }
+    trig = np.concatenate(triggers) if triggers else np.empty((0, 3), np.int64)
+    return Recording(stream, trig, "raw", metadata)
+
+
+def _read_hdf5(path: Path, t0_us, t1_us, width, height) -> Recording:
+    from ..sequence import open_sequence
+
+    kind = hdf5_kind(path)
+    if kind == "prophesee":
+        x, y, t, p, w, h = read_prophesee_hdf5(path)
+        stream = _sorted_stream(*_select((x, y, t, p), t0_us, t1_us), width or w, height or h)
+        return Recording(stream, format="prophesee-h5")
+    if kind != "dsec":
+        raise DataFileError(path, "is an HDF5 file without events/x, y, t, p or /CD/events")
+    try:
+        with open_sequence(path) as seq:  # one of ours: its attributes say the sensor size
+            return Recording(seq.events(t0_us, t1_us), format="h5", metadata={"attrs": dict(seq.attrs)})
+    except DataFileError:
+        pass  # DSEC's own files have the layout without our attributes
+    x, y, t, p, w, h, t_offset = read_dsec(path, t0_us, t1_us)
+    stream = _sorted_stream(x, y, t, p, width or w, height or h)
+    return Recording(stream, format="dsec-h5", metadata={"t_offset_us": t_offset})
+
+
+def read_recording(
+    path: str | os.PathLike,
+    format: str = "auto",
+    *,
+    t0_us: int | None = None,
+    t1_us: int | None = None,
+    width: int | None = None,
+    height: int | None = None,
+) -> Recording:
+    """Read an event file: events in [t0_us, t1_us) (None: open), sorted by time.
+
+    Parameters
+    ----------
+    format : str
+        One of `READ_FORMATS`; 'auto' decides by the file's first bytes and suffix.
+    width, height : int, optional
+        Sensor size in px: overrides a RAW header; needed for CSV and NPZ unless the events'
+        largest x and y + 1 will do.
+    """
+    if format not in READ_FORMATS:
+        raise ValueError(f"unknown event format {format!r}; valid: {', '.join(READ_FORMATS)}")
+    path = Path(path)
+    fmt = detect_format(path) if format == "auto" else format
+    if fmt in ("raw", *_FORCED_EVT):
+        return _read_raw(path, _FORCED_EVT.get(fmt), t0_us, t1_us, width, height)
+    if fmt == "h5":
+        return _read_hdf5(path, t0_us, t1_us, width, height)
+    if fmt == "dat":
+        x, y, t, p, w, h = read_dat(path, width, height)
+        return Recording(_sorted_stream(*_select((x, y, t, p), t0_us, t1_us), w, h), format="dat")
+    x, y, t, p = read_csv_events(path) if fmt == "csv" else read_npz_events(path)
+    x, y, t, p = _select((x, y, t, p), t0_us, t1_us)
+    w = width if width is not None else (int(x.max()) + 1 if len(x) else 1)
+    h = height if height is not None else (int(y.max()) + 1 if len(y) else 1)
+    return Recording(_sorted_stream(x, y, t, p, w, h), format=fmt)
+
+
+def read_events(
+    path: str | os.PathLike,
+    format: str = "auto",
+    t0_us: int | None = None,
+    t1_us: int | None = None,
+    width: int | None = None,
+    height: int | None = None,
+) -> EventStream:
+    """The events of a file as an `EventStream` (see `read_recording`)."""
+    return read_recording(path, format, t0_us=t0_us, t1_us=t1_us, width=width, height=height).events
+
+
+def iter_event_windows(
+    path: str | os.PathLike,
+    window_us: int,
+    format: str = "auto",
+    *,
+    width: int | None = None,
+    height: int | None = None,
+) -> Iterator[tuple[int, EventStream]]:
+    """(t0 us, events in [t0, t0 + window_us)) for consecutive windows from t = 0 over the file.
+
+    A RAW file is decoded chunk by chunk and only the current window's events are held (a few
+    us of TIME_LOW disorder across a chunk boundary is sorted within the window); other formats
+    are read whole first."""
+    if window_us < 1:
+        raise ValueError(f"window_us must be >= 1; got {window_us!r}")
+    fmt = detect_format(path) if format == "auto" else format
+    if fmt not in ("raw", *_FORCED_EVT):
+        events = read_events(path, fmt, width=width, height=height)
+        if len(events):
+            for k in range(int(events.t[0]) // window_us, int(events.t[-1]) // window_us + 1):
+                yield k * window_us, events.window(k * window_us, (k + 1) * window_us)
+        return
+    header, chunks = iter_raw(path, width=width, height=height, evt=_FORCED_EVT.get(fmt))
+    pending: list[tuple[np.ndarray, ...]] = []
+    for chunk in chunks:
+        pending.append((chunk.x, chunk.y, chunk.t, chunk.p))
+        x, y, t, p = (np.concatenate(c) for c in zip(*pending, strict=True))
+        if not len(t):
+            pending = []
+            continue
+        done_until = (int(t.max()) // window_us) * window_us  # windows before this one are complete
+        ready = t < done_until
+        if ready.any():
+            stream = _sorted_stream(x[ready], y[ready], t[ready], p[ready], header.width, header.height)
+            for k in range(int(stream.t[0]) // window_us, done_until // window_us):
+                yield k * window_us, stream.window(k * window_us, (k + 1) * window_us)
+        pending = [(x[~ready], y[~ready], t[~ready], p[~ready])]
+    if pending:
+        x, y, t, p = pending[0]
+        if len(t):
+            stream = _sorted_stream(x, y, t, p, header.width, header.height)
+            for k in range(int(stream.t[0]) // window_us, int(stream.t[-1]) // window_us + 1):
+                yield k * window_us, stream.window(k * window_us, (k + 1) * window_us)
+
+
+def write_events(path: str | os.PathLike, events: EventStream, format: str = "auto") -> Path:
+    """Write ``events`` to ``path`` ('auto': by suffix: .raw is EVT 3.0, .h5, .csv, .npz)."""
+    if format not in WRITE_FORMATS:
+        raise ValueError(f"unknown output format {format!r}; valid: {', '.join(WRITE_FORMATS)}")
+    path = Path(path)
+    fmt = format
+    if fmt == "auto":
+        suffixes = {".raw": "evt3", ".h5": "h5", ".hdf5": "h5", ".dat": "dat", ".csv": "csv", ".npz": "npz"}
+        fmt = suffixes.get(path.suffix.lower())
+        if fmt is None:
+            raise ValueError(
+                f"cannot tell the output format from {path.name!r}; "
+                f"pass format= ({', '.join(WRITE_FORMATS[1:])})"
+            )
+    x, y, t, p = events.x, events.y, events.t, events.p
+    if fmt in ("evt3", "evt2"):
+        return write_raw(
+            path, x, y, t, p, events.width, events.height, evt={"evt3": "3.0", "evt2": "2.0"}[fmt]
+        )
+    if fmt == "dat":
+        return write_dat(path, x, y, t, p, events.width, events.height)
+    if fmt == "csv":
+        return write_csv_events(path, x, y, t, p)
+    if fmt == "npz":
+        return write_npz_events(path, x, y, t, p)
+    from ..sequence import write_sequence
+
+    duration = (int(t[-1]) + 1) / 1e6 if len(t) else 1e-6
+    return write_sequence(path, events, None, {"duration_s": duration})

@@ -1,0 +1,75 @@
+"""Events as CSV (columns x, y, t, p with a header) and NPZ (arrays x, y, t, p; the STELLA GUI's
+X, Y, T, P are read too). Times in us; polarity stored 0/1 (read: any value > 0 is ON, so -1/+1
+and bool files load as well).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .._atomic import atomic_path
+from ..errors import DataFileError
+
+__all__ = ["read_csv_events", "read_npz_events", "write_csv_events", "write_npz_events"]
+
+_COLUMNS = ("x", "y", "t", "p")
+
+
+def _columns(path: Path, get) -> tuple[np.ndarray, ...]:
+    out = []
+    for name in _COLUMNS:
+        value = get(name)
+        if value is None:
+            raise DataFileError(path, f"has no column {name!r} (events need x, y, t, p)")
+        out.append(np.asarray(value))
+    x, y, t, p = out
+    if not (len(x) == len(y) == len(t) == len(p)):
+        raise DataFileError(path, f"has columns of different lengths {[len(c) for c in out]}")
+    return x, y, t.astype(np.int64), (p > 0).astype(np.int8)
+
+
+def read_csv_events(path: str | os.PathLike) -> tuple[np.ndarray, ...]:
+    """(x, y, t us, p) from a CSV file with a header naming x, y, t, p (any order, any case)."""
+    path = Path(path)
+    try:
+        table = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise DataFileError(path, f"cannot be read as CSV ({exc})") from None
+    table.columns = [str(c).strip().lower() for c in table.columns]
+    return _columns(path, lambda n: table[n].to_numpy() if n in table.columns else None)
+
+
+def read_npz_events(path: str | os.PathLike) -> tuple[np.ndarray, ...]:
+    """(x, y, t us, p) from an ``.npz`` with arrays x, y, t, p (or X, Y, T, P)."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except (OSError, ValueError) as exc:
+        raise DataFileError(path, f"cannot be read as NPZ ({exc})") from None
+    return _columns(path, lambda n: arrays.get(n, arrays.get(n.upper())))
+
+
+def write_csv_events(path: str | os.PathLike, x, y, t, p) -> Path:
+    path = Path(path)
+    table = pd.DataFrame({"x": x, "y": y, "t": np.asarray(t, np.int64), "p": np.asarray(p, np.int8)})
+    with atomic_path(path) as tmp:
+        table.to_csv(tmp, index=False, lineterminator="\n")
+    return path
+
+
+def write_npz_events(path: str | os.PathLike, x, y, t, p) -> Path:
+    path = Path(path)
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        np.savez_compressed(
+            f,
+            x=np.asarray(x, np.uint16),
+            y=np.asarray(y, np.uint16),
+            t=np.asarray(t, np.int64),
+            p=np.asarray(p, np.int8),
+        )
+    return path

@@ -1,0 +1,81 @@
+"""DAT, DSEC-style and Prophesee HDF5, CSV/NPZ variants: layouts built by hand, read back."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pandas as pd
+import pytest
+
+from stella_bench.errors import DataFileError
+from stella_bench.events import EventStream
+from stella_bench.formats import read_events, read_recording, write_events
+from stella_bench.formats.dat import read_dat_bbox
+
+
+def test_dat_bit_packing_by_hand(tmp_path):
+    path = tmp_path / "rec_td.dat"
+    records = np.array(
+        [(5, 3 | (7 << 14) | (1 << 28)), (9, 1000 | (700 << 14))], [("t", "<u4"), ("d", "<u4")]
+    )
+    path.write_bytes(b"% Version 2\n% Width 1280\n% Height 720\n" + bytes([12, 8]) + records.tobytes())
+    e = read_events(path)
+    assert (e.width, e.height) == (1280, 720)
+    assert list(zip(e.x, e.y, e.t, e.p, strict=True)) == [(3, 7, 5, 1), (1000, 700, 9, 0)]
+    with open(path, "ab") as f:
+        f.write(b"\x00\x01\x02")
+    with pytest.raises(DataFileError, match=r"truncated: 3 byte\(s\) after the last whole record \(2 events"):
+        read_events(path)
+
+
+def test_dat_round_trip_and_bbox_labels(tmp_path):
+    events = EventStream([1, 2, 3], [4, 5, 6], [10, 10, 30], [1, 0, 1], 16, 8)
+    back = read_events(write_events(tmp_path / "a.dat", events))
+    assert back.equals(events)
+    dtype = [("t", "<i8"), ("x", "<f4"), ("y", "<f4"), ("w", "<f4"), ("h", "<f4"), ("class_id", "<u4"),
+             ("track_id", "<u4"), ("class_confidence", "<f4")]  # fmt: skip
+    np.save(tmp_path / "a_bbox.npy", np.array([(100, 1.5, 2.5, 10, 20, 1, 7, 0.9)], dtype))
+    boxes = read_dat_bbox(tmp_path / "a_bbox.npy")
+    assert boxes.loc[0, "t"] == 100 and boxes.loc[0, "track_id"] == 7 and boxes.columns[0] == "t"
+
+
+def test_a_dsec_file_reads_by_window_and_reports_its_time_offset(tmp_path):
+    path = tmp_path / "events.h5"
+    t = np.array([0, 500, 1200, 2500, 2999, 3001], np.int64)
+    with h5py.File(path, "w") as f:
+        for name, values in (("x", [1, 2, 3, 4, 5, 6]), ("y", [0, 1, 0, 1, 0, 1]), ("p", [1, 0, 1, 0, 1, 1])):
+            f.create_dataset(f"events/{name}", data=np.array(values, np.uint16 if name != "p" else np.uint8))
+        f.create_dataset("events/t", data=t)
+        f.create_dataset("ms_to_idx", data=np.array([0, 2, 3, 5], np.uint64))  # first row with t >= k ms
+        f.create_dataset("t_offset", data=np.int64(123456))
+    rec = read_recording(path, t0_us=1000, t1_us=3000)
+    assert rec.format == "dsec-h5" and rec.metadata["t_offset_us"] == 123456
+    assert rec.events.t.tolist() == [1200, 2500, 2999] and rec.events.x.tolist() == [3, 4, 5]
+    assert read_events(path).t.tolist() == t.tolist()
+
+
+def test_a_prophesee_hdf5_file_reads_when_its_filter_is_available(tmp_path):
+    path = tmp_path / "rec.hdf5"
+    events = np.array(
+        [(3, 4, 1, 10), (5, 6, 0, 20)], [("x", "<u2"), ("y", "<u2"), ("p", "<i2"), ("t", "<i8")]
+    )
+    with h5py.File(path, "w") as f:
+        f.create_dataset("CD/events", data=events)
+        f.attrs["width"], f.attrs["height"] = 1280, 720
+    rec = read_recording(path)
+    assert rec.format == "prophesee-h5" and (rec.events.width, rec.events.height) == (1280, 720)
+    assert rec.events.x.tolist() == [3, 5] and rec.events.p.tolist() == [1, 0]
+
+
+def test_stella_gui_npz_keys_and_other_polarity_conventions(tmp_path):
+    np.savez(tmp_path / "gui.npz", X=[1, 2], Y=[3, 4], T=[5, 6], P=[-1, 1])
+    e = read_events(tmp_path / "gui.npz", width=10, height=10)
+    assert e.p.tolist() == [0, 1] and e.t.tolist() == [5, 6]
+    pd.DataFrame({"T": [7, 8], "X": [0, 1], "Y": [2, 2], "P": [True, False]}).to_csv(
+        tmp_path / "e.csv", index=False
+    )
+    e = read_events(tmp_path / "e.csv")
+    assert e.p.tolist() == [1, 0] and (e.width, e.height) == (2, 3)
+    pd.DataFrame({"x": [1]}).to_csv(tmp_path / "bad.csv", index=False)
+    with pytest.raises(DataFileError, match="has no column 'y'"):
+        read_events(tmp_path / "bad.csv")
