@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from ._version import __version__
+from .cli_formats import add_format_commands, print_event_file
 from .cli_grid import add_grid_commands
 from .dataset import verify_dataset
 from .errors import USER_INPUT_ERRORS
@@ -148,6 +149,8 @@ def _cmd_info(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
     elif summary["kind"] == "dataset":
         _print_dataset(summary)
+    elif summary["kind"] == "events":
+        print_event_file(summary)
     else:
         _print_sequence(summary)
     return 0
@@ -306,6 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object keyed by metric name")
     p.set_defaults(func=_cmd_score_tracks)
     add_grid_commands(sub)
+    add_format_commands(sub)
     return parser
 
 

@@ -6,7 +6,10 @@ import os
 from pathlib import Path
 from typing import Any
 
+import h5py
+
 from .dataset import MANIFEST_NAME, open_dataset
+from .errors import DataFileError
 from .schema import SPLITS
 from .sequence import SequenceFile, open_sequence
 
@@ -72,11 +75,25 @@ def dataset_summary(directory: str | os.PathLike) -> dict[str, Any]:
 
 
 def describe_path(path: str | os.PathLike) -> dict[str, Any]:
-    """`dataset_summary` for a data set folder (or its manifest), `sequence_summary` for a file."""
+    """`dataset_summary` for a data set folder (or its manifest), `sequence_summary` for a sequence
+    file, `describe_event_file` for any other event file (RAW, DAT, CSV, NPZ, DSEC or Prophesee HDF5)."""
     path = Path(path)
     if path.name == MANIFEST_NAME and path.is_file():
         path = path.parent
     if path.is_dir():
         return {"kind": "dataset", **dataset_summary(path)}
-    with open_sequence(path) as seq:
-        return {"kind": "sequence", **sequence_summary(seq)}
+    from .formats import detect_format
+    from .formats.convert import describe_event_file
+    from .formats.hdf5_events import hdf5_kind
+
+    hdf5_name = path.suffix.lower() in (".h5", ".hdf5")
+    if path.is_file() and not hdf5_name and detect_format(path) != "h5":
+        return {"kind": "events", **describe_event_file(path)}
+    try:
+        with open_sequence(path) as seq:
+            return {"kind": "sequence", **sequence_summary(seq)}
+    except DataFileError:
+        # An HDF5 file of another tool (DSEC, Prophesee); anything else keeps the sequence's error.
+        if path.is_file() and h5py.is_hdf5(path) and hdf5_kind(path):
+            return {"kind": "events", **describe_event_file(path)}
+        raise

@@ -133,13 +133,13 @@ def _read_hdf5(path: Path, t0_us, t1_us, width, height) -> Recording:
         x, y, t, p, w, h = read_prophesee_hdf5(path)
         stream = _sorted_stream(*_select((x, y, t, p), t0_us, t1_us), width or w, height or h)
         return Recording(stream, format="prophesee-h5")
-    if kind != "dsec":
-        raise DataFileError(path, "is an HDF5 file without events/x, y, t, p or /CD/events")
     try:
         with open_sequence(path) as seq:  # one of ours: its attributes say the sensor size
             return Recording(seq.events(t0_us, t1_us), format="h5", metadata={"attrs": dict(seq.attrs)})
     except DataFileError:
-        pass  # DSEC's own files have the layout without our attributes
+        if kind != "dsec":  # damaged, or without events: the sequence reader's message says which
+            raise
+        # DSEC's own files have the layout without our attributes.
     x, y, t, p, w, h, t_offset = read_dsec(path, t0_us, t1_us)
     stream = _sorted_stream(x, y, t, p, width or w, height or h)
     return Recording(stream, format="dsec-h5", metadata={"t_offset_us": t_offset})

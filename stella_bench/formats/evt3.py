@@ -31,11 +31,10 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-__all__ = ["Evt3State", "decode", "decode_numpy", "encode", "upper_bound"]
+__all__ = ["Evt3State", "decode", "decode_numpy", "encode"]
 
 # State vector indices (int64): carried from one chunk to the next.
 HAVE, HIGH, LOW, LOOPS, Y, CD, BASE, POL = range(8)
-_POP12 = np.array([bin(i).count("1") for i in range(4096)], np.int64)
 
 
 @dataclass
@@ -49,29 +48,27 @@ class Evt3State:
         return cls(np.zeros(8, np.int64))
 
 
-def upper_bound(words: np.ndarray) -> tuple[int, int]:
-    """Most CD events and triggers ``words`` can hold (exact before dropping)."""
-    typ = words >> 12
-    content = words & 0xFFF
-    n = int(np.count_nonzero(typ == 2))
-    n += int(_POP12[content[typ == 4]].sum()) + int(_POP12[content[typ == 5] & 0xFF].sum())
-    return n, int(np.count_nonzero(typ == 0xA))
-
-
 @numba.njit(cache=True)
-def _decode_kernel(words, state, width, height, x, y, t, p, trig):  # pragma: no cover - compiled
+def _decode_kernel(words, start, state, width, height, x, y, t, p, n, trig, m):  # pragma: no cover - compiled
+    """Decode words[start:] into the buffers from positions n (events) and m (triggers); stops
+    early, before the word that could overflow a buffer. Returns (n, m, the next word)."""
     have, high, low, loops = state[0], state[1], state[2], state[3]
     cy, cd, base, pol = state[4], state[5], state[6], state[7]
-    n = 0
-    m = 0
-    for i in range(len(words)):
+    cap, trig_cap = len(t), len(trig)
+    i = start
+    while i < len(words):
         w = np.int64(words[i])
         typ = w >> 12
         c = w & 0xFFF
         if have == 0:
             if typ == 8:
                 have, high, low, loops = 1, c, 0, 0
+            i += 1
             continue
+        if (typ == 2 or typ == 4 or typ == 5) and n + 12 > cap:
+            break
+        if typ == 0xA and m >= trig_cap:
+            break
         if typ == 0 or typ == 1:
             cy = c & 0x7FF
             cd = 1 if typ == 0 else 0
@@ -105,9 +102,16 @@ def _decode_kernel(words, state, width, height, x, y, t, p, trig):  # pragma: no
             trig[m, 1] = (c >> 8) & 0xF
             trig[m, 2] = c & 1
             m += 1
+        i += 1
     state[0], state[1], state[2], state[3] = have, high, low, loops
     state[4], state[5], state[6], state[7] = cy, cd, base, pol
-    return n, m
+    return n, m, i
+
+
+def _grown(array: np.ndarray, used: int, size: int) -> np.ndarray:
+    out = np.empty((size, *array.shape[1:]), array.dtype)
+    out[:used] = array[:used]
+    return out
 
 
 def decode(words: np.ndarray, state: Evt3State, width: int, height: int):
@@ -118,13 +122,25 @@ def decode(words: np.ndarray, state: Evt3State, width: int, height: int):
     (x, y, t, p), triggers
         Event columns (uint16, uint16, int64 us, int8) in stream order, and triggers as an
         (M, 3) int64 array of (t us, channel, edge).
+
+    Buffers start at one event per word (real streams need fewer: vectors pack many events into
+    few words, and time words hold none) and double when a chunk needs more.
     """
     words = np.ascontiguousarray(words, np.uint16)
-    n_max, m_max = upper_bound(words)
-    x, y = np.empty(n_max, np.uint16), np.empty(n_max, np.uint16)
-    t, p = np.empty(n_max, np.int64), np.empty(n_max, np.int8)
-    trig = np.empty((m_max, 3), np.int64)
-    n, m = _decode_kernel(words, state.values, width, height, x, y, t, p, trig)
+    size = len(words) + 12
+    x, y = np.empty(size, np.uint16), np.empty(size, np.uint16)
+    t, p = np.empty(size, np.int64), np.empty(size, np.int8)
+    trig = np.empty((64, 3), np.int64)
+    n = m = i = 0
+    while True:
+        n, m, i = _decode_kernel(words, i, state.values, width, height, x, y, t, p, n, trig, m)
+        if i >= len(words):
+            break
+        if n + 12 > len(t):
+            size = 2 * len(t)
+            x, y, t, p = (_grown(a, n, size) for a in (x, y, t, p))
+        if m >= len(trig):
+            trig = _grown(trig, m, 2 * len(trig))
     return (x[:n], y[:n], t[:n], p[:n]), trig[:m]
 
 

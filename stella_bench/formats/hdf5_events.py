@@ -30,11 +30,14 @@ def _plugins() -> None:
 
 def hdf5_kind(path: str | os.PathLike) -> str:
     """'dsec' (events/x, y, t, p; our sequence files too), 'prophesee' (/CD/events) or ''."""
-    with h5py.File(path, "r") as f:
-        if all(f"events/{c}" in f for c in "xytp"):
-            return "dsec"
-        if "CD/events" in f:
-            return "prophesee"
+    try:
+        with h5py.File(path, "r") as f:
+            if all(f"events/{c}" in f for c in "xytp"):
+                return "dsec"
+            if "CD/events" in f:
+                return "prophesee"
+    except OSError:  # not HDF5, or damaged: the caller's own reading says how
+        return ""
     return ""
 
 

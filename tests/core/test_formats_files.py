@@ -79,3 +79,38 @@ def test_stella_gui_npz_keys_and_other_polarity_conventions(tmp_path):
     pd.DataFrame({"x": [1]}).to_csv(tmp_path / "bad.csv", index=False)
     with pytest.raises(DataFileError, match="has no column 'y'"):
         read_events(tmp_path / "bad.csv")
+
+
+def test_convert_import_and_info_on_the_command_line(tmp_path, capsys):
+    from stella_bench.cli import main
+
+    events = EventStream([1, 2, 3, 4], [0, 1, 2, 3], [10, 2000, 4000, 9000], [1, 1, 0, 1], 8, 4)
+    source = write_events(tmp_path / "a.h5", events)
+    assert main(["convert", str(source), str(tmp_path / "a.raw"), "--t0", "1000", "--t1", "9000"]) == 0
+    assert main(["info", str(tmp_path / "a.raw")]) == 0
+    printed = capsys.readouterr().out
+    assert "raw (EVT 3.0)" in printed and "8 x 4 px" in printed and "2 (ON 1, OFF 1)" in printed
+    assert main(["convert", str(tmp_path / "a.raw"), str(tmp_path / "b.dat")]) == 0
+    assert read_events(tmp_path / "b.dat").t.tolist() == [2000, 4000]
+    assert main(["import", str(tmp_path / "a.raw"), "--out", str(tmp_path / "ds")]) == 0
+    assert main(["info", str(tmp_path / "ds")]) == 0
+    assert "test 1" in capsys.readouterr().out
+    assert main(["verify", str(tmp_path / "ds")]) == 0
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"% evt 3.0\n% end\n\x00\x80\x01", "truncated: 1 byte(s)"),
+        (b"% evt 9.9\n% end\n\x00\x80", "has evt version '9.9'"),
+    ],
+)
+def test_damaged_files_on_the_command_line_exit_2_with_one_line(tmp_path, capsys, content, message):
+    from stella_bench.cli import main
+
+    path = tmp_path / "bad.raw"
+    path.write_bytes(content)
+    assert main(["convert", str(path), str(tmp_path / "out.csv")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out.csv").exists()

@@ -257,3 +257,36 @@ def test_damaged_files_give_one_clear_error(tmp_path):
     headerless.write_bytes(noise.read_bytes())
     with pytest.raises(DataFileError, match="has evt version None"):
         read_events(headerless)
+
+
+def test_our_evt3_files_decode_the_same_with_the_evt3_package(tmp_path):
+    evt3_package = pytest.importorskip("evt3", reason="the optional evt3 package is not installed")
+    rng = np.random.default_rng(4)
+    n = 20_000
+    events = EventStream(
+        rng.integers(0, 640, n), rng.integers(0, 480, n), np.sort(rng.integers(0, 3_000_000, n)),
+        rng.integers(0, 2, n), 640, 480,
+    )  # fmt: skip
+    events = EventStream(
+        np.concatenate([events.x, np.arange(100, 140)]),
+        np.concatenate([events.y, np.full(40, 9)]),
+        np.concatenate([events.t, np.full(40, 3_000_001)]),
+        np.concatenate([events.p, np.ones(40, int)]),
+        640,
+        480,
+    )  # fmt: skip  (the last 40 are one row at one time: vectors)
+    path = write_events(tmp_path / "a.raw", events)
+    ours = read_events(path)
+    theirs = evt3_package.decode_file(str(path))
+    a = np.lexsort((ours.x, ours.p, ours.y, ours.t))
+    b = np.lexsort((theirs.x, theirs.p, theirs.y, theirs.t))
+    assert len(theirs.x) == len(ours) == n + 40
+    for ours_column, theirs_column in (
+        (ours.t, theirs.t),
+        (ours.x, theirs.x),
+        (ours.y, theirs.y),
+        (ours.p, theirs.p),
+    ):
+        assert np.array_equal(
+            np.asarray(ours_column)[a], np.asarray(theirs_column)[b].astype(ours_column.dtype)
+        )

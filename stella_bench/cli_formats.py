@@ -1,0 +1,71 @@
+"""The file commands of the command line: ``convert`` and ``import`` (``info`` reads any event file)."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from .formats import READ_FORMATS, WRITE_FORMATS
+
+__all__ = ["add_format_commands", "print_event_file"]
+
+
+def print_event_file(s: dict[str, Any]) -> None:
+    """What `info` prints for an event file that is not a sequence of ours."""
+    rows = [
+        ("file", s["path"]),
+        ("format", s["format"] + (f" (EVT {s['evt']})" if s.get("evt") else "")),
+        ("sensor", f"{s['width_px']} x {s['height_px']} px"),
+        ("events", f"{s['n_events']:,} (ON {s['n_on']:,}, OFF {s['n_off']:,})"),
+        ("time span", "-" if s["t_first_us"] is None else f"{s['t_first_us']} .. {s['t_last_us']} us"),
+        ("event rate", "-" if s["event_rate_hz"] is None else f"{s['event_rate_hz']:,.0f} events/s"),
+    ]
+    if "n_triggers" in s:
+        rows.append(("triggers", f"{s['n_triggers']:,}"))
+    for label, value in rows:
+        print(f"{label:<18}{value}")
+
+
+def _cmd_convert(args: argparse.Namespace) -> int:
+    from .formats.convert import convert_file
+
+    result = convert_file(
+        args.source,
+        args.target,
+        from_format=args.from_format,
+        to_format=args.to_format,
+        t0_us=args.t0,
+        t1_us=args.t1,
+    )
+    print(f"wrote {result['n_events']:,} events to {result['target']}")
+    return 0
+
+
+def _cmd_import(args: argparse.Namespace) -> int:
+    from .formats.convert import import_recording
+
+    manifest = import_recording(args.recording, args.out, from_format=args.from_format, name=args.name)
+    print(f"wrote {manifest}")
+    return 0
+
+
+def add_format_commands(sub) -> None:
+    """Add ``convert`` and ``import`` to the CLI's subparsers."""
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    p = sub.add_parser("convert", help="convert an event file to another format", formatter_class=fmt)
+    p.add_argument("source", help="input event file")
+    p.add_argument("target", help="output file (format from its suffix unless --to)")
+    p.add_argument("--from", dest="from_format", default="auto", choices=READ_FORMATS, help="input format")
+    p.add_argument("--to", dest="to_format", default="auto", choices=WRITE_FORMATS, help="output format")
+    p.add_argument("--t0", type=int, help="first time kept, us")
+    p.add_argument("--t1", type=int, help="end of the time kept (exclusive), us")
+    p.set_defaults(func=_cmd_convert)
+
+    p = sub.add_parser(
+        "import", help="make a data set (no ground truth) from a recording", formatter_class=fmt
+    )
+    p.add_argument("recording", help="event file (RAW, DAT, HDF5, CSV, NPZ)")
+    p.add_argument("--out", required=True, help="data set folder to create")
+    p.add_argument("--from", dest="from_format", default="auto", choices=READ_FORMATS, help="input format")
+    p.add_argument("--name", help="sequence and data set name (default: the file's stem)")
+    p.set_defaults(func=_cmd_import)

@@ -1,0 +1,113 @@
+"""Whole-file operations: convert between formats, import a recording as a data set, summarise any
+event file."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..dataset import Manifest, sequence_entry, write_manifest
+from ..errors import DataFileError
+from ..sequence import write_sequence
+from . import detect_format, read_recording, write_events
+from .raw import iter_raw
+
+__all__ = ["convert_file", "describe_event_file", "import_recording"]
+
+
+def convert_file(
+    source: str | os.PathLike,
+    target: str | os.PathLike,
+    *,
+    from_format: str = "auto",
+    to_format: str = "auto",
+    t0_us: int | None = None,
+    t1_us: int | None = None,
+) -> dict[str, Any]:
+    """Read ``source`` (events in [t0_us, t1_us)) and write them to ``target``; returns a summary."""
+    source, target = Path(source), Path(target)
+    if source.resolve() == target.resolve():
+        raise ValueError(f"convert would overwrite its input {source}; choose another output")
+    recording = read_recording(source, from_format, t0_us=t0_us, t1_us=t1_us)
+    write_events(target, recording.events, to_format)
+    return {
+        "source": str(source),
+        "target": str(target),
+        "n_events": len(recording.events),
+        "format": recording.format,
+    }
+
+
+def import_recording(
+    recording_path: str | os.PathLike,
+    out: str | os.PathLike,
+    *,
+    from_format: str = "auto",
+    name: str | None = None,
+) -> Path:
+    """A data set of one sequence (split 'test', no ground truth) from a recording, so that
+    `stella-bench run` and `disc-gt` take it. Returns the manifest's path."""
+    recording_path, out = Path(recording_path), Path(out)
+    if out.exists() and any(out.iterdir()):
+        raise ValueError(f"{out} is not empty; choose another --out")
+    recording = read_recording(recording_path, from_format)
+    events = recording.events
+    if len(events) and events.t[0] < 0:
+        raise DataFileError(recording_path, "has events before t = 0 us; shift them first")
+    name = name or recording_path.stem
+    duration_s = (int(events.t[-1]) + 1) / 1e6 if len(events) else 1e-6
+    attrs = {
+        "duration_s": duration_s,
+        "source_file": recording_path.name,
+        "source_format": recording.format,
+        "split": "test",
+        **{k: v for k, v in recording.metadata.items() if k == "t_offset_us"},
+    }
+    file = f"{name}.h5"
+    write_sequence(out / file, events, None, attrs)
+    manifest = Manifest(
+        name=name,
+        generator="import",
+        generator_version="",
+        sequences=(sequence_entry(out, file, "test", name=name),),
+        params={"source_file": recording_path.name, "source_format": recording.format},
+    )
+    return write_manifest(out, manifest)
+
+
+def describe_event_file(path: str | os.PathLike) -> dict[str, Any]:
+    """Format, sensor, event counts, time span and rate of an event file (a RAW file is streamed)."""
+    path = Path(path)
+    fmt = detect_format(path)
+    summary: dict[str, Any] = {"path": str(path), "format": fmt, "file_size_bytes": os.path.getsize(path)}
+    if fmt == "raw":
+        header, chunks = iter_raw(path)
+        n = n_on = n_trig = 0
+        t_min, t_max = None, None
+        for chunk in chunks:
+            n += len(chunk.t)
+            n_on += int(np.count_nonzero(chunk.p))
+            n_trig += len(chunk.triggers)
+            if len(chunk.t):
+                t_min = int(chunk.t.min()) if t_min is None else min(t_min, int(chunk.t.min()))
+                t_max = int(chunk.t.max()) if t_max is None else max(t_max, int(chunk.t.max()))
+        summary.update(evt=header.evt, width_px=header.width, height_px=header.height, n_triggers=n_trig)
+    else:
+        events = read_recording(path).events
+        n, n_on = len(events), events.n_on
+        t_min, t_max = (int(events.t[0]), int(events.t[-1])) if n else (None, None)
+        summary.update(width_px=events.width, height_px=events.height)
+    span_s = (t_max - t_min) / 1e6 if n else 0.0
+    summary.update(
+        n_events=n,
+        n_on=n_on,
+        n_off=n - n_on,
+        t_first_us=t_min,
+        t_last_us=t_max,
+        duration_s=span_s,
+        event_rate_hz=n / span_s if span_s > 0 else None,
+    )
+    return summary
