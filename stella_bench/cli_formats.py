@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
 from .formats import READ_FORMATS, WRITE_FORMATS
@@ -36,6 +37,7 @@ def _cmd_convert(args: argparse.Namespace) -> int:
         to_format=args.to_format,
         t0_us=args.t0,
         t1_us=args.t1,
+        progress=sys.stderr.isatty(),
     )
     print(f"wrote {result['n_events']:,} events to {result['target']}")
     return 0

@@ -18,12 +18,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from ..errors import DataFileError
 from ..events import EventStream
 from .dat import read_dat, write_dat
 from .hdf5_events import hdf5_kind, read_dsec, read_prophesee_hdf5
-from .raw import iter_raw, write_raw
+from .raw import CHUNK_BYTES, iter_raw, write_raw
 from .text import read_csv_events, read_npz_events, write_csv_events, write_npz_events
 
 __all__ = [
@@ -94,10 +95,13 @@ def _select(columns, t0_us, t1_us):
     return x[keep], y[keep], t[keep], p[keep]
 
 
-def _read_raw(path, evt, t0_us, t1_us, width, height) -> Recording:
+def _read_raw(path, evt, t0_us, t1_us, width, height, progress: bool) -> Recording:
     header, chunks = iter_raw(path, width=width, height=height, evt=evt)
     parts, triggers = [], []
+    size = os.path.getsize(path) - header.data_offset
+    bar = tqdm(total=size, unit="B", unit_scale=True, desc=f"read {Path(path).name}", disable=not progress)
     for chunk in chunks:
+        bar.update(min(CHUNK_BYTES, size - bar.n))
         parts.append(_select((chunk.x, chunk.y, chunk.t, chunk.p), t0_us, t1_us))
         trig = chunk.triggers
         if t0_us is not None:
@@ -121,6 +125,7 @@ def _read_raw(path, evt, t0_us, t1_us, width, height) -> Recording:
         "width": header.width,
         "height": header.height,
     }
+    bar.close()
     trig = np.concatenate(triggers) if triggers else np.empty((0, 3), np.int64)
     return Recording(stream, trig, "raw", metadata)
 
@@ -153,6 +158,7 @@ def read_recording(
     t1_us: int | None = None,
     width: int | None = None,
     height: int | None = None,
+    progress: bool = False,
 ) -> Recording:
     """Read an event file: events in [t0_us, t1_us) (None: open), sorted by time.
 
@@ -163,13 +169,15 @@ def read_recording(
     width, height : int, optional
         Sensor size in px: overrides a RAW header; needed for CSV and NPZ unless the events'
         largest x and y + 1 will do.
+    progress : bool
+        A progress bar over a RAW file's bytes.
     """
     if format not in READ_FORMATS:
         raise ValueError(f"unknown event format {format!r}; valid: {', '.join(READ_FORMATS)}")
     path = Path(path)
     fmt = detect_format(path) if format == "auto" else format
     if fmt in ("raw", *_FORCED_EVT):
-        return _read_raw(path, _FORCED_EVT.get(fmt), t0_us, t1_us, width, height)
+        return _read_raw(path, _FORCED_EVT.get(fmt), t0_us, t1_us, width, height, progress)
     if fmt == "h5":
         return _read_hdf5(path, t0_us, t1_us, width, height)
     if fmt == "dat":

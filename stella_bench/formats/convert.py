@@ -26,12 +26,13 @@ def convert_file(
     to_format: str = "auto",
     t0_us: int | None = None,
     t1_us: int | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Read ``source`` (events in [t0_us, t1_us)) and write them to ``target``; returns a summary."""
     source, target = Path(source), Path(target)
     if source.resolve() == target.resolve():
         raise ValueError(f"convert would overwrite its input {source}; choose another output")
-    recording = read_recording(source, from_format, t0_us=t0_us, t1_us=t1_us)
+    recording = read_recording(source, from_format, t0_us=t0_us, t1_us=t1_us, progress=progress)
     write_events(target, recording.events, to_format)
     return {
         "source": str(source),
