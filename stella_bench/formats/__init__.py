@@ -1,5 +1,6 @@
 """Event files in and out: Prophesee RAW (EVT 2.0, 2.1, 3.0), DAT, our sequence HDF5 (which is
-DSEC-style: DSEC's own files and Prophesee's HDF5 are read too), CSV and NPZ.
+DSEC-style: DSEC's own files and Prophesee's HDF5 are read too), AEDAT4 (read, through an optional
+library), CSV and NPZ.
 
 One entry point, `read_events`, returns an `EventStream`; `read_recording` adds the external
 triggers of a RAW file; `iter_event_windows` walks a large file window by window without holding
@@ -22,6 +23,7 @@ from tqdm.auto import tqdm
 
 from ..errors import DataFileError
 from ..events import EventStream
+from .aedat4 import AEDAT4_MAGIC, read_aedat4
 from .dat import read_dat, write_dat
 from .hdf5_events import hdf5_kind, read_dsec, read_prophesee_hdf5
 from .raw import CHUNK_BYTES, iter_raw, write_raw
@@ -39,7 +41,7 @@ __all__ = [
 ]
 
 #: What `read_events` reads ('raw' reads the version its header names; 'evt3', 'evt2', 'evt21' force one).
-READ_FORMATS = ("auto", "raw", "evt3", "evt2", "evt21", "h5", "dat", "csv", "npz")
+READ_FORMATS = ("auto", "raw", "evt3", "evt2", "evt21", "h5", "dat", "aedat4", "csv", "npz")
 #: What `write_events` writes.
 WRITE_FORMATS = ("auto", "evt3", "evt2", "h5", "dat", "csv", "npz")
 _FORCED_EVT = {"evt3": "3.0", "evt2": "2.0", "evt21": "2.1"}
@@ -65,6 +67,8 @@ def detect_format(path: str | os.PathLike) -> str:
         head = f.read(8)
     if head == _HDF5_SIGNATURE:
         return "h5"
+    if head.startswith(AEDAT4_MAGIC[:8]):
+        return "aedat4"
     suffix = path.suffix.lower()
     if suffix == ".dat":  # DAT headers also start with '% '
         return "dat"
@@ -74,7 +78,7 @@ def detect_format(path: str | os.PathLike) -> str:
         return "csv"
     if suffix == ".npz":
         return "npz"
-    raise DataFileError(path, "is not an event file stella-bench reads (RAW, DAT, HDF5, CSV or NPZ)")
+    raise DataFileError(path, "is not an event file stella-bench reads (RAW, DAT, HDF5, AEDAT4, CSV or NPZ)")
 
 
 def _sorted_stream(x, y, t, p, width, height) -> EventStream:
@@ -180,11 +184,18 @@ def read_recording(
         return _read_raw(path, _FORCED_EVT.get(fmt), t0_us, t1_us, width, height, progress)
     if fmt == "h5":
         return _read_hdf5(path, t0_us, t1_us, width, height)
+    if fmt == "aedat4":
+        x, y, t, p, w, h = read_aedat4(path)
+        return Recording(
+            _sorted_stream(*_select((x, y, t, p), t0_us, t1_us), width or w, height or h), format="aedat4"
+        )
     if fmt == "dat":
         x, y, t, p, w, h = read_dat(path, width, height)
         return Recording(_sorted_stream(*_select((x, y, t, p), t0_us, t1_us), w, h), format="dat")
-    x, y, t, p = read_csv_events(path) if fmt == "csv" else read_npz_events(path)
-    x, y, t, p = _select((x, y, t, p), t0_us, t1_us)
+    if fmt == "csv":
+        x, y, t, p = read_csv_events(path, t0_us, t1_us)
+    else:
+        x, y, t, p = _select(read_npz_events(path), t0_us, t1_us)
     w = width if width is not None else (int(x.max()) + 1 if len(x) else 1)
     h = height if height is not None else (int(y.max()) + 1 if len(y) else 1)
     return Recording(_sorted_stream(x, y, t, p, w, h), format=fmt)

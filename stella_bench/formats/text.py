@@ -32,15 +32,27 @@ def _columns(path: Path, get) -> tuple[np.ndarray, ...]:
     return x, y, t.astype(np.int64), (p > 0).astype(np.int8)
 
 
-def read_csv_events(path: str | os.PathLike) -> tuple[np.ndarray, ...]:
-    """(x, y, t us, p) from a CSV file with a header naming x, y, t, p (any order, any case)."""
+def read_csv_events(
+    path: str | os.PathLike, t0_us: int | None = None, t1_us: int | None = None
+) -> tuple[np.ndarray, ...]:
+    """(x, y, t us, p) with t0_us <= t < t1_us from a CSV file with a header naming x, y, t, p (any
+    order, any case). Read in blocks of a million rows, so only the selection is held."""
     path = Path(path)
+    parts = []
     try:
-        table = pd.read_csv(path)
+        with pd.read_csv(path, chunksize=1_000_000) as reader:
+            for block in reader:
+                block.columns = [str(c).strip().lower() for c in block.columns]
+                columns = _columns(path, lambda n, b=block: b[n].to_numpy() if n in b.columns else None)
+                keep = np.ones(len(columns[2]), bool)
+                if t0_us is not None:
+                    keep &= columns[2] >= t0_us
+                if t1_us is not None:
+                    keep &= columns[2] < t1_us
+                parts.append(tuple(c[keep] for c in columns))
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise DataFileError(path, f"cannot be read as CSV ({exc})") from None
-    table.columns = [str(c).strip().lower() for c in table.columns]
-    return _columns(path, lambda n: table[n].to_numpy() if n in table.columns else None)
+    return tuple(np.concatenate(c) for c in zip(*parts, strict=True))
 
 
 def read_npz_events(path: str | os.PathLike) -> tuple[np.ndarray, ...]:

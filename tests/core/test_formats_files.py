@@ -114,3 +114,48 @@ def test_damaged_files_on_the_command_line_exit_2_with_one_line(tmp_path, capsys
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "out.csv").exists()
+
+
+def test_aedat4_written_by_dv_processing_reads_back_through_both_libraries(tmp_path):
+    dv = pytest.importorskip("dv_processing", reason="dv-processing is not installed (it writes the file)")
+    from stella_bench.formats.aedat4 import read_aedat4
+
+    path = tmp_path / "rec.aedat4"
+    writer = dv.io.MonoCameraWriter(str(path), dv.io.MonoCameraWriter.EventOnlyConfig("cam", (64, 32)))
+    store = dv.EventStore()
+    for t, x, y, p in [(100, 1, 2, True), (150, 3, 4, False), (150, 5, 6, True), (2_000_000, 63, 31, True)]:
+        store.push_back(t, x, y, p)
+    writer.writeEvents(store)
+    del writer  # closes the file
+    e = read_events(path)
+    assert (e.width, e.height) == (64, 32)
+    assert list(zip(e.x, e.y, e.t, e.p, strict=True)) == [
+        (1, 2, 100, 1),
+        (3, 4, 150, 0),
+        (5, 6, 150, 1),
+        (63, 31, 2_000_000, 1),
+    ]
+    for library in ("aedat", "dv-processing"):
+        pytest.importorskip(library.replace("-", "_"))
+        x, y, t, p, w, h = read_aedat4(path, library=library)
+        assert t.tolist() == e.t.tolist() and x.tolist() == e.x.tolist() and p.tolist() == e.p.tolist()
+        assert y.tolist() == e.y.tolist() and (w, h) == (64, 32)
+
+
+def test_a_prophesee_hdf5_file_without_the_ecf_plugin_names_the_filter(tmp_path):
+    # h5py cannot write with a filter it lacks: write with Fletcher32 (filter id 3) and patch the
+    # id in the filter pipeline message (version 1: version, count, 6 reserved bytes, then the id).
+    path = tmp_path / "rec.hdf5"
+    events = np.array(
+        [(3, 4, 1, 10), (5, 6, 0, 20)], [("x", "<u2"), ("y", "<u2"), ("p", "<i2"), ("t", "<i8")]
+    )
+    with h5py.File(path, "w") as f:
+        f.create_dataset("CD/events", data=events, chunks=(2,), fletcher32=True)
+    data = bytearray(path.read_bytes())
+    pipeline = b"\x01\x01\x00\x00\x00\x00\x00\x00\x03\x00"
+    assert data.count(pipeline) == 1
+    at = data.find(pipeline) + 8
+    data[at : at + 2] = (36559).to_bytes(2, "little")
+    path.write_bytes(bytes(data))
+    with pytest.raises(DataFileError, match=r"ECF filter \(HDF5 filter id 36559\).*hdf5_ecf"):
+        read_events(path)
