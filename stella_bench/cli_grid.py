@@ -115,7 +115,7 @@ def _fmt(value: Any, fmt: str) -> str:
 
 def _cmd_score(args: argparse.Namespace) -> int:
     from .compare import check_fail_metrics, compare_pairs, worse_metrics
-    from .leaderboard import _specs
+    from .leaderboard import metric_specs
 
     check_run_options(**_run_options(args))
     fail = check_fail_metrics([m.strip() for m in (args.fail_if_worse or "").split(",") if m.strip()])
@@ -136,7 +136,7 @@ def _cmd_score(args: argparse.Namespace) -> int:
     new_label, base_label = f"{args.detector}/{args.tracker}", "/".join(comparison.baseline_pair)
     print(f"new: {new_label}; baseline: {base_label} ({comparison.baseline_reason})")
     print(f"split {args.split}, {comparison.n_sequences} sequences; [95 % bootstrap interval over sequences]")
-    specs = _specs()
+    specs = metric_specs()
     worse = set(worse_metrics(comparison, list(specs)))
     print(f"{'metric':<20}{'new':>28}{'baseline':>28}{'new - baseline':>16}  intervals")
     for name, spec in specs.items():

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .leaderboard import DEFAULT_SORT, _specs, build_leaderboard, sort_key
+from .leaderboard import DEFAULT_SORT, build_leaderboard, metric_specs, sort_key
 from .plugin_spec import PluginSpec
 from .registry import DETECTORS, TRACKERS
 from .results import iter_cells
@@ -158,7 +158,7 @@ def worse_metrics(comparison: Comparison, metrics: list[str]) -> list[str]:
 
 def check_fail_metrics(names: list[str]) -> list[str]:
     """Refuse ``--fail-if-worse`` metrics that are unknown or have no better direction."""
-    specs = _specs()
+    specs = metric_specs()
     for name in names:
         if name not in specs:
             raise ValueError(f"--fail-if-worse: unknown metric {name!r}; valid: {', '.join(specs)}")

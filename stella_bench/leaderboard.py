@@ -33,6 +33,7 @@ __all__ = [
     "TIMING_COLUMNS",
     "build_leaderboard",
     "compare_deterministic",
+    "metric_specs",
     "sort_key",
     "write_leaderboard",
 ]
@@ -58,13 +59,15 @@ _EXTRA_COLUMNS: dict[str, tuple[str, str]] = {
 }
 
 
-def _specs() -> dict[str, Any]:
+def metric_specs() -> dict[str, Any]:
+    """Every registered metric's spec by name (through the registry: the core does not import
+    ``stella_bench.metrics`` at module level)."""
     return {e.name: e.load() for e in METRICS.entries()}
 
 
 def sort_key(metric: str) -> tuple[str, float | None]:
     """How ``metric`` orders rows: ('desc' | 'asc' | 'target', target)."""
-    specs = _specs()
+    specs = metric_specs()
     if metric not in specs:
         raise ValueError(f"unknown metric {metric!r} to sort by; valid: {', '.join(specs)}")
     spec = specs[metric]
@@ -126,7 +129,7 @@ def build_leaderboard(
     for cell in iter_cells(results_dir):
         if split == "all" or cell["split"] == split:
             groups[(cell["detector_label"], cell["tracker_label"])].append(cell)
-    metric_names = list(_specs())
+    metric_names = list(metric_specs())
     rows = []
     for (detector, tracker), cells in sorted(groups.items()):
         cells = sorted(cells, key=lambda c: c["sequence"])
@@ -203,7 +206,7 @@ def column_docs() -> dict[str, dict[str, str]]:
         "detector": {"unit": "", "description": "detector name, with any overridden parameters"},
         "tracker": {"unit": "", "description": "tracker name, with any overridden parameters"},
     }
-    for name, spec in _specs().items():
+    for name, spec in metric_specs().items():
         docs[name] = {"unit": spec.unit, "description": spec.description}
     for m in INTERVAL_METRICS:
         for end, word in (("lo", "lower"), ("hi", "upper")):
@@ -224,7 +227,7 @@ def _format(value: Any, fmt: str) -> str:
 
 def markdown_table(table: pd.DataFrame, sort: str = DEFAULT_SORT) -> str:
     """The main columns as a Markdown table, intervals in brackets."""
-    specs = _specs()
+    specs = metric_specs()
     head = ["#", "detector", "tracker", "status", *MARKDOWN_METRICS, "det s/M ev", "trk s/M ev"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for i, row in enumerate(table.to_dict("records"), 1):

@@ -147,9 +147,9 @@ def write_html(
     table: pd.DataFrame, path: Path, meta: dict[str, Any], figures: dict[str, Path], docs: dict[str, dict]
 ) -> None:
     """The self-contained leaderboard page."""
-    from .leaderboard import INTERVAL_METRICS, _specs
+    from .leaderboard import INTERVAL_METRICS, metric_specs
 
-    specs = _specs()
+    specs = metric_specs()
     esc = html.escape
     head = "".join(
         f'<th title="{esc(docs[c]["description"])}">{esc(c)}</th>'

@@ -13,6 +13,7 @@ is taken literally, so its events are re-ordered where that happens.
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -81,16 +82,20 @@ def detect_format(path: str | os.PathLike) -> str:
     raise DataFileError(path, "is not an event file stella-bench reads (RAW, DAT, HDF5, AEDAT4, CSV or NPZ)")
 
 
-def _sorted_stream(x, y, t, p, width, height) -> EventStream:
+def _sorted_stream(x, y, t, p, width, height, *, trusted: bool = False) -> EventStream:
+    """An EventStream sorted by t (stable). ``trusted``: columns from our decoders, already of the
+    stream's dtypes and inside the sensor, so only the order needs checking."""
     t = np.asarray(t, np.int64)
     if len(t) > 1 and np.any(t[1:] < t[:-1]):
         order = np.argsort(t, kind="stable")
         x, y, t, p = x[order], y[order], t[order], p[order]
-    return EventStream(x, y, t, p, width, height)
+    return EventStream(x, y, t, p, width, height, validate=not trusted)
 
 
 def _select(columns, t0_us, t1_us):
     x, y, t, p = columns
+    if t0_us is None and t1_us is None:
+        return x, y, t, p
     keep = np.ones(len(t), bool)
     if t0_us is not None:
         keep &= t >= t0_us
@@ -122,7 +127,7 @@ def _read_raw(path, evt, t0_us, t1_us, width, height, progress: bool) -> Recordi
             np.empty(0, np.int64),
             np.empty(0, np.int8),
         )
-    stream = _sorted_stream(x, y, t, p, header.width, header.height)
+    stream = _sorted_stream(x, y, t, p, header.width, header.height, trusted=True)
     metadata = {
         "header": header.fields,
         "evt": evt or header.evt,
@@ -221,11 +226,12 @@ def iter_event_windows(
     width: int | None = None,
     height: int | None = None,
 ) -> Iterator[tuple[int, EventStream]]:
-    """(t0 us, events in [t0, t0 + window_us)) for consecutive windows from t = 0 over the file.
+    """(t0 us, events in [t0, t0 + window_us)) for consecutive windows over the file.
 
-    A RAW file is decoded chunk by chunk and only the current window's events are held (a few
-    us of TIME_LOW disorder across a chunk boundary is sorted within the window); other formats
-    are read whole first."""
+    A RAW file is decoded chunk by chunk, holding only the windows not yet complete: a window is
+    yielded once events 4096 us past its end have been decoded, since a stream's TIME_LOW steps
+    back by a few us at most (an event later than that opens the next window, with a warning).
+    Other formats are read whole first."""
     if window_us < 1:
         raise ValueError(f"window_us must be >= 1; got {window_us!r}")
     fmt = detect_format(path) if format == "auto" else format
@@ -237,25 +243,42 @@ def iter_event_windows(
         return
     header, chunks = iter_raw(path, width=width, height=height, evt=_FORCED_EVT.get(fmt))
     pending: list[tuple[np.ndarray, ...]] = []
+    next_k = None  # the first window not yet yielded
+    n_late = 0
+
+    def emit(x, y, t, p, until_k):
+        nonlocal next_k, n_late
+        start_k = int(t.min()) // window_us if next_k is None else next_k
+        stream = _sorted_stream(x, y, t, p, header.width, header.height, trusted=True)
+        # Events older than a window already yielded keep their times and open the next one.
+        n_late += int(np.searchsorted(stream.t, start_k * window_us))
+        for k in range(start_k, until_k):
+            yield k * window_us, stream.window(None if k == start_k else k * window_us, (k + 1) * window_us)
+        next_k = until_k
+
     for chunk in chunks:
         pending.append((chunk.x, chunk.y, chunk.t, chunk.p))
         x, y, t, p = (np.concatenate(c) for c in zip(*pending, strict=True))
+        pending = [(x, y, t, p)]
         if not len(t):
-            pending = []
             continue
-        done_until = (int(t.max()) // window_us) * window_us  # windows before this one are complete
-        ready = t < done_until
-        if ready.any():
-            stream = _sorted_stream(x[ready], y[ready], t[ready], p[ready], header.width, header.height)
-            for k in range(int(stream.t[0]) // window_us, done_until // window_us):
-                yield k * window_us, stream.window(k * window_us, (k + 1) * window_us)
+        # Windows ending a TIME_HIGH period (4096 us) before the latest time are complete: events
+        # are out of order by a few us at most (TIME_LOW steps back in real streams).
+        until_k = (int(t.max()) - 4096) // window_us
+        if until_k <= (int(t.min()) // window_us if next_k is None else next_k):
+            continue
+        ready = t < until_k * window_us
+        yield from emit(x[ready], y[ready], t[ready], p[ready], until_k)
         pending = [(x[~ready], y[~ready], t[~ready], p[~ready])]
-    if pending:
-        x, y, t, p = pending[0]
-        if len(t):
-            stream = _sorted_stream(x, y, t, p, header.width, header.height)
-            for k in range(int(stream.t[0]) // window_us, int(stream.t[-1]) // window_us + 1):
-                yield k * window_us, stream.window(k * window_us, (k + 1) * window_us)
+    x, y, t, p = pending[0] if pending else (np.empty(0),) * 4
+    if len(t):
+        yield from emit(x, y, t, p, int(t.max()) // window_us + 1)
+    if n_late:
+        warnings.warn(
+            f"{path}: {n_late} event(s) came more than 4096 us out of order; each opens the window "
+            "after the one it belongs to, with its own time",
+            stacklevel=2,
+        )
 
 
 def write_events(path: str | os.PathLike, events: EventStream, format: str = "auto") -> Path:
