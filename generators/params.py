@@ -157,6 +157,10 @@ _TABLE = (
     _p("noise_rate_hz", float, 0.1, "Hz", "sensor", "background rate per pixel and polarity", ">=0"),
     _p("hot_pixel_fraction", float, 0.0, "", "sensor", "share of hot pixels", "0..1"),
     _p("hot_pixel_rate_hz", float, 100.0, "Hz", "sensor", "event rate of a hot pixel per polarity", ">=0"),
+    # Readout (generators/readout.py): off unless a preset or --set turns it on.
+    _p("readout", bool, False, "", "readout", "arbiter readout of limited throughput after the pixels"),
+    _p("readout_rate_eps", float, 20e6, "events/s", "readout", "arbiter throughput", ">0"),
+    _p("readout_queue_events", int, 4096, "events", "readout", "events that can wait; more are lost", ">0"),
 )
 
 #: name -> Param, in declaration order.

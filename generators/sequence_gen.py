@@ -6,9 +6,11 @@ import numpy as np
 import pandas as pd
 
 from stella_bench._version import __version__
+from stella_bench.diagnostics import row_timestamp_ratio
 from stella_bench.events import EventStream
 
 from .dvs import SensorConfig
+from .readout import arbiter_readout
 from .routes import analytic_events, frames_to_events, n_rendered_frames, rendered_frames
 from .scene import simulate_scene
 
@@ -56,6 +58,13 @@ def generate_sequence(
         )
     else:
         events = analytic_events(scene, params, config, rng, progress=progress)
+    readout = {}
+    if params["readout"]:
+        events, lost = arbiter_readout(events, params["readout_rate_eps"], params["readout_queue_events"])
+        late = events.t >= round(params["duration_s"] * 1e6)  # served after the recording ends
+        if late.any():
+            events = events.window(None, round(params["duration_s"] * 1e6))
+        readout = {"readout_lost_events": lost, "readout_late_events": int(late.sum())}
     attrs = {
         "duration_s": params["duration_s"],
         "peak_velocity_px_s": params["peak_velocity_px_s"],
@@ -63,5 +72,7 @@ def generate_sequence(
         "generator": GENERATOR_NAME,
         "generator_version": __version__,
         "params": {**params, "draws": scene.draws},
+        "row_timestamp_ratio": row_timestamp_ratio(events),
+        **readout,
     }
     return events, gt, attrs, kept_frames

@@ -90,6 +90,18 @@ def _si(value: float, unit: str) -> str:
     return f"{value:.3g} {unit}"
 
 
+def _readout_text(s: dict[str, Any]) -> str:
+    """N_unique/N_total per row, with the paper's verdict (and losses where the model ran)."""
+    from .diagnostics import READOUT_RATIO_MIN, readout_ok
+
+    ratio = s["row_timestamp_ratio"]
+    if ratio is None or (isinstance(ratio, float) and math.isnan(ratio)):
+        return "-"
+    verdict = "usable" if readout_ok(ratio) else f"NOT usable (<= {READOUT_RATIO_MIN})"
+    lost = f", {s['readout_lost_events']:,} events lost in readout" if s.get("readout_lost_events") else ""
+    return f"{ratio:.3f} unique timestamps per event and row: {verdict}{lost}"
+
+
 def _print_sequence(s: dict[str, Any], indent: str = "") -> None:
     gt = "none"
     if s["n_gt_tracks"] is not None:
@@ -110,6 +122,8 @@ def _print_sequence(s: dict[str, Any], indent: str = "") -> None:
         for k in ("split", "generator", "generator_version", "seed")
         if k in s
     ]
+    if "row_timestamp_ratio" in s:
+        rows.append(("readout ratio", _readout_text(s)))
     for label, value in rows:
         print(f"{indent}{label:<18}{value}")
 

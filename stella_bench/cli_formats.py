@@ -23,6 +23,8 @@ def print_event_file(s: dict[str, Any]) -> None:
     ]
     if "n_triggers" in s:
         rows.append(("triggers", f"{s['n_triggers']:,}"))
+    if s.get("row_timestamp_ratio") is not None:
+        rows.append(("readout ratio", f"{s['row_timestamp_ratio']:.3f} unique timestamps per event and row"))
     for label, value in rows:
         print(f"{label:<18}{value}")
 

@@ -38,7 +38,16 @@ def sequence_summary(seq: SequenceFile) -> dict[str, Any]:
     summary["n_gt_tracks"] = None if gt is None else int(gt["track_id"].nunique())
     summary["n_gt_samples"] = None if gt is None else len(gt)
     summary["n_gt_visible_samples"] = None if gt is None else int(gt["visible"].sum())
-    keep = ("split", "generator", "generator_version", "seed", "peak_velocity_px_s", "gt_rate_hz")
+    keep = (
+        "split",
+        "generator",
+        "generator_version",
+        "seed",
+        "peak_velocity_px_s",
+        "gt_rate_hz",
+        "row_timestamp_ratio",
+        "readout_lost_events",
+    )
     summary.update({k: seq.attrs[k] for k in keep if k in seq.attrs})
     return summary
 

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..dataset import Manifest, sequence_entry, write_manifest
+from ..diagnostics import row_timestamp_ratio
 from ..errors import DataFileError
 from ..sequence import write_sequence
 from . import detect_format, read_recording, write_events
@@ -79,6 +80,37 @@ def import_recording(
     return write_manifest(out, manifest)
 
 
+class _RowTimestamps:
+    """`row_timestamp_ratio` accumulated chunk by chunk: per row, events and distinct times (a
+    row's run of one time continued from the previous chunk is not counted twice)."""
+
+    def __init__(self, height: int) -> None:
+        self.total = np.zeros(height, np.int64)
+        self.unique = np.zeros(height, np.int64)
+        self.last = np.full(height, -1, np.int64)
+
+    def add(self, y: np.ndarray, t: np.ndarray) -> None:
+        if not len(t):
+            return
+        y = y.astype(np.int64)
+        order = np.lexsort((t, y))
+        ys, ts = y[order], t[order]
+        new = np.ones(len(ys), bool)
+        new[1:] = (ys[1:] != ys[:-1]) | (ts[1:] != ts[:-1])
+        first_of_row = np.ones(len(ys), bool)
+        first_of_row[1:] = ys[1:] != ys[:-1]
+        new &= ~(first_of_row & (ts == self.last[ys]))
+        self.total += np.bincount(ys, minlength=len(self.total))
+        self.unique += np.bincount(ys[new], minlength=len(self.total))
+        last_of_row = np.ones(len(ys), bool)
+        last_of_row[:-1] = ys[:-1] != ys[1:]
+        self.last[ys[last_of_row]] = ts[last_of_row]
+
+    def ratio(self) -> float | None:
+        rows = self.total > 0
+        return float(np.mean(self.unique[rows] / self.total[rows])) if rows.any() else None
+
+
 def describe_event_file(path: str | os.PathLike) -> dict[str, Any]:
     """Format, sensor, event counts, time span and rate of an event file (a RAW file is streamed)."""
     path = Path(path)
@@ -88,7 +120,9 @@ def describe_event_file(path: str | os.PathLike) -> dict[str, Any]:
         header, chunks = iter_raw(path)
         n = n_on = n_trig = 0
         t_min, t_max = None, None
+        rows = _RowTimestamps(header.height)
         for chunk in chunks:
+            rows.add(chunk.y, chunk.t)
             n += len(chunk.t)
             n_on += int(np.count_nonzero(chunk.p))
             n_trig += len(chunk.triggers)
@@ -96,11 +130,13 @@ def describe_event_file(path: str | os.PathLike) -> dict[str, Any]:
                 t_min = int(chunk.t.min()) if t_min is None else min(t_min, int(chunk.t.min()))
                 t_max = int(chunk.t.max()) if t_max is None else max(t_max, int(chunk.t.max()))
         summary.update(evt=header.evt, width_px=header.width, height_px=header.height, n_triggers=n_trig)
+        summary["row_timestamp_ratio"] = rows.ratio()
     else:
         events = read_recording(path).events
         n, n_on = len(events), events.n_on
         t_min, t_max = (int(events.t[0]), int(events.t[-1])) if n else (None, None)
         summary.update(width_px=events.width, height_px=events.height)
+        summary["row_timestamp_ratio"] = row_timestamp_ratio(events) if n else None
     span_s = (t_max - t_min) / 1e6 if n else 0.0
     summary.update(
         n_events=n,
