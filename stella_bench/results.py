@@ -257,10 +257,6 @@ class ResultsStore:
                 n += 1
         return n
 
-    def cell_folders(self) -> list[Path]:
-        """Every complete cell folder of this store, in a stable order."""
-        return sorted(p.parent for p in (self.root / "cells").glob("*/*/cell.json"))
-
 
 def iter_cells(root: str | os.PathLike) -> Iterator[dict[str, Any]]:
     """The ``cell.json`` of every current cell under ``root``, with ``path`` added, in a stable order.

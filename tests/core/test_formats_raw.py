@@ -290,3 +290,29 @@ def test_our_evt3_files_decode_the_same_with_the_evt3_package(tmp_path):
         assert np.array_equal(
             np.asarray(ours_column)[a], np.asarray(theirs_column)[b].astype(ours_column.dtype)
         )
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    st.integers(1, 80),
+    st.integers(1, 20),
+    st.lists(
+        st.tuples(st.integers(0, 79), st.integers(0, 19), st.integers(0, 60_000), st.integers(0, 1)),
+        max_size=300,
+    ),
+)
+def test_the_evt3_writer_round_trips_any_events(width, height, rows):
+    rows = [(x % width, y % height, t, p) for x, y, t, p in rows]
+    x, y, t, p = (np.array([r[i] for r in rows], np.int64) for i in range(4))
+    words = evt3.encode(x, y, t, p, width)
+    types = words >> 12
+    for i in np.flatnonzero(types == 3):  # only whole triplets inside the sensor
+        assert list(types[i + 1 : i + 4]) == [4, 4, 5] and (words[i] & 0x7FF) + 32 <= width
+    highs = (words[types == 8] & 0xFFF).astype(np.int64)
+    assert np.all(np.diff(highs) == 1)  # a TIME_HIGH at every 4096 us step, none skipped
+    state = evt3.Evt3State.new()
+    (dx, dy, dt, dp), _ = evt3.decode(words, state, width, height)
+    key = np.lexsort((x, p, y, t))
+    back = np.lexsort((dx, dp, dy, dt))
+    for a, b in ((x, dx), (y, dy), (t, dt), (p, dp)):
+        assert np.array_equal(a[key], np.asarray(b, np.int64)[back])
