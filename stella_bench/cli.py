@@ -24,7 +24,9 @@ from .cli_grid import add_grid_commands
 from .dataset import verify_dataset
 from .errors import USER_INPUT_ERRORS
 from .info import describe_path
+from .leaderboard import format_metric
 from .registry import METRICS, REGISTRIES
+from .results import json_safe
 from .track_files import TRACK_FORMATS, TrackExtentWarning
 
 __all__ = ["build_parser", "main"]
@@ -181,16 +183,6 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return 0
 
 
-def _json_safe(value: Any) -> Any:
-    return None if isinstance(value, float) and math.isnan(value) else value
-
-
-def _format_metric(value: Any, fmt: str) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "n/a"
-    return format(value, fmt)
-
-
 def _cmd_generate(args: argparse.Namespace) -> int:
     from stella_bench.generators.dataset_gen import generate_dataset
     from stella_bench.generators.params import parse_set
@@ -232,7 +224,7 @@ def _cmd_score_tracks(args: argparse.Namespace) -> int:
     for problem in result["warnings"]:
         print(f"stella-bench: warning: {problem}", file=sys.stderr)
     if args.json:
-        print(json.dumps({k: _json_safe(v) for k, v in result.items()}, indent=2, allow_nan=False))
+        print(json.dumps(json_safe(result), indent=2, allow_nan=False))
         return 0
     print(f"sequence {result['sequence']}  tracks {result['tracks_file']} ({result['format']})")
     nan_rows, outliers = result["n_dropped_nan_rows"], result["n_dropped_outliers"]
@@ -241,7 +233,7 @@ def _cmd_score_tracks(args: argparse.Namespace) -> int:
     for entry in METRICS.entries():
         spec = entry.load()
         if spec.name in result:
-            value = _format_metric(result[spec.name], spec.format)
+            value = format_metric(result[spec.name], spec.format, "n/a")
             print(f"  {spec.name:<{width}}  {value:>12}  {spec.unit}")
     return 0
 

@@ -10,7 +10,7 @@ from typing import Any
 
 from .errors import DataFileError
 from .executors import EXECUTORS
-from .leaderboard import DEFAULT_SORT, compare_deterministic, write_leaderboard
+from .leaderboard import DEFAULT_SORT, compare_deterministic, format_metric, write_leaderboard
 from .plugin_spec import parse_plugin_sets
 from .runner import SPLIT_CHOICES, check_run_options, plan_grid, resolve_names, run_grid
 
@@ -106,11 +106,7 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
 
 
 def _fmt(value: Any, fmt: str) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "n/a"
-    if fmt.endswith("d") and not float(value).is_integer():  # a count's interval end or difference
-        return format(value, ".4g")
-    return format(int(value) if fmt.endswith("d") else value, fmt)
+    return format_metric(value, fmt, "n/a")
 
 
 def _cmd_score(args: argparse.Namespace) -> int:

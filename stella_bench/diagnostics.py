@@ -13,26 +13,51 @@ import numpy as np
 
 from .events import EventStream
 
-__all__ = ["READOUT_RATIO_MIN", "readout_ok", "row_timestamp_ratio"]
+__all__ = ["READOUT_RATIO_MIN", "RowTimestampCounter", "readout_ok", "row_timestamp_ratio"]
 
 #: Sequences at or below this ratio are not used (the paper's rule).
 READOUT_RATIO_MIN = 0.2
 
 
+class RowTimestampCounter:
+    """`row_timestamp_ratio` accumulated chunk by chunk (a file too large to hold): per row, events
+    and distinct times; a row's run of one time continued from the previous chunk counts once.
+    Chunks must come in time order, as a RAW file's do."""
+
+    def __init__(self, height: int) -> None:
+        self.total = np.zeros(height, np.int64)
+        self.unique = np.zeros(height, np.int64)
+        self.last = np.full(height, -1, np.int64)
+
+    def add(self, y: np.ndarray, t: np.ndarray) -> None:
+        if not len(t):
+            return
+        y = y.astype(np.int64)
+        order = np.lexsort((t, y))
+        ys, ts = y[order], t[order]
+        new = np.ones(len(ys), bool)
+        new[1:] = (ys[1:] != ys[:-1]) | (ts[1:] != ts[:-1])
+        first_of_row = np.ones(len(ys), bool)
+        first_of_row[1:] = ys[1:] != ys[:-1]
+        new &= ~(first_of_row & (ts == self.last[ys]))
+        self.total += np.bincount(ys, minlength=len(self.total))
+        self.unique += np.bincount(ys[new], minlength=len(self.total))
+        last_of_row = np.ones(len(ys), bool)
+        last_of_row[:-1] = ys[:-1] != ys[1:]
+        self.last[ys[last_of_row]] = ts[last_of_row]
+
+    def ratio(self) -> float | None:
+        rows = self.total > 0
+        return float(np.mean(self.unique[rows] / self.total[rows])) if rows.any() else None
+
+
 def row_timestamp_ratio(events: EventStream) -> float:
     """Mean over rows with events of (distinct timestamps in the row) / (events in the row); NaN
     for an empty stream."""
-    if len(events) == 0:
-        return float("nan")
-    y = events.y.astype(np.int64)
-    order = np.lexsort((events.t, y))
-    ys, ts = y[order], events.t[order]
-    new = np.ones(len(ys), bool)
-    new[1:] = (ys[1:] != ys[:-1]) | (ts[1:] != ts[:-1])
-    total = np.bincount(ys, minlength=events.height)
-    unique = np.bincount(ys[new], minlength=events.height)
-    rows = total > 0
-    return float(np.mean(unique[rows] / total[rows]))
+    counter = RowTimestampCounter(events.height)
+    counter.add(events.y, events.t)
+    ratio = counter.ratio()
+    return float("nan") if ratio is None else ratio
 
 
 def readout_ok(ratio: float) -> bool:

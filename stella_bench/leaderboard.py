@@ -33,6 +33,7 @@ __all__ = [
     "TIMING_COLUMNS",
     "build_leaderboard",
     "compare_deterministic",
+    "format_metric",
     "metric_specs",
     "sort_key",
     "write_leaderboard",
@@ -219,9 +220,13 @@ def column_docs() -> dict[str, dict[str, str]]:
     return docs
 
 
-def _format(value: Any, fmt: str) -> str:
+def format_metric(value: Any, fmt: str, missing: str = "-") -> str:
+    """``value`` by its spec's format; ``missing`` for None or NaN. A count's format ('d') shows
+    a non-integer (an interval's end, a difference) with four significant digits."""
     if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "-"
+        return missing
+    if fmt.endswith("d"):
+        return format(int(value), fmt) if float(value).is_integer() else format(value, ".4g")
     return format(value, fmt)
 
 
@@ -233,12 +238,15 @@ def markdown_table(table: pd.DataFrame, sort: str = DEFAULT_SORT) -> str:
     for i, row in enumerate(table.to_dict("records"), 1):
         cells = [str(i), _md(row["detector"]), _md(row["tracker"]), _md(row["status"])]
         for m in MARKDOWN_METRICS:
-            text = _format(row[m], specs[m].format)
+            text = format_metric(row[m], specs[m].format)
             if m in INTERVAL_METRICS and text != "-" and not math.isnan(row[f"{m}_lo"]):
-                lo, hi = (_format(row[f"{m}_{end}"], specs[m].format) for end in ("lo", "hi"))
+                lo, hi = (format_metric(row[f"{m}_{end}"], specs[m].format) for end in ("lo", "hi"))
                 text += f" [{lo}, {hi}]"
             cells.append(text)
-        cells += [_format(row["detect_s_per_mevent"], ".3g"), _format(row["track_s_per_mevent"], ".3g")]
+        cells += [
+            format_metric(row["detect_s_per_mevent"], ".3g"),
+            format_metric(row["track_s_per_mevent"], ".3g"),
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

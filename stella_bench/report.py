@@ -138,9 +138,9 @@ _COLUMNS = (
 
 
 def _cell(value: Any, fmt: str) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "-"
-    return html.escape(format(value, fmt))
+    from .leaderboard import format_metric
+
+    return html.escape(format_metric(value, fmt))
 
 
 def write_html(

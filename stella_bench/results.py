@@ -48,6 +48,7 @@ __all__ = [
     "commit_folder",
     "digest",
     "iter_cells",
+    "json_safe",
     "read_json",
     "read_table_npz",
     "write_json",
@@ -72,12 +73,12 @@ def _safe(label: str) -> str:
     return _LABEL_CHARS.sub("_", label)[:80]
 
 
-def _json_safe(value: Any) -> Any:
+def json_safe(value: Any) -> Any:
     """NaN and infinities as null (strict JSON), numpy scalars as Python numbers."""
     if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
+        return {str(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
+        return [json_safe(v) for v in value]
     if isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
@@ -87,7 +88,7 @@ def _json_safe(value: Any) -> Any:
 
 def write_json(path: Path, data: Any) -> None:
     """Strict JSON (NaN written as null), sorted keys, atomically."""
-    atomic_write_text(path, json.dumps(_json_safe(data), indent=2, sort_keys=True, allow_nan=False) + "\n")
+    atomic_write_text(path, json.dumps(json_safe(data), indent=2, sort_keys=True, allow_nan=False) + "\n")
 
 
 def read_json(path: Path) -> Any:

@@ -23,7 +23,7 @@ from ._version import __version__
 from .dataset import open_dataset
 from .errors import InvalidOutputError
 from .plugin_spec import PluginSpec
-from .plugins import checked_output
+from .plugins import Detector, Tracker, checked_output
 from .results import commit_folder, read_json, read_table_npz, write_json, write_table_npz
 from .schema import validate_clusters, validate_tracks
 
@@ -154,7 +154,8 @@ def _run_detection(task: DetectTask) -> dict[str, Any]:
         stage = "detection"
         with _Stage() as timing:
             clusters = detector.run(events)
-            clusters = checked_output("detector", task.detector.label, validate_clusters, clusters)
+            if not isinstance(detector, Detector):  # our base class's run() validated already
+                clusters = checked_output("detector", task.detector.label, validate_clusters, clusters)
         record.update(
             status="ok", timing=timing.summary(n_events), n_clusters=int(clusters["cluster_id"].nunique())
         )
@@ -212,7 +213,8 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
             stage = "tracking"
             with _Stage() as timing:
                 tracks = tracker.run(clusters, events)
-                tracks = checked_output("tracker", task.tracker.label, validate_tracks, tracks)
+                if not isinstance(tracker, Tracker):  # our base class's run() validated already
+                    tracks = checked_output("tracker", task.tracker.label, validate_tracks, tracks)
             record["timing"]["tracking"] = timing.summary(len(events))
             record["n_cluster_rows"] = len(clusters)
             stage = "scoring"

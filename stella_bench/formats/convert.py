@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..dataset import Manifest, sequence_entry, write_manifest
-from ..diagnostics import row_timestamp_ratio
+from ..diagnostics import RowTimestampCounter, row_timestamp_ratio
 from ..errors import DataFileError
 from ..sequence import write_sequence
 from . import detect_format, read_recording, write_events
@@ -80,37 +80,6 @@ def import_recording(
     return write_manifest(out, manifest)
 
 
-class _RowTimestamps:
-    """`row_timestamp_ratio` accumulated chunk by chunk: per row, events and distinct times (a
-    row's run of one time continued from the previous chunk is not counted twice)."""
-
-    def __init__(self, height: int) -> None:
-        self.total = np.zeros(height, np.int64)
-        self.unique = np.zeros(height, np.int64)
-        self.last = np.full(height, -1, np.int64)
-
-    def add(self, y: np.ndarray, t: np.ndarray) -> None:
-        if not len(t):
-            return
-        y = y.astype(np.int64)
-        order = np.lexsort((t, y))
-        ys, ts = y[order], t[order]
-        new = np.ones(len(ys), bool)
-        new[1:] = (ys[1:] != ys[:-1]) | (ts[1:] != ts[:-1])
-        first_of_row = np.ones(len(ys), bool)
-        first_of_row[1:] = ys[1:] != ys[:-1]
-        new &= ~(first_of_row & (ts == self.last[ys]))
-        self.total += np.bincount(ys, minlength=len(self.total))
-        self.unique += np.bincount(ys[new], minlength=len(self.total))
-        last_of_row = np.ones(len(ys), bool)
-        last_of_row[:-1] = ys[:-1] != ys[1:]
-        self.last[ys[last_of_row]] = ts[last_of_row]
-
-    def ratio(self) -> float | None:
-        rows = self.total > 0
-        return float(np.mean(self.unique[rows] / self.total[rows])) if rows.any() else None
-
-
 def describe_event_file(path: str | os.PathLike) -> dict[str, Any]:
     """Format, sensor, event counts, time span and rate of an event file (a RAW file is streamed)."""
     path = Path(path)
@@ -120,7 +89,7 @@ def describe_event_file(path: str | os.PathLike) -> dict[str, Any]:
         header, chunks = iter_raw(path)
         n = n_on = n_trig = 0
         t_min, t_max = None, None
-        rows = _RowTimestamps(header.height)
+        rows = RowTimestampCounter(header.height)
         for chunk in chunks:
             rows.add(chunk.y, chunk.t)
             n += len(chunk.t)

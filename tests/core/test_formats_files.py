@@ -162,14 +162,13 @@ def test_a_prophesee_hdf5_file_without_the_ecf_plugin_names_the_filter(tmp_path)
 
 
 def test_the_streamed_readout_ratio_equals_the_whole_streams():
-    from stella_bench.diagnostics import row_timestamp_ratio
-    from stella_bench.formats.convert import _RowTimestamps
+    from stella_bench.diagnostics import RowTimestampCounter, row_timestamp_ratio
 
     rng = np.random.default_rng(2)
     t = np.sort(rng.integers(0, 300, 2000))  # many repeated times per row
     events = EventStream(rng.integers(0, 16, 2000), rng.integers(0, 8, 2000), t, np.ones(2000, int), 16, 8)
     for cuts in ([1000], [1, 500, 1999], list(range(0, 2000, 97))):
-        rows = _RowTimestamps(8)
+        rows = RowTimestampCounter(8)
         for part in np.split(np.arange(2000), cuts):
             rows.add(events.y[part], events.t[part])
         assert rows.ratio() == pytest.approx(row_timestamp_ratio(events))
