@@ -1,6 +1,8 @@
 """Generator speed and memory: one full-scale ``abc`` sequence (1280 x 720 px, ~300 particles, 2 s).
 
-Run on demand: ``python benchmarks/bench_generate.py [--route rendered|analytic] [--duration-s S]``
+Run on demand: ``python benchmarks/bench_generate.py [--preset abc|disc-ci] [--route rendered|analytic]
+[--duration-s S] [--set key=value ...]`` (the issue's disc figure: ``--preset disc-ci --set
+disc_pattern=PI4 --set disc_rate_hz=49.5``)
 (BLAS/OpenMP pinned to one thread). Reports wall and CPU time per stage (scene, events, file),
 events written, events/s, and peak RSS. One run per call: the run itself takes tens of seconds;
 repeat the call for a median. Results are checked while timing (the file reads back the events).
@@ -22,6 +24,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 from stella_bench.generators import resolve_params  # noqa: E402
 from stella_bench.generators.dataset_gen import sequence_seed  # noqa: E402
+from stella_bench.generators.params import parse_set  # noqa: E402
 from stella_bench.generators.presets import PRESETS  # noqa: E402
 from stella_bench.generators.sequence_gen import generate_sequence  # noqa: E402
 
@@ -36,8 +39,16 @@ def main() -> None:
     )
     parser.add_argument("--duration-s", type=float, default=None, help="default: the preset's (2 s for abc)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="more overrides (e.g. disc_rate_hz=49.5)",
+    )
     args = parser.parse_args()
     overrides = {k: v for k, v in (("route", args.route), ("duration_s", args.duration_s)) if v is not None}
+    overrides.update(dict(parse_set(item) for item in args.set))
     params = resolve_params(PRESETS[args.preset].overrides, overrides)
 
     wall, cpu = time.perf_counter(), time.process_time()

@@ -43,14 +43,17 @@ def _file_name(index: int) -> str:
     return f"seq_{index:03d}.h5"
 
 
-def _plan(preset: str, params: dict, seed: int, frames: bool) -> dict[str, Any]:
-    return {
+def _plan(preset: str, params: dict, seed: int, frames: bool, sequence_overrides=()) -> dict[str, Any]:
+    plan = {
         "preset": preset,
         "params": params,
         "seed": seed,
         "frames": frames,
         "generator_version": __version__,
     }
+    if sequence_overrides:  # a sweeping preset: what each sequence changes
+        plan["sequence_overrides"] = list(sequence_overrides)
+    return plan
 
 
 def _check_folder(out: Path, plan: dict[str, Any], force: bool) -> None:
@@ -64,7 +67,13 @@ def _check_folder(out: Path, plan: dict[str, Any], force: bool) -> None:
         previous = json.loads((out / _PLAN_NAME).read_text())
     elif (out / MANIFEST_NAME).is_file():
         m = read_manifest(out)
-        previous = _plan(m.preset, m.params.get("params", {}), m.seed, m.params.get("frames", False))
+        previous = _plan(
+            m.preset,
+            m.params.get("params", {}),
+            m.seed,
+            m.params.get("frames", False),
+            m.params.get("sequence_overrides", ()),
+        )
     elif any(out.iterdir()):
         raise ValueError(f"{out} is not empty and holds no data set; choose another --out or pass --force")
     if previous is not None and previous != plan:
@@ -167,14 +176,21 @@ def generate_dataset(
         raise ValueError(
             "--frames needs the rendered route (route=rendered); the analytic route has no frames"
         )
+    # Sequence i: the preset, its i-th sweep entry, then the user's --set (the user wins).
+    sequence_overrides = [recipe.sequence_params(i) for i in range(n)] if recipe.sequence_overrides else []
+    per_sequence = [resolve_params(recipe.overrides, o, overrides or {}) for o in sequence_overrides]
 
     out = Path(out)
-    plan = _plan(preset, params, seed, frames)
+    plan = _plan(preset, params, seed, frames, sequence_overrides)
+
+    def params_of(i: int) -> dict:
+        return per_sequence[i] if per_sequence else params
+
     _check_folder(out, plan, force)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / _PLAN_NAME, json.dumps(plan, indent=2, sort_keys=True))
     splits = recipe.splits(n)
-    todo = [i for i in range(n) if force or not _is_complete(out / _file_name(i), params, seed, i)]
+    todo = [i for i in range(n) if force or not _is_complete(out / _file_name(i), params_of(i), seed, i)]
 
     bar = tqdm(total=n, initial=n - len(todo), desc=f"generate {preset}", unit="seq", disable=not progress)
     if executor == "dask" and todo:
@@ -183,7 +199,15 @@ def generate_dataset(
 
             futures = [
                 client.submit(
-                    _make_sequence, str(out.resolve()), i, params, seed, splits[i], frames, False, pure=False
+                    _make_sequence,
+                    str(out.resolve()),
+                    i,
+                    params_of(i),
+                    seed,
+                    splits[i],
+                    frames,
+                    False,
+                    pure=False,
                 )
                 for i in todo
             ]
@@ -192,12 +216,13 @@ def generate_dataset(
                 bar.update()
     elif workers == 1 or len(todo) <= 1:
         for i in todo:
-            _make_sequence(str(out), i, params, seed, splits[i], frames, progress)
+            _make_sequence(str(out), i, params_of(i), seed, splits[i], frames, progress)
             bar.update()
     else:
         with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
             futures = [
-                pool.submit(_make_sequence, str(out), i, params, seed, splits[i], frames, False) for i in todo
+                pool.submit(_make_sequence, str(out), i, params_of(i), seed, splits[i], frames, False)
+                for i in todo
             ]
             for future in as_completed(futures):
                 future.result()
@@ -211,7 +236,12 @@ def generate_dataset(
         generator_version=__version__,
         sequences=entries,
         preset=preset,
-        params={"params": params, "frames": frames, "n_sequences": n},
+        params={
+            "params": params,
+            "frames": frames,
+            "n_sequences": n,
+            **({"sequence_overrides": sequence_overrides} if sequence_overrides else {}),
+        },
         seed=seed,
     )
     path = write_manifest(out, manifest)

@@ -107,6 +107,39 @@ _TABLE = (
     _p(
         "peak_velocity_px_s", float, 600.0, "px/s", "scene", "the data set's peak velocity |U^| (paper)", ">0"
     ),
+    # The rotating disc (scene=disc; generators/disc.py).
+    _p(
+        "scene",
+        str,
+        "abc",
+        "",
+        "scene",
+        "what moves: the ABC vortex flow or the rotating disc",
+        ("abc", "disc"),
+    ),
+    _p(
+        "disc_pattern",
+        str,
+        "PI1",
+        "",
+        "disc",
+        "printed pattern: PI1 48 .. PI4 384 images",
+        ("PI1", "PI2", "PI3", "PI4"),
+    ),
+    _p("disc_rate_hz", float, 10.0, "Hz", "disc", "rotation rate", ">0"),
+    _p("disc_r_max_px", float, 261.5, "px", "disc", "radius of the outer ring", ">0"),
+    _p("disc_rings", int, 6, "rings", "disc", "concentric rings, at r_max k / K", ">0"),
+    _p("disc_eccentricity_px", float, 2.0, "px", "disc", "pattern centre's distance from the pivot", ">=0"),
+    _p(
+        "disc_intensity_min",
+        float,
+        0.25,
+        "",
+        "disc",
+        "peak at the end of the circumference, relative",
+        "0..1",
+    ),
+    _p("disc_sigma_px", float, 1.5, "px", "disc", "Gaussian std of a printed image", ">0"),
     # Optics (paper eq. 3) and illumination.
     _p("diameter_um", float, 35.0, "um", "optics", "mean particle diameter", ">0"),
     _p(

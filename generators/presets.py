@@ -2,7 +2,8 @@
 
 ``abc`` is the STELLA paper's synthetic benchmark (142 sequences of 2 s at 1280 x 720 px, splits
 70/10/20, |U^| = 600 px/s, rendered 1 kHz frames). ``abc-analytic`` is the same scene through the
-exact sub-stepped route; ``abc-ci`` the same physics at a size that takes seconds.
+exact sub-stepped route; ``abc-ci`` the same physics at a size that takes seconds; ``disc`` and
+``disc-ci`` the rotating disc (``generators/disc.py``).
 """
 
 from __future__ import annotations
@@ -24,22 +25,41 @@ class Preset:
     n_sequences: int
     overrides: dict[str, Any] = field(default_factory=dict)
     split_shares: tuple[float, float, float] = (0.7, 0.1, 0.2)  # train, val, test
+    #: Per-sequence overrides on top of ``overrides`` (one per sequence), for presets that sweep.
+    sequence_overrides: tuple[dict[str, Any], ...] = ()
+
+    def sequence_params(self, index: int) -> dict[str, Any]:
+        """The overrides of sequence ``index`` on top of the preset's own."""
+        if not self.sequence_overrides:
+            return {}
+        return dict(self.sequence_overrides[index % len(self.sequence_overrides)])
 
     def splits(self, n: int | None = None) -> list[str]:
         """The split of each of the first ``n`` sequences: train first, then val, then test.
 
-        Val and test get round(share x n) sequences, at least one each when n >= 3; train the rest.
+        Val and test get round(share x n) sequences, at least one each when n >= 3 and the share is
+        not zero; train the rest.
         """
         n = self.n_sequences if n is None else n
         _, val_share, test_share = self.split_shares
-        n_val = max(1 if n >= 3 else 0, round(val_share * n))
-        n_test = max(1 if n >= 3 else 0, round(test_share * n))
+        n_val = max(1 if n >= 3 and val_share > 0 else 0, round(val_share * n))
+        n_test = max(1 if n >= 3 and test_share > 0 else 0, round(test_share * n))
         n_train = max(0, n - n_val - n_test)
         labels = [SPLITS[0]] * n_train + [SPLITS[1]] * n_val + [SPLITS[2]] * n_test
         return (labels + [SPLITS[2]] * n)[:n]
 
 
 _CI = {"width_px": 256, "height_px": 192, "n_particles": 30, "n_particles_spread": 5, "duration_s": 0.25}
+
+# The rotating disc: EVK4 geometry, exact route, readout on. Each sequence covers at least one
+# rotation (and at least 0.1 s).
+_DISC = {"scene": "disc", "route": "analytic", "readout": True}
+_DISC_RATES_HZ = (2.5, 5.0, 10.0, 20.0, 30.0, 49.5)
+_DISC_SWEEP = tuple(
+    {"disc_pattern": pattern, "disc_rate_hz": rate, "duration_s": max(0.1, 1.0 / rate)}
+    for pattern in ("PI1", "PI2", "PI3", "PI4")
+    for rate in _DISC_RATES_HZ
+)
 
 PRESETS: dict[str, Preset] = {
     p.name: p
@@ -51,5 +71,20 @@ PRESETS: dict[str, Preset] = {
             "abc-analytic", "abc through the exact sub-stepped irradiance route", 142, {"route": "analytic"}
         ),
         Preset("abc-ci", "abc physics at 256 x 192 px, ~30 particles, 0.25 s: seconds to make", 3, _CI),
+        Preset(
+            "disc",
+            "the rotating disc: patterns PI1..PI4 x rates 2.5..49.5 Hz, each over one rotation or more",
+            len(_DISC_SWEEP),
+            _DISC,
+            split_shares=(0.0, 0.0, 1.0),  # an evaluation benchmark: every sequence is test
+            sequence_overrides=_DISC_SWEEP,
+        ),
+        Preset(
+            "disc-ci",
+            "one rotation of PI1 at 10 Hz (0.1 s): about ten seconds to make",
+            1,
+            {**_DISC, "disc_pattern": "PI1", "disc_rate_hz": 10.0, "duration_s": 0.1},
+            split_shares=(0.0, 0.0, 1.0),
+        ),
     )
 }

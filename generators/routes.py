@@ -93,14 +93,13 @@ def n_rendered_frames(params: dict) -> int:
 def analytic_events(
     scene: Scene, params: dict, config: SensorConfig, rng: np.random.Generator, *, progress: bool = False
 ) -> EventStream:
-    """Events from the exact irradiance at sub-steps of at most ``max_substep_px`` spot motion."""
+    """Events from the exact irradiance at sub-steps of at most ``max_substep_px`` spot motion.
+
+    ``scene``: anything with ``spots_at(t_s, params)`` and ``fastest_px_s()`` (the ABC scene, the
+    rotating disc)."""
     width, height, background = params["width_px"], params["height_px"], params["background"]
     duration_us = params["duration_s"] * 1e6
-    step = np.diff(scene.pos[:, :, :2], axis=0) / np.diff(scene.t_s)[:, None, None]  # px/s between samples
-    speed = np.hypot(step[..., 0], step[..., 1])
-    same = scene.track[1:] == scene.track[:-1]  # a re-entry is a jump, not motion
-    fastest = float(speed[same].max()) if same.any() else 0.0
-    n_steps = max(1, int(np.ceil(fastest * params["duration_s"] / params["max_substep_px"])))
+    n_steps = max(1, int(np.ceil(scene.fastest_px_s() * params["duration_s"] / params["max_substep_px"])))
     times_us = np.linspace(0.0, duration_us, n_steps + 1)
 
     canvas = SparseCanvas(width, height, background)

@@ -69,6 +69,13 @@ class Scene:
         p = np.where(same[:, None], a + w * (b - a), a if w < 0.5 else b)
         return p[:, 0], p[:, 1], self.sigma_px, self.peak(p[:, 2], params)
 
+    def fastest_px_s(self) -> float:
+        """The largest spot speed between samples in px/s (a re-entry is a jump, not motion)."""
+        step = np.diff(self.pos[:, :, :2], axis=0) / np.diff(self.t_s)[:, None, None]
+        speed = np.hypot(step[..., 0], step[..., 1])
+        same = self.track[1:] == self.track[:-1]
+        return float(speed[same].max()) if same.any() else 0.0
+
     def ground_truth(self, params: dict) -> pd.DataFrame:
         """The long-form ground-truth table (DESIGN.md section 3), sorted by (track_id, t)."""
         n_s, n_p = self.track.shape

@@ -9,6 +9,7 @@ from stella_bench._version import __version__
 from stella_bench.diagnostics import row_timestamp_ratio
 from stella_bench.events import EventStream
 
+from .disc import simulate_disc
 from .dvs import SensorConfig
 from .readout import arbiter_readout
 from .routes import analytic_events, frames_to_events, n_rendered_frames, rendered_frames
@@ -39,7 +40,14 @@ def generate_sequence(
         ``attrs`` are the sequence-file attributes (without split); ``frames`` is None unless asked.
     """
     rng = np.random.default_rng(seed)
-    scene = simulate_scene(params, rng)
+    if params["scene"] == "disc":
+        if params["route"] != "analytic":
+            raise ValueError("scene=disc needs route=analytic (1 kHz frames cannot follow a fast disc)")
+        scene = simulate_disc(params, rng)
+        peak_velocity = params["disc_r_max_px"] * scene.omega  # r_max omega: the data set's |U^|
+    else:
+        scene = simulate_scene(params, rng)
+        peak_velocity = params["peak_velocity_px_s"]
     gt = scene.ground_truth(params)
     config = SensorConfig.from_params(params, params["width_px"], params["height_px"])
     kept_frames = None
@@ -67,9 +75,9 @@ def generate_sequence(
         readout = {"readout_lost_events": lost, "readout_late_events": int(late.sum())}
     attrs = {
         "duration_s": params["duration_s"],
-        "peak_velocity_px_s": params["peak_velocity_px_s"],
+        "peak_velocity_px_s": peak_velocity,
         "gt_rate_hz": params["gt_rate_hz"],
-        "generator": GENERATOR_NAME,
+        "generator": GENERATOR_NAME if params["scene"] == "abc" else "stella-bench.disc",
         "generator_version": __version__,
         "params": {**params, "draws": scene.draws},
         "row_timestamp_ratio": row_timestamp_ratio(events),
