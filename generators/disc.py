@@ -116,6 +116,11 @@ def simulate_disc(params: dict, rng: np.random.Generator) -> DiscScene:
     nominal = params["disc_r_max_px"] * np.arange(1, k + 1) / k
     counts = np.maximum(1, np.round(n_total * nominal / nominal.sum()).astype(int))
     counts[-1] += n_total - counts.sum()  # the outer ring takes the rounding
+    if counts[-1] < 1:
+        raise ValueError(
+            f"disc_rings={k} is too many for pattern {params['disc_pattern']} ({n_total} images): "
+            "every ring needs one"
+        )
     offsets = rng.uniform(0, 2 * np.pi, k)
     direction = rng.uniform(0, 2 * np.pi)
     e = params["disc_eccentricity_px"] * np.array([np.cos(direction), np.sin(direction)])

@@ -93,10 +93,12 @@ def test_events_fall_on_the_particles_circles_on_events_ahead_and_off_events_beh
         assert sign * np.median(ahead * scene.r_px[nearest]) > 1.0  # along the circle, px
 
 
-def test_the_disc_needs_the_exact_route():
+def test_the_disc_needs_the_exact_route_and_rings_it_can_fill():
     params = resolve_params({"scene": "disc"})
     with pytest.raises(ValueError, match="scene=disc needs route=analytic"):
         generate_sequence(params, np.random.SeedSequence(0))
+    with pytest.raises(ValueError, match=r"disc_rings=100 is too many for pattern PI1 \(48 images\)"):
+        simulate_disc(disc_params(disc_rings=100), np.random.default_rng(0))
 
 
 def test_the_disc_preset_sweeps_patterns_and_rates_over_a_rotation_each():
