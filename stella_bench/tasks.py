@@ -128,7 +128,8 @@ def _status_of(exc: BaseException) -> str:
     return "invalid" if isinstance(exc, InvalidOutputError) else "failed"
 
 
-def _detection_record(task: DetectTask) -> dict[str, Any]:
+def _detection_record(task: DetectTask | TrackTask) -> dict[str, Any]:
+    """What identifies a detection (a cell adds its tracker and scoring to it)."""
     return {
         "kind": "detection",
         "dataset": task.dataset,
@@ -175,16 +176,11 @@ def _run_detection(task: DetectTask) -> dict[str, Any]:
 
 def _cell_record(task: TrackTask) -> dict[str, Any]:
     return {
+        **_detection_record(task),
         "kind": "cell",
-        "dataset": task.dataset,
-        "sequence": task.sequence,
-        "split": task.split,
-        "detector": task.detector.to_dict(),
         "tracker": task.tracker.to_dict(),
-        "detector_label": task.detector.label,
         "tracker_label": task.tracker.label,
         "scoring": task.scoring,
-        "version": __version__,
     }
 
 
