@@ -24,6 +24,7 @@ from tqdm.auto import tqdm
 
 from ..errors import DataFileError
 from ..events import EventStream
+from ._common import sensor_extent, span_mask
 from .aedat4 import AEDAT4_MAGIC, read_aedat4
 from .dat import read_dat, write_dat
 from .hdf5_events import hdf5_kind, read_dsec, read_prophesee_hdf5
@@ -96,11 +97,7 @@ def _select(columns, t0_us, t1_us):
     x, y, t, p = columns
     if t0_us is None and t1_us is None:
         return x, y, t, p
-    keep = np.ones(len(t), bool)
-    if t0_us is not None:
-        keep &= t >= t0_us
-    if t1_us is not None:
-        keep &= t < t1_us
+    keep = span_mask(t, t0_us, t1_us)
     return x[keep], y[keep], t[keep], p[keep]
 
 
@@ -112,12 +109,7 @@ def _read_raw(path, evt, t0_us, t1_us, width, height, progress: bool) -> Recordi
     for chunk in chunks:
         bar.update(min(CHUNK_BYTES, size - bar.n))
         parts.append(_select((chunk.x, chunk.y, chunk.t, chunk.p), t0_us, t1_us))
-        trig = chunk.triggers
-        if t0_us is not None:
-            trig = trig[trig[:, 0] >= t0_us]
-        if t1_us is not None:
-            trig = trig[trig[:, 0] < t1_us]
-        triggers.append(trig)
+        triggers.append(chunk.triggers[span_mask(chunk.triggers[:, 0], t0_us, t1_us)])
     if parts:
         x, y, t, p = (np.concatenate(c) for c in zip(*parts, strict=True))
     else:
@@ -201,8 +193,7 @@ def read_recording(
         x, y, t, p = read_csv_events(path, t0_us, t1_us)
     else:
         x, y, t, p = _select(read_npz_events(path), t0_us, t1_us)
-    w = width if width is not None else (int(x.max()) + 1 if len(x) else 1)
-    h = height if height is not None else (int(y.max()) + 1 if len(y) else 1)
+    w, h = sensor_extent(x, width), sensor_extent(y, height)
     return Recording(_sorted_stream(x, y, t, p, w, h), format=fmt)
 
 

@@ -15,6 +15,7 @@ import pandas as pd
 
 from .._atomic import atomic_path
 from ..errors import DataFileError
+from ._common import sensor_extent
 
 __all__ = ["read_dat", "read_dat_bbox", "write_dat"]
 
@@ -58,8 +59,8 @@ def read_dat(path: str | os.PathLike, width: int | None = None, height: int | No
     records = np.frombuffer(body, _RECORD)
     packed = records["data"].astype(np.int64)
     x, y, p = packed & 0x3FFF, (packed >> 14) & 0x3FFF, (packed >> 28) & 1
-    w = width if width is not None else int(fields.get("width", 0)) or (int(x.max()) + 1 if len(x) else 1)
-    h = height if height is not None else int(fields.get("height", 0)) or (int(y.max()) + 1 if len(y) else 1)
+    w = sensor_extent(x, width, fields.get("width"))
+    h = sensor_extent(y, height, fields.get("height"))
     return x.astype(np.uint16), y.astype(np.uint16), records["t"].astype(np.int64), p.astype(np.int8), w, h
 
 

@@ -17,6 +17,7 @@ import h5py
 import numpy as np
 
 from ..errors import DataFileError
+from ._common import sensor_extent
 
 __all__ = ["ECF_FILTER_ID", "hdf5_kind", "read_dsec", "read_prophesee_hdf5"]
 
@@ -58,8 +59,8 @@ def read_dsec(path: str | os.PathLike, t0_us: int | None = None, t1_us: int | No
                 path, f"cannot be decoded ({exc}); DSEC files are Blosc-compressed: pip install hdf5plugin"
             ) from None
         attrs = dict(f.attrs)
-        width = int(attrs.get("width_px", attrs.get("width", 0)) or (int(x.max()) + 1 if len(x) else 1))
-        height = int(attrs.get("height_px", attrs.get("height", 0)) or (int(y.max()) + 1 if len(y) else 1))
+        width = sensor_extent(x, attrs.get("width_px"), attrs.get("width"))
+        height = sensor_extent(y, attrs.get("height_px"), attrs.get("height"))
         t_offset = int(f["t_offset"][()]) if "t_offset" in f else 0
     p = (np.asarray(p) > 0).astype(np.int8)
     return (
@@ -112,8 +113,8 @@ def read_prophesee_hdf5(path: str | os.PathLike):
                 "Python package provides: build OpenEB's hdf5_ecf plugin and point HDF5_PLUGIN_PATH at "
                 f"it, or export the recording to RAW or DAT ({exc}; filter ids {filters})",
             ) from None
-        width = int(f.attrs.get("width", 0) or (int(events["x"].max()) + 1 if len(events) else 1))
-        height = int(f.attrs.get("height", 0) or (int(events["y"].max()) + 1 if len(events) else 1))
+        width = sensor_extent(events["x"], f.attrs.get("width"))
+        height = sensor_extent(events["y"], f.attrs.get("height"))
     return (
         events["x"].astype(np.uint16),
         events["y"].astype(np.uint16),

@@ -13,6 +13,7 @@ import pandas as pd
 
 from .._atomic import atomic_path
 from ..errors import DataFileError
+from ._common import span_mask
 
 __all__ = ["read_csv_events", "read_npz_events", "write_csv_events", "write_npz_events"]
 
@@ -44,11 +45,7 @@ def read_csv_events(
             for block in reader:
                 block.columns = [str(c).strip().lower() for c in block.columns]
                 columns = _columns(path, lambda n, b=block: b[n].to_numpy() if n in b.columns else None)
-                keep = np.ones(len(columns[2]), bool)
-                if t0_us is not None:
-                    keep &= columns[2] >= t0_us
-                if t1_us is not None:
-                    keep &= columns[2] < t1_us
+                keep = span_mask(columns[2], t0_us, t1_us)
                 parts.append(tuple(c[keep] for c in columns))
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise DataFileError(path, f"cannot be read as CSV ({exc})") from None
