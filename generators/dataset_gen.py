@@ -19,10 +19,9 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from stella_bench._atomic import atomic_write_text
-from stella_bench._validation import check_choice
 from stella_bench._version import __version__
 from stella_bench.dataset import MANIFEST_NAME, Manifest, read_manifest, sequence_entry, write_manifest
-from stella_bench.executors import EXECUTORS, dask_client
+from stella_bench.executors import check_executor, dask_client
 from stella_bench.sequence import open_sequence, write_sequence
 
 from .params import resolve_params
@@ -169,9 +168,7 @@ def generate_dataset(
         raise ValueError(f"sequences must be an integer >= 1; got {n!r}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an integer >= 1; got {workers!r}")
-    check_choice("executor", executor, EXECUTORS)
-    if scheduler is not None and executor != "dask":
-        raise ValueError("--scheduler needs --executor dask")
+    check_executor(executor, scheduler)
     if frames and params["route"] != "rendered":
         raise ValueError(
             "--frames needs the rendered route (route=rendered); the analytic route has no frames"

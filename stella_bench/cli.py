@@ -23,6 +23,7 @@ from .cli_formats import add_format_commands, print_event_file
 from .cli_grid import add_grid_commands
 from .dataset import verify_dataset
 from .errors import USER_INPUT_ERRORS
+from .executors import EXECUTORS
 from .info import describe_path
 from .leaderboard import format_metric
 from .registry import METRICS, REGISTRIES
@@ -275,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--sequences", type=int, help="make only the first N sequences (default: the preset's count)"
     )
     p.add_argument("--workers", type=int, default=1, help="processes making sequences in parallel")
-    p.add_argument("--executor", default="local", choices=("local", "dask"), help="where sequences are made")
+    p.add_argument("--executor", default="local", choices=EXECUTORS, help="where sequences are made")
     p.add_argument("--scheduler", help="Dask scheduler address (executor dask; default: a LocalCluster)")
     p.add_argument(
         "--set",

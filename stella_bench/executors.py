@@ -29,14 +29,22 @@ from collections.abc import Callable, Iterator, Sequence
 from multiprocessing.connection import wait
 from typing import Any
 
+from ._validation import check_choice
 from .tasks import DetectTask, TrackTask, execute, record_timeout
 
-__all__ = ["EXECUTORS", "dask_client", "run_dask", "run_local"]
+__all__ = ["EXECUTORS", "check_executor", "dask_client", "run_dask", "run_local"]
 
 EXECUTORS = ("local", "dask")
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 OnDone = Callable[[Any, str], None]
+
+
+def check_executor(executor: str, scheduler: str | None) -> None:
+    """Refuse an unknown executor, or a scheduler address without the dask executor."""
+    check_choice("executor", executor, EXECUTORS)
+    if scheduler is not None and executor != "dask":
+        raise ValueError("--scheduler needs --executor dask")
 
 
 @contextlib.contextmanager

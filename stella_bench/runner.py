@@ -17,7 +17,7 @@ from tqdm.auto import tqdm
 
 from ._validation import check_choice
 from .dataset import open_dataset
-from .executors import EXECUTORS, run_dask, run_local
+from .executors import check_executor, run_dask, run_local
 from .plugin_spec import PluginSpec, resolve_plugin
 from .registry import DETECTORS, TRACKERS
 from .results import ResultsStore, read_json
@@ -148,9 +148,7 @@ def check_run_options(
     *, executor: str = "local", workers: int | None = None, scheduler: str | None = None, timeout_s=None
 ) -> int:
     """Validate `run_grid`'s options (before any folder is made); returns the worker count."""
-    check_choice("executor", executor, EXECUTORS)
-    if scheduler is not None and executor != "dask":
-        raise ValueError("--scheduler needs --executor dask")
+    check_executor(executor, scheduler)
     if workers is None:
         workers = os.cpu_count() or 1
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
