@@ -20,17 +20,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 import pandas as pd
-from scipy.optimize import linear_sum_assignment
 
 from stella_bench.events import EventStream
 from stella_bench.plugins import Detector, check_fields, param
-from stella_bench.schema import CLUSTER_KINDS
 
 from .dbscan import SchemeParams
 from .pixel_grid import PixelGrid
-from .scheme import ClusterBook, pairs_within, prune, scheme_windows
+from .scheme import DetectionBook, match_hungarian, scheme_windows
 
 __all__ = ["ImageDetector", "ImageParams", "match_hungarian"]
 
@@ -45,33 +42,6 @@ class ImageParams(SchemeParams):
         check_fields(self, non_negative=("disc_radius_px", "min_area_px"))
 
 
-def match_hungarian(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray]:
-    """Optimal one-to-one matching of points ``a`` (N, 2) to ``b`` (M, 2) within the gate: the most
-    pairs closer than ``gate_px``, and among those the smallest summed distance (index pairs).
-
-    A candidate pair that shares its points with no other pair is matched as it is; the rest go
-    to one assignment over just their points. Same optimum as one assignment over the dense N x M
-    matrix, which cost most of a window's matching time with hundreds of detections."""
-    ia, ib, d = pairs_within(a, b, gate_px)
-    if len(ia) == 0:
-        return ia, ib
-    alone = (np.bincount(ia, minlength=len(a))[ia] == 1) & (np.bincount(ib, minlength=len(b))[ib] == 1)
-    out_a, out_b = [ia[alone]], [ib[alone]]
-    if not alone.all():
-        rows, row = np.unique(ia[~alone], return_inverse=True)
-        cols, col = np.unique(ib[~alone], return_inverse=True)
-        cost = np.full((len(rows), len(cols)), _NO_PAIR)
-        cost[row, col] = d[~alone]
-        r, c = linear_sum_assignment(cost)
-        ok = cost[r, c] < _NO_PAIR
-        out_a.append(rows[r[ok]])
-        out_b.append(cols[c[ok]])
-    return np.concatenate(out_a).astype(np.int64), np.concatenate(out_b).astype(np.int64)
-
-
-_NO_PAIR = 1e6  # cost of a pair outside the gate: far above any sum of gated distances
-
-
 class ImageDetector(Detector):
     name = "image"
     description = "pseudo-frames, disc filter, Otsu threshold, connected regions, Hungarian matching"
@@ -81,47 +51,11 @@ class ImageDetector(Detector):
         p = self.params
         _, steps = scheme_windows(events, p)
         grid = PixelGrid(events.width, events.height)
-        points, support = ClusterBook(), []
+        book = DetectionBook(p.match_px)
         for k, t0, t1, window in steps:
             if len(window) == 0:
                 continue
             centres, under = grid.disc_regions(grid.keys(window.x, window.y), p.disc_radius_px, p.min_area_px)
-            if not len(centres):
-                continue
-            n = len(centres)
-            live_ids, live_pos = points.live(k)
-            continues = np.full(n, -1, np.int64)
-            i_new, i_live = match_hungarian(centres, live_pos, p.match_px)
-            continues[i_new] = live_ids[i_live]
-            t_mid = np.full(n, (t0 + t1) / 2)
-            points.add_window(
-                k,
-                np.arange(n),
-                centres,
-                continues,
-                t_mid,
-                centres[:, 0],
-                centres[:, 1],
-                np.ones(n),
-            )
-            # The events under each kept region, for the position correction.
-            support.append(
-                (
-                    points.last_ids[under[under >= 0]],
-                    window.t[under >= 0],
-                    window.x[under >= 0],
-                    window.y[under >= 0],
-                    k,
-                )
-            )
-        # One table: the detections (kind 'points') and the events under them (kind 'events').
-        parts = [points.columns()]
-        if support:
-            ids, t, x, y = (np.concatenate([s[i] for s in support]) for i in range(4))
-            win = np.concatenate([np.full(len(s[1]), s[4], np.int64) for s in support])
-            parts.append((ids, t.astype(float), x.astype(float), y.astype(float), np.zeros(len(ids)), win))
-        codes = np.array([CLUSTER_KINDS.index("points"), CLUSTER_KINDS.index("events")], np.int8)
-        kinds = np.repeat(codes[: len(parts)], [len(part[0]) for part in parts])
-        columns = tuple(np.concatenate(c) for c in zip(*parts, strict=True))
-        # Pruning counts events, as for the other detectors: the supporting events are the count.
-        return prune(columns, kinds, p)
+            if len(centres):
+                book.add(k, (t0 + t1) / 2, centres, under, window)
+        return book.table(p)

@@ -8,6 +8,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pandas as pd
+from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
 from stella_bench.events import EventStream
@@ -15,7 +16,9 @@ from stella_bench.schema import CLUSTER_KINDS
 
 __all__ = [
     "ClusterBook",
+    "DetectionBook",
     "group_median",
+    "match_hungarian",
     "match_nearest",
     "pairs_within",
     "prune",
@@ -121,6 +124,33 @@ def pairs_within(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarr
     d = np.hypot(a[ia, 0] - b[ib, 0], a[ia, 1] - b[ib, 1])
     close = d < gate_px
     return ia[close], ib[close], d[close]
+
+
+def match_hungarian(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Optimal one-to-one matching of points ``a`` (N, 2) to ``b`` (M, 2) within the gate: the most
+    pairs closer than ``gate_px``, and among those the smallest summed distance (index pairs).
+
+    A candidate pair that shares its points with no other pair is matched as it is; the rest go
+    to one assignment over just their points. Same optimum as one assignment over the dense N x M
+    matrix, which cost most of a window's matching time with hundreds of detections."""
+    ia, ib, d = pairs_within(a, b, gate_px)
+    if len(ia) == 0:
+        return ia, ib
+    alone = (np.bincount(ia, minlength=len(a))[ia] == 1) & (np.bincount(ib, minlength=len(b))[ib] == 1)
+    out_a, out_b = [ia[alone]], [ib[alone]]
+    if not alone.all():
+        rows, row = np.unique(ia[~alone], return_inverse=True)
+        cols, col = np.unique(ib[~alone], return_inverse=True)
+        cost = np.full((len(rows), len(cols)), _NO_PAIR)
+        cost[row, col] = d[~alone]
+        r, c = linear_sum_assignment(cost)
+        ok = cost[r, c] < _NO_PAIR
+        out_a.append(rows[r[ok]])
+        out_b.append(cols[c[ok]])
+    return np.concatenate(out_a).astype(np.int64), np.concatenate(out_b).astype(np.int64)
+
+
+_NO_PAIR = 1e6  # cost of a pair outside the gate: far above any sum of gated distances
 
 
 class ClusterBook:
@@ -325,3 +355,62 @@ def surviving_clusters(
     rank = np.empty(n, np.int64)
     rank[survivors[np.argsort(first_row[survivors], kind="stable")]] = np.arange(len(survivors))
     return keep, rank[kept]
+
+
+class DetectionBook:
+    """Point detections (kind 'points'), matched window to window by `match_hungarian` within
+    ``match_px``, and the events under each (kind 'events', for the position correction); the
+    image and learned detectors' shared bookkeeping."""
+
+    def __init__(self, match_px: float) -> None:
+        self.match_px = match_px
+        self._points = ClusterBook()
+        self._support: list[tuple[np.ndarray, ...]] = []
+
+    def add(self, window_index: int, t_us: float, centres: np.ndarray, under: np.ndarray, window) -> None:
+        """Add one window's detections.
+
+        Parameters
+        ----------
+        window_index : int
+            k of the window [k dt, (k + 1) dt).
+        t_us : float
+            Time of the detections (the window's centre), us.
+        centres : (n, 2) ndarray
+            Detected (x, y), px.
+        under : (N,) ndarray of int
+            For each of the window's events, the detection (0 .. n-1) it lies under, or -1.
+        window : EventStream
+            The window's events.
+        """
+        n = len(centres)
+        live_ids, live_pos = self._points.live(window_index)
+        continues = np.full(n, -1, np.int64)
+        i_new, i_live = match_hungarian(centres, live_pos, self.match_px)
+        continues[i_new] = live_ids[i_live]
+        self._points.add_window(
+            window_index,
+            np.arange(n),
+            centres,
+            continues,
+            np.full(n, t_us),
+            centres[:, 0],
+            centres[:, 1],
+            np.ones(n),
+        )
+        kept = under >= 0
+        self._support.append(
+            (self._points.last_ids[under[kept]], window.t[kept], window.x[kept], window.y[kept], window_index)
+        )
+
+    def table(self, params) -> pd.DataFrame:
+        """The cluster table, pruned by `prune` (which counts a cluster's points and events)."""
+        parts = [self._points.columns()]
+        if self._support:
+            ids, t, x, y = (np.concatenate([s[i] for s in self._support]) for i in range(4))
+            win = np.concatenate([np.full(len(s[1]), s[4], np.int64) for s in self._support])
+            parts.append((ids, t.astype(float), x.astype(float), y.astype(float), np.zeros(len(ids)), win))
+        codes = np.array([CLUSTER_KINDS.index("points"), CLUSTER_KINDS.index("events")], np.int8)
+        kinds = np.repeat(codes[: len(parts)], [len(part[0]) for part in parts])
+        columns = tuple(np.concatenate(c) for c in zip(*parts, strict=True))
+        return prune(columns, kinds, params)
