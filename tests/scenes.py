@@ -114,3 +114,36 @@ SMALL_DISC = {
     "disc_r_max_px": 100.0,
     "disc_rings": 3,
 }
+
+
+def ideal_events(scene, width: int, height: int, duration_s: float, **sensor):
+    """A scene's events through the ideal sensor's exact route (seed 0), ``width`` x ``height`` px."""
+    from stella_bench.generators import SensorConfig, resolve_params
+    from stella_bench.generators.routes import analytic_events
+
+    params = resolve_params(
+        {
+            "width_px": width,
+            "height_px": height,
+            "duration_s": duration_s,
+            "route": "analytic",
+            "sensor": "ideal",
+            **sensor,
+        }
+    )
+    return analytic_events(
+        scene, params, SensorConfig.from_params(params, width, height), np.random.default_rng(0)
+    )
+
+
+#: A generated abc-ci data set small enough for tests that run the grid or train: 96 x 64 px,
+#: 8 particles, 60 ms, one sequence per split (`tiny_dataset`).
+TINY = {"width_px": 96, "height_px": 64, "n_particles": 8, "n_particles_spread": 0, "duration_s": 0.06}
+
+
+def tiny_dataset(out):
+    """Generate the `TINY` data set (seed 3) into ``out``; returns ``out``."""
+    from stella_bench.generators.dataset_gen import generate_dataset
+
+    generate_dataset("abc-ci", out, seed=3, overrides=TINY, progress=False)
+    return out

@@ -1,29 +1,14 @@
 """Streams for the baselines: moving spots through the ideal sensor's exact route (fixed seeds)."""
 
-import numpy as np
 import pytest
-from scenes import line_scene
-from stella_bench.generators import SensorConfig, resolve_params
-from stella_bench.generators.routes import analytic_events
+from scenes import ideal_events, line_scene
 
 WIDTH, HEIGHT = 128, 64
 SIGMA = 0.92  # the abc preset's image size for a 35 um particle
 
 
 def spot_events(scene, duration_s, **sensor):
-    params = resolve_params(
-        {
-            "width_px": WIDTH,
-            "height_px": HEIGHT,
-            "duration_s": duration_s,
-            "route": "analytic",
-            "sensor": "ideal",
-            **sensor,
-        }
-    )
-    return analytic_events(
-        scene, params, SensorConfig.from_params(params, WIDTH, HEIGHT), np.random.default_rng(0)
-    )
+    return ideal_events(scene, WIDTH, HEIGHT, duration_s, **sensor)
 
 
 @pytest.fixture(scope="session")
