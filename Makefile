@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stella-bench-installed
 
-.PHONY: demo test ci-leaderboard lint bench clean
+.PHONY: demo test ai ci-leaderboard abc-leaderboard lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -18,12 +18,26 @@ $(STAMP): pyproject.toml | $(BIN)/python
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
+# The learned detectors' extra `ai` on PyTorch's CPU build (on Linux a plain `pip install torch`
+# takes a CUDA build of several GB). TORCH names what pip installs first: this project's machines
+# hold the CPU wheel of torch 2.13.0; elsewhere
+#   make ai TORCH="torch --index-url https://download.pytorch.org/whl/cpu"
+TORCH ?= torch==2.13.0
+AI_STAMP := $(VENV)/.stella-bench-ai-installed
+ai: $(AI_STAMP)
+$(AI_STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet $(TORCH)
+	$(BIN)/python -m pip install --quiet -e '.[test,ai]'
+	touch $(STAMP) $@
+
 demo: $(STAMP)
 	$(BIN)/stella-bench demo --out demo-output
 
 # The CI leaderboard: abc-ci (seed 0), every registered pair, all three sequences, written to
-# leaderboards/ci/. Every metric must equal the committed leaderboard.csv (timings excepted); a change
-# that moves a score fails here until the commit also updates that file.
+# leaderboards/ci/. (No abc-ci sequence is in the learned detectors' training data: their weights
+# come from abc's train split, another preset.) Every metric must equal the committed
+# leaderboard.csv (timings excepted); a change that moves a score fails here until the commit also
+# updates that file.
 CI_OUT := ci-output
 ci-leaderboard: $(STAMP)
 	rm -rf $(CI_OUT)
@@ -32,6 +46,16 @@ ci-leaderboard: $(STAMP)
 	$(BIN)/stella-bench generate abc-ci --out $(CI_OUT)/abc-ci --seed 0
 	$(BIN)/stella-bench run $(CI_OUT)/abc-ci --out $(CI_OUT)/results --split all
 	$(BIN)/stella-bench leaderboard $(CI_OUT)/results --out leaderboards/ci --split all --check $(CI_OUT)/committed.csv
+
+# The abc leaderboard, on demand (about half an hour on 2 cores; not part of CI): every registered
+# pair on the test split of abc's first ten sequences (seed 0; splits of ten: 7 train, 1 val,
+# 2 test), the data set the learned detectors' shipped weights were trained on (its train split),
+# written to leaderboards/abc/.
+ABC_OUT := abc-output
+abc-leaderboard: $(STAMP)
+	$(BIN)/stella-bench generate abc --out $(ABC_OUT)/abc10 --seed 0 --sequences 10 --workers 2
+	$(BIN)/stella-bench run $(ABC_OUT)/abc10 --out $(ABC_OUT)/results --split test --workers 2
+	$(BIN)/stella-bench leaderboard $(ABC_OUT)/results --out leaderboards/abc --split test
 
 lint: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,dev]'
@@ -46,4 +70,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_formats.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis demo-output $(CI_OUT)
+	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis demo-output $(CI_OUT) $(ABC_OUT)

@@ -27,6 +27,8 @@ from stella_bench.generators.sequence_gen import generate_sequence  # noqa: E402
 from stella_bench import open_sequence  # noqa: E402
 from stella_bench.registry import DETECTORS, TRACKERS  # noqa: E402
 
+LEARNED = ("heatmap", "recurrent")  # timed by bench_learned.py, on a shorter stretch
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -58,7 +60,7 @@ def main() -> None:
     reference, _ = timed(events.on, args.repeat)
     print(f"reference: events.on() {reference:.3f} s (median of {args.repeat})")
     clusters = {}
-    for name in DETECTORS.names():
+    for name in (n for n in DETECTORS.names() if n not in LEARNED):
         DETECTORS.get(name)().run(events.window(0, 20_000))  # loads numba's compiled kernels
         wall, clusters[name] = timed(lambda name=name: DETECTORS.get(name)().run(events), args.repeat)
         n = clusters[name]["cluster_id"].nunique()

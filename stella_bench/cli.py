@@ -21,6 +21,7 @@ from typing import Any
 from ._version import __version__
 from .cli_formats import add_format_commands, print_event_file
 from .cli_grid import add_grid_commands
+from .cli_train import add_train_command
 from .dataset import verify_dataset
 from .errors import USER_INPUT_ERRORS
 from .executors import EXECUTORS
@@ -45,6 +46,10 @@ def _list_row(entry) -> dict[str, Any]:
     except ValueError as exc:  # a broken plugin is reported, the listing goes on
         return {"name": entry.name, "description": f"(cannot be loaded: {exc})"}
     row: dict[str, Any] = {"name": entry.name, "description": description}
+    reason = getattr(obj, "unavailable_reason", None)
+    if callable(reason) and reason():
+        row["unavailable"] = reason()
+        row["description"] = f"{description} (unavailable: {reason()})"
     if hasattr(obj, "describe"):  # a detector or tracker: its parameters, defaults and units
         row["parameters"] = [
             {k: p[k] for k in ("name", "default", "unit", "description")} for p in obj.describe()
@@ -317,6 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_score_tracks)
     add_grid_commands(sub)
     add_format_commands(sub)
+    add_train_command(sub)
     return parser
 
 

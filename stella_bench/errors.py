@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["USER_INPUT_ERRORS", "DataFileError", "InvalidOutputError"]
+__all__ = ["USER_INPUT_ERRORS", "DataFileError", "InvalidOutputError", "MissingExtraError"]
 
 
 class DataFileError(ValueError):
@@ -33,6 +33,11 @@ class InvalidOutputError(ValueError):
 
     The runner records such a cell as ``invalid`` rather than ``failed``: the plugin ran, but what
     it produced cannot be scored."""
+
+
+class MissingExtraError(ValueError):
+    """A plugin needs an optional dependency that is not installed; the message names the plugin
+    and the command that installs it (``pip install 'stella-bench[ai]'``)."""
 
 
 #: What the CLI reports in one line with exit status 2. ``ValueError`` covers the validation of

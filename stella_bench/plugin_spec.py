@@ -94,6 +94,9 @@ class PluginSpec:
         Every parameter's effective value (defaults included), for the result's identity.
     source_sha256 : str or None
         For plugins outside stella-bench, the sha256 of their source file.
+    fingerprint : str or None
+        What the instance's ``fingerprint()`` says identifies it beyond its parameters (a learned
+        detector: the sha256 of its weights), so that new weights make new results.
     """
 
     kind: str
@@ -101,6 +104,7 @@ class PluginSpec:
     overrides: dict[str, Any] = field(default_factory=dict)
     params: dict[str, Any] = field(default_factory=dict)
     source_sha256: str | None = None
+    fingerprint: str | None = None
 
     @property
     def label(self) -> str:
@@ -111,7 +115,10 @@ class PluginSpec:
         return f"{self.name}[{shown}]"
 
     def identity(self) -> dict[str, Any]:
-        return {"name": self.name, "params": self.params, "source_sha256": self.source_sha256}
+        ident = {"name": self.name, "params": self.params, "source_sha256": self.source_sha256}
+        if self.fingerprint is not None:  # only where there is one: other results keep their paths
+            ident["fingerprint"] = self.fingerprint
+        return ident
 
     def instantiate(self) -> Any:
         """A fresh instance (in the worker that runs it)."""
@@ -153,4 +160,12 @@ def resolve_plugin(kind: str, name: str, overrides: dict[str, Any] | None = None
         resolved = dict(params)
     else:
         resolved = dict(overrides)
-    return PluginSpec(kind, name, _jsonable(overrides), _jsonable(resolved), _source_sha256(obj))
+    fingerprint = getattr(instance, "fingerprint", None)
+    return PluginSpec(
+        kind,
+        name,
+        _jsonable(overrides),
+        _jsonable(resolved),
+        _source_sha256(obj),
+        fingerprint() if callable(fingerprint) else None,
+    )

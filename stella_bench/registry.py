@@ -104,13 +104,21 @@ class Registry:
         Entry-point group scanned on first use ("stella_bench.detectors").
     suites : bool, default False
         Each entry point names a mapping of several components, registered one by one.
+    scheme_group : str, optional
+        Entry-point group of name schemes: an entry ``torchscript`` there makes
+        ``torchscript:PATH`` mean ``<that class>.bound(PATH)`` (a component configured by a file)
+        rather than ``module:attr``.
     """
 
-    def __init__(self, kind: str, group: str, *, suites: bool = False) -> None:
+    def __init__(
+        self, kind: str, group: str, *, suites: bool = False, scheme_group: str | None = None
+    ) -> None:
         self.kind = kind
         self.group = group
         self.suites = suites
+        self.scheme_group = scheme_group
         self._entries: dict[str, RegistryEntry] = {}
+        self._schemes: dict[str, RegistryEntry] | None = None
         self._scanned = False
 
     def __repr__(self) -> str:
@@ -166,8 +174,24 @@ class Registry:
         self._scan()
         return len(self._entries)
 
+    def schemes(self) -> dict[str, RegistryEntry]:
+        """The name schemes (``torchscript``, ``onnx``), by prefix."""
+        if self._schemes is None:
+            self._schemes = {}
+            if self.scheme_group:
+                for ep in sorted(entry_points(group=self.scheme_group), key=lambda ep: ep.name):
+                    self._schemes[ep.name] = RegistryEntry(ep.name, ep.load, f"entry point {ep.value}")
+        return self._schemes
+
+    def unavailable(self, name: str) -> str | None:
+        """Why the component cannot run on this machine (its ``unavailable_reason()``, such as a
+        missing optional dependency), or None."""
+        reason = getattr(self.get(name), "unavailable_reason", None)
+        return reason() if callable(reason) else None
+
     def get(self, name: str) -> Any:
-        """The component registered as ``name``, or the object named by a ``module:attr`` string.
+        """The component registered as ``name``, a scheme's component (``torchscript:PATH``), or the
+        object named by a ``module:attr`` string.
 
         Raises
         ------
@@ -175,6 +199,9 @@ class Registry:
             For an unknown name (listing the registered ones) or an import that fails.
         """
         if ":" in name:
+            prefix, _, rest = name.partition(":")
+            if prefix in self.schemes():
+                return self.schemes()[prefix].load().bound(rest)
             return load_object(name)
         self._scan()
         if name not in self._entries:
@@ -184,7 +211,7 @@ class Registry:
 
 
 PRESETS = Registry("preset", "stella_bench.presets", suites=True)
-DETECTORS = Registry("detector", "stella_bench.detectors")
+DETECTORS = Registry("detector", "stella_bench.detectors", scheme_group="stella_bench.detector_schemes")
 TRACKERS = Registry("tracker", "stella_bench.trackers")
 METRICS = Registry("metric", "stella_bench.metrics", suites=True)
 

@@ -24,7 +24,15 @@ from .results import ResultsStore, read_json
 from .schema import SPLITS
 from .tasks import CELL_FILE, DETECTION_FILE, DetectTask, TrackTask
 
-__all__ = ["DEFAULT_SCORING", "GridPlan", "check_run_options", "plan_grid", "resolve_names", "run_grid"]
+__all__ = [
+    "DEFAULT_SCORING",
+    "GridPlan",
+    "available_names",
+    "check_run_options",
+    "plan_grid",
+    "resolve_names",
+    "run_grid",
+]
 
 #: The evaluation parameters every cell is scored with (`stella_bench.metrics.evaluate`'s defaults).
 DEFAULT_SCORING: dict[str, Any] = {"gate_px": 5.0, "eval_dt_s": 1e-3, "outlier_factor": 2.5}
@@ -37,7 +45,11 @@ def resolve_names(kind: str, names: str | list[str], sets: dict[tuple[str, str],
     silently run the defaults)."""
     registry = {"detector": DETECTORS, "tracker": TRACKERS}[kind]
     if isinstance(names, str):
-        names = registry.names() if names == "all" else [n.strip() for n in names.split(",") if n.strip()]
+        names = (
+            available_names(registry)
+            if names == "all"
+            else [n.strip() for n in names.split(",") if n.strip()]
+        )
     if not names:
         raise ValueError(f"no {kind}s given; name them or pass 'all'")
     specs = [resolve_plugin(kind, n, sets.get((kind, n), {})) for n in dict.fromkeys(names)]
@@ -45,6 +57,12 @@ def resolve_names(kind: str, names: str | list[str], sets: dict[tuple[str, str],
         if set_kind == kind and set_name not in names:
             raise ValueError(f"--set {kind}.{set_name}...: {set_name!r} is not among the {kind}s of this run")
     return specs
+
+
+def available_names(registry) -> list[str]:
+    """The registered names that can run here: 'all' leaves out a plugin whose optional dependency
+    is missing (`stella-bench list` says which and how to install it) rather than failing the run."""
+    return [n for n in registry.names() if registry.unavailable(n) is None]
 
 
 @dataclass

@@ -8,18 +8,23 @@ import pytest
 from stella_bench.events import EventStream
 from stella_bench.plugins import Detector, Tracker
 from stella_bench.registry import DETECTORS, TRACKERS
+from stella_bench.runner import available_names
 from stella_bench.schema import CLUSTER_COLUMNS, empty_table
 
 from .conftest import HEIGHT, WIDTH
+
+#: Every registered detector that can run here (without torch, the learned ones cannot; their own
+#: test says so).
+RUNNABLE = available_names(DETECTORS)
 
 
 @pytest.fixture(scope="module")
 def spot_clusters(one_spot):
     events, _ = one_spot
-    return {name: DETECTORS.get(name)().run(events) for name in DETECTORS.names()}
+    return {name: DETECTORS.get(name)().run(events) for name in RUNNABLE}
 
 
-@pytest.mark.parametrize("name", DETECTORS.names())
+@pytest.mark.parametrize("name", RUNNABLE)
 def test_detector_declares_itself(name):
     cls = DETECTORS.get(name)
     assert issubclass(cls, Detector) and cls.name == name and cls.description
@@ -36,13 +41,13 @@ def test_tracker_declares_itself(name):
         assert field["description"] and "unit" in field, field
 
 
-@pytest.mark.parametrize("name", DETECTORS.names())
+@pytest.mark.parametrize("name", RUNNABLE)
 def test_detector_finds_one_cluster_per_spot(name, spot_clusters, two_spots):
     assert spot_clusters[name]["cluster_id"].nunique() == 1
     assert DETECTORS.get(name)().run(two_spots)["cluster_id"].nunique() == 2
 
 
-@pytest.mark.parametrize("name", DETECTORS.names())
+@pytest.mark.parametrize("name", RUNNABLE)
 def test_detector_on_empty_and_noise_only_streams(name):
     detector = DETECTORS.get(name)()
     assert len(detector.run(EventStream.empty(WIDTH, HEIGHT))) == 0
@@ -59,7 +64,7 @@ def test_detector_on_empty_and_noise_only_streams(name):
     assert detector.run(noise)["cluster_id"].nunique() <= 1
 
 
-@pytest.mark.parametrize("name", DETECTORS.names())
+@pytest.mark.parametrize("name", RUNNABLE)
 def test_crossing_spots_do_not_merge_into_one_track(name, crossing_spots):
     clusters = DETECTORS.get(name)().run(crossing_spots)
     assert clusters["cluster_id"].nunique() >= 2
@@ -89,7 +94,7 @@ SMOOTHERS = ("spline", "kalman-rts", "spline-corr", "kalman-rts-corr")
 
 
 def _tracker_cases():
-    for detector in DETECTORS.names():
+    for detector in RUNNABLE:
         for tracker in TRACKERS.names():
             marks = [SMOOTHER_ON_EVENTS] if tracker in SMOOTHERS and detector in EVENT_DETECTORS else []
             yield pytest.param(tracker, detector, marks=marks, id=f"{detector}-{tracker}")
@@ -100,8 +105,9 @@ def test_tracker_follows_the_spot(tracker, detector, spot_clusters, one_spot):
     events, speed = one_spot
     clusters = spot_clusters[detector]
     # ON events lead the spot, and so do positions taken from them (the image detector's regions
-    # too): the correction is on, using the events every detector keeps with its clusters.
-    options = {"correction": True}
+    # too): the correction is on, using the events every detector keeps with its clusters. A
+    # detector trained on the ground truth (`corrects_lead`) has learnt that lead already.
+    options = {"correction": not getattr(DETECTORS.get(detector), "corrects_lead", False)}
     tracks = TRACKERS.get(tracker)(**options).run(clusters, events)
     x_true = 10.0 + speed * tracks["t"]
     inside = (x_true > 20) & (x_true < 80)  # away from where the spot enters and leaves
@@ -117,7 +123,7 @@ def test_tracker_on_no_clusters(name):
     assert len(TRACKERS.get(name)().run(empty_table(CLUSTER_COLUMNS), None)) == 0
 
 
-@pytest.mark.parametrize("name", [*DETECTORS.names(), *TRACKERS.names()])
+@pytest.mark.parametrize("name", [*RUNNABLE, *TRACKERS.names()])
 def test_a_wrong_parameter_name_or_type_is_named(name):
     cls = DETECTORS.get(name) if name in DETECTORS else TRACKERS.get(name)
     with pytest.raises(

@@ -1,0 +1,224 @@
+"""The learned detectors: `HeatmapDetector` ('heatmap', the MvHeatDET role) and
+`RecurrentDetector` ('recurrent', the RVT role), and the scheme they share with the exported
+models of `exported`.
+
+Per window of dt: the input planes (`inputs.planes`) of the whole sensor, one pass of the
+network, the score map's peaks (`decode.decode_heatmap`, no cap on their number), then the image
+detector's gated Hungarian matching to the live clusters (`scheme.DetectionBook`). The events
+within ``support_px`` of a detection stay with it (kind 'events'). The networks are trained on the
+ground truth, so their positions already sit on the particle, not ahead of it with the ON events:
+the paper's position correction (the ``-corr`` trackers) moves them back a second time.
+
+Inference runs on one thread (``threads``): the runner's workers are the parallelism, and a fixed
+thread count keeps the results bit for bit the same.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+import pandas as pd
+from scipy.spatial import cKDTree
+
+from stella_bench.events import EventStream
+from stella_bench.plugins import Detector, check_fields, param
+
+from ..dbscan import SchemeParams
+from ..scheme import DetectionBook, scheme_windows
+from ._torch import require, torch_threads, unavailable_reason
+from .decode import decode_heatmap
+from .inputs import planes
+
+__all__ = ["HeatmapDetector", "LearnedParams", "PointsDetector", "RecurrentDetector", "support_of"]
+
+
+@dataclass(frozen=True)
+class LearnedParams(SchemeParams):
+    model: str = param("", "", "model file (.npz from `stella-bench train`); '' = the shipped abc weights")
+    threshold: float = param(0.5, "", "a heatmap peak must score at least this (0..1)")
+    support_px: float = param(3.0, "px", "events this close to a detection stay with it")
+    threads: int = param(1, "threads", "torch threads for inference")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_fields(self, positive=("support_px",), at_least_one=("threads",))
+        if not 0 < self.threshold < 1:
+            raise ValueError(f"threshold must lie in (0, 1); got {self.threshold!r}")
+
+
+def support_of(window: EventStream, detections: np.ndarray, radius_px: float) -> np.ndarray:
+    """For each event of the window, the nearest detection within ``radius_px`` (its index), or -1."""
+    if len(detections) == 0 or len(window) == 0:
+        return np.full(len(window), -1, np.int64)
+    d, nearest = cKDTree(detections[:, :2]).query(
+        np.column_stack([window.x, window.y]).astype(float), distance_upper_bound=radius_px
+    )
+    return np.where(np.isfinite(d), nearest, -1).astype(np.int64)
+
+
+class PointsDetector(Detector):
+    """A network that maps each window's input planes to detections, in the paper's scheme.
+
+    Subclasses set the input (``representation``, ``n_bins``, ``dt_s``, ``on_only`` through
+    `_input`) and implement `_start` (a fresh state) and `_step` (planes [n_bins, H, W] and the
+    state -> (N, 3) detections x, y, score and the new state)."""
+
+    Params = LearnedParams
+    requires: ClassVar[tuple[str, ...]] = ("torch",)
+    #: Whether the network keeps a state from window to window (then every window, empty or not,
+    #: passes through it).
+    stateful: ClassVar[bool] = False
+    #: The positions are trained on the ground truth: they already sit on the particle rather than
+    #: ahead of it with the ON events, so the paper's position correction would move them twice.
+    corrects_lead: ClassVar[bool] = True
+
+    @classmethod
+    def unavailable_reason(cls) -> str | None:
+        """Why this detector cannot run here (a missing optional dependency), or None."""
+        return unavailable_reason(*cls.requires)
+
+    def __init__(self, **params: Any) -> None:
+        super().__init__(**params)
+        require(f"detector {self.name!r}", *self.requires)
+        self._load()
+        spec = self._input()
+        for name in ("dt_s", "on_only"):
+            given, trained = getattr(self.params, name), spec[name]
+            if given != trained:
+                raise ValueError(
+                    f"detector {self.name!r}: the model works on {name}={trained!r}; got {name}={given!r} "
+                    f"(train one for it: stella-bench train {self.name} --set {name}=...)"
+                )
+
+    def _load(self) -> None:
+        """Load the model (in ``__init__``, so that a bad file fails before a grid starts)."""
+
+    def _input(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def fingerprint(self) -> str:
+        """Identifies the model's weights in a result's path (retraining makes new results)."""
+        raise NotImplementedError
+
+    def _start(self) -> Any:
+        return None
+
+    def _step(self, x: np.ndarray, state: Any, width: int, height: int) -> tuple[np.ndarray, Any]:
+        raise NotImplementedError
+
+    def _detect(self, events: EventStream) -> pd.DataFrame:
+        p, spec = self.params, self._input()
+        stream, steps = scheme_windows(events, p)
+        dt_us = round(p.dt_s * 1e6)
+        book = DetectionBook(p.match_px)
+        with torch_threads(p.threads):
+            state = self._start()
+            for k, t0, t1, window in steps:
+                if len(window) == 0 and not self.stateful:
+                    continue
+                x = planes(
+                    window.x,
+                    window.y,
+                    window.t,
+                    t0,
+                    dt_us,
+                    spec["n_bins"],
+                    stream.width,
+                    stream.height,
+                    spec["representation"],
+                )
+                found, state = self._step(x, state, stream.width, stream.height)
+                if len(found):
+                    book.add(k, (t0 + t1) / 2, found[:, :2], support_of(window, found, p.support_px), window)
+        return book.table(p)
+
+
+class _ShippedNetwork(PointsDetector):
+    """A network of `networks` with weights from a model file (`model_file`)."""
+
+    def _load(self) -> None:
+        import torch
+
+        from .model_file import read_model, shipped_model
+        from .networks import build_network
+
+        model = read_model(self.params.model or shipped_model(self.name))
+        if model.architecture.get("kind") != self.name:
+            raise ValueError(
+                f"detector {self.name!r}: {model.path} holds a {model.architecture.get('kind')!r} network"
+            )
+        net = build_network(model.architecture)
+        net.load_state_dict({k: torch.from_numpy(v) for k, v in model.weights.items()})
+        self._net = net.eval()
+        self._model = model
+
+    def _input(self) -> dict[str, Any]:
+        return self._model.input
+
+    @classmethod
+    def recipe(cls, settings: dict[str, Any] | None = None):
+        """The training recipe with ``settings`` (checked: an unknown or mistyped one is named)."""
+        from .training import recipe_for
+
+        return recipe_for(cls.name, settings)
+
+    @classmethod
+    def train(cls, dataset_dir, out, *, recipe=None, progress: bool = True, restart: bool = False):
+        """Train this detector's network (`training.train`) with ``recipe`` (default: `recipe`())."""
+        from .training import train
+
+        return train(
+            cls.name, dataset_dir, out, recipe=recipe or cls.recipe(), progress=progress, restart=restart
+        )
+
+    @classmethod
+    def training_settings(cls) -> list[dict[str, Any]]:
+        """The recipe's settings with their defaults, units and meanings."""
+        from stella_bench.plugins import describe_params
+
+        from .training import RECIPES
+
+        return describe_params(RECIPES[cls.name])
+
+    def fingerprint(self) -> str:
+        return self._model.sha256
+
+    def _decode(self, out, width: int, height: int) -> np.ndarray:
+        out = out[0].numpy()
+        return decode_heatmap(out[0], out[1:], self._net.stride, self.params.threshold, width, height)
+
+
+class HeatmapDetector(_ShippedNetwork):
+    name = "heatmap"
+    description = (
+        "learned (MvHeatDET role): CNN on stacked pseudo-frames, centre heatmap + offsets, Hungarian matching"
+    )
+
+    def _step(self, x, state, width, height):
+        import torch
+
+        with torch.inference_mode():
+            out = self._net(torch.from_numpy(x)[None])
+        return self._decode(out, width, height), state
+
+
+class RecurrentDetector(_ShippedNetwork):
+    name = "recurrent"
+    description = (
+        "learned (RVT role): ConvGRU on event tensors, state carried across windows, heatmap + offsets"
+    )
+    stateful = True
+
+    def _start(self):
+        import torch
+
+        return torch.zeros(0)
+
+    def _step(self, x, state, width, height):
+        import torch
+
+        with torch.inference_mode():
+            out, state = self._net(torch.from_numpy(x)[None], state)
+        return self._decode(out, width, height), state

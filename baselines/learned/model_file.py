@@ -1,0 +1,89 @@
+"""Model files: a network's weights and the recipe that made them, in one ``.npz``.
+
+Members: ``recipe`` (a JSON string: the network's architecture, its input, the training recipe,
+the data set and the validation history) and one float32 array per weight, named as in the
+network's ``state_dict``. No pickle (DESIGN.md 2): ``torch.save`` would pickle, so it is not used.
+The same weights give the same bytes (`stella_bench._npz.save_npz`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stella_bench._atomic import atomic_path
+from stella_bench._npz import save_npz
+from stella_bench.errors import DataFileError
+
+__all__ = ["ModelFile", "read_model", "shipped_model", "write_model"]
+
+_WEIGHTS = Path(__file__).with_name("weights")
+
+
+def shipped_model(detector: str) -> Path:
+    """The weights stella-bench ships for ``detector`` (trained on the abc preset)."""
+    return _WEIGHTS / f"{detector}-abc.npz"
+
+
+@dataclass(frozen=True)
+class ModelFile:
+    """A model file's contents: ``recipe`` (dict) and ``weights`` (name -> float32 array)."""
+
+    path: Path
+    recipe: dict[str, Any]
+    weights: dict[str, np.ndarray]
+    sha256: str
+
+    @property
+    def architecture(self) -> dict[str, Any]:
+        return self.recipe["architecture"]
+
+    @property
+    def input(self) -> dict[str, Any]:
+        """``representation``, ``n_bins``, ``dt_s`` and ``on_only``: what the network was trained on."""
+        return self.recipe["input"]
+
+
+def write_model(path: str | os.PathLike, recipe: dict[str, Any], weights: dict[str, np.ndarray]) -> Path:
+    """Write a model file atomically (``.npz``); returns its path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {"recipe": np.array(json.dumps(recipe, sort_keys=True))}
+    arrays.update({f"w.{k}": np.asarray(v, np.float32) for k, v in weights.items()})
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        save_npz(f, arrays, compress=True)
+    return path
+
+
+def read_model(path: str | os.PathLike) -> ModelFile:
+    """Read a model file written by `write_model` (``stella-bench train``).
+
+    Raises
+    ------
+    FileNotFoundError
+        When there is no such file.
+    DataFileError
+        When the file is not a stella-bench model file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"model file {path} does not exist")
+    data = path.read_bytes()
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            recipe = json.loads(str(npz["recipe"]))
+            weights = {k[2:]: npz[k] for k in npz.files if k.startswith("w.")}
+        missing = [k for k in ("architecture", "input") if k not in recipe]
+        if missing:
+            raise KeyError(f"the recipe lacks {missing}")
+    except (OSError, ValueError, KeyError) as exc:
+        raise DataFileError(
+            path, f"not a stella-bench model file (.npz from `stella-bench train`): {exc}"
+        ) from None
+    return ModelFile(path, recipe, weights, hashlib.sha256(data).hexdigest())

@@ -1,0 +1,134 @@
+"""The shipped networks (torch): small, fully convolutional, any sensor size.
+
+Both read ``n_bins`` input planes at full resolution (`inputs.planes`), fold each 2 x 2 block of
+pixels into channels (``stride`` 2; no resolution is thrown away, unlike a strided convolution or
+pooling) and predict three maps on that grid: a particle-centre score and the (dx, dy) offset of
+the particle from each cell's centre, in px (CenterNet's head). `HeatmapNet` sees one window;
+`RecurrentNet` carries a convolutional GRU state from window to window (RVT's idea: the state
+remembers where particles were and how they moved).
+
+``forward`` follows the exported-model contract (`contract`): score in 0..1, offsets in px.
+Training uses ``logits`` (the raw score) for a numerically stable loss.
+
+Every import of torch in the project is in this package, inside functions or in modules only the
+learned detectors load.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+__all__ = ["ConvGRUCell", "HeatmapNet", "RecurrentNet", "build_network"]
+
+
+def _pad_to(x: torch.Tensor, stride: int) -> torch.Tensor:
+    """Zero-pad height and width on the bottom and right to a multiple of ``stride``."""
+    ph = (stride - x.shape[-2] % stride) % stride
+    pw = (stride - x.shape[-1] % stride) % stride
+    return F.pad(x, (0, pw, 0, ph))
+
+
+def _contract(out: torch.Tensor) -> torch.Tensor:
+    return torch.cat([torch.sigmoid(out[:, :1]), out[:, 1:]], dim=1)
+
+
+class HeatmapNet(nn.Module):
+    """Stacked pseudo-frames [B, n_bins, H, W] -> [B, 3, ceil(H / 2), ceil(W / 2)].
+
+    Four 3 x 3 convolutions on the 2 x 2-folded grid (the third dilated): a receptive field of
+    +-5 cells (+-10 px), wider than a particle image smeared over one window at the abc flow's
+    speeds."""
+
+    def __init__(self, n_bins: int, channels: int = 16, stride: int = 2, log_input: bool = False) -> None:
+        super().__init__()
+        self.stride = stride
+        self.log_input = log_input
+        c = channels
+        self.body = nn.Sequential(
+            nn.PixelUnshuffle(stride),
+            nn.Conv2d(n_bins * stride * stride, c, 3, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(c, c, 3, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(c, c, 3, padding=2, dilation=2),
+            nn.ReLU(),
+            nn.Conv2d(c, c, 3, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(c, 3, 1),
+        )
+        _sparse_prior(self.body[-1])
+
+    def logits(self, x: torch.Tensor) -> torch.Tensor:
+        x = torch.log1p(x) if self.log_input else x
+        return self.body(_pad_to(x, self.stride))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return _contract(self.logits(x))
+
+
+class ConvGRUCell(nn.Module):
+    """A convolutional GRU: update and reset gates and the candidate state from 3 x 3 convolutions
+    of the input and the state (Ballas et al. 2016)."""
+
+    def __init__(self, channels: int, hidden: int) -> None:
+        super().__init__()
+        self.hidden = hidden
+        self.gates = nn.Conv2d(channels + hidden, 2 * hidden, 3, padding=1)
+        self.candidate = nn.Conv2d(channels + hidden, hidden, 3, padding=1)
+
+    def forward(self, x: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+        z, r = torch.sigmoid(self.gates(torch.cat([x, h], dim=1))).chunk(2, dim=1)
+        n = torch.tanh(self.candidate(torch.cat([x, r * h], dim=1)))
+        return (1 - z) * h + z * n
+
+
+class RecurrentNet(nn.Module):
+    """Event tensors [B, n_bins, H, W] and a state -> ([B, 3, ceil(H / 2), ceil(W / 2)], state).
+
+    The counts enter as log(1 + n). An empty state (``torch.zeros(0)``) starts a sequence."""
+
+    def __init__(self, n_bins: int, channels: int = 16, hidden: int = 16, stride: int = 2) -> None:
+        super().__init__()
+        self.stride = stride
+        c = channels
+        self.encoder = nn.Sequential(
+            nn.PixelUnshuffle(stride),
+            nn.Conv2d(n_bins * stride * stride, c, 3, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(c, c, 3, padding=1),
+            nn.ReLU(),
+        )
+        self.cell = ConvGRUCell(c, hidden)
+        self.head = nn.Sequential(nn.Conv2d(hidden + c, c, 3, padding=1), nn.ReLU(), nn.Conv2d(c, 3, 1))
+        _sparse_prior(self.head[-1])
+
+    def logits(self, x: torch.Tensor, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        f = self.encoder(_pad_to(torch.log1p(x), self.stride))
+        if h.numel() == 0:
+            h = torch.zeros(f.shape[0], self.cell.hidden, f.shape[2], f.shape[3], dtype=f.dtype)
+        h = self.cell(f, h)
+        return self.head(torch.cat([h, f], dim=1)), h
+
+    def forward(self, x: torch.Tensor, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        out, h = self.logits(x, h)
+        return _contract(out), h
+
+
+def _sparse_prior(head: nn.Conv2d) -> None:
+    """Start the score at 1 % everywhere (particles fill a few cells in a thousand), so that the
+    focal loss does not spend its first steps unlearning a 50 % prior (CenterNet's init)."""
+    with torch.no_grad():
+        head.bias[0] = -4.6
+
+
+def build_network(architecture: dict) -> nn.Module:
+    """The network an architecture record names (``kind`` 'heatmap' or 'recurrent' and its sizes)."""
+    arch = dict(architecture)
+    kind = arch.pop("kind")
+    if kind == "heatmap":
+        return HeatmapNet(**arch)
+    if kind == "recurrent":
+        return RecurrentNet(**arch)
+    raise ValueError(f"unknown network kind {kind!r}; expected 'heatmap' or 'recurrent'")

@@ -1,0 +1,281 @@
+"""The learned detectors: training, accuracy on an analytic case, determinism, no detection cap,
+the model-file and exported-model contracts."""
+
+import numpy as np
+import pytest
+from stella_bench.baselines.image import match_hungarian
+from stella_bench.baselines.learned.model_file import read_model, shipped_model
+from stella_bench.baselines.learned.training import recipe_for, train
+
+from stella_bench.cli import main
+from stella_bench.registry import DETECTORS
+
+LEARNED = ("heatmap", "recurrent")
+#: A recipe small enough for a test: a few seconds per training.
+QUICK = {"epochs": 3, "steps_per_epoch": 15, "batch": 8, "clips_per_sequence": 20, "val_clips": 16}
+
+
+def spot_errors(clusters, speed=500.0, x0=10.0, y0=30.0):
+    """Distance of each detection (kind 'points') from the spot moving along y = y0, px."""
+    pts = clusters[clusters["kind"] == "points"]
+    x_true = x0 + speed * pts["t"].to_numpy()
+    inside = (x_true > 20) & (x_true < 80)  # away from where the spot enters and leaves
+    return np.hypot(pts["x"].to_numpy() - x_true, pts["y"].to_numpy() - y0)[inside]
+
+
+def test_training_lowers_the_validation_loss(tiny_dataset, tmp_path):
+    result = train(
+        "heatmap", tiny_dataset, tmp_path / "m.npz", recipe=recipe_for("heatmap", QUICK), progress=False
+    )
+    val = [h["val_loss"] for h in result.history]
+    assert len(val) == 3 and min(val[1:]) < val[0]
+    model = read_model(result.path)
+    assert model.recipe["best_val_loss"] == min(val)
+    assert model.recipe["training"]["steps_per_epoch"] == 15  # the recipe travels with the weights
+    assert model.recipe["dataset"]["train"] == ["seq_000"] and model.recipe["dataset"]["val"] == ["seq_001"]
+
+
+def test_the_recurrent_network_trains_too(tiny_dataset, tmp_path):
+    quick = {**QUICK, "clip_windows": 3, "warmup_windows": 1, "batch": 2}
+    result = train(
+        "recurrent", tiny_dataset, tmp_path / "r.npz", recipe=recipe_for("recurrent", quick), progress=False
+    )
+    val = [h["val_loss"] for h in result.history]
+    assert min(val[1:]) < val[0]
+
+
+def test_training_is_deterministic_and_resumes_to_the_same_weights(tiny_dataset, tmp_path):
+    recipe = recipe_for("heatmap", {**QUICK, "patience": 0})
+    a = train("heatmap", tiny_dataset, tmp_path / "a.npz", recipe=recipe, progress=False)
+    b = train("heatmap", tiny_dataset, tmp_path / "b.npz", recipe=recipe, progress=False)
+    assert a.path.read_bytes() == b.path.read_bytes()
+    # Stop after one epoch, as an interrupted run would, and resume.
+    from stella_bench.baselines.learned import training
+
+    calls = {"n": 0}
+    original = training._save_checkpoint
+
+    def save_then_stop(*args, **kwargs):
+        original(*args, **kwargs)
+        calls["n"] += 1
+        if calls["n"] == 1:
+            raise KeyboardInterrupt
+
+    training._save_checkpoint = save_then_stop
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            train("heatmap", tiny_dataset, tmp_path / "c.npz", recipe=recipe, progress=False)
+    finally:
+        training._save_checkpoint = original
+    assert (tmp_path / "c.npz.checkpoint.npz").is_file() and not (tmp_path / "c.npz").exists()
+    c = train("heatmap", tiny_dataset, tmp_path / "c.npz", recipe=recipe, progress=False)
+    assert c.resumed_from == 1
+    assert c.path.read_bytes() == a.path.read_bytes()
+    assert not (tmp_path / "c.npz.checkpoint.npz").exists()
+
+
+def test_a_checkpoint_of_another_recipe_is_refused(tiny_dataset, tmp_path):
+    from stella_bench.baselines.learned import training
+
+    original = training._save_checkpoint
+
+    def stop(*args, **kwargs):
+        original(*args, **kwargs)
+        raise KeyboardInterrupt
+
+    training._save_checkpoint = stop
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            train(
+                "heatmap",
+                tiny_dataset,
+                tmp_path / "m.npz",
+                recipe=recipe_for("heatmap", QUICK),
+                progress=False,
+            )
+    finally:
+        training._save_checkpoint = original
+    with pytest.raises(ValueError, match="checkpoint of another training"):
+        train(
+            "heatmap", tiny_dataset, tmp_path / "m.npz", recipe=recipe_for("heatmap", {**QUICK, "lr": 1e-3})
+        )
+
+
+def test_a_model_trained_on_abc_ci_finds_a_moving_spot_within_half_a_pixel(abc_ci_heatmap, one_spot_events):
+    clusters = DETECTORS.get("heatmap")(model=str(abc_ci_heatmap.path)).run(one_spot_events)
+    error = spot_errors(clusters)
+    assert len(error) > 20
+    assert np.median(error) < 0.5
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_the_shipped_weights_find_the_spot_within_half_a_pixel(name, one_spot_events):
+    error = spot_errors(DETECTORS.get(name)().run(one_spot_events))
+    assert len(error) > 20 and np.median(error) < 0.5
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_inference_is_deterministic(name, one_spot_events):
+    a = DETECTORS.get(name)().run(one_spot_events)
+    b = DETECTORS.get(name)().run(one_spot_events)
+    assert a.equals(b)
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_a_thousand_particles_in_view_give_a_thousand_detections(name, thousand_spots):
+    events, (x0, y0, u, v) = thousand_spots
+    clusters = DETECTORS.get(name)(min_windows=1).run(events)
+    pts = clusters[clusters["kind"] == "points"]
+    checked = 0
+    for t, rows in pts.groupby("t"):
+        if not 4e-3 < t < 10e-3:  # once the pixels have seen the spots move, before the scene ends
+            continue
+        truth = np.column_stack([x0 + u * t, y0 + v * t])
+        _, i_true = match_hungarian(rows[["x", "y"]].to_numpy(), truth, 2.0)
+        assert len(rows) == 1000, (t, len(rows))
+        assert len(i_true) == 1000  # each detection is a different particle, within 2 px
+        checked += 1
+    assert checked == 3
+
+
+def test_the_threshold_and_model_are_checked(tmp_path):
+    with pytest.raises(ValueError, match=r"threshold must lie in \(0, 1\); got 1.5"):
+        DETECTORS.get("heatmap")(threshold=1.5)
+    with pytest.raises(FileNotFoundError, match=r"nope\.npz does not exist"):
+        DETECTORS.get("heatmap")(model=str(tmp_path / "nope.npz"))
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="not a stella-bench model file"):
+        DETECTORS.get("heatmap")(model=str(tmp_path / "bad.npz"))
+    with pytest.raises(ValueError, match="holds a 'recurrent' network"):
+        DETECTORS.get("heatmap")(model=str(shipped_model("recurrent")))
+    with pytest.raises(ValueError, match=r"the model works on dt_s=0.002; got dt_s=0.001"):
+        DETECTORS.get("heatmap")(dt_s=1e-3)
+
+
+def test_new_weights_make_new_result_paths(tiny_dataset, tmp_path):
+    from stella_bench.plugin_spec import resolve_plugin
+
+    a = resolve_plugin("detector", "heatmap")
+    assert a.fingerprint == read_model(shipped_model("heatmap")).sha256
+    other = train(
+        "heatmap", tiny_dataset, tmp_path / "m.npz", recipe=recipe_for("heatmap", {**QUICK, "epochs": 1})
+    )
+    b = resolve_plugin("detector", "heatmap", {"model": str(other.path)})
+    assert b.fingerprint != a.fingerprint and b.identity() != a.identity()
+
+
+# --- Exported models (the contract in exported.py) ---
+
+
+def save_script(module, path):
+    """``torch.jit.script(module).save(path)``, without torch's deprecation notice for TorchScript."""
+    import warnings
+
+    import torch
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.jit.script(module).save(str(path))
+
+
+def _shipped_network(name):
+    import torch
+    from stella_bench.baselines.learned.networks import build_network
+
+    model = read_model(shipped_model(name))
+    net = build_network(model.architecture)
+    net.load_state_dict({k: torch.from_numpy(v) for k, v in model.weights.items()})
+    return net.eval(), model.input
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_a_torchscript_export_gives_the_same_detections(name, one_spot_events, tmp_path):
+    net, spec = _shipped_network(name)
+    path = tmp_path / f"{name}.pt"
+    save_script(net, path)
+    options = {"representation": spec["representation"], "n_bins": spec["n_bins"]}
+    exported = DETECTORS.get(f"torchscript:{path}")(**options).run(one_spot_events)
+    assert exported.equals(DETECTORS.get(name)().run(one_spot_events))
+
+
+def test_an_onnx_export_gives_the_same_detections(one_spot_events, tmp_path):
+    import warnings
+
+    import torch
+
+    net, spec = _shipped_network("heatmap")
+    path = tmp_path / "heatmap.onnx"
+    x = torch.zeros(1, spec["n_bins"], 64, 96)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the legacy exporter's deprecation notice
+        torch.onnx.export(
+            net, (x,), str(path), dynamo=False, input_names=["x"], dynamic_axes={"x": {2: "h", 3: "w"}}
+        )
+    exported = DETECTORS.get(f"onnx:{path}")(n_bins=spec["n_bins"]).run(one_spot_events)
+    shipped = DETECTORS.get("heatmap")().run(one_spot_events)
+    assert len(exported) == len(shipped)
+    assert np.allclose(exported[["x", "y", "t"]], shipped[["x", "y", "t"]], atol=1e-4)
+
+
+def test_a_model_that_returns_points_follows_the_contract(one_spot_events, tmp_path):
+    """A TorchScript model returning [N, 3] (x, y, score): here the centroid of the pixels that
+    saw events, which the detector takes as it is."""
+    import torch
+
+    class Centroid(torch.nn.Module):
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            hit = x[0].sum(0) > 0
+            yx = torch.nonzero(hit).float()
+            if yx.shape[0] == 0:
+                return torch.zeros(0, 3)
+            return torch.stack([yx[:, 1].mean(), yx[:, 0].mean(), torch.tensor(1.0)])[None]
+
+    path = tmp_path / "centroid.pt"
+    save_script(Centroid(), path)
+    clusters = DETECTORS.get(f"torchscript:{path}")().run(one_spot_events)
+    pts = clusters[clusters["kind"] == "points"]
+    assert clusters["cluster_id"].nunique() == 1
+    first = one_spot_events.on().window(40_000, 42_000)
+    row = pts[np.isclose(pts["t"], 0.041)]
+    assert row["x"].item() == pytest.approx(_centroid(first)[0], abs=1e-4)
+
+
+def _centroid(window):
+    hit = np.zeros((window.height, window.width), bool)
+    hit[window.y, window.x] = True
+    ys, xs = np.nonzero(hit)
+    return xs.mean(), ys.mean()
+
+
+def test_a_model_with_the_wrong_output_is_named(one_spot_events, tmp_path):
+    import torch
+
+    class Wrong(torch.nn.Module):
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return torch.zeros(2, 2)
+
+    path = tmp_path / "wrong.pt"
+    save_script(Wrong(), path)
+    with pytest.raises(ValueError, match=r"returned shape \(2, 2\); the contract is"):
+        DETECTORS.get(f"torchscript:{path}")().run(one_spot_events)
+    with pytest.raises(ValueError, match="give the model file, as torchscript:PATH"):
+        DETECTORS.get("torchscript:")
+
+
+# --- The command line ---
+
+
+def test_train_on_the_command_line(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "m.npz"
+    args = ["train", "heatmap", "--dataset", str(tiny_dataset), "--out", str(out), "--epochs", "1"]
+    sets = ["--set", "steps_per_epoch=3", "--set", "clips_per_sequence=5", "--set", "val_clips=4"]
+    assert main(args + sets) == 0
+    assert out.is_file() and "weights of epoch 1 of 1" in capsys.readouterr().out
+    assert main(args + sets) == 2
+    assert "exists; pass --force" in capsys.readouterr().err
+    assert main([*args, "--set", "stepz=3"]) == 2
+    assert "has no setting(s) ['stepz']" in capsys.readouterr().err
+    assert main(["train", "dbscan", "--dataset", str(tiny_dataset)]) == 2
+    assert "cannot be trained; trainable: heatmap, recurrent" in capsys.readouterr().err
+    assert main(["train", "recurrent", "--help-settings"]) == 0
+    assert "clip_windows = 6 windows" in capsys.readouterr().out
