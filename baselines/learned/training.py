@@ -272,6 +272,7 @@ def train(
     if recipe.kind != detector:
         raise ValueError(f"a {recipe.kind!r} recipe cannot train detector {detector!r}")
     out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
     dataset = open_dataset(dataset_dir)
     train_names = [e.name for e in dataset.sequences("train")]
     val_names = [e.name for e in dataset.sequences("val")]
