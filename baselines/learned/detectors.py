@@ -15,6 +15,7 @@ thread count keeps the results bit for bit the same.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -102,6 +103,10 @@ class PointsDetector(Detector):
         """Identifies the model's weights in a result's path (retraining makes new results)."""
         raise NotImplementedError
 
+    def _threads(self) -> contextlib.AbstractContextManager:
+        """Fix the inference thread count for the run (torch's; `OnnxDetector` sets its own)."""
+        return torch_threads(self.params.threads)
+
     def _start(self) -> Any:
         return None
 
@@ -113,7 +118,7 @@ class PointsDetector(Detector):
         stream, steps = scheme_windows(events, p)
         dt_us = round(p.dt_s * 1e6)
         book = DetectionBook(p.match_px)
-        with torch_threads(p.threads):
+        with self._threads():
             state = self._start()
             for k, t0, t1, window in steps:
                 if len(window) == 0 and not self.stateful:

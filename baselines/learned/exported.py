@@ -24,6 +24,7 @@ detectors run with the same detections.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -158,7 +159,10 @@ class OnnxDetector(_Exported):
     name = "onnx"
     scheme = "onnx"
     description = "a user's ONNX model (onnx:PATH, run by onnxruntime) under the learned-detector contract"
-    requires = ("onnxruntime",)
+    requires = ("onnxruntime",)  # not torch: the input planes and the decoding are numpy
+
+    def _threads(self):
+        return contextlib.nullcontext()  # the session's intra_op_num_threads is set in _load
 
     def _load(self) -> None:
         import onnxruntime as ort

@@ -7,7 +7,7 @@ the particle from each cell's centre, in px (CenterNet's head). `HeatmapNet` see
 `RecurrentNet` carries a convolutional GRU state from window to window (RVT's idea: the state
 remembers where particles were and how they moved).
 
-``forward`` follows the exported-model contract (`contract`): score in 0..1, offsets in px.
+``forward`` follows the exported-model contract (`exported`): score in 0..1, offsets in px.
 Training uses ``logits`` (the raw score) for a numerically stable loss.
 
 Every import of torch in the project is in this package, inside functions or in modules only the

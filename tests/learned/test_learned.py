@@ -2,6 +2,7 @@
 the model-file and exported-model contracts."""
 
 import numpy as np
+import pandas as pd
 import pytest
 from stella_bench.baselines.image import match_hungarian
 from stella_bench.baselines.learned.model_file import read_model, shipped_model
@@ -198,23 +199,56 @@ def test_a_torchscript_export_gives_the_same_detections(name, one_spot_events, t
     assert exported.equals(DETECTORS.get(name)().run(one_spot_events))
 
 
-def test_an_onnx_export_gives_the_same_detections(one_spot_events, tmp_path):
+def export_onnx(path):
+    """The shipped heatmap network as an ONNX file (any sensor size); returns its n_bins."""
     import warnings
 
     import torch
 
     net, spec = _shipped_network("heatmap")
-    path = tmp_path / "heatmap.onnx"
     x = torch.zeros(1, spec["n_bins"], 64, 96)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the legacy exporter's deprecation notice
         torch.onnx.export(
             net, (x,), str(path), dynamo=False, input_names=["x"], dynamic_axes={"x": {2: "h", 3: "w"}}
         )
-    exported = DETECTORS.get(f"onnx:{path}")(n_bins=spec["n_bins"]).run(one_spot_events)
+    return spec["n_bins"]
+
+
+def test_an_onnx_export_gives_the_same_detections(one_spot_events, tmp_path):
+    path = tmp_path / "heatmap.onnx"
+    n_bins = export_onnx(path)
+    exported = DETECTORS.get(f"onnx:{path}")(n_bins=n_bins).run(one_spot_events)
     shipped = DETECTORS.get("heatmap")().run(one_spot_events)
     assert len(exported) == len(shipped)
     assert np.allclose(exported[["x", "y", "t"]], shipped[["x", "y", "t"]], atol=1e-4)
+
+
+@pytest.mark.slow
+def test_an_onnx_model_runs_where_torch_cannot_be_imported(one_spot_events, tmp_path):
+    """onnxruntime alone runs an exported model: the input planes and the decoding are numpy."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "heatmap.onnx"
+    n_bins = export_onnx(path)
+    ev = one_spot_events
+    np.savez(tmp_path / "ev.npz", x=ev.x, y=ev.y, t=ev.t, p=ev.p)
+    expected = DETECTORS.get(f"onnx:{path}")(n_bins=n_bins).run(ev)
+    code = f"""
+import sys; sys.modules['torch'] = None
+import numpy as np
+from stella_bench.events import EventStream
+from stella_bench.registry import DETECTORS
+a = np.load({str(tmp_path / "ev.npz")!r})
+ev = EventStream(a["x"], a["y"], a["t"], a["p"], {ev.width}, {ev.height})
+DETECTORS.get({f"onnx:{path}"!r})(n_bins={n_bins}).run(ev).to_csv({str(tmp_path / "got.csv")!r}, index=False)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    got = pd.read_csv(tmp_path / "got.csv")
+    assert len(got) == len(expected) > 0
+    assert np.allclose(got[["x", "y", "t"]], expected[["x", "y", "t"]], atol=1e-9)
 
 
 def test_a_model_that_returns_points_follows_the_contract(one_spot_events, tmp_path):
