@@ -36,8 +36,9 @@ demo: $(STAMP)
 # The CI leaderboard: abc-ci (seed 0), every registered pair, all three sequences, written to
 # leaderboards/ci/. (No abc-ci sequence is in the learned detectors' training data: their weights
 # come from abc's train split, another preset.) Every metric must equal the committed
-# leaderboard.csv (timings excepted); a change that moves a score fails here until the commit also
-# updates that file.
+# leaderboard.csv (timings excepted; the learned detectors' rows within a relative 1e-3, as their
+# convolutions round differently on another CPU); a change that moves a score fails here until the
+# commit also updates that file.
 CI_OUT := ci-output
 ci-leaderboard: $(STAMP)
 	rm -rf $(CI_OUT)

@@ -10,7 +10,13 @@ from typing import Any
 
 from .errors import DataFileError
 from .executors import EXECUTORS
-from .leaderboard import DEFAULT_SORT, compare_deterministic, format_metric, write_leaderboard
+from .leaderboard import (
+    DEFAULT_SORT,
+    compare_deterministic,
+    cross_cpu_tolerances,
+    format_metric,
+    write_leaderboard,
+)
 from .plugin_spec import parse_plugin_sets
 from .runner import SPLIT_CHOICES, check_run_options, plan_grid, resolve_names, run_grid
 
@@ -91,7 +97,8 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
     for kind, path in paths.items():
         print(f"{kind}: {path}")
     if reference is not None:
-        problems = compare_deterministic(pd.read_csv(paths["csv"]), reference)
+        tolerances = cross_cpu_tolerances(reference)
+        problems = compare_deterministic(pd.read_csv(paths["csv"]), reference, plugin_rtol=tolerances)
         if problems:
             print(f"the leaderboard differs from {args.check} in {len(problems)} value(s):", file=sys.stderr)
             for problem in problems[:50]:
@@ -101,7 +108,9 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return 1
-        print(f"every metric equals {args.check}")
+        wider = sorted({f"{name} ({rtol:g})" for (_, name), rtol in tolerances.items()})
+        within = f" (the rows of {', '.join(wider)} within that relative tolerance)" if wider else ""
+        print(f"every metric equals {args.check}{within}")
     return 0
 
 

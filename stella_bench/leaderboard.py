@@ -17,6 +17,7 @@ import json
 import math
 import os
 from collections import defaultdict
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,7 @@ import pandas as pd
 
 from ._atomic import atomic_path, atomic_write_text
 from ._validation import check_choice
-from .registry import METRICS
+from .registry import DETECTORS, METRICS, TRACKERS
 from .results import STATUSES, ResultsStore, iter_cells
 
 __all__ = [
@@ -33,6 +34,7 @@ __all__ = [
     "TIMING_COLUMNS",
     "build_leaderboard",
     "compare_deterministic",
+    "cross_cpu_tolerances",
     "format_metric",
     "metric_specs",
     "sort_key",
@@ -373,9 +375,19 @@ def _write_csv(path: Path, table: pd.DataFrame) -> None:
         table.to_csv(tmp, index=False, float_format="%.17g", lineterminator="\n")
 
 
-def compare_deterministic(current: pd.DataFrame, reference: pd.DataFrame, *, rtol: float = 1e-9) -> list[str]:
+def compare_deterministic(
+    current: pd.DataFrame,
+    reference: pd.DataFrame,
+    *,
+    rtol: float = 1e-9,
+    plugin_rtol: Mapping[tuple[str, str], float] | None = None,
+) -> list[str]:
     """Differences between two leaderboards in every column but the timings: rows present in one
-    only, and values that differ (relative tolerance ``rtol``; NaN equals NaN). Empty when equal."""
+    only, and values that differ (relative tolerance ``rtol``; NaN equals NaN). Empty when equal.
+
+    ``plugin_rtol`` maps ``('detector', name)`` or ``('tracker', name)`` to a wider tolerance for
+    that plugin's rows (its ``cross_cpu_rtol``: results that round differently on another CPU)."""
+    plugin_rtol = dict(plugin_rtol or {})
     skip = set(TIMING_COLUMNS)
     problems = []
     columns_a, columns_b = (
@@ -393,13 +405,34 @@ def compare_deterministic(current: pd.DataFrame, reference: pd.DataFrame, *, rto
             f"{'new' if row in a.index else 'committed'} leaderboard"
         )
     for row in sorted(set(a.index) & set(b.index)):
+        named = dict(zip(key, row, strict=True))
+        row_rtol = max(
+            rtol,
+            plugin_rtol.get(("detector", named["detector"]), 0.0),
+            plugin_rtol.get(("tracker", named["tracker"]), 0.0),
+        )
         for column in columns_a:
             if column in key:
                 continue
             x, y = a.at[row, column], b.at[row, column]
-            if _differs(x, y, rtol):
+            if _differs(x, y, row_rtol):
                 problems.append(f"{'/'.join(map(str, row))}: {column} {y!r} -> {x!r}")
     return problems
+
+
+def cross_cpu_tolerances(table: pd.DataFrame) -> dict[tuple[str, str], float]:
+    """``(kind, name) -> cross_cpu_rtol`` for the leaderboard's detectors and trackers that declare
+    one (a name no longer registered, or that fails to load, is compared exactly)."""
+    out = {}
+    for kind, registry in (("detector", DETECTORS), ("tracker", TRACKERS)):
+        for name in table[kind].dropna().unique():
+            try:
+                rtol = float(getattr(registry.get(str(name)), "cross_cpu_rtol", 0.0))
+            except (ValueError, ImportError):
+                continue
+            if rtol > 0:
+                out[(kind, str(name))] = rtol
+    return out
 
 
 def _differs(x: Any, y: Any, rtol: float) -> bool:

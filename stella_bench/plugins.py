@@ -118,6 +118,11 @@ class _Configured(ABC):
     name: ClassVar[str]
     description: ClassVar[str] = ""  # one line for listings
     Params: ClassVar[type]
+    #: How far (relative) the metrics of this plugin's results may move from one CPU to another
+    #: when nothing else changed; ``leaderboard --check`` allows that much on its rows. 0: none (the
+    #: check's own 1e-9). A network's float32 convolutions run kernels chosen for the CPU's
+    #: instruction set (oneDNN, MKL), which round differently, so the learned detectors set one.
+    cross_cpu_rtol: ClassVar[float] = 0.0
 
     def __init__(self, **params: Any) -> None:
         hints = get_type_hints(self.Params)

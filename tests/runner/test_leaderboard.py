@@ -123,6 +123,27 @@ def test_comparison_ignores_timings_and_reports_any_metric_change(results):
     assert "only in the committed leaderboard" in compare_deterministic(fewer, table)[0]
 
 
+def test_a_plugins_cross_cpu_tolerance_widens_only_its_own_rows(results):
+    table = build_leaderboard(results, split="all", n_boot=20)
+    first = table.loc[0, "detector"]
+    other = table.index[table["detector"] != first][0]
+    second = table.loc[other, "detector"]
+    moved = table.copy()
+    moved.loc[[0, other], "hota"] *= 1 + 1e-5  # a relative 1e-5 on both rows
+    wide = {("detector", first): 1e-4}
+    (problem,) = compare_deterministic(moved, table, plugin_rtol=wide)
+    assert problem.startswith(f"abc-ci/all/{second}/")  # the other row is still held to 1e-9
+    moved.loc[0, "hota"] = table.loc[0, "hota"] * (1 + 1e-3)  # beyond the row's own tolerance
+    assert len(compare_deterministic(moved, table, plugin_rtol=wide)) == 2
+
+
+def test_the_learned_detectors_declare_a_cross_cpu_tolerance_and_the_baselines_none():
+    from stella_bench.leaderboard import cross_cpu_tolerances
+
+    names = pd.DataFrame({"detector": ["heatmap", "recurrent", "dbscan", "gone"], "tracker": ["kalman"] * 4})
+    assert cross_cpu_tolerances(names) == {("detector", "heatmap"): 1e-3, ("detector", "recurrent"): 1e-3}
+
+
 def test_pareto_front_by_hand():
     costs = np.array([[1.0, 5.0], [2.0, 2.0], [3.0, 3.0], [5.0, 1.0], [math.nan, 0.0], [2.0, 2.0]])
     # (3, 3) is beaten by (2, 2); ties are not domination; NaN never on the front.
