@@ -46,10 +46,11 @@ def _list_row(entry) -> dict[str, Any]:
     except ValueError as exc:  # a broken plugin is reported, the listing goes on
         return {"name": entry.name, "description": f"(cannot be loaded: {exc})"}
     row: dict[str, Any] = {"name": entry.name, "description": description}
-    reason = getattr(obj, "unavailable_reason", None)
-    if callable(reason) and reason():
-        row["unavailable"] = reason()
-        row["description"] = f"{description} (unavailable: {reason()})"
+    why = getattr(obj, "unavailable_reason", None)
+    reason = why() if callable(why) else None
+    if reason:
+        row["unavailable"] = reason
+        row["description"] = f"{description} (unavailable: {reason})"
     if hasattr(obj, "describe"):  # a detector or tracker: its parameters, defaults and units
         row["parameters"] = [
             {k: p[k] for k in ("name", "default", "unit", "description")} for p in obj.describe()
