@@ -8,6 +8,7 @@ parameters keeps. A folder made with other parameters is refused unless ``force`
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -20,6 +21,7 @@ from tqdm.auto import tqdm
 
 from stella_bench._atomic import atomic_write_text
 from stella_bench._version import __version__
+from stella_bench._workers import init_worker, stop_processes
 from stella_bench.dataset import MANIFEST_NAME, Manifest, read_manifest, sequence_entry, write_manifest
 from stella_bench.executors import check_executor, dask_client
 from stella_bench.sequence import open_sequence, write_sequence
@@ -112,6 +114,60 @@ def _make_sequence(
     return len(events)
 
 
+def _forget_plan_if_nothing_made(out: Path, n: int, created: bool) -> None:
+    """After a failure: a plan with no sequence beside it resumes nothing, so it goes (and the
+    folder, when this call made it and it is empty); with sequences it stays, so a rerun resumes."""
+    if any((out / _file_name(i)).exists() for i in range(n)):
+        return
+    (out / _PLAN_NAME).unlink(missing_ok=True)
+    if created:
+        with contextlib.suppress(OSError):  # something else was put there meanwhile: leave it
+            out.rmdir()
+
+
+def _make_all(jobs: list[tuple], *, total: int, desc: str, executor, scheduler, workers, progress) -> None:
+    """Make each sequence of ``jobs`` (argument tuples of `_make_sequence` before ``progress``),
+    locally or on Dask, with a progress bar over the ``total`` sequences of the data set."""
+    bar = tqdm(total=total, initial=total - len(jobs), desc=desc, unit="seq", disable=not progress)
+    if executor == "dask" and jobs:
+        with dask_client(scheduler, workers) as client:
+            from distributed import as_completed as dask_completed
+
+            # The folder as an absolute path: a Dask worker may run in another working directory.
+            futures = [
+                client.submit(_make_sequence, str(Path(out).resolve()), *rest, False, pure=False)
+                for out, *rest in jobs
+            ]
+            for future in dask_completed(futures):
+                future.result()
+                bar.update()
+    elif workers == 1 or len(jobs) <= 1:
+        for job in jobs:
+            _make_sequence(*job, progress)
+            bar.update()
+    else:
+        pool = ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=get_context("spawn"),
+            initializer=init_worker,
+            initargs=(os.getpid(),),
+        )
+        try:
+            futures = [pool.submit(_make_sequence, *job, False) for job in jobs]
+            for future in as_completed(futures):
+                future.result()
+                bar.update()
+        except BaseException:
+            # Ctrl-C or a failed sequence: stop the others now rather than after their sequences.
+            # The executor has no public handle on its processes, hence _processes.
+            processes = list((pool._processes or {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            stop_processes(processes)
+            raise
+        pool.shutdown()
+    bar.close()
+
+
 def generate_dataset(
     preset: str,
     out: str | os.PathLike,
@@ -161,8 +217,9 @@ def generate_dataset(
         raise ValueError(f"unknown preset {preset!r}; valid: {', '.join(PRESETS)}")
     recipe = PRESETS[preset]
     params = resolve_params(recipe.overrides, overrides or {})
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
+        # HDF5 stores the seed as an attribute: at most uint64.
+        raise ValueError(f"seed must be an integer in 0 .. 2**64 - 1; got {seed!r}")
     n = recipe.n_sequences if n_sequences is None else n_sequences
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"sequences must be an integer >= 1; got {n!r}")
@@ -184,47 +241,25 @@ def generate_dataset(
         return per_sequence[i] if per_sequence else params
 
     _check_folder(out, plan, force)
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / _PLAN_NAME, json.dumps(plan, indent=2, sort_keys=True))
-    splits = recipe.splits(n)
-    todo = [i for i in range(n) if force or not _is_complete(out / _file_name(i), params_of(i), seed, i)]
-
-    bar = tqdm(total=n, initial=n - len(todo), desc=f"generate {preset}", unit="seq", disable=not progress)
-    if executor == "dask" and todo:
-        with dask_client(scheduler, workers) as client:
-            from distributed import as_completed as dask_completed
-
-            futures = [
-                client.submit(
-                    _make_sequence,
-                    str(out.resolve()),
-                    i,
-                    params_of(i),
-                    seed,
-                    splits[i],
-                    frames,
-                    False,
-                    pure=False,
-                )
-                for i in todo
-            ]
-            for future in dask_completed(futures):
-                future.result()
-                bar.update()
-    elif workers == 1 or len(todo) <= 1:
-        for i in todo:
-            _make_sequence(str(out), i, params_of(i), seed, splits[i], frames, progress)
-            bar.update()
-    else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            futures = [
-                pool.submit(_make_sequence, str(out), i, params_of(i), seed, splits[i], frames, False)
-                for i in todo
-            ]
-            for future in as_completed(futures):
-                future.result()
-                bar.update()
-    bar.close()
+    try:
+        atomic_write_text(out / _PLAN_NAME, json.dumps(plan, indent=2, sort_keys=True))
+        splits = recipe.splits(n)
+        todo = [i for i in range(n) if force or not _is_complete(out / _file_name(i), params_of(i), seed, i)]
+        jobs = [(str(out), i, params_of(i), seed, splits[i], frames) for i in todo]
+        _make_all(
+            jobs,
+            total=n,
+            desc=f"generate {preset}",
+            executor=executor,
+            scheduler=scheduler,
+            workers=workers,
+            progress=progress,
+        )
+    except BaseException:
+        _forget_plan_if_nothing_made(out, n, created)
+        raise
 
     entries = [sequence_entry(out, _file_name(i), splits[i]) for i in range(n)]
     manifest = Manifest(

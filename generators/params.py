@@ -7,11 +7,17 @@ are drawn uniformly per sequence.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 __all__ = ["PARAMS", "SENSOR_PRESETS", "Param", "parse_set", "resolve_params"]
+
+
+#: Integer parameters (sizes, counts) must lie strictly within this bound, so numpy's int32/int64
+#: arithmetic downstream never overflows.
+_INT_LIMIT = 2**31
 
 
 @dataclass(frozen=True)
@@ -40,10 +46,14 @@ class Param:
             ):
                 raise ValueError(f"{self.name} must be an integer; got {value!r}")
             value = int(value)
+            if not -_INT_LIMIT < value < _INT_LIMIT:  # a size or count beyond int32 is a typo
+                raise ValueError(f"{self.name} must lie within +-{_INT_LIMIT:,}; got {value!r}")
         elif self.type is float:
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ValueError(f"{self.name} must be a number; got {value!r}")
             value = float(value)
+            if not math.isfinite(value):  # inf or nan would overflow a sample count downstream
+                raise ValueError(f"{self.name} must be finite; got {value!r}")
         elif not isinstance(value, self.type):
             raise ValueError(f"{self.name} must be a {self.type.__name__}; got {value!r}")
         rule = self.rule

@@ -13,6 +13,8 @@ import secrets
 from collections.abc import Iterator
 from pathlib import Path
 
+from .errors import write_failure
+
 __all__ = ["atomic_path", "atomic_write_text"]
 
 
@@ -52,8 +54,11 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         yield tmp
         _fsync_path(tmp)
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         tmp.unlink(missing_ok=True)
+        failure = write_failure(exc, target)
+        if failure is not None:  # disk full: one line naming the file, not h5py's paragraphs
+            raise failure from exc
         raise
     _fsync_path(target.parent, directory=True)
 

@@ -23,7 +23,7 @@ from .cli_formats import add_format_commands, print_event_file
 from .cli_grid import add_grid_commands
 from .cli_train import add_train_command
 from .dataset import verify_dataset
-from .errors import USER_INPUT_ERRORS
+from .errors import USER_INPUT_ERRORS, os_error_line
 from .executors import EXECUTORS
 from .info import describe_path
 from .leaderboard import format_metric
@@ -332,10 +332,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
+    except BrokenPipeError:
+        # The reader of stdout went away (`stella-bench list | head`): end quietly, as git does.
+        # Point stdout at /dev/null so the interpreter's final flush does not fail again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except USER_INPUT_ERRORS as exc:
         if os.environ.get("STELLA_BENCH_DEBUG"):
             raise
         print(f"stella-bench: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a folder we may not write, a full disk: the path and the reason
+        if os.environ.get("STELLA_BENCH_DEBUG"):
+            raise
+        print(f"stella-bench: error: {os_error_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("stella-bench: interrupted", file=sys.stderr)

@@ -6,9 +6,17 @@ bug and keeps its traceback.
 
 from __future__ import annotations
 
+import errno as errno_codes
 import os
 
-__all__ = ["USER_INPUT_ERRORS", "DataFileError", "InvalidOutputError", "MissingExtraError"]
+__all__ = [
+    "USER_INPUT_ERRORS",
+    "DataFileError",
+    "InvalidOutputError",
+    "MissingExtraError",
+    "os_error_line",
+    "write_failure",
+]
 
 
 class DataFileError(ValueError):
@@ -43,3 +51,35 @@ class MissingExtraError(ValueError):
 #: What the CLI reports in one line with exit status 2. ``ValueError`` covers the validation of
 #: parameters and data (``DataFileError`` is one); ``FileNotFoundError`` a path that does not exist.
 USER_INPUT_ERRORS: tuple[type[Exception], ...] = (ValueError, FileNotFoundError, IsADirectoryError)
+
+
+#: The errors of a write that failed for want of room or permission, not for a bug: they become
+#: one line naming the file being written.
+_WRITE_ERRNOS = frozenset(
+    {errno_codes.ENOSPC, errno_codes.EFBIG, errno_codes.EDQUOT, errno_codes.EROFS, errno_codes.EIO}
+)
+
+
+def os_error_line(exc: OSError) -> str:
+    """``exc`` in one line: ``path: reason`` where it names a path, else its first line."""
+    reason = exc.strerror or (os.strerror(exc.errno) if exc.errno else str(exc))
+    reason = reason.splitlines()[0] if reason else type(exc).__name__
+    if exc.filename is not None:
+        return f"{os.fsdecode(exc.filename)}: {reason}"
+    return reason
+
+
+def write_failure(exc: BaseException, path: str | os.PathLike) -> OSError | None:
+    """An ``OSError(errno, reason, path)`` when ``exc``, or an exception it arose from, is a failed
+    write (disk full, file too large, read-only file system); else None.
+
+    Libraries word these badly: h5py raises an OSError whose text runs to several lines, and then a
+    RuntimeError while closing the file. The chain is walked so the first cause counts."""
+    seen = 0
+    while exc is not None and seen < 8:
+        code = getattr(exc, "errno", None)
+        if isinstance(exc, OSError) and code in _WRITE_ERRNOS:
+            return OSError(code, f"cannot write: {os.strerror(code)}", os.fspath(path))
+        exc = exc.__cause__ or exc.__context__
+        seen += 1
+    return None

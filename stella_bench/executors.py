@@ -30,6 +30,7 @@ from multiprocessing.connection import wait
 from typing import Any
 
 from ._validation import check_choice
+from ._workers import init_worker
 from .tasks import DetectTask, TrackTask, execute, record_timeout
 
 __all__ = ["EXECUTORS", "check_executor", "dask_client", "run_dask", "run_local"]
@@ -63,7 +64,8 @@ def _one_thread_per_worker() -> Iterator[None]:
                 os.environ[var] = value
 
 
-def _worker_main(conn) -> None:  # pragma: no cover - runs in the child process
+def _worker_main(conn, parent_pid: int) -> None:  # pragma: no cover - runs in the child process
+    init_worker(parent_pid)
     while True:
         try:
             task = conn.recv()
@@ -86,7 +88,7 @@ class _Worker:
         self.conn, child = ctx.Pipe()
         with _one_thread_per_worker():
             # Not a daemon: a plugin may start processes of its own. Workers are stopped explicitly.
-            self.process = ctx.Process(target=_worker_main, args=(child,), daemon=False)
+            self.process = ctx.Process(target=_worker_main, args=(child, os.getpid()), daemon=False)
             self.process.start()
         child.close()
         self.task: Any = None

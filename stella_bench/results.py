@@ -40,7 +40,7 @@ from ._atomic import _fsync_path, atomic_write_text
 from ._npz import save_npz
 from ._version import __version__
 from .dataset import MANIFEST_NAME, sha256_file
-from .errors import DataFileError
+from .errors import DataFileError, write_failure
 from .schema import CLUSTER_KINDS
 
 __all__ = [
@@ -150,8 +150,11 @@ def commit_folder(final: Path, write: Callable[[Path], None], *, replace: bool =
                     raise
                 shutil.rmtree(tmp, ignore_errors=True)
                 return False
-    except BaseException:
+    except BaseException as exc:
         shutil.rmtree(tmp, ignore_errors=True)
+        failure = write_failure(exc, final)
+        if failure is not None:  # disk full: one line naming the folder
+            raise failure from exc
         raise
     _fsync_path(final.parent, directory=True)
     return True

@@ -119,3 +119,16 @@ def test_bad_arguments_exit_2(capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["info"])
     assert exit_info.value.code == 2
+
+
+@pytest.mark.slow
+def test_a_closed_stdout_ends_quietly():
+    # `stella-bench list | head -1`: the reader is gone before the listing is printed.
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "stella_bench", "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    proc.stderr.close()
+    proc.wait(timeout=60)
+    assert err == "" and proc.returncode == 141

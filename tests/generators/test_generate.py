@@ -138,6 +138,13 @@ def test_a_folder_made_with_other_parameters_is_refused_unless_forced(tmp_path):
         (["generate", "abc-ci", "--set", "max_substep_px=1"], "max_substep_px must be < 1 px"),
         (["generate", "abc-ci", "--set", "route=magic"], "route must be one of rendered, analytic"),
         (["generate", "abc-ci", "--set", "lowpass=maybe"], "lowpass must be true or false"),
+        (["generate", "abc-ci", "--set", "duration_s=inf"], "duration_s must be finite; got inf"),
+        (["generate", "abc-ci", "--set", "amplitude_px_s=inf"], "amplitude_px_s must be finite"),
+        (["generate", "abc-ci", "--set", "diameter_um=inf"], "diameter_um must be finite"),
+        (["generate", "abc-ci", "--set", "gt_rate_hz=nan"], "gt_rate_hz must be finite"),
+        (["generate", "abc-ci", "--set", "width_px=99999999999"], "width_px must lie within"),
+        (["generate", "abc-ci", "--seed", "99999999999999999999999999"], "seed must be an integer in 0 .."),
+        (["generate", "abc-ci", "--seed", "-1"], "seed must be an integer in 0 .."),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, argv, message):

@@ -1,0 +1,54 @@
+"""What every worker process of ours sets up first: it leaves Ctrl-C to its parent, and it ends
+when its parent is gone.
+
+Ctrl-C reaches the whole process group. The parent prints one line ("interrupted") and stops its
+workers, so a worker that handled SIGINT itself would only add tracebacks. A worker whose parent
+was killed (SIGKILL, the OOM killer) would otherwise go on writing files nobody collects and then
+wait for work forever; it gets a SIGTERM of its own instead, which raises ``SystemExit`` so that a
+file being written atomically is removed (see `_atomic`), and exits for good a moment later.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+__all__ = ["init_worker", "stop_processes"]
+
+_POLL_S = 0.5
+_GRACE_S = 10.0
+
+
+def _raise_system_exit(signum, frame):  # pragma: no cover - runs in the child process
+    raise SystemExit(128 + signum)
+
+
+def _follow_parent(parent_pid: int) -> None:  # pragma: no cover - runs in the child process
+    while os.getppid() == parent_pid:
+        time.sleep(_POLL_S)
+    os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(_GRACE_S)  # the main thread may be inside a long compiled call, or caught SystemExit
+    os._exit(1)
+
+
+def init_worker(parent_pid: int) -> None:  # pragma: no cover - runs in the child process
+    """Ignore SIGINT, turn SIGTERM into ``SystemExit``, and exit once ``parent_pid`` is no longer
+    this process's parent. Call first thing in a worker (``initializer=`` of a pool)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _raise_system_exit)
+    threading.Thread(target=_follow_parent, args=(parent_pid,), daemon=True, name="follow-parent").start()
+
+
+def stop_processes(processes, timeout_s: float = 5.0) -> None:
+    """SIGTERM each process (a `multiprocessing.Process`), wait up to ``timeout_s``, then SIGKILL."""
+    processes = [p for p in processes if p.is_alive()]
+    for p in processes:
+        p.terminate()
+    deadline = time.monotonic() + timeout_s
+    for p in processes:
+        p.join(max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            p.kill()
+            p.join()

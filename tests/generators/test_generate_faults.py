@@ -1,0 +1,96 @@
+"""`stella-bench generate` under faults: an unwritable folder, a full disk, a killed parent, Ctrl-C.
+Each ends in one line (or none) and leaves no half-written file and no process behind."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from faults import alive, children, run_cli_with_file_limit, unwritable_folder
+
+from stella_bench.cli import main
+
+TINY_SETS = ["--set", "width_px=96", "--set", "height_px=64", "--set", "n_particles=8"]
+# Long enough that the workers are still busy when the test acts (a few seconds per sequence).
+BUSY_SETS = ["--set", "duration_s=3", "--set", "n_particles=400"]
+
+
+def test_an_unwritable_out_is_one_line_exit_2(tmp_path, capsys):
+    out = unwritable_folder(tmp_path)
+    assert main(["generate", "abc-ci", "--out", str(out), *TINY_SETS]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(out) in err and "Traceback" not in err
+    assert "not permitted" in err or "Permission denied" in err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_a_full_disk_is_one_line_exit_2_and_leaves_no_part_file(tmp_path, workers):
+    out = tmp_path / "full"
+    proc = run_cli_with_file_limit(
+        100_000, "generate", "abc-ci", "--out", str(out), "--workers", workers, *TINY_SETS
+    )
+    assert proc.returncode == 2, proc.stderr
+    line = proc.stderr.strip()
+    assert "\n" not in line and "cannot write: File too large" in line and "seq_00" in line, line
+    assert "Traceback" not in proc.stderr
+    assert not list(out.glob(".*.part")) and not list(out.glob("*.h5")) and not out.exists()
+
+
+def _start_generate(tmp_path, *extra):
+    return subprocess.Popen(
+        [sys.executable, "-m", "stella_bench", "generate", "abc-ci", "--out", str(tmp_path / "g"), *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, so the test can send it Ctrl-C
+    )
+
+
+def _wait_for_workers(proc, n: int, timeout_s: float = 60) -> set[int]:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        # The pool's workers, not the resource tracker: they run the spawn entry with a pipe.
+        workers = {pid for pid in children(proc.pid) if b"spawn_main" in _cmdline(pid)}
+        if len(workers) >= n:
+            time.sleep(3)  # let them import and start a sequence
+            return workers
+        time.sleep(0.2)
+    proc.kill()
+    pytest.fail(f"generate did not start {n} workers: {proc.communicate()[1]}")
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return f.read()
+    except OSError:
+        return b""
+
+
+@pytest.mark.slow
+def test_workers_exit_when_their_parent_is_killed(tmp_path):
+    proc = _start_generate(tmp_path, "--workers", "2", *BUSY_SETS)
+    workers = _wait_for_workers(proc, 2)
+    others = children(proc.pid) - workers  # the resource tracker
+    proc.kill()
+    proc.communicate()
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and any(alive(p) for p in workers | others):
+        time.sleep(0.2)
+    assert not any(alive(p) for p in workers | others)
+    assert not list((tmp_path / "g").glob(".*.part"))  # a worker stopped mid-file removed its part
+
+
+@pytest.mark.slow
+def test_ctrl_c_prints_one_line(tmp_path):
+    proc = _start_generate(tmp_path, "--workers", "2", *BUSY_SETS)
+    workers = _wait_for_workers(proc, 2)
+    os.killpg(proc.pid, signal.SIGINT)  # what a terminal does: the whole group gets SIGINT
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert err == "stella-bench: interrupted\n"
+    assert not any(alive(p) for p in workers)
+    assert not list((tmp_path / "g").glob(".*.part"))
