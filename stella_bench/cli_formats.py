@@ -42,6 +42,7 @@ def _cmd_convert(args: argparse.Namespace) -> int:
         to_format=args.to_format,
         t0_us=args.t0,
         t1_us=args.t1,
+        force=args.force,
         progress=sys.stderr.isatty(),
     )
     print(f"wrote {result['n_events']:,} events to {result['target']}")
@@ -98,6 +99,7 @@ def add_format_commands(sub) -> None:
     p.add_argument("--to", dest="to_format", default="auto", choices=WRITE_FORMATS, help="output format")
     p.add_argument("--t0", type=int, help="first time kept, us")
     p.add_argument("--t1", type=int, help="end of the time kept (exclusive), us")
+    p.add_argument("--force", action="store_true", help="replace the output file if it exists")
     p.set_defaults(func=_cmd_convert)
 
     p = sub.add_parser(

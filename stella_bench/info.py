@@ -16,12 +16,14 @@ from .sequence import SequenceFile, open_sequence
 __all__ = ["dataset_summary", "describe_path", "sequence_summary"]
 
 
-def sequence_summary(seq: SequenceFile) -> dict[str, Any]:
+def sequence_summary(seq: SequenceFile, *, check: bool = False) -> dict[str, Any]:
     """Sizes, duration, event counts and rate, track counts and attributes of one sequence.
 
     Keys carry their unit: ``duration_s``, ``event_rate_hz`` (events/s), ``file_size_bytes``.
+    ``check``: validate every event first, as `run` does (`SequenceFile.check_events`), so that a
+    file `run` would refuse is not summarised as if it were usable.
     """
-    n_on = seq.count_on()
+    n_on = seq.check_events() if check else seq.count_on()
     summary: dict[str, Any] = {
         "path": str(seq.path),
         "width_px": seq.width,
@@ -99,10 +101,11 @@ def describe_path(path: str | os.PathLike) -> dict[str, Any]:
     if path.is_file() and not hdf5_name and detect_format(path) != "h5":
         return {"kind": "events", **describe_event_file(path)}
     try:
-        with open_sequence(path) as seq:
-            return {"kind": "sequence", **sequence_summary(seq)}
+        seq = open_sequence(path)
     except DataFileError:
         # An HDF5 file of another tool (DSEC, Prophesee); anything else keeps the sequence's error.
         if path.is_file() and h5py.is_hdf5(path) and hdf5_kind(path):
             return {"kind": "events", **describe_event_file(path)}
         raise
+    with seq:  # one of ours: its own damage is reported, never summarised through another reader
+        return {"kind": "sequence", **sequence_summary(seq, check=True)}

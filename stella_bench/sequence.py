@@ -280,6 +280,28 @@ class SequenceFile:
         except ValueError as exc:
             raise DataFileError(self.path, f"invalid events: {exc}") from None
 
+    def check_events(self) -> int:
+        """Validate every event as `events` would (inside the sensor, polarity 0/1, sorted by t),
+        block by block so that a huge file never sits in memory; returns the number of ON events.
+
+        Raises `DataFileError` naming the file and the first bad event."""
+        n_on, last_t = 0, None
+        for start in range(0, self.n_events, _COUNT_BLOCK):
+            block = np.s_[start : start + _COUNT_BLOCK]
+            columns = [self._read(f"events/{name}", block) for name in "xytp"]
+            try:
+                _, _, t, p = validate_event_arrays(*columns, self.width, self.height)
+            except ValueError as exc:
+                raise DataFileError(self.path, f"invalid events (from index {start}): {exc}") from None
+            if last_t is not None and len(t) and t[0] < last_t:
+                raise DataFileError(
+                    self.path,
+                    f"invalid events: not sorted by t at index {start} ({t[0]} us after {last_t} us)",
+                )
+            last_t = t[-1] if len(t) else last_t
+            n_on += int(np.count_nonzero(p))
+        return n_on
+
     def count_on(self) -> int:
         """Number of ON events, counted in blocks so that a huge file never sits in memory."""
         return sum(

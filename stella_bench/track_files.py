@@ -54,6 +54,9 @@ _SUFFIX_FORMAT = {
     ".npz": "stella-npz",
 }
 _COLUMNS = [c.name for c in TRACK_COLUMNS]
+#: How far beyond the sensor's edge (px) a track may reach before `track_extent_problems` suspects
+#: another sensor size.
+EXTENT_MARGIN_PX = 1.0
 
 
 class TrackExtentWarning(UserWarning):
@@ -76,7 +79,10 @@ def _detect_format(path: Path) -> str:
             path, f"cannot tell the track format from the suffix; pass one of {list(TRACK_FORMATS)}"
         )
     if fmt == "csv":
-        header = set(pd.read_csv(path, nrows=0).columns)
+        try:
+            header = set(pd.read_csv(path, nrows=0).columns)
+        except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+            raise DataFileError(path, f"cannot be read as CSV tracks ({_reason(exc)})") from None
         if {"frame", "particle", "x", "y"} <= header and "track_id" not in header:
             return "trackpy-csv"
     return fmt
@@ -142,9 +148,27 @@ def _read_trackpy(path: Path, fps: float) -> pd.DataFrame:
     return _finite_difference_velocity(df)
 
 
+def _reason(exc: BaseException) -> str:
+    if isinstance(exc, pd.errors.EmptyDataError):
+        return "the file is empty: no header line"
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+
 def _coerce(path: Path, df: pd.DataFrame, fmt: str) -> tuple[pd.DataFrame, int]:
     _require(path, df.columns, _COLUMNS, fmt)
-    values = df[_COLUMNS[1:]].apply(pd.to_numeric, errors="coerce").to_numpy(np.float64)
+    numeric = df[_COLUMNS[1:]].apply(pd.to_numeric, errors="coerce")
+    # A missing value (NaN, an empty cell) marks a rejected point and drops the row; a word is a
+    # broken file, refused as track_id's words are.
+    words = numeric.isna().to_numpy() & df[_COLUMNS[1:]].notna().to_numpy()
+    if words.any():
+        row, col = (int(i[0]) for i in np.nonzero(words))
+        name = _COLUMNS[1 + col]
+        where = f"line {row + 2}" if fmt in ("csv", "trackpy-csv") else f"row {row}"
+        raise DataFileError(
+            path,
+            f"{name} = {df[name].iloc[row]!r} at {where} is not a number ({int(words.sum())} such cell(s))",
+        )
+    values = numeric.to_numpy(np.float64)
     finite = np.isfinite(values).all(axis=1)
     df = df[finite].copy()
     ids = pd.to_numeric(df["track_id"], errors="coerce").to_numpy(np.float64)
@@ -231,13 +255,16 @@ def write_tracks(path: str | os.PathLike, tracks: pd.DataFrame, format: str = "a
 def track_extent_problems(tracks: pd.DataFrame, width: int, height: int, duration_s: float) -> list[str]:
     """Reasons to suspect that ``tracks`` belong to another sensor or time range (empty if none).
 
-    Positions may reach half a pixel beyond the outer pixel centres; times lie in [0, duration_s].
+    The sensor spans -0.5 .. width - 0.5 px (pixel centres at integers). A particle at the edge is
+    located up to about a pixel beyond it (its image is cut; a filter overshoots), so only positions
+    more than `EXTENT_MARGIN_PX` outside count. Times must lie in [0, duration_s].
     """
     if len(tracks) == 0:
         return []
     problems = []
     x, y, t = (tracks[c].to_numpy() for c in ("x", "y", "t"))
-    if x.min() < -0.5 or x.max() > width - 0.5 or y.min() < -0.5 or y.max() > height - 0.5:
+    low, margin = -0.5 - EXTENT_MARGIN_PX, EXTENT_MARGIN_PX - 0.5
+    if x.min() < low or x.max() > width + margin or y.min() < low or y.max() > height + margin:
         problems.append(
             f"tracks reach x = {x.min():.1f} .. {x.max():.1f} px, y = {y.min():.1f} .. {y.max():.1f} px, "
             f"outside the {width} x {height} px sensor: are they for another sensor size?"

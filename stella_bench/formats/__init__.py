@@ -175,8 +175,19 @@ def read_recording(
     """
     if format not in READ_FORMATS:
         raise ValueError(f"unknown event format {format!r}; valid: {', '.join(READ_FORMATS)}")
+    if t0_us is not None and t1_us is not None and t0_us >= t1_us:
+        raise ValueError(f"t0_us = {t0_us} must be < t1_us = {t1_us} (the span [t0_us, t1_us) is empty)")
     path = Path(path)
     fmt = detect_format(path) if format == "auto" else format
+    try:
+        return _read_as(path, fmt, t0_us, t1_us, width, height, progress)
+    except DataFileError:
+        raise
+    except ValueError as exc:  # the event stream's own checks (x beyond the width, ...): name the file
+        raise DataFileError(path, str(exc)) from None
+
+
+def _read_as(path: Path, fmt: str, t0_us, t1_us, width, height, progress: bool) -> Recording:
     if fmt in ("raw", *_FORCED_EVT):
         return _read_raw(path, _FORCED_EVT.get(fmt), t0_us, t1_us, width, height, progress)
     if fmt == "h5":

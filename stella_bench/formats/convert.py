@@ -27,12 +27,19 @@ def convert_file(
     to_format: str = "auto",
     t0_us: int | None = None,
     t1_us: int | None = None,
+    force: bool = False,
     progress: bool = False,
 ) -> dict[str, Any]:
-    """Read ``source`` (events in [t0_us, t1_us)) and write them to ``target``; returns a summary."""
+    """Read ``source`` (events in [t0_us, t1_us)) and write them to ``target``; returns a summary.
+
+    An existing ``target`` is refused unless ``force`` (then replaced atomically)."""
     source, target = Path(source), Path(target)
     if source.resolve() == target.resolve():
         raise ValueError(f"convert would overwrite its input {source}; choose another output")
+    if target.is_dir():
+        raise ValueError(f"{target} is a folder; name the output file")
+    if target.exists() and not force:
+        raise ValueError(f"{target} exists; choose another output or pass --force to replace it")
     recording = read_recording(source, from_format, t0_us=t0_us, t1_us=t1_us, progress=progress)
     write_events(target, recording.events, to_format)
     return {

@@ -15,7 +15,7 @@ import pandas as pd
 
 from .._atomic import atomic_path
 from ..errors import DataFileError
-from ._common import sensor_extent
+from ._common import header_size, sensor_extent
 
 __all__ = ["read_dat", "read_dat_bbox", "write_dat"]
 
@@ -59,8 +59,9 @@ def read_dat(path: str | os.PathLike, width: int | None = None, height: int | No
     records = np.frombuffer(body, _RECORD)
     packed = records["data"].astype(np.int64)
     x, y, p = packed & 0x3FFF, (packed >> 14) & 0x3FFF, (packed >> 28) & 1
-    w = sensor_extent(x, width, fields.get("width"))
-    h = sensor_extent(y, height, fields.get("height"))
+    stated = {k: header_size(path, k.capitalize(), fields[k]) for k in ("width", "height") if k in fields}
+    w = sensor_extent(x, width, stated.get("width"))
+    h = sensor_extent(y, height, stated.get("height"))
     return x.astype(np.uint16), y.astype(np.uint16), records["t"].astype(np.int64), p.astype(np.int8), w, h
 
 

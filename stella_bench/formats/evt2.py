@@ -17,31 +17,56 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["decode_evt2", "decode_evt21", "encode_evt2", "evt21_words"]
+__all__ = ["decode_evt2", "decode_evt21", "encode_evt2", "evt21_words", "new_state"]
+
+
+# The decoder state (int64): [have, time_high, then what a real stream does not hold, counted from
+# the first TIME_HIGH on (see `stella_bench.formats.plausibility`): reserved words, coordinates
+# beyond the sensor, TIME_HIGH jumps].
+HAVE, HIGH, RESERVED, OUTSIDE, JUMPS = range(5)
+#: The types an EVT 2.0 / 2.1 stream uses; any other is reserved.
+KNOWN_TYPES = (0x0, 0x1, 0x8, 0xA, 0xE, 0xF)
+#: A TIME_HIGH (units of 64 us) that moves more than this forward (1 s) or backward (1 ms) is a
+#: jump: a camera sends one every 64 us even when nothing moves. These formats have no loop.
+JUMP_FORWARD = 15_625
+JUMP_BACK = 16
+
+
+def new_state() -> np.ndarray:
+    """A fresh decoder state for `decode_evt2` and `decode_evt21`."""
+    return np.zeros(5, np.int64)
 
 
 def _time_high(types: np.ndarray, payload: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The TIME_HIGH in effect at each word (-1 before any) and whether one is; updates ``state``
-    ([have, time_high])."""
+    (the time and the reserved-word and jump counts)."""
     is_th = types == 8
     index = np.arange(len(types))
     last = np.maximum.accumulate(np.where(is_th, index, -1))
-    initial = state[1] if state[0] else -1
+    initial = state[HIGH] if state[HAVE] else -1
     high = np.where(last >= 0, payload[np.maximum(last, 0)], initial)
+    timed = high >= 0
     if is_th.any():
-        state[0], state[1] = 1, payload[is_th][-1]
-    return high, high >= 0
+        th = payload[is_th]
+        previous = np.concatenate([[state[HIGH] if state[HAVE] else th[0]], th[:-1]])
+        step = th - previous
+        state[JUMPS] += int(((step > JUMP_FORWARD) | (step < -JUMP_BACK)).sum())
+        state[HAVE], state[HIGH] = 1, th[-1]
+    state[RESERVED] += int((~np.isin(types, KNOWN_TYPES) & timed).sum())
+    return high, timed
 
 
 def decode_evt2(words: np.ndarray, state: np.ndarray, width: int, height: int):
-    """Decode uint32 EVT 2.0 words; ``state`` is [have, time_high] (int64, updated)."""
+    """Decode uint32 EVT 2.0 words; ``state`` from `new_state` (updated)."""
     w = np.asarray(words, np.uint32).astype(np.int64)
     types = w >> 28
     high, timed = _time_high(types, w & 0x0FFFFFFF, state)
     lsb = (w >> 22) & 0x3F
     cd = ((types == 0) | (types == 1)) & timed
     x, y = (w >> 11) & 0x7FF, w & 0x7FF
-    cd &= (x < width) & (y < height)
+    inside = (x < width) & (y < height)
+    state[OUTSIDE] += int((cd & ~inside).sum())
+    cd &= inside
     events = (
         x[cd].astype(np.uint16),
         y[cd].astype(np.uint16),
@@ -62,7 +87,7 @@ def evt21_words(raw: np.ndarray, endianness: str) -> np.ndarray:
 
 
 def decode_evt21(words: np.ndarray, state: np.ndarray, width: int, height: int):
-    """Decode uint64 EVT 2.1 words (from `evt21_words`); ``state`` is [have, time_high]."""
+    """Decode uint64 EVT 2.1 words (from `evt21_words`); ``state`` from `new_state` (updated)."""
     w = np.asarray(words, np.uint64)
     upper = (w >> np.uint64(32)).astype(np.int64)
     mask = (w & np.uint64(0xFFFFFFFF)).astype(np.int64)
@@ -70,6 +95,8 @@ def decode_evt21(words: np.ndarray, state: np.ndarray, width: int, height: int):
     high, timed = _time_high(types, upper & 0x0FFFFFFF, state)
     t = (high << 6) | ((upper >> 22) & 0x3F)
     vec = np.flatnonzero(((types == 0) | (types == 1)) & timed)
+    group_x, group_y = (upper[vec] >> 11) & 0x7FF, upper[vec] & 0x7FF
+    state[OUTSIDE] += int(((group_x >= width) | (group_y >= height)).sum())
     hit = (mask[vec, None] >> np.arange(32)) & 1
     row, bit = np.nonzero(hit)
     word = vec[row]

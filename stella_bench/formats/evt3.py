@@ -33,8 +33,17 @@ import numpy as np
 
 __all__ = ["Evt3State", "decode", "decode_numpy", "encode"]
 
-# State vector indices (int64): carried from one chunk to the next.
-HAVE, HIGH, LOW, LOOPS, Y, CD, BASE, POL = range(8)
+# State vector indices (int64): carried from one chunk to the next. The last three count what a
+# real stream does not hold (see `stella_bench.formats.plausibility`), from the first TIME_HIGH on:
+# words of a reserved type, coordinates beyond the sensor, and TIME_HIGH jumps.
+HAVE, HIGH, LOW, LOOPS, Y, CD, BASE, POL, RESERVED, OUTSIDE, JUMPS = range(11)
+#: Types no EVT 3.0 stream uses.
+RESERVED_TYPES = (0x9, 0xB, 0xC, 0xD)
+#: A TIME_HIGH that moves more than this forward (units of 4096 us: about 1 s) or more than
+#: `JUMP_BACK` backward (a loop at 2^24 us is a step of +1 modulo 4096) is a jump. A camera sends a
+#: TIME_HIGH every few us even when the scene is still, so real streams step by 0 or 1.
+JUMP_FORWARD = 256
+JUMP_BACK = 16
 
 
 @dataclass
@@ -45,7 +54,11 @@ class Evt3State:
 
     @classmethod
     def new(cls) -> Evt3State:
-        return cls(np.zeros(8, np.int64))
+        return cls(np.zeros(11, np.int64))
+
+    def anomalies(self) -> tuple[int, int, int]:
+        """(reserved words, coordinates outside the sensor, time jumps) decoded so far."""
+        return int(self.values[RESERVED]), int(self.values[OUTSIDE]), int(self.values[JUMPS])
 
 
 @numba.njit(cache=True)
@@ -54,6 +67,7 @@ def _decode_kernel(words, start, state, width, height, x, y, t, p, n, trig, m): 
     early, before the word that could overflow a buffer. Returns (n, m, the next word)."""
     have, high, low, loops = state[0], state[1], state[2], state[3]
     cy, cd, base, pol = state[4], state[5], state[6], state[7]
+    reserved, outside, jumps = state[8], state[9], state[10]
     cap, trig_cap = len(t), len(trig)
     i = start
     while i < len(words):
@@ -69,17 +83,25 @@ def _decode_kernel(words, start, state, width, height, x, y, t, p, n, trig, m): 
             break
         if typ == 0xA and m >= trig_cap:
             break
+        if typ == 9 or typ == 0xB or typ == 0xC or typ == 0xD:
+            reserved += 1
         if typ == 0 or typ == 1:
             cy = c & 0x7FF
             cd = 1 if typ == 0 else 0
+            if typ == 0 and cy >= height:
+                outside += 1
         elif typ == 2:
             xx = c & 0x7FF
+            if xx >= width:
+                outside += 1
             if cd == 1 and cy < height and xx < width:
                 x[n], y[n], p[n] = xx, cy, (c >> 11) & 1
                 t[n] = (loops << 24) | (high << 12) | low
                 n += 1
         elif typ == 3:
             base, pol = c & 0x7FF, (c >> 11) & 1
+            if base >= width:
+                outside += 1
         elif typ == 4 or typ == 5:
             bits = 12 if typ == 4 else 8
             if cd == 1 and cy < height:
@@ -92,6 +114,9 @@ def _decode_kernel(words, start, state, width, height, x, y, t, p, n, trig, m): 
         elif typ == 6:
             low = c
         elif typ == 8:
+            step = (c - high) & 0xFFF
+            if JUMP_FORWARD < step < 4096 - JUMP_BACK:
+                jumps += 1
             if high >= 2048 + c:
                 loops += 1
             if c != high:
@@ -105,6 +130,7 @@ def _decode_kernel(words, start, state, width, height, x, y, t, p, n, trig, m): 
         i += 1
     state[0], state[1], state[2], state[3] = have, high, low, loops
     state[4], state[5], state[6], state[7] = cy, cd, base, pol
+    state[8], state[9], state[10] = reserved, outside, jumps
     return n, m, i
 
 
@@ -170,6 +196,14 @@ def decode_numpy(words: np.ndarray, state: Evt3State, width: int, height: int):
     is_th = typ == 8
     th = c[is_th]
     previous = np.concatenate([[s[HIGH]], th[:-1]])
+    # What a real stream does not hold, counted as the kernel counts it.
+    s[RESERVED] += int(np.isin(typ, RESERVED_TYPES).sum())
+    coord = c & 0x7FF
+    s[OUTSIDE] += int(
+        (((typ == 0) & (coord >= height)) | (((typ == 2) | (typ == 3)) & (coord >= width))).sum()
+    )
+    th_step = (th - previous) & 0xFFF
+    s[JUMPS] += int(((th_step > JUMP_FORWARD) & (th_step < 4096 - JUMP_BACK)).sum())
     th_loops = s[LOOPS] + np.cumsum(previous >= 2048 + th)
     changed = np.zeros(len(typ), bool)
     changed[np.flatnonzero(is_th)[th != previous]] = True

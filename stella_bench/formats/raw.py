@@ -14,6 +14,7 @@ import numpy as np
 from .._atomic import atomic_path
 from ..errors import DataFileError
 from . import evt2, evt3
+from .plausibility import check_stream, warn_anomalies
 from .raw_header import RawHeader, raw_header_text, read_raw_header
 
 __all__ = ["CHUNK_BYTES", "RawChunk", "iter_raw", "write_raw"]
@@ -34,15 +35,29 @@ class RawChunk:
 
 
 def _decoder(evt: str, header: RawHeader, numpy_only: bool):
+    """(decode(bytes) -> (columns, triggers), anomalies() -> counts so far) for ``evt``."""
     if evt == "3.0":
         state = evt3.Evt3State.new()
         decode = evt3.decode_numpy if numpy_only else evt3.decode
-        return lambda raw: decode(np.frombuffer(raw, "<u2"), state, header.width, header.height)
-    state = np.zeros(2, np.int64)
+        return (
+            lambda raw: decode(np.frombuffer(raw, "<u2"), state, header.width, header.height),
+            state.anomalies,
+        )
+    state = evt2.new_state()
+
+    def anomalies() -> tuple[int, int, int]:
+        return int(state[evt2.RESERVED]), int(state[evt2.OUTSIDE]), int(state[evt2.JUMPS])
+
     if evt == "2.0":
-        return lambda raw: evt2.decode_evt2(np.frombuffer(raw, "<u4"), state, header.width, header.height)
-    return lambda raw: evt2.decode_evt21(
-        evt2.evt21_words(np.frombuffer(raw, "<u4"), header.endianness), state, header.width, header.height
+        return (
+            lambda raw: evt2.decode_evt2(np.frombuffer(raw, "<u4"), state, header.width, header.height),
+            anomalies,
+        )
+    return (
+        lambda raw: evt2.decode_evt21(
+            evt2.evt21_words(np.frombuffer(raw, "<u4"), header.endianness), state, header.width, header.height
+        ),
+        anomalies,
     )
 
 
@@ -72,17 +87,24 @@ def iter_raw(
         )
     word = _WORD_BYTES[evt]
     chunk_bytes = max(word, chunk_bytes // word * word)
-    decode = _decoder(evt, header, numpy_only)
+    decode, anomalies = _decoder(evt, header, numpy_only)
 
     def chunks() -> Iterator[RawChunk]:
-        n_events = 0
+        n_events = n_words = 0
+        t_last = None
         with open(path, "rb") as f:
             f.seek(header.data_offset)
             while block := f.read(chunk_bytes):
                 whole = len(block) // word * word
                 if whole:
                     (x, y, t, p), triggers = decode(block[:whole])
+                    n_words += whole // word
                     n_events += len(t)
+                    t_last = int(t.max()) if len(t) else t_last
+                    # Noise with a valid header is refused here, before its events are yielded.
+                    check_stream(
+                        path, evt, anomalies(), n_words, n_events, t_last, header.width, header.height
+                    )
                     yield RawChunk(x, y, t, p, triggers)
                 if whole < len(block):
                     raise DataFileError(
@@ -91,6 +113,7 @@ def iter_raw(
                         f"{8 * word}-bit word "
                         f"({n_events:,} events decoded before the damage)",
                     )
+        warn_anomalies(path, evt, anomalies(), n_words, header.width, header.height)
 
     return header, chunks()
 

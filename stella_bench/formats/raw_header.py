@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import DataFileError
+from ._common import header_size
 
 __all__ = ["DEFAULT_GEOMETRY", "RawHeader", "read_raw_header"]
 
@@ -85,11 +86,15 @@ def read_raw_header(path: str | Path, width: int | None = None, height: int | No
     evt = _evt_version(fields, format_name)
     geometry = (None, None)
     if "width" in options and "height" in options:
-        geometry = (int(options["width"]), int(options["height"]))
+        geometry = (
+            header_size(path, "format width", options["width"]),
+            header_size(path, "format height", options["height"]),
+        )
     elif "geometry" in fields:
         w, sep, h = fields["geometry"].lower().partition("x")
-        if sep and w.strip().isdigit() and h.strip().isdigit():
-            geometry = (int(w), int(h))
+        if not sep:
+            raise DataFileError(path, f"header field geometry = {fields['geometry']!r} is not WIDTHxHEIGHT")
+        geometry = (header_size(path, "geometry width", w), header_size(path, "geometry height", h))
     if geometry[0] is None:
         geometry = DEFAULT_GEOMETRY
     endianness = options.get("endianness", "legacy").lower()

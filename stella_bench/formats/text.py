@@ -14,24 +14,33 @@ import pandas as pd
 from .._atomic import atomic_path
 from .._npz import save_npz
 from ..errors import DataFileError
-from ._common import span_mask
+from ._common import integer_column, span_mask
 
 __all__ = ["read_csv_events", "read_npz_events", "write_csv_events", "write_npz_events"]
 
 _COLUMNS = ("x", "y", "t", "p")
 
 
-def _columns(path: Path, get) -> tuple[np.ndarray, ...]:
-    out = []
+def _columns(path: Path, get, first_line: int | None = None) -> tuple[np.ndarray, ...]:
+    """x, y, t, p checked value by value (an empty cell, a word, NaN, a negative or fractional
+    coordinate, a time beyond int64 is refused, naming the line of a CSV or the index in an NPZ)."""
+    raw = []
     for name in _COLUMNS:
         value = get(name)
         if value is None:
             raise DataFileError(path, f"has no column {name!r} (events need x, y, t, p)")
-        out.append(np.asarray(value))
-    x, y, t, p = out
-    if not (len(x) == len(y) == len(t) == len(p)):
-        raise DataFileError(path, f"has columns of different lengths {[len(c) for c in out]}")
-    return x, y, t.astype(np.int64), (p > 0).astype(np.int8)
+        raw.append(np.asarray(value))
+    if len({len(c) for c in raw}) > 1:
+        raise DataFileError(path, f"has columns of different lengths {[len(c) for c in raw]}")
+    x = integer_column(path, "x", raw[0], low=0, high=65536, first_line=first_line)
+    y = integer_column(path, "y", raw[1], low=0, high=65536, first_line=first_line)
+    t = integer_column(path, "t", raw[2], first_line=first_line)
+    p = raw[3]
+    if p.dtype.kind not in "iub":  # any number > 0 is ON (also -1/+1 files); an empty cell is neither
+        p = pd.to_numeric(pd.Series(p), errors="coerce").to_numpy(np.float64)
+        if not np.isfinite(p).all():
+            integer_column(path, "p", raw[3], first_line=first_line)  # raises, naming the cell
+    return x.astype(np.uint16), y.astype(np.uint16), t, (p > 0).astype(np.int8)
 
 
 def read_csv_events(
@@ -43,9 +52,13 @@ def read_csv_events(
     parts = []
     try:
         with pd.read_csv(path, chunksize=1_000_000) as reader:
+            line = 2  # of the block's first row: the header is line 1 (blank lines are skipped)
             for block in reader:
                 block.columns = [str(c).strip().lower() for c in block.columns]
-                columns = _columns(path, lambda n, b=block: b[n].to_numpy() if n in b.columns else None)
+                columns = _columns(
+                    path, lambda n, b=block: b[n].to_numpy() if n in b.columns else None, first_line=line
+                )
+                line += len(block)
                 keep = span_mask(columns[2], t0_us, t1_us)
                 parts.append(tuple(c[keep] for c in columns))
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:

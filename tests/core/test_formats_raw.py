@@ -18,6 +18,7 @@ from stella_bench.formats import (
     read_recording,
     write_events,
 )
+from stella_bench.formats.plausibility import RawAnomalyWarning
 from stella_bench.formats.raw import iter_raw
 from stella_bench.formats.raw_header import read_raw_header
 
@@ -95,7 +96,8 @@ def test_time_high_changes_reset_time_low_and_repeats_do_not(tmp_path):
 
 def test_a_loop_past_2_24_us_is_counted_by_the_half_range_rule(tmp_path):
     words = [th(4095), addr_y(0), addr_x(1), th(0), addr_x(2), th(2047), addr_x(3), th(0), addr_x(4)]
-    events, _ = decoded(tmp_path, words)
+    with pytest.warns(RawAnomalyWarning, match="2 jumps of the time base in 9 words"):  # 0->2047->0
+        events, _ = decoded(tmp_path, words)
     # 4095 -> 0 is a loop (4095 >= 2048 + 0); 2047 -> 0 is a small backward step, taken literally
     # (events come out sorted by time).
     expected = [4095 * 4096, 1 << 24, (1 << 24) + 2047 * 4096, 1 << 24]
@@ -109,7 +111,8 @@ def test_a_small_backward_time_high_step_is_taken_literally(tmp_path):
 
 def test_triggers_are_separate_and_out_of_sensor_or_em_events_dropped(tmp_path):
     words = [th(2), tl(9), 0xA000 | (3 << 8) | 1, addr_y(5), addr_x(70), addr_x(8), 0x1000 | 5, addr_x(9)]
-    events, triggers = decoded(tmp_path, words)
+    with pytest.warns(RawAnomalyWarning, match="1 coordinates outside the header's 64 x 32 px"):
+        events, triggers = decoded(tmp_path, words)
     assert events == [(8, 5, 2 * 4096 + 9, 1)]  # x = 70 is off the 64 px sensor; after the EM row, none
     assert triggers == [[2 * 4096 + 9, 3, 1]]
 
@@ -133,16 +136,18 @@ def test_chunks_carry_the_decoder_state(tmp_path):
 def test_the_numpy_path_equals_the_numba_kernel_on_any_words(words):
     words = np.array([th(7), *words], np.uint16)
     for cut in (len(words), len(words) // 2):  # also across a chunk boundary
-        out = []
+        out, states = [], []
         for decode in (evt3.decode, evt3.decode_numpy):
             state = evt3.Evt3State.new()
             first, trig_a = decode(words[:cut], state, W, H)
             second, trig_b = decode(words[cut:], state, W, H)
+            states.append(state.anomalies())
             out.append(
                 [np.concatenate([a, b]) for a, b in zip(first, second, strict=True)] + [trig_a, trig_b]
             )
         for a, b in zip(*out, strict=True):
             assert np.array_equal(a, b)
+        assert states[0] == states[1]  # the anomaly counts too
 
 
 def test_the_writer_emits_aligned_triplets_single_addr_x_and_every_time_high(tmp_path):
