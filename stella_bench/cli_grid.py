@@ -18,7 +18,7 @@ from .leaderboard import (
     write_leaderboard,
 )
 from .plugin_spec import parse_plugin_sets
-from .runner import SPLIT_CHOICES, check_run_options, plan_grid, resolve_names, run_grid
+from .runner import SPLIT_CHOICES, check_run_options, data_faults, plan_grid, resolve_names, run_grid
 
 __all__ = ["add_grid_commands"]
 
@@ -64,6 +64,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         split=args.split,
         n_sequences=args.sequences,
         force=args.force,
+        keep_failed=args.keep_failed,
+        verify=args.verify,
+        progress=_progress(),
     )
     print(
         f"{len(plan.cell_paths)} cells ({_count(len(plan.sequences), 'sequence')} x "
@@ -74,6 +77,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     statuses = run_grid(plan, progress=_progress(), **_run_options(args))
     _print_statuses(statuses, Path(args.out))
+    faults = data_faults(plan)
+    for fault in faults:  # the data, not a plugin: the run's numbers would not mean anything
+        print(f"stella-bench: error: {fault}", file=sys.stderr)
+    if faults:
+        return 2
     print(f"next: stella-bench leaderboard {args.out} --out DIR --split {args.split}")
     return 0
 
@@ -213,6 +221,16 @@ def add_grid_commands(sub) -> None:
     p.add_argument("--trackers", default="all", help="comma-separated names or module:Class, or all")
     p.add_argument(
         "--force", action="store_true", help="redo stored results; take over another data set's folder"
+    )
+    p.add_argument(
+        "--keep-failed",
+        action="store_true",
+        help="reuse stored failed, timed-out and invalid cells (by default they run again)",
+    )
+    p.add_argument(
+        "--verify",
+        action="store_true",
+        help="hash every sequence file against the manifest (by default only new or changed ones)",
     )
     _add_run_options(p)
     p.set_defaults(func=_cmd_run)

@@ -75,12 +75,30 @@ def _worker_main(conn, parent_pid: int) -> None:  # pragma: no cover - runs in t
             return
         try:
             result = execute(task)["status"]
-        except BaseException as exc:  # the store itself failed (disk full, ...): report, go on
-            result = f"error: {type(exc).__name__}: {exc}"
+        except BaseException as exc:  # the store itself failed (disk full, ...): the parent stops
+            result = store_error(exc)
         try:
             conn.send(result)
         except (BrokenPipeError, OSError):
             return
+
+
+def store_error(exc: BaseException) -> tuple:
+    """What a worker reports when a task could not store its result (a plugin's failures are
+    stored, so this is the disk: full, read-only, ...): enough for the parent to raise it again."""
+    if isinstance(exc, OSError):
+        return ("store-error", exc.errno, exc.strerror or str(exc), exc.filename)
+    return ("store-error", None, f"{type(exc).__name__}: {exc}", None)
+
+
+def raise_store_error(status: Any) -> None:
+    """Raise the `store_error` a worker sent (a run cannot go on when results cannot be written)."""
+    if not isinstance(status, tuple):
+        return
+    _, code, reason, filename = status
+    if code is None and filename is None:
+        raise RuntimeError(f"a worker could not store its result: {reason}")
+    raise OSError(code, reason, filename)
 
 
 class _Worker:
@@ -173,6 +191,7 @@ def run_local(
                         pool[i] = _Worker(ctx)
                     else:
                         worker.task = None
+                        raise_store_error(status)
                 elif timeout_s is not None and time.monotonic() - worker.started > timeout_s:
                     worker.stop(kill=True)
                     record_timeout(task, timeout_s)
@@ -197,7 +216,7 @@ def _execute_with_deadline(
         try:
             result["status"] = execute(task)["status"]
         except BaseException as exc:
-            result["status"] = f"error: {type(exc).__name__}: {exc}"
+            result["status"] = store_error(exc)
 
     thread = threading.Thread(target=target, daemon=True)
     thread.start()
@@ -270,7 +289,9 @@ def run_dask(
             future = client.submit(_execute_with_deadline, task, timeout_s, *deps, key=f"cell-{_key(task)}")
             submitted[future] = task
         for future in as_completed(list(submitted)):
-            on_done(submitted[future], future.result())
+            status = future.result()
+            raise_store_error(status)
+            on_done(submitted[future], status)
 
 
 def _key(task) -> str:

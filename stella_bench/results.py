@@ -29,6 +29,7 @@ import os
 import re
 import secrets
 import shutil
+import zipfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -48,16 +49,20 @@ __all__ = [
     "ResultsStore",
     "commit_folder",
     "digest",
+    "file_digests",
     "iter_cells",
     "json_safe",
     "read_json",
     "read_table_npz",
+    "stored_problem",
     "write_json",
     "write_table_npz",
 ]
 
 STORE_FORMAT = 1
 STORE_FILE = "store.json"
+#: Size, modification time and sha256 of each sequence file when this folder last hashed it.
+VERIFIED_FILE = "verified.json"
 #: A cell's outcome: scored, the plugin raised, it ran past the timeout, or its output failed the schema.
 STATUSES = ("ok", "failed", "timeout", "invalid")
 _LABEL_CHARS = re.compile(r"[^A-Za-z0-9._=,\[\]-]+")
@@ -123,6 +128,46 @@ def read_table_npz(path: Path) -> pd.DataFrame:
             else:
                 out[name] = data[name]
     return pd.DataFrame(out, columns=columns)
+
+
+def file_digests(folder: Path) -> dict[str, str]:
+    """sha256 of every file in a result folder being written (its record lists them, so a stored
+    result that was damaged later is found and made again)."""
+    return {p.name: sha256_file(p) for p in sorted(Path(folder).iterdir()) if p.is_file()}
+
+
+def stored_problem(folder: Path, record_name: str) -> str | None:
+    """Why the result stored in ``folder`` cannot be reused (None: it can).
+
+    Its record (``cell.json`` or ``detection.json``) must parse, name a known status and list the
+    sha256 of the other files, each of which must match. A record written before checksums were
+    kept is checked by reading its files instead."""
+    try:
+        record = read_json(folder / record_name)
+    except DataFileError as exc:
+        return f"{record_name} {exc.problem}"
+    if not isinstance(record, dict) or record.get("status") not in STATUSES:
+        return f"{record_name} names no known status"
+    files = record.get("files")
+    if isinstance(files, dict):
+        for name, expected in files.items():
+            path = folder / name
+            if not path.is_file():
+                return f"{name} is missing"
+            if sha256_file(path) != expected:
+                return f"{name} does not match its sha256 in {record_name}"
+        return None
+    try:  # no checksums: every file must at least be readable
+        for path in folder.iterdir():
+            if path.suffix == ".json":
+                read_json(path)
+            elif path.suffix == ".npz":
+                with np.load(path, allow_pickle=False) as data:
+                    for key in data.files:
+                        data[key]
+    except (DataFileError, OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        return f"{path.name} cannot be read ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+    return None
 
 
 def commit_folder(final: Path, write: Callable[[Path], None], *, replace: bool = False) -> bool:
@@ -244,6 +289,49 @@ class ResultsStore:
         key = digest(self.cell_identity(sequence, detector, tracker, scoring))
         name = f"{_safe(detector.label)}+{_safe(tracker.label)}-{key}"
         return self.root / "cells" / _safe(sequence) / name
+
+    # --- the data it reads ----------------------------------------------------------------------
+
+    def check_sequences(self, dataset, entries, *, verify: bool = False, progress: bool = False) -> int:
+        """Refuse to run on a sequence file that is not the one the manifest lists.
+
+        A file is hashed and compared with the manifest's sha256 the first time this results folder
+        sees it, and again whenever its size or modification time differs from what was recorded
+        then (in ``verified.json``), or always with ``verify``. Returns how many files were hashed.
+
+        Raises
+        ------
+        DataFileError
+            Naming a file that is missing or whose sha256 differs from the manifest's.
+        """
+        from tqdm.auto import tqdm
+
+        record_path = self.root / VERIFIED_FILE
+        known = read_json(record_path) if record_path.is_file() else {}
+        todo = []
+        for entry in entries:
+            path = dataset.file_path(entry)
+            if not path.is_file():
+                raise DataFileError(path, "is missing (the manifest lists it); regenerate or restore it")
+            stat = path.stat()
+            stamp = {"size": stat.st_size, "mtime_ns": stat.st_mtime_ns, "sha256": entry.sha256}
+            if verify or known.get(entry.file) != stamp:
+                todo.append((entry, path, stamp))
+        total = sum(stamp["size"] for *_, stamp in todo)
+        with tqdm(
+            total=total, unit="B", unit_scale=True, desc="check sequences", disable=not progress
+        ) as bar:
+            for entry, path, stamp in todo:
+                if sha256_file(path, progress=bar.update) != entry.sha256:
+                    raise DataFileError(
+                        path,
+                        "does not match its sha256 in the manifest: it changed after the data set was "
+                        "made (`stella-bench verify` lists every such file); regenerate or restore it",
+                    )
+                known[entry.file] = stamp
+        if todo:
+            write_json(record_path, known)
+        return len(todo)
 
     # --- housekeeping ---------------------------------------------------------------------------
 

@@ -8,6 +8,7 @@ stage: it runs once per (sequence, detector, parameters) and every tracker reuse
 from __future__ import annotations
 
 import os
+import warnings
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,15 +21,17 @@ from .dataset import open_dataset
 from .executors import check_executor, run_dask, run_local
 from .plugin_spec import PluginSpec, resolve_plugin
 from .registry import DETECTORS, TRACKERS
-from .results import ResultsStore, read_json
+from .results import ResultsStore, read_json, stored_problem
 from .schema import SPLITS
-from .tasks import CELL_FILE, DETECTION_FILE, DetectTask, TrackTask
+from .tasks import CELL_FILE, DATA_STAGE, DETECTION_FILE, DetectTask, TrackTask
 
 __all__ = [
     "DEFAULT_SCORING",
     "GridPlan",
+    "StoredResultWarning",
     "available_names",
     "check_run_options",
+    "data_faults",
     "plan_grid",
     "resolve_names",
     "run_grid",
@@ -88,6 +91,9 @@ def plan_grid(
     n_sequences: int | None = None,
     force: bool = False,
     scoring: dict[str, Any] | None = None,
+    keep_failed: bool = False,
+    verify: bool = False,
+    progress: bool = False,
 ) -> GridPlan:
     """The tasks that make the grid's missing results (all of them with ``force``).
 
@@ -103,6 +109,13 @@ def plan_grid(
         Only the first n sequences of the split (in manifest order).
     force : bool
         Redo every result, and take over a results folder of another data set.
+    keep_failed : bool
+        Reuse stored results that failed, timed out or were invalid (by default they run again:
+        the fault may have been fixed). A damaged stored result always runs again, with a
+        `StoredResultWarning`.
+    verify : bool
+        Hash every sequence file against the manifest, not only new or changed ones
+        (`ResultsStore.check_sequences`).
     """
     check_choice("split", split, SPLIT_CHOICES)
     if n_sequences is not None and (
@@ -116,6 +129,7 @@ def plan_grid(
         raise ValueError(f"data set {dataset.manifest.name!r} has no sequence in split {split!r}")
     entries = entries[:n_sequences]
     store = ResultsStore(out, dataset_dir, force=force)
+    store.check_sequences(dataset, entries, verify=verify, progress=progress)
     ds = {"name": store.dataset_name, "manifest_sha256": store.manifest_sha256}
     plan = GridPlan(store, [], [], [], sequences=[e.name for e in entries])
     for entry in entries:
@@ -125,7 +139,7 @@ def plan_grid(
             for trk in trackers:
                 cell_path = store.cell_path(entry.name, det, trk, scoring)
                 plan.cell_paths.append(cell_path)
-                if not force and (cell_path / CELL_FILE).is_file():
+                if not force and _reusable(cell_path, CELL_FILE, keep_failed):
                     plan.n_cached_cells += 1
                     continue
                 det_needed = True
@@ -140,12 +154,12 @@ def plan_grid(
                         str(det_path),
                         str(cell_path),
                         scoring,
-                        replace=force,
+                        replace=force or cell_path.exists(),  # a failed or damaged result goes
                     )
                 )
             if not det_needed:
                 continue
-            if not force and (det_path / DETECTION_FILE).is_file():
+            if not force and _reusable(det_path, DETECTION_FILE, keep_failed):
                 plan.n_cached_detections += 1
             else:
                 plan.detections.append(
@@ -156,10 +170,43 @@ def plan_grid(
                         entry.split,
                         det,
                         str(det_path),
-                        replace=force,
+                        replace=force or det_path.exists(),
                     )
                 )
     return plan
+
+
+class StoredResultWarning(UserWarning):
+    """A stored result was damaged (a file changed or unreadable) and is made again."""
+
+
+def _reusable(folder: Path, record_name: str, keep_failed: bool) -> bool:
+    """Whether the result stored in ``folder`` stands: intact, and ok (or any status with
+    ``keep_failed``). A damaged one is reported with a `StoredResultWarning`."""
+    if not (folder / record_name).is_file():
+        return False
+    problem = stored_problem(folder, record_name)
+    if problem is not None:
+        warnings.warn(f"{folder}: {problem}; running it again", StoredResultWarning, stacklevel=3)
+        return False
+    return keep_failed or read_json(folder / record_name)["status"] == "ok"
+
+
+def data_faults(plan: GridPlan) -> list[str]:
+    """The distinct errors of the plan's cells that came from reading the data set, not from a
+    plugin (a file unreadable, unsorted, out of range): each names the file."""
+    faults = []
+    for path in plan.cell_paths:
+        cell = path / CELL_FILE
+        if not cell.is_file():
+            continue
+        record = read_json(cell)
+        error = record.get("error") or {}
+        if record.get("status") != "ok" and error.get("stage") == DATA_STAGE:
+            message = error.get("message") or error.get("type") or "unreadable"
+            if message not in faults:
+                faults.append(message)
+    return faults
 
 
 def check_run_options(

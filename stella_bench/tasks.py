@@ -25,13 +25,16 @@ from .dataset import open_dataset
 from .errors import InvalidOutputError
 from .plugin_spec import PluginSpec
 from .plugins import Detector, Tracker, checked_output
-from .results import commit_folder, read_json, read_table_npz, write_json, write_table_npz
+from .results import commit_folder, file_digests, read_json, read_table_npz, write_json, write_table_npz
 from .schema import validate_clusters, validate_tracks
 
-__all__ = ["DetectTask", "TrackTask", "execute", "record_timeout"]
+__all__ = ["DATA_STAGE", "DetectTask", "TrackTask", "execute", "record_timeout"]
 
 DETECTION_FILE = "detection.json"
 CELL_FILE = "cell.json"
+#: The stage of an error raised while reading the data set (not a plugin's fault): `run` reports
+#: such a failure and exits non-zero, naming the file.
+DATA_STAGE = "data"
 
 
 @dataclass(frozen=True)
@@ -146,12 +149,13 @@ def _run_detection(task: DetectTask) -> dict[str, Any]:
     record = _detection_record(task)
     clusters = None
     n_events = 0
-    stage = "loading"
+    stage = DATA_STAGE
     try:
         dataset = open_dataset(task.dataset_dir)
         with dataset.open(task.sequence) as seq:
             events = seq.events()
         n_events = len(events)
+        stage = "loading"
         detector = task.detector.instantiate()
         stage = "detection"
         with _Stage() as timing:
@@ -169,6 +173,7 @@ def _run_detection(task: DetectTask) -> dict[str, Any]:
     def write(folder: Path) -> None:
         if clusters is not None:
             write_table_npz(folder / "clusters.npz", clusters)
+        record["files"] = file_digests(folder)
         write_json(folder / DETECTION_FILE, record)
 
     commit_folder(Path(task.path), write, replace=task.replace)
@@ -204,18 +209,21 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
     tracks = scores = None
     if detection["status"] != "ok":
         error = dict(detection.get("error") or {"message": f"detection {detection['status']}"})
-        error["stage"] = "detection"
+        if error.get("stage") != DATA_STAGE:  # a fault of the data stays one: run exits non-zero
+            error["stage"] = "detection"
         record.update(status=detection["status"], error=error)
     else:
         stage = "loading"
         try:
             clusters = read_table_npz(Path(task.detection_path) / "clusters.npz")
+            stage = DATA_STAGE
             dataset = open_dataset(task.dataset_dir)
             with dataset.open(task.sequence) as seq:
                 events = seq.events()
                 gt = seq.ground_truth()
                 peak = seq.attrs.get("peak_velocity_px_s")
                 record["disc_rate_hz"] = _rotation_rate_hz(seq.attrs)
+            stage = "loading"
             tracker = task.tracker.instantiate()
             stage = "tracking"
             with _Stage() as timing:
@@ -243,6 +251,7 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
         if scores is not None:
             save_scores(folder / "scores.npz", scores)
             write_json(folder / "metrics.json", scores.metrics)
+        record["files"] = file_digests(folder)
         write_json(folder / CELL_FILE, record)
 
     commit_folder(Path(task.path), write, replace=task.replace)

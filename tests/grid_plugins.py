@@ -31,6 +31,22 @@ class FailingTracker(Tracker):
         raise RuntimeError("this tracker always fails")
 
 
+class FlakyTracker(Tracker):
+    """Fails while the file named by $STELLA_TEST_FLAKY exists (a fault that gets fixed), else
+    returns no tracks."""
+
+    name = "flaky"
+    Params = NoParams
+
+    def _track(self, clusters, events):
+        flag = os.environ.get("STELLA_TEST_FLAKY", "")
+        if flag and os.path.exists(flag):
+            raise RuntimeError("flaky: the fault is still there")
+        return pd.DataFrame({c: np.empty(0) for c in ("track_id", "t", "x", "y", "u", "v")}).astype(
+            {"track_id": np.int64}
+        )
+
+
 class HangingTracker(Tracker):
     name = "hanging"
     Params = SleepParams
