@@ -64,8 +64,18 @@ def _one_thread_per_worker() -> Iterator[None]:
                 os.environ[var] = value
 
 
+_READY = "ready"
+_READY_TIMEOUT_S = 120.0
+
+
 def _worker_main(conn, parent_pid: int) -> None:  # pragma: no cover - runs in the child process
     init_worker(parent_pid)
+    import stella_bench.metrics  # noqa: F401 - imported before the first task, so its clock starts clean
+
+    try:
+        conn.send(_READY)
+    except (BrokenPipeError, OSError):
+        return
     while True:
         try:
             task = conn.recv()
@@ -111,8 +121,16 @@ class _Worker:
         child.close()
         self.task: Any = None
         self.started = 0.0
+        self.ready = False
 
     def give(self, task) -> None:
+        # A task's time limit counts from when the worker can start it: a spawned worker first
+        # imports numpy, numba and the metrics (seconds on a busy machine), and says when it has.
+        if not self.ready:
+            with contextlib.suppress(EOFError, OSError):  # a worker dead at start fails its task below
+                if self.conn.poll(_READY_TIMEOUT_S):
+                    self.conn.recv()
+            self.ready = True
         self.task, self.started = task, time.monotonic()
         self.conn.send(task)
 
