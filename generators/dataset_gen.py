@@ -21,7 +21,7 @@ from tqdm.auto import tqdm
 
 from stella_bench._atomic import atomic_write_text
 from stella_bench._version import __version__
-from stella_bench._workers import init_worker, stop_processes
+from stella_bench._workers import children_ignore_interrupts, init_worker, stop_processes
 from stella_bench.dataset import MANIFEST_NAME, Manifest, read_manifest, sequence_entry, write_manifest
 from stella_bench.executors import check_executor, dask_client
 from stella_bench.sequence import open_sequence, write_sequence
@@ -153,7 +153,8 @@ def _make_all(jobs: list[tuple], *, total: int, desc: str, executor, scheduler, 
             initargs=(os.getpid(),),
         )
         try:
-            futures = [pool.submit(_make_sequence, *job, False) for job in jobs]
+            with children_ignore_interrupts():  # the pool starts its processes as jobs are submitted
+                futures = [pool.submit(_make_sequence, *job, False) for job in jobs]
             for future in as_completed(futures):
                 future.result()
                 bar.update()

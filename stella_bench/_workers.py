@@ -10,12 +10,13 @@ file being written atomically is removed (see `_atomic`), and exits for good a m
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import threading
 import time
 
-__all__ = ["init_worker", "stop_processes"]
+__all__ = ["children_ignore_interrupts", "init_worker", "stop_processes"]
 
 _POLL_S = 0.5
 _GRACE_S = 10.0
@@ -39,6 +40,22 @@ def init_worker(parent_pid: int) -> None:  # pragma: no cover - runs in the chil
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _raise_system_exit)
     threading.Thread(target=_follow_parent, args=(parent_pid,), daemon=True, name="follow-parent").start()
+
+
+@contextlib.contextmanager
+def children_ignore_interrupts():
+    """Start worker processes inside this block: they inherit SIGINT ignored through ``exec``, so a
+    Ctrl-C while a spawned worker still imports its modules (before `init_worker` runs) cannot
+    print a traceback there. The parent ignores SIGINT only while the block runs (process starts:
+    milliseconds). Outside the main thread signals cannot be changed, and nothing is done."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def stop_processes(processes, timeout_s: float = 5.0) -> None:

@@ -30,7 +30,7 @@ from multiprocessing.connection import wait
 from typing import Any
 
 from ._validation import check_choice
-from ._workers import init_worker
+from ._workers import children_ignore_interrupts, init_worker
 from .tasks import DetectTask, TrackTask, execute, record_timeout
 
 __all__ = ["EXECUTORS", "check_executor", "dask_client", "run_dask", "run_local"]
@@ -114,7 +114,7 @@ def raise_store_error(status: Any) -> None:
 class _Worker:
     def __init__(self, ctx) -> None:
         self.conn, child = ctx.Pipe()
-        with _one_thread_per_worker():
+        with _one_thread_per_worker(), children_ignore_interrupts():
             # Not a daemon: a plugin may start processes of its own. Workers are stopped explicitly.
             self.process = ctx.Process(target=_worker_main, args=(child, os.getpid()), daemon=False)
             self.process.start()

@@ -1,6 +1,7 @@
 """`stella-bench generate` under faults: an unwritable folder, a full disk, a killed parent, Ctrl-C.
 Each ends in one line (or none) and leaves no half-written file and no process behind."""
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -40,26 +41,42 @@ def test_a_full_disk_is_one_line_exit_2_and_leaves_no_part_file(tmp_path, worker
 
 
 def _start_generate(tmp_path, *extra):
-    return subprocess.Popen(
-        [sys.executable, "-m", "stella_bench", "generate", "abc-ci", "--out", str(tmp_path / "g"), *extra],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,  # its own process group, so the test can send it Ctrl-C
-    )
+    # Output to files, not pipes: a worker that outlives its parent would hold a pipe open forever.
+    with open(tmp_path / "stdout", "w") as out, open(tmp_path / "stderr", "w") as err:
+        return subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "stella_bench",
+                "generate",
+                "abc-ci",
+                "--out",
+                str(tmp_path / "g"),
+                *extra,
+            ],
+            stdout=out,
+            stderr=err,
+            start_new_session=True,  # its own process group, so the test can send it Ctrl-C
+        )
 
 
-def _wait_for_workers(proc, n: int, timeout_s: float = 60) -> set[int]:
+def _kill_group(proc) -> None:
+    """Whatever is left of the process group (so a failing test leaves no process behind)."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+
+
+def _wait_for_workers(proc, n: int, settle_s: float = 3.0, timeout_s: float = 60) -> set[int]:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         # The pool's workers, not the resource tracker: they run the spawn entry with a pipe.
         workers = {pid for pid in children(proc.pid) if b"spawn_main" in _cmdline(pid)}
         if len(workers) >= n:
-            time.sleep(3)  # let them import and start a sequence
+            time.sleep(settle_s)  # let them import and start a sequence
             return workers
         time.sleep(0.2)
-    proc.kill()
-    pytest.fail(f"generate did not start {n} workers: {proc.communicate()[1]}")
+    _kill_group(proc)
+    pytest.fail(f"generate did not start {n} workers")
 
 
 def _cmdline(pid: int) -> bytes:
@@ -76,21 +93,28 @@ def test_workers_exit_when_their_parent_is_killed(tmp_path):
     workers = _wait_for_workers(proc, 2)
     others = children(proc.pid) - workers  # the resource tracker
     proc.kill()
-    proc.communicate()
+    proc.wait()
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and any(alive(p) for p in workers | others):
         time.sleep(0.2)
-    assert not any(alive(p) for p in workers | others)
+    survivors = [p for p in workers | others if alive(p)]
+    _kill_group(proc)
+    assert not survivors
     assert not list((tmp_path / "g").glob(".*.part"))  # a worker stopped mid-file removed its part
 
 
 @pytest.mark.slow
-def test_ctrl_c_prints_one_line(tmp_path):
+@pytest.mark.parametrize("settle_s", [0.3, 3.0])  # while the workers import, and while they work
+def test_ctrl_c_prints_one_line(tmp_path, settle_s):
     proc = _start_generate(tmp_path, "--workers", "2", *BUSY_SETS)
-    workers = _wait_for_workers(proc, 2)
+    workers = _wait_for_workers(proc, 2, settle_s)
     os.killpg(proc.pid, signal.SIGINT)  # what a terminal does: the whole group gets SIGINT
-    _, err = proc.communicate(timeout=60)
+    try:
+        proc.wait(timeout=60)
+    finally:
+        survivors = [p for p in workers if alive(p)]
+        _kill_group(proc)
     assert proc.returncode == 130
-    assert err == "stella-bench: interrupted\n"
-    assert not any(alive(p) for p in workers)
+    assert (tmp_path / "stderr").read_text() == "stella-bench: interrupted\n"
+    assert not survivors
     assert not list((tmp_path / "g").glob(".*.part"))
