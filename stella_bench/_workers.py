@@ -19,7 +19,7 @@ import time
 __all__ = ["children_ignore_interrupts", "init_worker", "stop_processes"]
 
 _POLL_S = 0.5
-_GRACE_S = 10.0
+_GRACE_S = 3.0  # compiled calls of ours last milliseconds: the SystemExit comes well within it
 
 
 def _raise_system_exit(signum, frame):  # pragma: no cover - runs in the child process
