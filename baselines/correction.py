@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from stella_bench.plugins import check_fields, param
+from stella_bench.grid.plugins import check_fields, param
 
 __all__ = ["TrackerParams", "correct_positions", "perpendicular_spread"]
 

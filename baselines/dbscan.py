@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from stella_bench.events import EventStream
-from stella_bench.plugins import Detector, check_fields, param
+from stella_bench.data.events import EventStream
+from stella_bench.grid.plugins import Detector, check_fields, param
 
 from .pixel_grid import PixelGrid
 from .scheme import ClusterBook, group_median, match_nearest, prune, scheme_windows

@@ -11,8 +11,8 @@ from dataclasses import dataclass, fields
 
 import pandas as pd
 
-from stella_bench.events import EventStream
-from stella_bench.plugins import Tracker, measurements, param
+from stella_bench.data.events import EventStream
+from stella_bench.grid.plugins import Tracker, measurements, param
 
 from .correction import correct_positions
 from .kalman import KalmanParams, KalmanTracker

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stella_bench.events import EventStream
+from stella_bench.data.events import EventStream
 
 __all__ = ["event_tensor", "pseudo_frame"]
 

@@ -11,8 +11,8 @@ import pandas as pd
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
-from stella_bench.events import EventStream
-from stella_bench.schema import CLUSTER_KINDS
+from stella_bench.data.events import EventStream
+from stella_bench.data.schema import CLUSTER_KINDS
 
 __all__ = [
     "ClusterBook",

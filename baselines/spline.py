@@ -28,9 +28,9 @@ import numpy as np
 import pandas as pd
 from scipy.interpolate import UnivariateSpline
 
-from stella_bench.events import EventStream
-from stella_bench.plugins import Tracker, check_fields, measurements, param
-from stella_bench.schema import TRACK_COLUMNS, empty_table
+from stella_bench.data.events import EventStream
+from stella_bench.data.schema import TRACK_COLUMNS, empty_table
+from stella_bench.grid.plugins import Tracker, check_fields, measurements, param
 
 from .correction import TrackerParams, correct_positions
 from .scheme import group_median

@@ -10,8 +10,8 @@ import pandas as pd
 from stella_bench.metrics.evaluate import InstantPairs, pair_instants
 
 from stella_bench import __version__
-from stella_bench.results import ResultsStore, iter_cells, read_json, read_table_npz
-from stella_bench.runner import DEFAULT_SCORING
+from stella_bench.grid.results import ResultsStore, iter_cells, read_json, read_table_npz
+from stella_bench.grid.runner import DEFAULT_SCORING
 
 
 def stored_tracks(results: Path, sequence: str, pair: str) -> pd.DataFrame:

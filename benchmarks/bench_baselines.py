@@ -25,7 +25,7 @@ from stella_bench.generators.dataset_gen import sequence_seed  # noqa: E402
 from stella_bench.generators.sequence_gen import generate_sequence  # noqa: E402
 
 from stella_bench import open_sequence  # noqa: E402
-from stella_bench.registry import DETECTORS, TRACKERS  # noqa: E402
+from stella_bench.grid.registry import DETECTORS, TRACKERS  # noqa: E402
 
 LEARNED = ("heatmap", "recurrent")  # timed by bench_learned.py, on a shorter stretch
 

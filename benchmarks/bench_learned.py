@@ -23,7 +23,7 @@ from stella_bench.generators.dataset_gen import sequence_seed  # noqa: E402
 from stella_bench.generators.sequence_gen import generate_sequence  # noqa: E402
 
 from stella_bench import open_sequence  # noqa: E402
-from stella_bench.registry import DETECTORS  # noqa: E402
+from stella_bench.grid.registry import DETECTORS  # noqa: E402
 
 NAMES = ("image", "heatmap", "recurrent")
 

@@ -17,7 +17,7 @@ import numpy as np
 from _timing import timed
 
 from stella_bench import EventStream, open_sequence, write_sequence
-from stella_bench.dataset import sha256_file
+from stella_bench.data.dataset import sha256_file
 
 
 def main() -> None:

@@ -29,8 +29,8 @@ import matplotlib.ticker
 import pandas as pd
 from stella_bench.generators.dataset_gen import generate_dataset
 
-from stella_bench.leaderboard import build_leaderboard
-from stella_bench.runner import plan_grid, resolve_names, run_grid
+from stella_bench.grid.runner import plan_grid, resolve_names, run_grid
+from stella_bench.reports.leaderboard import build_leaderboard
 
 HERE = Path(__file__).resolve().parent
 DETECTORS = "dbscan,kdtree,image,pixelwise"

@@ -20,7 +20,7 @@ import pandas as pd
 from _stored import peak_on_grid, scored_pairs, stored_tracks
 
 from stella_bench import open_dataset
-from stella_bench.runner import DEFAULT_SCORING
+from stella_bench.grid.runner import DEFAULT_SCORING
 
 
 def switches(gt: pd.DataFrame, pred: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame, int, np.ndarray]:

@@ -25,8 +25,8 @@ from stella_bench.baselines.kalman import Q_PER_SECOND, STELLA_Q_PER_UPDATE
 from stella_bench.metrics import evaluate, pool
 
 from stella_bench import open_dataset
-from stella_bench.registry import TRACKERS
-from stella_bench.results import read_table_npz
+from stella_bench.grid.registry import TRACKERS
+from stella_bench.grid.results import read_table_npz
 
 HERE = Path(__file__).resolve().parent
 COLUMNS = ("medae_xy", "medae_u_rel", "t_covered", "n_tracks_over_n_gt", "n_dropped_outliers")

@@ -37,7 +37,7 @@ from stella_bench.generators.visibility import event_evidence
 from stella_bench.metrics.sampling import resample
 
 from stella_bench import open_dataset
-from stella_bench.runner import DEFAULT_SCORING
+from stella_bench.grid.runner import DEFAULT_SCORING
 
 HERE = Path(__file__).resolve().parent
 GRID_S = DEFAULT_SCORING["eval_dt_s"]  # the metrics' evaluation grid, s

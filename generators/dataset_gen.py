@@ -19,12 +19,12 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from stella_bench._atomic import atomic_write_text
 from stella_bench._version import __version__
 from stella_bench._workers import children_ignore_interrupts, init_worker, stop_processes
-from stella_bench.dataset import MANIFEST_NAME, Manifest, read_manifest, sequence_entry, write_manifest
-from stella_bench.executors import check_executor, dask_client
-from stella_bench.sequence import open_sequence, write_sequence
+from stella_bench.data._atomic import atomic_write_text
+from stella_bench.data.dataset import MANIFEST_NAME, Manifest, read_manifest, sequence_entry, write_manifest
+from stella_bench.data.sequence import open_sequence, write_sequence
+from stella_bench.grid.executors import check_executor, dask_client
 
 from .params import resolve_params
 from .presets import PRESETS

@@ -35,8 +35,8 @@ from tqdm.auto import tqdm
 
 from stella_bench._validation import check_finite_number, check_positive
 from stella_bench._version import __version__
-from stella_bench.diagnostics import READOUT_RATIO_MIN, readout_ok, row_timestamp_ratio
-from stella_bench.events import EventStream
+from stella_bench.data.diagnostics import READOUT_RATIO_MIN, readout_ok, row_timestamp_ratio
+from stella_bench.data.events import EventStream
 from stella_bench.formats.convert import (
     check_empty_output,
     read_recording_for_dataset,
@@ -84,7 +84,7 @@ class DiscGroundTruth:
     rotations : float
         Rotations the recording covers.
     row_timestamp_ratio : float
-        The readout diagnostic of the recording (`stella_bench.diagnostics`).
+        The readout diagnostic of the recording (`stella_bench.data.diagnostics`).
     warnings : list of str
     """
 

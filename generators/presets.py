@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from stella_bench.schema import SPLITS
+from stella_bench.data.schema import SPLITS
 
 __all__ = ["PRESETS", "Preset"]
 

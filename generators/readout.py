@@ -16,7 +16,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from stella_bench.events import EventStream
+from stella_bench.data.events import EventStream
 
 __all__ = ["arbiter_readout"]
 

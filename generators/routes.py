@@ -14,7 +14,7 @@ from collections.abc import Iterable
 import numpy as np
 from tqdm.auto import tqdm
 
-from stella_bench.events import EventStream
+from stella_bench.data.events import EventStream
 
 from .dvs import PixelArray, SensorConfig, finish_events
 from .render import SparseCanvas

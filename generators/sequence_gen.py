@@ -6,8 +6,8 @@ import numpy as np
 import pandas as pd
 
 from stella_bench._version import __version__
-from stella_bench.diagnostics import row_timestamp_ratio
-from stella_bench.events import EventStream
+from stella_bench.data.diagnostics import row_timestamp_ratio
+from stella_bench.data.events import EventStream
 
 from .disc import simulate_disc
 from .dvs import SensorConfig

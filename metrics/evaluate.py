@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from stella_bench._validation import check_positive
-from stella_bench.schema import validate_ground_truth, validate_tracks
+from stella_bench.data.schema import validate_ground_truth, validate_tracks
 
 from .clear import clear_stats, identity_stats
 from .disc import disc_finalize, disc_stats
@@ -186,7 +186,7 @@ def evaluate(
     Parameters
     ----------
     pred : pandas.DataFrame
-        Predicted tracks (`stella_bench.schema.TRACK_COLUMNS`: track_id, t s, x, y px, u, v px/s).
+        Predicted tracks (`stella_bench.data.schema.TRACK_COLUMNS`: track_id, t s, x, y px, u, v px/s).
     gt : pandas.DataFrame
         Ground truth (`GROUND_TRUTH_COLUMNS`); only ``visible`` instants count.
     peak_velocity_px_s : float

@@ -6,8 +6,8 @@ import os
 from pathlib import Path
 from typing import Any
 
-from stella_bench.dataset import Dataset, SequenceEntry, open_dataset
-from stella_bench.track_files import read_tracks, warn_on_extent
+from stella_bench.data.dataset import Dataset, SequenceEntry, open_dataset
+from stella_bench.data.track_files import read_tracks, warn_on_extent
 
 from .evaluate import evaluate
 

@@ -1,12 +1,14 @@
 """stella-bench: the benchmark for event-based Lagrangian particle tracking.
 
-The core holds the data model (`EventStream`, the track-table schemas), the file formats
-(sequence files, data set manifests), the plugin registries and the command line. Physics lives in
+The core is in floors, each importing only those below it: `data` (the event stream, the table
+schemas, sequence and data set files), `formats` (event files in and out), `grid` (plugins,
+registries, runner, results), `reports` (leaderboards) and `cli`. Physics lives in
 `stella_bench.generators`, scoring in `stella_bench.metrics`, algorithms in `stella_bench.baselines`.
+The names below are the public API; a plugin needs only `Detector` or `Tracker` and `param`.
 """
 
-from ._version import __version__
-from .dataset import (
+from stella_bench._version import __version__
+from stella_bench.data.dataset import (
     Dataset,
     Manifest,
     SequenceEntry,
@@ -15,9 +17,8 @@ from .dataset import (
     verify_dataset,
     write_manifest,
 )
-from .errors import DataFileError
-from .events import EventStream
-from .schema import (
+from stella_bench.data.events import EventStream
+from stella_bench.data.schema import (
     CLUSTER_COLUMNS,
     GROUND_TRUTH_COLUMNS,
     SPLITS,
@@ -26,7 +27,9 @@ from .schema import (
     validate_ground_truth,
     validate_tracks,
 )
-from .sequence import SequenceFile, open_sequence, write_sequence
+from stella_bench.data.sequence import SequenceFile, open_sequence, write_sequence
+from stella_bench.errors import DataFileError
+from stella_bench.grid.plugins import Detector, Tracker, param
 
 __all__ = [
     "CLUSTER_COLUMNS",
@@ -35,13 +38,16 @@ __all__ = [
     "TRACK_COLUMNS",
     "DataFileError",
     "Dataset",
+    "Detector",
     "EventStream",
     "Manifest",
     "SequenceEntry",
     "SequenceFile",
+    "Tracker",
     "__version__",
     "open_dataset",
     "open_sequence",
+    "param",
     "sequence_entry",
     "validate_clusters",
     "validate_ground_truth",

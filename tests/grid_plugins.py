@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from stella_bench.plugins import Detector, Tracker, param
+from stella_bench.grid.plugins import Detector, Tracker, param
 
 
 @dataclass(frozen=True)

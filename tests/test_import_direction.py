@@ -1,5 +1,7 @@
 """DESIGN.md section 1: metrics never import baselines, baselines never import generators, and the
-core imports neither at module level (only the CLI, inside its command handlers)."""
+core imports neither at module level (only the CLI, inside its command handlers). Inside the core,
+each folder imports only the floors below it (root, data, formats, grid, reports, cli), and no
+module imports itself round a circle."""
 
 import ast
 from pathlib import Path
@@ -61,3 +63,72 @@ def test_only_the_learned_detectors_import_torch():
         assert not hits or path.name == "networks.py", (
             f"{path.relative_to(ROOT)} imports {hits} at module level"
         )
+
+
+# The core's floors, from the ground up: each folder imports only itself and the floors below it.
+CORE_FLOORS = ("root", "data", "formats", "grid", "reports", "cli")
+PLUGIN_PACKAGES = ("generators", "metrics", "baselines")  # above the core; imported lazily (test above)
+
+
+def core_floor(module: str) -> str | None:
+    """The floor of a core module name (``stella_bench.grid.tasks`` -> 'grid'); None outside the core."""
+    parts = module.split(".")
+    if parts[0] != "stella_bench" or (len(parts) > 1 and parts[1] in PLUGIN_PACKAGES):
+        return None
+    if len(parts) > 1 and parts[1] in CORE_FLOORS:
+        return parts[1]
+    return "root"
+
+
+def core_modules() -> dict[str, Path]:
+    modules = {}
+    for path in (ROOT / "stella_bench").rglob("*.py"):
+        rel = path.relative_to(ROOT).with_suffix("")
+        parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+        modules[".".join(parts)] = path
+    return modules
+
+
+def test_each_core_folder_imports_only_the_floors_below_it():
+    rank = {floor: i for i, floor in enumerate(CORE_FLOORS)}
+    exempt = {"stella_bench", "stella_bench.__main__"}  # the public names, and `python -m`
+    for module, path in core_modules().items():
+        if module in exempt:
+            continue
+        own = core_floor(module)
+        for name in all_imports(path):
+            floor = core_floor(name)
+            assert floor is None or rank[floor] <= rank[own], (
+                f"{path.relative_to(ROOT)} ({own}) imports {name} ({floor}), a floor above it"
+            )
+
+
+def imported_modules(path: Path, modules: dict[str, Path]) -> set[str]:
+    """The core modules a file imports; ``from package import submodule`` names the submodule."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            subs = {f"{node.module}.{alias.name}" for alias in node.names} & set(modules)
+            names.update(subs or {node.module})
+    return names & set(modules)
+
+
+def test_the_core_has_no_import_circle():
+    modules = core_modules()
+    graph = {m: imported_modules(p, modules) - {m, "stella_bench"} for m, p in modules.items()}
+    state: dict[str, int] = {}  # 1 on the current path, 2 done
+
+    def visit(node: str, path: list[str]) -> None:
+        state[node] = 1
+        for nxt in sorted(graph[node]):
+            if state.get(nxt) == 1:
+                pytest.fail("import circle: " + " -> ".join([*path[path.index(nxt) :], nxt]))
+            if nxt not in state:
+                visit(nxt, [*path, nxt])
+        state[node] = 2
+
+    for module in sorted(graph):
+        if module not in state:
+            visit(module, [module])

@@ -24,8 +24,8 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from stella_bench.events import EventStream
-from stella_bench.plugins import Detector, check_fields, param
+from stella_bench.data.events import EventStream
+from stella_bench.grid.plugins import Detector, check_fields, param
 
 from ..dbscan import SchemeParams
 from ..scheme import DetectionBook, scheme_windows
@@ -188,7 +188,7 @@ class _ShippedNetwork(PointsDetector):
     @classmethod
     def training_settings(cls) -> list[dict[str, Any]]:
         """The recipe's settings with their defaults, units and meanings."""
-        from stella_bench.plugins import describe_params
+        from stella_bench.grid.plugins import describe_params
 
         from .training import RECIPES
 

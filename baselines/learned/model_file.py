@@ -3,7 +3,7 @@
 Members: ``recipe`` (a JSON string: the network's architecture, its input, the training recipe,
 the data set and the validation history) and one float32 array per weight, named as in the
 network's ``state_dict``. No pickle (DESIGN.md 2): ``torch.save`` would pickle, so it is not used.
-The same weights give the same bytes (`stella_bench._npz.save_npz`).
+The same weights give the same bytes (`stella_bench.data._npz.save_npz`).
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from stella_bench._atomic import atomic_path
-from stella_bench._npz import save_npz
+from stella_bench.data._atomic import atomic_path
+from stella_bench.data._npz import save_npz
 from stella_bench.errors import DataFileError
 
 __all__ = ["ModelFile", "read_model", "shipped_model", "write_model"]

@@ -25,11 +25,11 @@ from typing import Any
 
 import numpy as np
 
-from stella_bench._atomic import atomic_path
-from stella_bench._npz import save_npz
 from stella_bench._version import __version__
-from stella_bench.dataset import open_dataset, sha256_file
-from stella_bench.plugins import _coerce, check_fields, describe_params, param
+from stella_bench.data._atomic import atomic_path
+from stella_bench.data._npz import save_npz
+from stella_bench.data.dataset import open_dataset, sha256_file
+from stella_bench.grid.plugins import _coerce, check_fields, describe_params, param
 
 from ._torch import require, torch_threads
 from .model_file import read_model, write_model

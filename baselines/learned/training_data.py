@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from stella_bench.dataset import Dataset
+from stella_bench.data.dataset import Dataset
 
 from .inputs import planes
 from .targets import heatmap_targets, positions_at

@@ -22,14 +22,14 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..errors import DataFileError
-from ..events import EventStream
-from ._common import sensor_extent, span_mask
-from .aedat4 import AEDAT4_MAGIC, read_aedat4
-from .dat import read_dat, write_dat
-from .hdf5_events import hdf5_kind, read_dsec, read_prophesee_hdf5
-from .raw import CHUNK_BYTES, iter_raw, write_raw
-from .text import read_csv_events, read_npz_events, write_csv_events, write_npz_events
+from stella_bench.data.events import EventStream
+from stella_bench.errors import DataFileError
+from stella_bench.formats._common import sensor_extent, span_mask
+from stella_bench.formats.aedat4 import AEDAT4_MAGIC, read_aedat4
+from stella_bench.formats.dat import read_dat, write_dat
+from stella_bench.formats.hdf5_events import hdf5_kind, read_dsec, read_prophesee_hdf5
+from stella_bench.formats.raw import CHUNK_BYTES, iter_raw, write_raw
+from stella_bench.formats.text import read_csv_events, read_npz_events, write_csv_events, write_npz_events
 
 __all__ = [
     "READ_FORMATS",
@@ -132,7 +132,7 @@ def _read_raw(path, evt, t0_us, t1_us, width, height, progress: bool) -> Recordi
 
 
 def _read_hdf5(path: Path, t0_us, t1_us, width, height) -> Recording:
-    from ..sequence import open_sequence
+    from stella_bench.data.sequence import open_sequence
 
     kind = hdf5_kind(path)
     if kind == "prophesee":
@@ -308,7 +308,7 @@ def write_events(path: str | os.PathLike, events: EventStream, format: str = "au
         return write_csv_events(path, x, y, t, p)
     if fmt == "npz":
         return write_npz_events(path, x, y, t, p)
-    from ..sequence import write_sequence
+    from stella_bench.data.sequence import write_sequence
 
     duration = (int(t[-1]) + 1) / 1e6 if len(t) else 1e-6
     return write_sequence(path, events, None, {"duration_s": duration})

@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pandas as pd
 
-from ..errors import DataFileError
+from stella_bench.errors import DataFileError
 
 __all__ = ["header_size", "integer_column", "sensor_extent", "span_mask"]
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import DataFileError
+from stella_bench.errors import DataFileError
 
 __all__ = ["AEDAT4_MAGIC", "read_aedat4"]
 

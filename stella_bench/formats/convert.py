@@ -9,12 +9,12 @@ from typing import Any
 
 import numpy as np
 
-from ..dataset import Manifest, sequence_entry, write_manifest
-from ..diagnostics import RowTimestampCounter, row_timestamp_ratio
-from ..errors import DataFileError
-from ..sequence import write_sequence
-from . import detect_format, read_recording, write_events
-from .raw import iter_raw
+from stella_bench.data.dataset import Manifest, sequence_entry, write_manifest
+from stella_bench.data.diagnostics import RowTimestampCounter, row_timestamp_ratio
+from stella_bench.data.sequence import write_sequence
+from stella_bench.errors import DataFileError
+from stella_bench.formats import detect_format, read_recording, write_events
+from stella_bench.formats.raw import iter_raw
 
 __all__ = ["convert_file", "describe_event_file", "import_recording"]
 

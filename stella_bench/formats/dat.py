@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .._atomic import atomic_path
-from ..errors import DataFileError
-from ._common import header_size, sensor_extent
+from stella_bench.data._atomic import atomic_path
+from stella_bench.errors import DataFileError
+from stella_bench.formats._common import header_size, sensor_extent
 
 __all__ = ["read_dat", "read_dat_bbox", "write_dat"]
 

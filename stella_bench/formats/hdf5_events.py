@@ -16,8 +16,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..errors import DataFileError
-from ._common import sensor_extent
+from stella_bench.errors import DataFileError
+from stella_bench.formats._common import sensor_extent
 
 __all__ = ["ECF_FILTER_ID", "hdf5_kind", "read_dsec", "read_prophesee_hdf5"]
 

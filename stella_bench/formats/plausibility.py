@@ -24,7 +24,7 @@ from __future__ import annotations
 import os
 import warnings
 
-from ..errors import DataFileError
+from stella_bench.errors import DataFileError
 
 __all__ = ["MAX_ANOMALY_SHARE", "MIN_ANOMALIES", "RawAnomalyWarning", "check_stream", "warn_anomalies"]
 

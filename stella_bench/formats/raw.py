@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .._atomic import atomic_path
-from ..errors import DataFileError
-from . import evt2, evt3
-from .plausibility import check_stream, warn_anomalies
-from .raw_header import RawHeader, raw_header_text, read_raw_header
+from stella_bench.data._atomic import atomic_path
+from stella_bench.errors import DataFileError
+from stella_bench.formats import evt2, evt3
+from stella_bench.formats.plausibility import check_stream, warn_anomalies
+from stella_bench.formats.raw_header import RawHeader, raw_header_text, read_raw_header
 
 __all__ = ["CHUNK_BYTES", "RawChunk", "iter_raw", "write_raw"]
 

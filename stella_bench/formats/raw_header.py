@@ -11,8 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import DataFileError
-from ._common import header_size
+from stella_bench.errors import DataFileError
+from stella_bench.formats._common import header_size
 
 __all__ = ["DEFAULT_GEOMETRY", "RawHeader", "read_raw_header"]
 

@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .._atomic import atomic_path
-from .._npz import save_npz
-from ..errors import DataFileError
-from ._common import integer_column, span_mask
+from stella_bench.data._atomic import atomic_path
+from stella_bench.data._npz import save_npz
+from stella_bench.errors import DataFileError
+from stella_bench.formats._common import integer_column, span_mask
 
 __all__ = ["read_csv_events", "read_npz_events", "write_csv_events", "write_npz_events"]
 

@@ -5,11 +5,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from stella_bench.events import EventStream
-from stella_bench.plugins import Detector, Tracker
-from stella_bench.registry import DETECTORS, TRACKERS
-from stella_bench.runner import available_names
-from stella_bench.schema import CLUSTER_COLUMNS, empty_table
+from stella_bench.data.events import EventStream
+from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table
+from stella_bench.grid.plugins import Detector, Tracker
+from stella_bench.grid.registry import DETECTORS, TRACKERS
+from stella_bench.grid.runner import available_names
 
 from .conftest import HEIGHT, WIDTH
 

@@ -12,8 +12,8 @@ from stella_bench.baselines.kalman import KalmanTracker
 from stella_bench.baselines.representations import event_tensor, pseudo_frame
 from stella_bench.baselines.scheme import match_nearest, stitch_and_prune, windows
 
-from stella_bench.events import EventStream
-from stella_bench.registry import Registry
+from stella_bench.data.events import EventStream
+from stella_bench.grid.registry import Registry
 
 
 def stream():
@@ -145,8 +145,8 @@ def test_a_plugin_from_a_throwaway_package_is_registered(tmp_path, monkeypatch):
     (tmp_path / "throwaway_det.py").write_text(
         textwrap.dedent("""
         from dataclasses import dataclass
-        from stella_bench.plugins import Detector, param
-        from stella_bench.schema import CLUSTER_COLUMNS, empty_table
+        from stella_bench.grid.plugins import Detector, param
+        from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table
 
         @dataclass(frozen=True)
         class Params:
@@ -204,7 +204,7 @@ def test_spline_collapses_repeated_timestamps_to_their_median():
 
 @pytest.mark.parametrize("name", ["hybrid-xk-us", "hybrid-xk-uks", "hybrid-xks-uks"])
 def test_hybrids_on_exact_points(name):
-    from stella_bench.registry import TRACKERS
+    from stella_bench.grid.registry import TRACKERS
 
     tracks = TRACKERS.get(name)().run(points(), None)
     late = tracks.iloc[10:-5]
@@ -272,7 +272,7 @@ def test_forward_kalman_on_events_starts_at_the_true_velocity(one_spot):
     # The spot's events (dbscan's cluster): STELLA's P0 = 1e9 let the first events, microseconds
     # apart, set the velocity (thousands of px/s); the least-squares start keeps the first sample
     # within a few percent of the spot's 500 px/s.
-    from stella_bench.registry import DETECTORS
+    from stella_bench.grid.registry import DETECTORS
 
     events, speed = one_spot
     tracks = KalmanTracker().run(DETECTORS.get("dbscan")().run(events), events)

@@ -2,7 +2,7 @@ import os
 
 import pytest
 
-from stella_bench._atomic import atomic_path, atomic_write_text
+from stella_bench.data._atomic import atomic_path, atomic_write_text
 
 
 def test_success_replaces_the_file_and_leaves_no_temporary(tmp_path):

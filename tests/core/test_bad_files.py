@@ -130,7 +130,7 @@ def test_a_word_in_a_numeric_track_column_is_refused_not_dropped(tmp_path, capsy
 
 
 def test_a_missing_value_in_a_track_still_drops_its_row(tmp_path):
-    from stella_bench.track_files import read_tracks
+    from stella_bench.data.track_files import read_tracks
 
     path = tmp_path / "t.csv"
     path.write_text("track_id,t,x,y,u,v\n0,0.001,5,5,1,1\n0,0.002,,5,1,1\n0,0.003,NaN,5,1,1\n")
@@ -140,7 +140,7 @@ def test_a_missing_value_in_a_track_still_drops_its_row(tmp_path):
 def test_a_track_a_fraction_of_a_pixel_beyond_the_edge_is_no_alarm():
     import pandas as pd
 
-    from stella_bench.track_files import track_extent_problems
+    from stella_bench.data.track_files import track_extent_problems
 
     def tracks(x):
         return pd.DataFrame(

@@ -3,7 +3,7 @@ import json
 import pytest
 
 from stella_bench import DataFileError, Manifest, SequenceEntry, open_dataset, verify_dataset, write_manifest
-from stella_bench.dataset import MANIFEST_NAME, read_manifest, sha256_file
+from stella_bench.data.dataset import MANIFEST_NAME, read_manifest, sha256_file
 
 SHA = "0" * 64
 

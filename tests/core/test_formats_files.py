@@ -7,8 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from stella_bench.data.events import EventStream
 from stella_bench.errors import DataFileError
-from stella_bench.events import EventStream
 from stella_bench.formats import read_events, read_recording, write_events
 from stella_bench.formats.dat import read_dat_bbox
 
@@ -162,7 +162,7 @@ def test_a_prophesee_hdf5_file_without_the_ecf_plugin_names_the_filter(tmp_path)
 
 
 def test_the_streamed_readout_ratio_equals_the_whole_streams():
-    from stella_bench.diagnostics import RowTimestampCounter, row_timestamp_ratio
+    from stella_bench.data.diagnostics import RowTimestampCounter, row_timestamp_ratio
 
     rng = np.random.default_rng(2)
     t = np.sort(rng.integers(0, 300, 2000))  # many repeated times per row

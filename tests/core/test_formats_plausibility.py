@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from stella_bench.cli import main
+from stella_bench.data.events import EventStream
 from stella_bench.errors import DataFileError
-from stella_bench.events import EventStream
 from stella_bench.formats import read_events, write_events
 from stella_bench.formats.plausibility import RawAnomalyWarning
 

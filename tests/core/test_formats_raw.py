@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from stella_bench.data.events import EventStream
 from stella_bench.errors import DataFileError
-from stella_bench.events import EventStream
 from stella_bench.formats import (
     detect_format,
     evt3,

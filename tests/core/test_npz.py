@@ -8,7 +8,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from stella_bench._npz import save_npz
+from stella_bench.data._npz import save_npz
 
 
 @pytest.mark.parametrize("compress", [False, True])
@@ -31,7 +31,7 @@ def test_arrays_read_back_exactly_and_the_bytes_carry_no_time(compress):
 def test_the_results_tables_are_written_without_a_time_stamp(tmp_path):
     import pandas as pd
 
-    from stella_bench.results import write_table_npz
+    from stella_bench.grid.results import write_table_npz
 
     table = pd.DataFrame({"track_id": np.arange(3, dtype=np.int64), "t": [0.0, 0.1, 0.2]})
     write_table_npz(tmp_path / "a.npz", table)

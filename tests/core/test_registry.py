@@ -4,7 +4,7 @@ import textwrap
 
 import pytest
 
-from stella_bench.registry import REGISTRIES, Registry, load_object
+from stella_bench.grid.registry import REGISTRIES, Registry, load_object
 
 
 class Thing:
@@ -68,7 +68,7 @@ def test_entry_points_are_found_lazily_and_a_broken_one_is_reported(tmp_path, mo
             importlib.metadata.EntryPoint("broken", "plug_pkg:Nope", "stella_bench.test-group"),
         ]
     )
-    monkeypatch.setattr("stella_bench.registry.entry_points", lambda group: eps.select(group=group))
+    monkeypatch.setattr("stella_bench.grid.registry.entry_points", lambda group: eps.select(group=group))
     reg = Registry("detector", "stella_bench.test-group")
     assert reg.names() == ["broken", "plug"]
     assert reg.get("plug").description == "from a plugin"

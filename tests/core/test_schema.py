@@ -2,7 +2,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from stella_bench.schema import (
+from stella_bench.data.schema import (
     CLUSTER_COLUMNS,
     GROUND_TRUTH_COLUMNS,
     TRACK_COLUMNS,

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stella_bench import DataFileError, EventStream, open_sequence, write_sequence
-from stella_bench.sequence import ms_to_idx
+from stella_bench.data.sequence import ms_to_idx
 
 
 def test_round_trip_is_bit_identical(sequence_path, events, ground_truth):
@@ -216,7 +216,7 @@ def test_invalid_ground_truth_and_frames_are_refused(tmp_path, events, ground_tr
 def test_failure_during_the_write_keeps_the_old_file(tmp_path, events, ground_truth, monkeypatch):
     path = write_sequence(tmp_path / "s.h5", events, ground_truth, ATTRS)
     before = path.read_bytes()
-    import stella_bench.sequence as sequence_module
+    import stella_bench.data.sequence as sequence_module
 
     def explode(*args, **kwargs):
         raise OSError("disk full")

@@ -4,7 +4,7 @@ import pytest
 from builders import linear_track, tracks
 
 from stella_bench import DataFileError
-from stella_bench.track_files import read_tracks, track_extent_problems, write_tracks
+from stella_bench.data.track_files import read_tracks, track_extent_problems, write_tracks
 
 
 @pytest.fixture

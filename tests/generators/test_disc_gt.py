@@ -17,11 +17,11 @@ from stella_bench.generators.params import resolve_params
 from stella_bench.generators.sequence_gen import generate_sequence
 
 from stella_bench.cli import main
-from stella_bench.dataset import open_dataset
-from stella_bench.events import EventStream
-from stella_bench.results import iter_cells
-from stella_bench.runner import plan_grid, resolve_names, run_grid
-from stella_bench.sequence import write_sequence
+from stella_bench.data.dataset import open_dataset
+from stella_bench.data.events import EventStream
+from stella_bench.data.sequence import write_sequence
+from stella_bench.grid.results import iter_cells
+from stella_bench.grid.runner import plan_grid, resolve_names, run_grid
 
 SMALL = SMALL_DISC
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from stella_bench.generators.readout import arbiter_readout
 
-from stella_bench.diagnostics import readout_ok, row_timestamp_ratio
-from stella_bench.events import EventStream
+from stella_bench.data.diagnostics import readout_ok, row_timestamp_ratio
+from stella_bench.data.events import EventStream
 
 
 def stream(x, y, t, width=16, height=8):

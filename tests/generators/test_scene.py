@@ -9,7 +9,7 @@ from stella_bench.generators.flow import AbcFlow
 from stella_bench.generators.optics import centred_peak_pixel, particle_sigma_px, spot_profile
 from stella_bench.generators.scene import simulate_scene
 
-from stella_bench.schema import validate_ground_truth
+from stella_bench.data.schema import validate_ground_truth
 
 SMALL = {"width_px": 200, "height_px": 120, "n_particles": 40, "n_particles_spread": 5, "duration_s": 0.2}
 

@@ -10,7 +10,7 @@ from stella_bench.baselines.learned.model_file import read_model, shipped_model
 from stella_bench.baselines.learned.training import recipe_for, train
 
 from stella_bench.cli import main
-from stella_bench.registry import DETECTORS, TRACKERS
+from stella_bench.grid.registry import DETECTORS, TRACKERS
 
 LEARNED = ("heatmap", "recurrent")
 #: A recipe small enough for a test: a few seconds per training.
@@ -211,7 +211,7 @@ def test_the_threshold_and_model_are_checked(tmp_path):
 
 
 def test_new_weights_make_new_result_paths(tiny_dataset, tmp_path):
-    from stella_bench.plugin_spec import resolve_plugin
+    from stella_bench.grid.plugin_spec import resolve_plugin
 
     a = resolve_plugin("detector", "heatmap")
     assert a.fingerprint == read_model(shipped_model("heatmap")).sha256
@@ -295,8 +295,8 @@ def test_an_onnx_model_runs_where_torch_cannot_be_imported(one_spot_events, tmp_
     code = f"""
 import sys; sys.modules['torch'] = None
 import numpy as np
-from stella_bench.events import EventStream
-from stella_bench.registry import DETECTORS, TRACKERS
+from stella_bench.data.events import EventStream
+from stella_bench.grid.registry import DETECTORS, TRACKERS
 a = np.load({str(tmp_path / "ev.npz")!r})
 ev = EventStream(a["x"], a["y"], a["t"], a["p"], {ev.width}, {ev.height})
 DETECTORS.get({f"onnx:{path}"!r})(n_bins={n_bins}).run(ev).to_csv({str(tmp_path / "got.csv")!r}, index=False)

@@ -32,7 +32,7 @@ def test_naming_one_fails_in_one_line_and_all_leaves_them_out(tmp_path):
     code = f"""
 from stella_bench.cli import main
 from stella_bench.generators.dataset_gen import generate_dataset
-from stella_bench.runner import resolve_names
+from stella_bench.grid.runner import resolve_names
 small = {{"width_px": 64, "height_px": 48, "n_particles": 3, "n_particles_spread": 0, "duration_s": 0.02}}
 generate_dataset("abc-ci", {str(tmp_path / "d")!r}, seed=1, n_sequences=1, overrides=small, progress=False)
 print(sorted(s.name for s in resolve_names("detector", "all", {{}})))

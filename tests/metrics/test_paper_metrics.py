@@ -5,7 +5,7 @@ import pytest
 from builders import as_truth, linear_track, tracks
 from stella_bench.metrics import evaluate, pool
 
-from stella_bench.schema import TRACK_COLUMNS, empty_table
+from stella_bench.data.schema import TRACK_COLUMNS, empty_table
 
 PEAK = 600.0
 

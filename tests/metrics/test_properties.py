@@ -8,8 +8,8 @@ from hypothesis import strategies as st
 from scenes import random_scene
 from stella_bench.metrics import METRIC_SPECS, METRICS, evaluate
 
-from stella_bench.registry import METRICS as METRIC_REGISTRY
-from stella_bench.schema import TRACK_COLUMNS
+from stella_bench.data.schema import TRACK_COLUMNS
+from stella_bench.grid.registry import METRICS as METRIC_REGISTRY
 
 PEAK = 600.0
 

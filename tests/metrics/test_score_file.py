@@ -8,7 +8,7 @@ from stella_bench.metrics.score_file import score_tracks_file
 
 from stella_bench import Manifest, sequence_entry, write_manifest, write_sequence
 from stella_bench.cli import main
-from stella_bench.track_files import TrackExtentWarning, write_tracks
+from stella_bench.data.track_files import TrackExtentWarning, write_tracks
 
 
 @pytest.fixture

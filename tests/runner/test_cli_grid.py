@@ -15,8 +15,8 @@ import pytest
 
 from stella_bench._version import __version__
 from stella_bench.cli import main
-from stella_bench.leaderboard import compare_deterministic
-from stella_bench.results import read_json
+from stella_bench.grid.results import read_json
+from stella_bench.reports.leaderboard import compare_deterministic
 
 pytestmark = pytest.mark.slow
 GRID = ["--detectors", "dbscan,pixelwise", "--trackers", "kalman,kalman-corr", "--split", "all"]

@@ -9,9 +9,9 @@ import pytest
 from scenes import SMALL_DISC
 from stella_bench.generators.dataset_gen import generate_dataset
 
-from stella_bench.leaderboard import write_leaderboard
-from stella_bench.results import iter_cells
-from stella_bench.runner import plan_grid, resolve_names, run_grid
+from stella_bench.grid.results import iter_cells
+from stella_bench.grid.runner import plan_grid, resolve_names, run_grid
+from stella_bench.reports.leaderboard import write_leaderboard
 
 
 @pytest.fixture(scope="module")

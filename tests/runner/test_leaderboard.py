@@ -11,10 +11,10 @@ import pandas as pd
 import pytest
 from stella_bench.metrics import pool
 
-from stella_bench.leaderboard import build_leaderboard, compare_deterministic, write_leaderboard
-from stella_bench.report import pareto_front
-from stella_bench.runner import plan_grid, resolve_names, run_grid
-from stella_bench.tasks import load_scores
+from stella_bench.grid.runner import plan_grid, resolve_names, run_grid
+from stella_bench.grid.tasks import load_scores
+from stella_bench.reports.html import pareto_front
+from stella_bench.reports.leaderboard import build_leaderboard, compare_deterministic, write_leaderboard
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +138,7 @@ def test_a_plugins_cross_cpu_tolerance_widens_only_its_own_rows(results):
 
 
 def test_the_learned_detectors_declare_a_cross_cpu_tolerance_and_the_baselines_none():
-    from stella_bench.leaderboard import cross_cpu_tolerances
+    from stella_bench.reports.leaderboard import cross_cpu_tolerances
 
     names = pd.DataFrame({"detector": ["heatmap", "recurrent", "dbscan", "gone"], "tracker": ["kalman"] * 4})
     assert cross_cpu_tolerances(names) == {("detector", "heatmap"): 1e-3, ("detector", "recurrent"): 1e-3}

@@ -8,8 +8,8 @@ import subprocess
 import cv2
 import pytest
 
-from stella_bench.leaderboard import write_leaderboard
-from stella_bench.runner import plan_grid, resolve_names, run_grid
+from stella_bench.grid.runner import plan_grid, resolve_names, run_grid
+from stella_bench.reports.leaderboard import write_leaderboard
 
 pytestmark = pytest.mark.slow
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")

@@ -6,9 +6,9 @@ import json
 
 import pytest
 
-from stella_bench.results import ResultsStore, read_json
-from stella_bench.runner import plan_grid, resolve_names, run_grid
-from stella_bench.tasks import load_scores
+from stella_bench.grid.results import ResultsStore, read_json
+from stella_bench.grid.runner import plan_grid, resolve_names, run_grid
+from stella_bench.grid.tasks import load_scores
 
 
 def specs(kind, names, sets=None):
@@ -93,7 +93,7 @@ def test_a_result_path_follows_from_what_produced_it(tiny_dataset, tmp_path, mon
         store.cell_path("seq_000", dbscan, specs("tracker", ["spline"])[0], scoring),
         store.cell_path("seq_000", dbscan, kalman, {"gate_px": 3.0}),
     }
-    monkeypatch.setattr("stella_bench.results.__version__", "99.0")
+    monkeypatch.setattr("stella_bench.grid.results.__version__", "99.0")
     others.add(store.cell_path("seq_000", dbscan, kalman, scoring))
     assert path not in others and len(others) == 5
 
@@ -146,7 +146,7 @@ def test_bad_plugin_names_and_parameters_fail_before_any_work(tiny_dataset):
 
 
 def test_an_edited_plugin_is_rerun_and_only_its_latest_results_are_read(tiny_dataset, tmp_path, monkeypatch):
-    from stella_bench.leaderboard import build_leaderboard
+    from stella_bench.reports.leaderboard import build_leaderboard
 
     source = tmp_path / "my_tracker.py"
     code = (

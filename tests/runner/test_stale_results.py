@@ -13,10 +13,10 @@ from faults import run_cli_with_file_limit
 
 from stella_bench import open_dataset, sequence_entry
 from stella_bench.cli import main
-from stella_bench.dataset import Manifest, read_manifest, write_manifest
+from stella_bench.data.dataset import Manifest, read_manifest, write_manifest
 from stella_bench.errors import DataFileError
-from stella_bench.results import read_json
-from stella_bench.runner import StoredResultWarning, plan_grid, resolve_names, run_grid
+from stella_bench.grid.results import read_json
+from stella_bench.grid.runner import StoredResultWarning, plan_grid, resolve_names, run_grid
 
 
 def specs(kind, names):

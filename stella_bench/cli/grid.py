@@ -8,17 +8,19 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .errors import DataFileError
-from .executors import EXECUTORS
-from .leaderboard import (
-    DEFAULT_SORT,
-    compare_deterministic,
-    cross_cpu_tolerances,
-    format_metric,
-    write_leaderboard,
+from stella_bench.errors import DataFileError
+from stella_bench.grid.executors import EXECUTORS
+from stella_bench.grid.plugin_spec import parse_plugin_sets
+from stella_bench.grid.runner import (
+    SPLIT_CHOICES,
+    check_run_options,
+    data_faults,
+    plan_grid,
+    resolve_names,
+    run_grid,
 )
-from .plugin_spec import parse_plugin_sets
-from .runner import SPLIT_CHOICES, check_run_options, data_faults, plan_grid, resolve_names, run_grid
+from stella_bench.reports.columns import DEFAULT_SORT, format_metric
+from stella_bench.reports.leaderboard import compare_deterministic, cross_cpu_tolerances, write_leaderboard
 
 __all__ = ["add_grid_commands"]
 
@@ -127,8 +129,8 @@ def _fmt(value: Any, fmt: str) -> str:
 
 
 def _cmd_score(args: argparse.Namespace) -> int:
-    from .compare import check_fail_metrics, compare_pairs, worse_metrics
-    from .leaderboard import metric_specs
+    from stella_bench.reports.columns import metric_specs
+    from stella_bench.reports.compare import check_fail_metrics, compare_pairs, worse_metrics
 
     check_run_options(**_run_options(args))
     fail = check_fail_metrics([m.strip() for m in (args.fail_if_worse or "").split(",") if m.strip()])

@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ._atomic import atomic_path, atomic_write_text
+from stella_bench.data._atomic import atomic_path, atomic_write_text
+from stella_bench.reports.columns import DISC_MARKDOWN_METRICS, INTERVAL_METRICS, format_metric, metric_specs
 
 __all__ = ["pareto_front", "write_figures", "write_html"]
 
@@ -138,7 +139,6 @@ _COLUMNS = (
 
 
 def _cell(value: Any, fmt: str) -> str:
-    from .leaderboard import format_metric
 
     return html.escape(format_metric(value, fmt))
 
@@ -147,7 +147,6 @@ def write_html(
     table: pd.DataFrame, path: Path, meta: dict[str, Any], figures: dict[str, Path], docs: dict[str, dict]
 ) -> None:
     """The self-contained leaderboard page."""
-    from .leaderboard import DISC_MARKDOWN_METRICS, INTERVAL_METRICS, metric_specs
 
     specs = metric_specs()
     esc = html.escape

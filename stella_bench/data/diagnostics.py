@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .events import EventStream
+from stella_bench.data.events import EventStream
 
 __all__ = ["READOUT_RATIO_MIN", "RowTimestampCounter", "readout_ok", "row_timestamp_ratio"]
 

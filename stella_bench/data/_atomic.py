@@ -13,7 +13,7 @@ import secrets
 from collections.abc import Iterator
 from pathlib import Path
 
-from .errors import write_failure
+from stella_bench.errors import write_failure
 
 __all__ = ["atomic_path", "atomic_write_text"]
 

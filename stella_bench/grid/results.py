@@ -37,12 +37,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ._atomic import _fsync_path, atomic_write_text
-from ._npz import save_npz
-from ._version import __version__
-from .dataset import MANIFEST_NAME, sha256_file
-from .errors import DataFileError, write_failure
-from .schema import CLUSTER_KINDS
+from stella_bench._version import __version__
+from stella_bench.data._atomic import _fsync_path, atomic_write_text
+from stella_bench.data._npz import save_npz
+from stella_bench.data.dataset import MANIFEST_NAME, sha256_file
+from stella_bench.data.schema import CLUSTER_KINDS
+from stella_bench.errors import DataFileError, write_failure
 
 __all__ = [
     "STATUSES",

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .registry import DETECTORS, TRACKERS
+from stella_bench.grid.registry import DETECTORS, TRACKERS
 
 __all__ = ["PluginSpec", "parse_plugin_sets", "parse_value", "resolve_plugin"]
 

@@ -8,10 +8,10 @@ from typing import Any
 
 import h5py
 
-from .dataset import MANIFEST_NAME, open_dataset
-from .errors import DataFileError
-from .schema import SPLITS
-from .sequence import SequenceFile, open_sequence
+from stella_bench.data.dataset import MANIFEST_NAME, open_dataset
+from stella_bench.data.schema import SPLITS
+from stella_bench.data.sequence import SequenceFile, open_sequence
+from stella_bench.errors import DataFileError
 
 __all__ = ["dataset_summary", "describe_path", "sequence_summary"]
 
@@ -93,9 +93,9 @@ def describe_path(path: str | os.PathLike) -> dict[str, Any]:
         path = path.parent
     if path.is_dir():
         return {"kind": "dataset", **dataset_summary(path)}
-    from .formats import detect_format
-    from .formats.convert import describe_event_file
-    from .formats.hdf5_events import hdf5_kind
+    from stella_bench.formats import detect_format
+    from stella_bench.formats.convert import describe_event_file
+    from stella_bench.formats.hdf5_events import hdf5_kind
 
     hdf5_name = path.suffix.lower() in (".h5", ".hdf5")
     if path.is_file() and not hdf5_name and detect_format(path) != "h5":

@@ -16,14 +16,14 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
-from ._validation import check_choice
-from .dataset import open_dataset
-from .executors import check_executor, run_dask, run_local
-from .plugin_spec import PluginSpec, resolve_plugin
-from .registry import DETECTORS, TRACKERS
-from .results import ResultsStore, read_json, stored_problem
-from .schema import SPLITS
-from .tasks import CELL_FILE, DATA_STAGE, DETECTION_FILE, DetectTask, TrackTask
+from stella_bench._validation import check_choice
+from stella_bench.data.dataset import open_dataset
+from stella_bench.data.schema import SPLITS
+from stella_bench.grid.executors import check_executor, run_dask, run_local
+from stella_bench.grid.plugin_spec import PluginSpec, resolve_plugin
+from stella_bench.grid.registry import DETECTORS, TRACKERS
+from stella_bench.grid.results import ResultsStore, read_json, stored_problem
+from stella_bench.grid.tasks import CELL_FILE, DATA_STAGE, DETECTION_FILE, DetectTask, TrackTask
 
 __all__ = [
     "DEFAULT_SCORING",

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import first_index
+from stella_bench._validation import first_index
 
 __all__ = ["EventStream", "validate_event_arrays"]
 

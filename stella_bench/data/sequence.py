@@ -4,7 +4,7 @@ Layout (DESIGN.md section 4)::
 
     /events/x  uint16   /events/y  uint16   /events/t  int64 (us)   /events/p  int8
     /events/ms_to_idx   uint64: index of the first event with t >= k ms, k = 0 .. K
-    /ground_truth/<column>   one dataset per column (see `stella_bench.schema`)
+    /ground_truth/<column>   one dataset per column (see `stella_bench.data.schema`)
     /frames             optional uint8 [n, height, width]
     /ms_to_idx, /t_offset    DSEC compatibility: a hard link to /events/ms_to_idx and 0 (us)
     attrs: format, format_version, width, height, duration_s, and the optional data set
@@ -29,12 +29,19 @@ import h5py
 import numpy as np
 import pandas as pd
 
-from ._atomic import atomic_path
-from ._hdf5 import COMPRESSION, check_table_columns, create_file, read_table, write_column, write_table
-from ._validation import check_choice, check_positive, first_index
-from .errors import DataFileError
-from .events import EventStream, validate_event_arrays
-from .schema import SPLITS, validate_ground_truth
+from stella_bench._validation import check_choice, check_positive, first_index
+from stella_bench.data._atomic import atomic_path
+from stella_bench.data._hdf5 import (
+    COMPRESSION,
+    check_table_columns,
+    create_file,
+    read_table,
+    write_column,
+    write_table,
+)
+from stella_bench.data.events import EventStream, validate_event_arrays
+from stella_bench.data.schema import SPLITS, validate_ground_truth
+from stella_bench.errors import DataFileError
 
 __all__ = ["SequenceFile", "ms_to_idx", "open_sequence", "write_sequence"]
 

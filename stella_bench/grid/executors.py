@@ -29,9 +29,9 @@ from collections.abc import Callable, Iterator, Sequence
 from multiprocessing.connection import wait
 from typing import Any
 
-from ._validation import check_choice
-from ._workers import children_ignore_interrupts, init_worker
-from .tasks import DetectTask, TrackTask, execute, record_timeout
+from stella_bench._validation import check_choice
+from stella_bench._workers import children_ignore_interrupts, init_worker
+from stella_bench.grid.tasks import DetectTask, TrackTask, execute, record_timeout
 
 __all__ = ["EXECUTORS", "check_executor", "dask_client", "run_dask", "run_local"]
 

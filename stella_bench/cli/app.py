@@ -18,18 +18,18 @@ import warnings
 from collections.abc import Sequence
 from typing import Any
 
-from ._version import __version__
-from .cli_formats import add_format_commands, print_event_file
-from .cli_grid import add_grid_commands
-from .cli_train import add_train_command
-from .dataset import verify_dataset
-from .errors import USER_INPUT_ERRORS, os_error_line
-from .executors import EXECUTORS
-from .info import describe_path
-from .leaderboard import format_metric
-from .registry import METRICS, REGISTRIES
-from .results import json_safe
-from .track_files import TRACK_FORMATS, TrackExtentWarning
+from stella_bench._version import __version__
+from stella_bench.cli.formats import add_format_commands, print_event_file
+from stella_bench.cli.grid import add_grid_commands
+from stella_bench.cli.info import describe_path
+from stella_bench.cli.train import add_train_command
+from stella_bench.data.dataset import verify_dataset
+from stella_bench.data.track_files import TRACK_FORMATS, TrackExtentWarning
+from stella_bench.errors import USER_INPUT_ERRORS, os_error_line
+from stella_bench.grid.executors import EXECUTORS
+from stella_bench.grid.registry import METRICS, REGISTRIES
+from stella_bench.grid.results import json_safe
+from stella_bench.reports.columns import format_metric
 
 __all__ = ["build_parser", "main"]
 
@@ -101,7 +101,7 @@ def _si(value: float, unit: str) -> str:
 
 def _readout_text(s: dict[str, Any]) -> str:
     """N_unique/N_total per row, with the paper's verdict (and losses where the model ran)."""
-    from .diagnostics import READOUT_RATIO_MIN, readout_ok
+    from stella_bench.data.diagnostics import READOUT_RATIO_MIN, readout_ok
 
     ratio = s["row_timestamp_ratio"]
     if ratio is None or (isinstance(ratio, float) and math.isnan(ratio)):

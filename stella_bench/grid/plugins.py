@@ -31,9 +31,9 @@ from typing import Any, ClassVar, get_type_hints
 
 import pandas as pd
 
-from .errors import InvalidOutputError
-from .events import EventStream
-from .schema import CLUSTER_COLUMNS, empty_table, validate_clusters, validate_tracks
+from stella_bench.data.events import EventStream
+from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table, validate_clusters, validate_tracks
+from stella_bench.errors import InvalidOutputError
 
 __all__ = [
     "Detector",
@@ -144,7 +144,7 @@ class _Configured(ABC):
 
 
 class Detector(_Configured):
-    """Events in, cluster table out (`stella_bench.schema.CLUSTER_COLUMNS`)."""
+    """Events in, cluster table out (`stella_bench.data.schema.CLUSTER_COLUMNS`)."""
 
     kind = "detector"
 
@@ -173,7 +173,7 @@ def measurements(clusters: pd.DataFrame) -> pd.DataFrame:
 
 
 class Tracker(_Configured):
-    """Cluster table in, track table out (`stella_bench.schema.TRACK_COLUMNS`)."""
+    """Cluster table in, track table out (`stella_bench.data.schema.TRACK_COLUMNS`)."""
 
     kind = "tracker"
 

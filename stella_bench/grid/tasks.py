@@ -19,14 +19,21 @@ from typing import Any
 
 import numpy as np
 
-from ._npz import save_npz
-from ._version import __version__
-from .dataset import open_dataset
-from .errors import InvalidOutputError
-from .plugin_spec import PluginSpec
-from .plugins import Detector, Tracker, checked_output
-from .results import commit_folder, file_digests, read_json, read_table_npz, write_json, write_table_npz
-from .schema import validate_clusters, validate_tracks
+from stella_bench._version import __version__
+from stella_bench.data._npz import save_npz
+from stella_bench.data.dataset import open_dataset
+from stella_bench.data.schema import validate_clusters, validate_tracks
+from stella_bench.errors import InvalidOutputError
+from stella_bench.grid.plugin_spec import PluginSpec
+from stella_bench.grid.plugins import Detector, Tracker, checked_output
+from stella_bench.grid.results import (
+    commit_folder,
+    file_digests,
+    read_json,
+    read_table_npz,
+    write_json,
+    write_table_npz,
+)
 
 __all__ = ["DATA_STAGE", "DetectTask", "TrackTask", "execute", "record_timeout"]
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ._validation import first_index
+from stella_bench._validation import first_index
 
 __all__ = [
     "CLUSTER_COLUMNS",

@@ -28,11 +28,11 @@ import h5py
 import numpy as np
 import pandas as pd
 
-from ._atomic import atomic_path
-from ._hdf5 import check_table_columns, create_file, read_table, write_table
-from ._validation import check_choice, check_positive
-from .errors import DataFileError
-from .schema import TRACK_COLUMNS, validate_tracks
+from stella_bench._validation import check_choice, check_positive
+from stella_bench.data._atomic import atomic_path
+from stella_bench.data._hdf5 import check_table_columns, create_file, read_table, write_table
+from stella_bench.data.schema import TRACK_COLUMNS, validate_tracks
+from stella_bench.errors import DataFileError
 
 __all__ = [
     "TRACK_FORMATS",

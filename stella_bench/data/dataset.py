@@ -16,11 +16,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from ._atomic import atomic_write_text
-from ._validation import check_choice
-from .errors import DataFileError
-from .schema import SPLITS
-from .sequence import SequenceFile, open_sequence
+from stella_bench._validation import check_choice
+from stella_bench.data._atomic import atomic_write_text
+from stella_bench.data.schema import SPLITS
+from stella_bench.data.sequence import SequenceFile, open_sequence
+from stella_bench.errors import DataFileError
 
 __all__ = [
     "MANIFEST_NAME",

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .formats import READ_FORMATS, WRITE_FORMATS
+from stella_bench.formats import READ_FORMATS, WRITE_FORMATS
 
 __all__ = ["add_format_commands", "print_event_file"]
 
@@ -33,7 +33,7 @@ def print_event_file(s: dict[str, Any]) -> None:
 
 
 def _cmd_convert(args: argparse.Namespace) -> int:
-    from .formats.convert import convert_file
+    from stella_bench.formats.convert import convert_file
 
     result = convert_file(
         args.source,
@@ -50,7 +50,7 @@ def _cmd_convert(args: argparse.Namespace) -> int:
 
 
 def _cmd_import(args: argparse.Namespace) -> int:
-    from .formats.convert import import_recording
+    from stella_bench.formats.convert import import_recording
 
     manifest = import_recording(args.recording, args.out, from_format=args.from_format, name=args.name)
     print(f"wrote {manifest}")

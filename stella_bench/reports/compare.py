@@ -14,11 +14,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .leaderboard import DEFAULT_SORT, build_leaderboard, metric_specs, sort_key
-from .plugin_spec import PluginSpec
-from .registry import DETECTORS, TRACKERS
-from .results import iter_cells
-from .runner import plan_grid, resolve_names, run_grid
+from stella_bench.grid.plugin_spec import PluginSpec
+from stella_bench.grid.registry import DETECTORS, TRACKERS
+from stella_bench.grid.results import iter_cells
+from stella_bench.grid.runner import plan_grid, resolve_names, run_grid
+from stella_bench.reports.columns import DEFAULT_SORT, metric_specs
+from stella_bench.reports.leaderboard import build_leaderboard, sort_key
 
 __all__ = ["DEFAULT_BASELINE", "Comparison", "compare_pairs", "parse_pair", "worse_metrics"]
 
@@ -62,10 +63,9 @@ def best_registered_pair(
 
 
 def _pair_scores(results_dir, split: str, detector: PluginSpec, tracker: PluginSpec, n_boot: int):
+    from stella_bench.grid.tasks import load_scores
     from stella_bench.metrics import pool
     from stella_bench.metrics.intervals import bootstrap_intervals
-
-    from .tasks import load_scores
 
     cells = [
         c

@@ -7,8 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from .plugin_spec import parse_value
-from .registry import DETECTORS
+from stella_bench.grid.plugin_spec import parse_value
+from stella_bench.grid.registry import DETECTORS
 
 __all__ = ["add_train_command"]
 
