@@ -17,7 +17,7 @@ from typing import Any
 from stella_bench.grid.plugin_spec import PluginSpec
 from stella_bench.grid.registry import DETECTORS, TRACKERS
 from stella_bench.grid.results import iter_cells
-from stella_bench.grid.runner import plan_grid, resolve_names, run_grid
+from stella_bench.grid.runner import data_faults, plan_grid, resolve_names, run_grid
 from stella_bench.reports.columns import DEFAULT_SORT, metric_specs
 from stella_bench.reports.leaderboard import build_leaderboard, sort_key
 
@@ -127,6 +127,9 @@ def compare_pairs(
     for det, trk in ((new_det, new_trk), (base_det, base_trk)):
         plan = plan_grid(dataset_dir, results_dir, [det], [trk], split=split, n_sequences=n_sequences)
         run_grid(plan, progress=progress, **(run_options or {}))
+        faults = data_faults(plan)
+        if faults:  # the data, not the plugin: no comparison on it means anything
+            raise ValueError("; ".join(faults))
     new, new_iv, n = _pair_scores(results_dir, split, new_det, new_trk, n_boot)
     base, base_iv, _ = _pair_scores(results_dir, split, base_det, base_trk, n_boot)
     return Comparison(new, base, new_iv, base_iv, pair, reason, n)

@@ -125,6 +125,10 @@ def test_a_fault_of_the_data_makes_run_exit_2_naming_the_file(tiny_dataset, tmp_
     errors = [line for line in captured.err.splitlines() if line.startswith("stella-bench: error:")]
     assert len(errors) == 1  # one line for the one file, though two cells failed on it
     assert f"{seq}: invalid events: events.x:" in errors[0] and "outside 0 <= x < width=96" in errors[0]
+    # `score` runs the same grid, and refuses to compare on it.
+    score = ["score", str(ds), "--detector", "dbscan", "--tracker", "kalman", "--out", str(tmp_path / "s")]
+    assert main([*score, "--n-boot", "10"]) == 2
+    assert f"{seq}: invalid events" in capsys.readouterr().err
     # Repaired (and its manifest with it), the failed cells run again rather than being reused.
     with h5py.File(seq, "r+") as f:
         f["events/x"][...] = saved
