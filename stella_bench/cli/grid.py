@@ -232,7 +232,7 @@ def add_grid_commands(sub) -> None:
     p.add_argument(
         "--verify",
         action="store_true",
-        help="hash every sequence file against the manifest (by default only new or changed ones)",
+        help="hash every sequence file and stored result (by default only those whose size or time changed)",
     )
     _add_run_options(p)
     p.set_defaults(func=_cmd_run)

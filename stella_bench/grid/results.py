@@ -130,18 +130,27 @@ def read_table_npz(path: Path) -> pd.DataFrame:
     return pd.DataFrame(out, columns=columns)
 
 
-def file_digests(folder: Path) -> dict[str, str]:
-    """sha256 of every file in a result folder being written (its record lists them, so a stored
-    result that was damaged later is found and made again)."""
-    return {p.name: sha256_file(p) for p in sorted(Path(folder).iterdir()) if p.is_file()}
+def _stamp(path: Path) -> dict[str, int]:
+    stat = path.stat()
+    return {"bytes": stat.st_size, "mtime_ns": stat.st_mtime_ns}
 
 
-def stored_problem(folder: Path, record_name: str) -> str | None:
+def file_digests(folder: Path) -> dict[str, dict[str, Any]]:
+    """sha256, size and modification time of every file in a result folder being written (its
+    record lists them, so a stored result that was damaged later is found and made again)."""
+    return {
+        p.name: {"sha256": sha256_file(p), **_stamp(p)} for p in sorted(Path(folder).iterdir()) if p.is_file()
+    }
+
+
+def stored_problem(folder: Path, record_name: str, *, verify: bool = False) -> str | None:
     """Why the result stored in ``folder`` cannot be reused (None: it can).
 
-    Its record (``cell.json`` or ``detection.json``) must parse, name a known status and list the
-    sha256 of the other files, each of which must match. A record written before checksums were
-    kept is checked by reading its files instead."""
+    Its record (``cell.json`` or ``detection.json``) must parse, name a known status and list its
+    other files, each present. A file whose size or modification time differs from the record's is
+    hashed and must match its sha256; with ``verify`` every file is hashed (a results folder of the
+    full abc leaderboard holds 18 GB: hashing it all takes about 40 s, a stat of each file none).
+    A record written before checksums were kept is checked by reading its files instead."""
     try:
         record = read_json(folder / record_name)
     except DataFileError as exc:
@@ -154,7 +163,10 @@ def stored_problem(folder: Path, record_name: str) -> str | None:
             path = folder / name
             if not path.is_file():
                 return f"{name} is missing"
-            if sha256_file(path) != expected:
+            unchanged = isinstance(expected, dict) and _stamp(path) == {
+                k: expected.get(k) for k in ("bytes", "mtime_ns")
+            }
+            if (verify or not unchanged) and sha256_file(path) != (expected or {}).get("sha256"):
                 return f"{name} does not match its sha256 in {record_name}"
         return None
     try:  # no checksums: every file must at least be readable

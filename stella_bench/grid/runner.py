@@ -114,8 +114,9 @@ def plan_grid(
         the fault may have been fixed). A damaged stored result always runs again, with a
         `StoredResultWarning`.
     verify : bool
-        Hash every sequence file against the manifest, not only new or changed ones
-        (`ResultsStore.check_sequences`).
+        Hash every sequence file against the manifest, and every stored result's files against
+        their record, not only those whose size or modification time changed
+        (`ResultsStore.check_sequences`, `stored_problem`).
     """
     check_choice("split", split, SPLIT_CHOICES)
     if n_sequences is not None and (
@@ -139,7 +140,7 @@ def plan_grid(
             for trk in trackers:
                 cell_path = store.cell_path(entry.name, det, trk, scoring)
                 plan.cell_paths.append(cell_path)
-                if not force and _reusable(cell_path, CELL_FILE, keep_failed):
+                if not force and _reusable(cell_path, CELL_FILE, keep_failed, verify):
                     plan.n_cached_cells += 1
                     continue
                 det_needed = True
@@ -159,7 +160,7 @@ def plan_grid(
                 )
             if not det_needed:
                 continue
-            if not force and _reusable(det_path, DETECTION_FILE, keep_failed):
+            if not force and _reusable(det_path, DETECTION_FILE, keep_failed, verify):
                 plan.n_cached_detections += 1
             else:
                 plan.detections.append(
@@ -180,12 +181,12 @@ class StoredResultWarning(UserWarning):
     """A stored result was damaged (a file changed or unreadable) and is made again."""
 
 
-def _reusable(folder: Path, record_name: str, keep_failed: bool) -> bool:
+def _reusable(folder: Path, record_name: str, keep_failed: bool, verify: bool) -> bool:
     """Whether the result stored in ``folder`` stands: intact, and ok (or any status with
     ``keep_failed``). A damaged one is reported with a `StoredResultWarning`."""
     if not (folder / record_name).is_file():
         return False
-    problem = stored_problem(folder, record_name)
+    problem = stored_problem(folder, record_name, verify=verify)
     if problem is not None:
         warnings.warn(f"{folder}: {problem}; running it again", StoredResultWarning, stacklevel=3)
         return False

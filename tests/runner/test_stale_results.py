@@ -61,6 +61,20 @@ def test_a_damaged_stored_cell_runs_again_with_a_warning(tiny_dataset, tmp_path,
     assert plan(tiny_dataset, out).n_cached_cells == 1  # and now it stands
 
 
+def test_same_size_damage_with_the_old_time_is_found_by_verify(tiny_dataset, tmp_path):
+    out = tmp_path / "r"
+    run_grid(plan(tiny_dataset, out), workers=1, progress=False)
+    (scores,) = out.glob("cells/*/*/scores.npz")
+    stat = scores.stat()
+    data = bytearray(scores.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    scores.write_bytes(bytes(data))
+    os.utime(scores, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    assert plan(tiny_dataset, out).n_cached_cells == 1  # size and time unchanged: not hashed
+    with pytest.warns(StoredResultWarning, match="scores.npz does not match its sha256"):
+        assert plan(tiny_dataset, out, verify=True).n_cached_cells == 0
+
+
 def test_a_damaged_stored_detection_runs_again(tiny_dataset, tmp_path):
     out = tmp_path / "r"
     run_grid(plan(tiny_dataset, out), workers=1, progress=False)
