@@ -9,7 +9,10 @@ the number of workers.
 ``local``: worker processes of our own rather than ``concurrent.futures``, because a task that
 hangs must be stopped: the worker running it is killed at the timeout, the task recorded as
 ``timeout``, and a fresh worker takes its place. A worker that dies (a plugin's segfault or
-``os._exit``) costs only its task, recorded as ``failed``.
+``os._exit``) costs only its task, recorded as ``failed``. A task's time limit counts from when
+its worker is ready (a spawned worker first imports its libraries). A task that cannot store its
+result (the disk is full) stops the run with that error and its path: nothing after it could be
+stored either.
 
 ``dask``: the same tasks on a ``distributed`` scheduler. A Dask worker cannot be killed from the
 client, so there a task runs in a thread of the worker and is recorded as ``timeout`` when it
@@ -86,14 +89,14 @@ def _worker_main(conn, parent_pid: int) -> None:  # pragma: no cover - runs in t
         try:
             result = execute(task)["status"]
         except BaseException as exc:  # the store itself failed (disk full, ...): the parent stops
-            result = store_error(exc)
+            result = _store_error(exc)
         try:
             conn.send(result)
         except (BrokenPipeError, OSError):
             return
 
 
-def store_error(exc: BaseException) -> tuple:
+def _store_error(exc: BaseException) -> tuple:
     """What a worker reports when a task could not store its result (a plugin's failures are
     stored, so this is the disk: full, read-only, ...): enough for the parent to raise it again."""
     if isinstance(exc, OSError):
@@ -101,8 +104,8 @@ def store_error(exc: BaseException) -> tuple:
     return ("store-error", None, f"{type(exc).__name__}: {exc}", None)
 
 
-def raise_store_error(status: Any) -> None:
-    """Raise the `store_error` a worker sent (a run cannot go on when results cannot be written)."""
+def _raise_store_error(status: Any) -> None:
+    """Raise the `_store_error` a worker sent (a run cannot go on when results cannot be written)."""
     if not isinstance(status, tuple):
         return
     _, code, reason, filename = status
@@ -209,7 +212,7 @@ def run_local(
                         pool[i] = _Worker(ctx)
                     else:
                         worker.task = None
-                        raise_store_error(status)
+                        _raise_store_error(status)
                 elif timeout_s is not None and time.monotonic() - worker.started > timeout_s:
                     worker.stop(kill=True)
                     record_timeout(task, timeout_s)
@@ -234,7 +237,7 @@ def _execute_with_deadline(
         try:
             result["status"] = execute(task)["status"]
         except BaseException as exc:
-            result["status"] = store_error(exc)
+            result["status"] = _store_error(exc)
 
     thread = threading.Thread(target=target, daemon=True)
     thread.start()
@@ -308,7 +311,7 @@ def run_dask(
             submitted[future] = task
         for future in as_completed(list(submitted)):
             status = future.result()
-            raise_store_error(status)
+            _raise_store_error(status)
             on_done(submitted[future], status)
 
 
