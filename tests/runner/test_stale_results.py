@@ -45,20 +45,26 @@ def test_a_failed_cell_runs_again_unless_kept(tiny_dataset, tmp_path, monkeypatc
     assert run_grid(again, workers=1, progress=False) == {"ok": 1}
 
 
-@pytest.mark.parametrize("damage", ["metrics.json", "scores.npz", "tracks.npz", "cell.json"])
-def test_a_damaged_stored_cell_runs_again_with_a_warning(tiny_dataset, tmp_path, damage):
+def test_a_damaged_stored_cell_runs_again_with_a_warning(tiny_dataset, tmp_path):
     out = tmp_path / "r"
     run_grid(plan(tiny_dataset, out), workers=1, progress=False)
     (cell,) = out.glob("cells/*/*/")
     before = read_json(cell / "metrics.json")
-    path = cell / damage
-    path.write_bytes(path.read_bytes()[: len(path.read_bytes()) // 2])
-    with pytest.warns(StoredResultWarning, match=f"{damage}"):
+    for damage in ("metrics.json", "scores.npz", "tracks.npz", "cell.json"):
+        path = cell / damage
+        intact = path.read_bytes()
+        path.write_bytes(intact[: len(intact) // 2])
+        with pytest.warns(StoredResultWarning, match=f"{damage}"):
+            again = plan(tiny_dataset, out)
+        assert (len(again.cells), again.n_cached_cells) == (1, 0), damage
+        path.write_bytes(intact)  # a new time, the same bytes: hashed, and it stands again
+        assert plan(tiny_dataset, out).n_cached_cells == 1, damage
+    (cell / "scores.npz").write_bytes(b"garbage")
+    with pytest.warns(StoredResultWarning):
         again = plan(tiny_dataset, out)
-    assert (len(again.cells), again.n_cached_cells) == (1, 0)
     assert run_grid(again, workers=1, progress=False) == {"ok": 1}
     assert read_json(cell / "metrics.json") == before
-    assert plan(tiny_dataset, out).n_cached_cells == 1  # and now it stands
+    assert plan(tiny_dataset, out).n_cached_cells == 1  # and the new one stands
 
 
 def test_same_size_damage_with_the_old_time_is_found_by_verify(tiny_dataset, tmp_path):
