@@ -38,7 +38,7 @@ class RawAnomalyWarning(UserWarning):
     """A RAW stream held a few words a recording should not (counted; the stream was still read)."""
 
 
-def _counts(evt: str, reserved: int, outside: int, jumps: int, width: int, height: int) -> str:
+def _counts(reserved: int, outside: int, jumps: int, width: int, height: int) -> str:
     return (
         f"{reserved:,} words of a reserved type, {outside:,} coordinates outside the header's "
         f"{width} x {height} px, {jumps:,} jumps of the time base"
@@ -64,7 +64,7 @@ def check_stream(
     raise DataFileError(
         path,
         f"is not a plausible EVT {evt} stream: in its first {n_words:,} words, "
-        f"{_counts(evt, *anomalies, width, height)} ({so_far}); is it damaged, or another format "
+        f"{_counts(*anomalies, width, height)} ({so_far}); is it damaged, or another format "
         "(pass format=/--from)?",
     )
 
@@ -75,7 +75,7 @@ def warn_anomalies(
     """One `RawAnomalyWarning` counting the anomalies of a stream that was accepted (none: silent)."""
     if sum(anomalies):
         warnings.warn(
-            f"{path}: read as EVT {evt} with {_counts(evt, *anomalies, width, height)} in "
+            f"{path}: read as EVT {evt} with {_counts(*anomalies, width, height)} in "
             f"{n_words:,} words (reserved words and outside coordinates skipped, jumps taken literally)",
             RawAnomalyWarning,
             stacklevel=3,

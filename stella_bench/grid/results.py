@@ -54,7 +54,7 @@ __all__ = [
     "json_safe",
     "read_json",
     "read_table_npz",
-    "stored_problem",
+    "stored_record",
     "write_json",
     "write_table_npz",
 ]
@@ -143,8 +143,10 @@ def file_digests(folder: Path) -> dict[str, dict[str, Any]]:
     }
 
 
-def stored_problem(folder: Path, record_name: str, *, verify: bool = False) -> str | None:
-    """Why the result stored in ``folder`` cannot be reused (None: it can).
+def stored_record(
+    folder: Path, record_name: str, *, verify: bool = False
+) -> tuple[dict[str, Any] | None, str | None]:
+    """The record of the result stored in ``folder`` and why it cannot be reused (None: it can).
 
     Its record (``cell.json`` or ``detection.json``) must parse, name a known status and list its
     other files, each present. A file whose size or modification time differs from the record's is
@@ -154,21 +156,21 @@ def stored_problem(folder: Path, record_name: str, *, verify: bool = False) -> s
     try:
         record = read_json(folder / record_name)
     except DataFileError as exc:
-        return f"{record_name} {exc.problem}"
+        return None, f"{record_name} {exc.problem}"
     if not isinstance(record, dict) or record.get("status") not in STATUSES:
-        return f"{record_name} names no known status"
+        return None, f"{record_name} names no known status"
     files = record.get("files")
     if isinstance(files, dict):
         for name, expected in files.items():
             path = folder / name
             if not path.is_file():
-                return f"{name} is missing"
+                return record, f"{name} is missing"
             unchanged = isinstance(expected, dict) and _stamp(path) == {
                 k: expected.get(k) for k in ("bytes", "mtime_ns")
             }
             if (verify or not unchanged) and sha256_file(path) != (expected or {}).get("sha256"):
-                return f"{name} does not match its sha256 in {record_name}"
-        return None
+                return record, f"{name} does not match its sha256 in {record_name}"
+        return record, None
     try:  # no checksums: every file must at least be readable
         for path in folder.iterdir():
             if path.suffix == ".json":
@@ -178,8 +180,11 @@ def stored_problem(folder: Path, record_name: str, *, verify: bool = False) -> s
                     for key in data.files:
                         data[key]
     except (DataFileError, OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
-        return f"{path.name} cannot be read ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
-    return None
+        return (
+            record,
+            f"{path.name} cannot be read ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})",
+        )
+    return record, None
 
 
 def commit_folder(final: Path, write: Callable[[Path], None], *, replace: bool = False) -> bool:
@@ -325,11 +330,10 @@ class ResultsStore:
             path = dataset.file_path(entry)
             if not path.is_file():
                 raise DataFileError(path, "is missing (the manifest lists it); regenerate or restore it")
-            stat = path.stat()
-            stamp = {"size": stat.st_size, "mtime_ns": stat.st_mtime_ns, "sha256": entry.sha256}
+            stamp = {**_stamp(path), "sha256": entry.sha256}
             if verify or known.get(entry.file) != stamp:
                 todo.append((entry, path, stamp))
-        total = sum(stamp["size"] for *_, stamp in todo)
+        total = sum(stamp["bytes"] for *_, stamp in todo)
         with tqdm(
             total=total, unit="B", unit_scale=True, desc="check sequences", disable=not progress
         ) as bar:

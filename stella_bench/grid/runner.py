@@ -22,7 +22,7 @@ from stella_bench.data.schema import SPLITS
 from stella_bench.grid.executors import check_executor, run_dask, run_local
 from stella_bench.grid.plugin_spec import PluginSpec, resolve_plugin
 from stella_bench.grid.registry import DETECTORS, TRACKERS
-from stella_bench.grid.results import ResultsStore, read_json, stored_problem
+from stella_bench.grid.results import ResultsStore, read_json, stored_record
 from stella_bench.grid.tasks import CELL_FILE, DATA_STAGE, DETECTION_FILE, DetectTask, TrackTask
 
 __all__ = [
@@ -116,7 +116,7 @@ def plan_grid(
     verify : bool
         Hash every sequence file against the manifest, and every stored result's files against
         their record, not only those whose size or modification time changed
-        (`ResultsStore.check_sequences`, `stored_problem`).
+        (`ResultsStore.check_sequences`, `stored_record`).
     """
     check_choice("split", split, SPLIT_CHOICES)
     if n_sequences is not None and (
@@ -186,11 +186,11 @@ def _reusable(folder: Path, record_name: str, keep_failed: bool, verify: bool) -
     ``keep_failed``). A damaged one is reported with a `StoredResultWarning`."""
     if not (folder / record_name).is_file():
         return False
-    problem = stored_problem(folder, record_name, verify=verify)
+    record, problem = stored_record(folder, record_name, verify=verify)
     if problem is not None:
         warnings.warn(f"{folder}: {problem}; running it again", StoredResultWarning, stacklevel=3)
         return False
-    return keep_failed or read_json(folder / record_name)["status"] == "ok"
+    return keep_failed or record["status"] == "ok"
 
 
 def data_faults(plan: GridPlan) -> list[str]:
