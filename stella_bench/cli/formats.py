@@ -62,7 +62,7 @@ def _cmd_disc_gt(args: argparse.Namespace) -> int:
 
     from stella_bench.generators.disc_gt import write_disc_dataset
 
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings():  # each warning shown, in the CLI's one line (cli.app)
         warnings.simplefilter("always", UserWarning)
         manifest, disc = write_disc_dataset(
             args.recording,
@@ -76,8 +76,6 @@ def _cmd_disc_gt(args: argparse.Namespace) -> int:
             name=args.name,
             progress=sys.stderr.isatty(),
         )
-    for warning in caught:
-        print(f"warning: {warning.message}", file=sys.stderr)
     s = disc.summary()
     print(
         f"disc: {s['rate_hz']:.5g} Hz about ({s['pivot_px'][0]:.2f}, {s['pivot_px'][1]:.2f}) px, "
