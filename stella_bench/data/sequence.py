@@ -7,9 +7,16 @@ Layout (DESIGN.md section 4)::
     /ground_truth/<column>   one dataset per column (see `stella_bench.data.schema`)
     /frames             optional uint8 [n, height, width]
     /ms_to_idx, /t_offset    DSEC compatibility: a hard link to /events/ms_to_idx and 0 (us)
-    attrs: format, format_version, width, height, duration_s, and the optional data set
-           attributes (peak_velocity_px_s, gt_rate_hz, generator, generator_version, params, seed,
-           split); `params` is stored as a JSON string and read back as a dict.
+    attrs: format, format_version (1), format_minor_version, width, height, duration_s, and the
+           optional data set attributes (peak_velocity_px_s, gt_rate_hz, generator,
+           generator_version, params, seed, split); `params` is stored as a JSON string and read
+           back as a dict.
+
+Minor version 1 stores a generated sequence's ``params`` by component:
+``{"common": {...}, "scene": {"name": "abc", "params": {...}}, "route": ..., "sensor": ...,
+"readout": ..., "draws": {...}}``, only the components used and their parameters. Files without
+``format_minor_version`` (minor 0) hold one flat dict of every parameter. `flat_params` reads
+either as one flat dict (``scene`` -> its name, then every parameter by its name).
 
 Every column is chunked and gzip-compressed (readable by any HDF5 tool, no plugin), so a time
 window is read by decompressing only the chunks it touches. Files are written to a temporary name
@@ -43,10 +50,14 @@ from stella_bench.data.events import EventStream, validate_event_arrays
 from stella_bench.data.schema import SPLITS, validate_ground_truth
 from stella_bench.errors import DataFileError
 
-__all__ = ["SequenceFile", "ms_to_idx", "open_sequence", "write_sequence"]
+__all__ = ["COMPONENT_KINDS", "SequenceFile", "flat_params", "ms_to_idx", "open_sequence", "write_sequence"]
 
 FORMAT_NAME = "stella-bench-sequence"
 FORMAT_VERSION = 1
+#: 1: ``params`` grouped by component (`flat_params`); 0 (the attribute absent): one flat dict.
+FORMAT_MINOR_VERSION = 1
+#: The generator's stages, as keys of a minor-1 ``params``.
+COMPONENT_KINDS = ("scene", "route", "sensor", "readout")
 
 _EVENT_CHUNK = 1 << 16  # events per chunk: 128 KiB of x, 512 KiB of t before compression
 _COUNT_BLOCK = 1 << 24  # events per block when a whole column is scanned
@@ -81,7 +92,7 @@ def _check_attrs(attrs: Mapping[str, Any], events: EventStream) -> dict[str, Any
     for key, value in attrs.items():
         if not isinstance(key, str):
             raise ValueError(f"attrs keys must be strings; got {key!r}")
-        if key in ("format", "format_version"):
+        if key in ("format", "format_version", "format_minor_version"):
             raise ValueError(f"attrs[{key!r}] is set by write_sequence itself")
         if key in ("width", "height"):
             if value != getattr(events, key):
@@ -186,6 +197,7 @@ def write_sequence(
     with atomic_path(path) as tmp, create_file(tmp) as f:
         f.attrs["format"] = FORMAT_NAME
         f.attrs["format_version"] = FORMAT_VERSION
+        f.attrs["format_minor_version"] = FORMAT_MINOR_VERSION
         f.attrs["width"] = events.width
         f.attrs["height"] = events.height
         for key in sorted(clean_attrs):
@@ -203,6 +215,25 @@ def write_sequence(
     return path
 
 
+def flat_params(params: Mapping[str, Any]) -> dict[str, Any]:
+    """A sequence's stored ``params`` as one flat dict, whichever layout the file has.
+
+    Minor 1: ``common``'s entries, then per component kind its name (``"scene": "abc"``) and its
+    parameters, then the other entries (``draws``); minor 0 and foreign layouts come back as they
+    are. Parameter names are unique across the components of one sequence, so nothing collides.
+    """
+    if not isinstance(params.get("common"), Mapping):
+        return dict(params)
+    flat = dict(params["common"])
+    for kind in COMPONENT_KINDS:
+        component = params.get(kind)
+        if isinstance(component, Mapping):
+            flat[kind] = component.get("name")
+            flat.update(component.get("params") or {})
+    flat.update({k: v for k, v in params.items() if k != "common" and k not in COMPONENT_KINDS})
+    return flat
+
+
 def _python_value(value: Any) -> Any:
     if isinstance(value, bytes):
         return value.decode("utf-8")
@@ -216,7 +247,9 @@ class SequenceFile:
     ----------
     path : pathlib.Path
     attrs : dict
-        File attributes as Python values, ``params`` decoded to a dict.
+        File attributes as Python values, ``params`` decoded to a dict (as stored).
+    params : dict
+        ``attrs['params']`` as one flat dict (`flat_params`), for files of either layout.
     width, height : int
         Sensor size in px.
     duration_s : float
@@ -231,6 +264,8 @@ class SequenceFile:
         self.attrs: dict[str, Any] = {k: _python_value(v) for k, v in handle.attrs.items()}
         if isinstance(self.attrs.get("params"), str):
             self.attrs["params"] = json.loads(self.attrs["params"])
+        stored = self.attrs.get("params")
+        self.params = flat_params(stored) if isinstance(stored, Mapping) else {}
         self.width = int(self.attrs["width"])
         self.height = int(self.attrs["height"])
         self.duration_s = float(self.attrs["duration_s"])

@@ -23,6 +23,7 @@ from stella_bench._version import __version__
 from stella_bench.data._npz import save_npz
 from stella_bench.data.dataset import open_dataset
 from stella_bench.data.schema import validate_clusters, validate_tracks
+from stella_bench.data.sequence import flat_params
 from stella_bench.errors import InvalidOutputError
 from stella_bench.grid.plugin_spec import PluginSpec
 from stella_bench.grid.plugins import Detector, Tracker, checked_output
@@ -199,7 +200,7 @@ def _cell_record(task: TrackTask) -> dict[str, Any]:
 
 def _rotation_rate_hz(attrs: dict[str, Any]) -> float | None:
     """A disc sequence's rotation rate in Hz (generated, or fitted by disc-gt); None for others."""
-    params = attrs.get("params") or {}
+    params = flat_params(attrs.get("params") or {})
     if params.get("scene") == "disc":
         return float(params["disc_rate_hz"])
     fitted = params.get("disc_gt")
