@@ -60,7 +60,7 @@ def instants(
     for entry in ds.sequences(split)[:n_sequences]:
         with ds.open(entry) as seq:
             gt, events = seq.ground_truth(), seq.events()
-            params = seq.attrs["params"]
+            params = seq.params
         counted = events.on() if (polarity or params["visible_polarity"]) == "on" else events
         before = gt.assign(visible=gt["can_fire"])  # the instants that counted before
         g = resample(before, GRID_S, visible_only=True)

@@ -23,11 +23,12 @@ from stella_bench._version import __version__
 from stella_bench._workers import children_ignore_interrupts, init_worker, stop_processes
 from stella_bench.data._atomic import atomic_write_text
 from stella_bench.data.dataset import MANIFEST_NAME, Manifest, read_manifest, sequence_entry, write_manifest
-from stella_bench.data.sequence import open_sequence, write_sequence
+from stella_bench.data.sequence import flat_params, open_sequence, write_sequence
 from stella_bench.grid.executors import check_executor, dask_client
+from stella_bench.grid.registry import PRESETS as PRESET_REGISTRY
 
-from .params import resolve_params
-from .presets import PRESETS
+from .params import resolve_params, selected_stages
+from .presets import Preset
 from .sequence_gen import GENERATOR_NAME, generate_sequence
 
 __all__ = ["generate_dataset", "sequence_seed"]
@@ -92,7 +93,7 @@ def _is_complete(path: Path, params: dict, seed: int, index: int) -> bool:
     try:
         with open_sequence(path) as seq:
             attrs = seq.attrs
-            stored = {k: v for k, v in attrs.get("params", {}).items() if k != "draws"}
+            stored = {k: v for k, v in flat_params(attrs.get("params", {})).items() if k != "draws"}
             return (
                 stored == params
                 and attrs.get("seed") == seed
@@ -188,7 +189,7 @@ def generate_dataset(
     Parameters
     ----------
     preset : str
-        A name of `PRESETS`.
+        A registered preset name (`stella-bench list`; the built-ins are `PRESETS`).
     out : str or os.PathLike
         The data set folder.
     seed : int
@@ -214,9 +215,13 @@ def generate_dataset(
     pathlib.Path
         The manifest's path.
     """
-    if preset not in PRESETS:
-        raise ValueError(f"unknown preset {preset!r}; valid: {', '.join(PRESETS)}")
-    recipe = PRESETS[preset]
+    # Through the registry, so that a package's presets (entry points) generate like the built-ins.
+    if preset not in PRESET_REGISTRY:
+        names = [entry.name for entry in PRESET_REGISTRY.entries()]
+        raise ValueError(f"unknown preset {preset!r}; valid: {', '.join(names)}")
+    recipe = PRESET_REGISTRY.get(preset)
+    if not isinstance(recipe, Preset):
+        raise ValueError(f"preset {preset!r} is a {type(recipe).__name__}, not a Preset")
     params = resolve_params(recipe.overrides, overrides or {})
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
         # HDF5 stores the seed as an attribute: at most uint64.
@@ -227,9 +232,9 @@ def generate_dataset(
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an integer >= 1; got {workers!r}")
     check_executor(executor, scheduler)
-    if frames and params["route"] != "rendered":
+    if frames and not selected_stages(params)["route"].keeps_frames:
         raise ValueError(
-            "--frames needs the rendered route (route=rendered); the analytic route has no frames"
+            f"--frames needs a route that renders frames (route=rendered); route {params['route']} has none"
         )
     # Sequence i: the preset, its i-th sweep entry, then the user's --set (the user wins).
     sequence_overrides = [recipe.sequence_params(i) for i in range(n)] if recipe.sequence_overrides else []

@@ -38,11 +38,53 @@ import numpy as np
 import pandas as pd
 
 from .optics import centred_peak_pixel
+from .params import Param
+from .stages import SceneStage
 
-__all__ = ["DISC_PATTERNS", "DiscScene", "MarkerLine", "eq4_ground_truth", "rotate", "simulate_disc"]
+__all__ = [
+    "DISC_PARAMS",
+    "DISC_PATTERNS",
+    "DiscScene",
+    "DiscStage",
+    "MarkerLine",
+    "eq4_ground_truth",
+    "rotate",
+    "simulate_disc",
+]
 
 #: Particle images per pattern.
 DISC_PATTERNS = {"PI1": 48, "PI2": 96, "PI3": 192, "PI4": 384}
+
+#: The disc scene's parameters.
+DISC_PARAMS = (
+    Param("disc_pattern", str, "PI1", "", "printed pattern: PI1 48 .. PI4 384 images", tuple(DISC_PATTERNS)),
+    Param("disc_rate_hz", float, 10.0, "Hz", "rotation rate", ">0"),
+    Param("disc_r_max_px", float, 261.5, "px", "radius of the outer ring", ">0"),
+    Param("disc_rings", int, 6, "rings", "concentric rings, at r_max k / K", ">0"),
+    Param("disc_eccentricity_px", float, 2.0, "px", "pattern centre's distance from the pivot", ">=0"),
+    Param("disc_intensity_min", float, 0.25, "", "peak at the end of the circumference, relative", "0..1"),
+    Param("disc_sigma_px", float, 1.5, "px", "Gaussian std of a printed image", ">0"),
+    Param("disc_marker", bool, True, "", "draw the thin radial marker line"),
+    Param("disc_marker_sigma_px", float, 0.7, "px", "Gaussian std of the line's cross profile", ">0"),
+    Param("disc_marker_peak_rel", float, 0.25, "", "line peak over peak_irradiance", ">0"),
+    Param("disc_marker_r_in_rel", float, 0.5, "", "line's inner end over disc_r_max_px", "0..1"),
+    Param(
+        "disc_keep_marker",
+        bool,
+        False,
+        "",
+        "keep the line's events (by default they are removed before detection, as the paper masks them)",
+    ),
+    Param("disc_marker_mask_px", float, 3.0, "px", "mask half-width about the line, ahead of it", ">=0"),
+    Param(
+        "disc_marker_mask_us",
+        float,
+        1000.0,
+        "us",
+        "mask trail behind the line: how long after it passed its events are removed (pixel lag)",
+        ">=0",
+    ),
+)
 
 
 def rotate(vx: np.ndarray, vy: np.ndarray, angle: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
@@ -176,12 +218,12 @@ class DiscScene:
         fastest = float(abs(self.omega) * self.r_px.max()) if len(self.r_px) else 0.0
         return max(fastest, self.marker.fastest_px_s()) if self.marker is not None else fastest
 
-    def ground_truth(self, params: dict) -> pd.DataFrame:
+    def ground_truth(self, params: dict, can_fire) -> pd.DataFrame:
         """Eq. 4 sampled at ``gt_rate_hz``; one track per particle (it never leaves the disc), visible
-        where its image lies on the sensor, is bright enough to trigger an ON event and lies outside
-        the marker line's mask (unless the line's events are kept)."""
-        level = params["background"] + params["dark_level"]
-        bright = np.log1p(centred_peak_pixel(self.peak, self.sigma_px) / level) >= params["threshold_on"]
+        where its image lies on the sensor, is bright enough to fire (``can_fire``, the sensor's
+        rule on the brightest pixel's irradiance above the background) and lies outside the marker
+        line's mask (unless the line's events are kept)."""
+        bright = can_fire(centred_peak_pixel(self.peak, self.sigma_px))
         marker = None if params["disc_keep_marker"] else self.marker
 
         def hidden(x, y, t_us):  # an image inside the marker's mask has its events removed with the line's
@@ -320,3 +362,27 @@ def simulate_disc(params: dict, rng: np.random.Generator) -> DiscScene:
         draws=draws,
         marker=marker,
     )
+
+
+class DiscStage(SceneStage):
+    """The rotating disc of the paper's experiment (section 3.2)."""
+
+    name = "disc"
+    description = "printed particle images on a disc turning in front of the sensor (paper eq. 4)"
+    generator = "stella-bench.disc"
+    params = DISC_PARAMS
+    routes = ("analytic",)  # 1 kHz frames cannot follow a fast disc
+
+    def simulate(self, params: dict, rng: np.random.Generator) -> DiscScene:
+        return simulate_disc(params, rng)
+
+    def peak_velocity_px_s(self, scene: DiscScene, params: dict) -> float:
+        return params["disc_r_max_px"] * scene.omega  # r_max omega: the data set's |U^|
+
+    def after_readout(self, scene: DiscScene, events, params: dict):
+        # After the readout: the camera reads the line's events out; the paper masks them afterwards.
+        if scene.marker is None or params["disc_keep_marker"]:
+            return events, {}
+        on_line = scene.marker.mask(events.x, events.y, events.t)
+        events = events.select(~on_line) if on_line.any() else events
+        return events, {"marker_masked_events": int(on_line.sum())}

@@ -23,11 +23,37 @@ period are processed. Background noise and the final 1 us quantisation are appli
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numba import njit
 
-__all__ = ["PixelArray", "SensorConfig", "finish_events"]
+from stella_bench.data.events import EventStream
+
+from .params import Param
+from .stages import SensorStage
+
+__all__ = ["DVS_PARAMS", "DvsSensor", "PixelArray", "SensorConfig", "finish_events"]
+
+#: The DVS pixel model's parameters.
+DVS_PARAMS = (
+    Param("dark_level", float, 1.0, "DN", "dark level added before the log", ">0"),
+    Param("threshold_on", float, 0.2, "log", "ON contrast threshold (natural log)", ">0"),
+    Param("threshold_off", float, 0.2, "log", "OFF contrast threshold", ">0"),
+    Param("threshold_sigma", float, 0.03, "log", "per-pixel Gaussian threshold mismatch", ">=0"),
+    Param("mismatch", bool, True, "", "draw per-pixel thresholds (off: every pixel nominal)"),
+    Param("lowpass", bool, True, "", "first-order photoreceptor low-pass"),
+    Param("tau_ref_us", float, 40.0, "us", "low-pass time constant at the reference irradiance", ">0"),
+    Param("tau_ref_irradiance", float, 100.0, "DN", "reference irradiance of tau_ref_us", ">0"),
+    Param("tau_min_us", float, 5.0, "us", "lower clip of the time constant", ">0"),
+    Param("tau_max_us", float, 10000.0, "us", "upper clip of the time constant", ">0"),
+    Param("refractory", bool, True, "", "refractory period after each event"),
+    Param("refractory_us", float, 100.0, "us", "refractory period", ">=0"),
+    Param("noise", bool, True, "", "Poisson background events"),
+    Param("noise_rate_hz", float, 0.1, "Hz", "background rate per pixel and polarity", ">=0"),
+    Param("hot_pixel_fraction", float, 0.0, "", "share of hot pixels", "0..1"),
+    Param("hot_pixel_rate_hz", float, 100.0, "Hz", "event rate of a hot pixel per polarity", ">=0"),
+)
 
 _SETTLED = 1e-6  # |y - L| below this (log units) counts as settled
 # A level reached exactly (a signal returning to where it started) must count as crossed, whatever
@@ -62,6 +88,10 @@ class SensorConfig:
     def from_params(cls, params: dict, width: int, height: int) -> SensorConfig:
         names = [f for f in cls.__dataclass_fields__ if f not in ("width", "height")]
         return cls(width=width, height=height, **{n: params[n] for n in names})
+
+    def start(self, irradiance0: np.ndarray, rng: np.random.Generator) -> PixelArray:
+        """The pixels, settled at ``irradiance0`` (DN, row-major): what a route feeds."""
+        return PixelArray(self, irradiance0, rng)
 
 
 class PixelArray:
@@ -148,6 +178,11 @@ class PixelArray:
         if not self._events:
             return np.empty(0, np.int64), np.empty(0), np.empty(0, np.int8)
         return tuple(np.concatenate(parts) for parts in zip(*self._events, strict=True))
+
+    def finish(self, duration_us: float, rng: np.random.Generator) -> EventStream:
+        """The sequence's events over [0, duration_us): `finish_events` as a stream."""
+        x, y, t, p = finish_events(self, duration_us, rng)
+        return EventStream(x, y, t, p, self.config.width, self.config.height, validate=False)
 
 
 @njit(cache=True)
@@ -242,6 +277,38 @@ def _respect_refractory(pix, t_us, is_noise, refractory_us):
         if not len(drop):
             return keep
         keep[drop] = False
+
+
+class DvsSensor(SensorStage):
+    """The DVS pixel model of this module."""
+
+    name = "dvs"
+    description = "event camera pixels (ESIM/v2e-style: log, low-pass, thresholds, refractory, noise)"
+    params = DVS_PARAMS
+    aliases: ClassVar[dict[str, dict]] = {
+        "ideal": {
+            "mismatch": False,
+            "lowpass": False,
+            "refractory": False,
+            "noise": False,
+            "hot_pixel_fraction": 0.0,
+        }
+    }
+
+    def build(self, params: dict) -> SensorConfig:
+        return SensorConfig.from_params(params, params["width_px"], params["height_px"])
+
+    def can_fire(self, params: dict):
+        """A spot can fire where its brightest pixel crosses the nominal ON threshold from the
+        background: ln((B + d + E) / (B + d)) >= threshold_on."""
+        level, threshold = params["background"] + params["dark_level"], params["threshold_on"]
+        return lambda irradiance: np.log1p(irradiance / level) >= threshold
+
+    def check(self, params: dict) -> None:
+        if params["tau_max_us"] < params["tau_min_us"]:
+            raise ValueError(
+                f"tau_max_us must be >= tau_min_us; got {params['tau_max_us']} < {params['tau_min_us']}"
+            )
 
 
 def finish_events(pixels: PixelArray, duration_us: float, rng: np.random.Generator):

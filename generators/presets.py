@@ -68,7 +68,7 @@ _CI = {
 
 # The rotating disc: EVK4 geometry, exact route, readout on. Each sequence covers at least one
 # rotation (and at least 0.1 s).
-_DISC = {"scene": "disc", "route": "analytic", "readout": True}
+_DISC = {"scene": "disc", "route": "analytic", "readout": "arbiter"}
 _DISC_RATES_HZ = (2.5, 5.0, 10.0, 20.0, 30.0, 49.5)
 _DISC_SWEEP = tuple(
     {"disc_pattern": pattern, "disc_rate_hz": rate, "duration_s": max(0.1, 1.0 / rate)}

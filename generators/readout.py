@@ -13,12 +13,17 @@ Events are never reordered within a row; the output is sorted by the new times (
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numba
 import numpy as np
 
 from stella_bench.data.events import EventStream
 
-__all__ = ["arbiter_readout"]
+from .params import Param
+from .stages import ReadoutStage
+
+__all__ = ["ArbiterReadout", "DirectReadout", "arbiter_readout"]
 
 
 @numba.njit(cache=True)
@@ -99,3 +104,34 @@ def arbiter_readout(events: EventStream, rate_eps: float, queue_events: int) -> 
     x, y, p = (getattr(events, c)[kept][order] for c in "xyp")
     served = EventStream(x, y, out_t[kept][order], p, events.width, events.height, validate=False)
     return served, int(np.count_nonzero(~kept))
+
+
+class DirectReadout(ReadoutStage):
+    """Every event reaches the file at the time its pixel fired."""
+
+    name = "none"
+    description = "no readout model: events keep their pixel times (abc)"
+    aliases: ClassVar[dict[str, dict]] = {"off": {}, "false": {}}
+
+    def read(self, events: EventStream, params: dict) -> tuple[EventStream, dict[str, int]]:
+        return events, {}
+
+
+class ArbiterReadout(ReadoutStage):
+    """The row-serial arbiter of `arbiter_readout`."""
+
+    name = "arbiter"
+    description = "row-serial arbiter of limited throughput (a real sensor's readout; the disc)"
+    params = (
+        Param("readout_rate_eps", float, 20e6, "events/s", "arbiter throughput", ">0"),
+        Param("readout_queue_events", int, 4096, "events", "events that can wait; more are lost", ">0"),
+    )
+    aliases: ClassVar[dict[str, dict]] = {"on": {}, "true": {}}
+
+    def read(self, events: EventStream, params: dict) -> tuple[EventStream, dict[str, int]]:
+        events, lost = arbiter_readout(events, params["readout_rate_eps"], params["readout_queue_events"])
+        end_us = round(params["duration_s"] * 1e6)
+        late = events.t >= end_us  # served after the recording ends
+        if late.any():
+            events = events.window(None, end_us)
+        return events, {"readout_lost_events": lost, "readout_late_events": int(late.sum())}

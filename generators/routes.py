@@ -1,4 +1,4 @@
-"""The two irradiance sources of the pixel model.
+"""The two irradiance sources of the pixel model, the ``route`` stage.
 
 ``rendered`` (the paper's route): 8-bit frames at ``frame_rate_hz``; between two frames the log
 intensity of every pixel moves linearly (as ESIM does). `frames_to_events` runs the same path on
@@ -16,17 +16,20 @@ from tqdm.auto import tqdm
 
 from stella_bench.data.events import EventStream
 
-from .dvs import PixelArray, SensorConfig, finish_events
+from .dvs import SensorConfig
+from .params import Param
 from .render import SparseCanvas
 from .scene import Scene
+from .stages import RouteStage
 
-__all__ = ["analytic_events", "frames_to_events", "rendered_frames"]
-
-
-def _stream(pixels: PixelArray, duration_us: float, rng: np.random.Generator) -> EventStream:
-    x, y, t, p = finish_events(pixels, duration_us, rng)
-    cfg = pixels.config
-    return EventStream(x, y, t, p, cfg.width, cfg.height, validate=False)
+__all__ = [
+    "AnalyticRoute",
+    "RenderedRoute",
+    "analytic_events",
+    "frames_to_events",
+    "n_rendered_frames",
+    "rendered_frames",
+]
 
 
 def frames_to_events(
@@ -42,7 +45,8 @@ def frames_to_events(
 
     Pixel values are irradiances in DN; between frames, log irradiance is interpolated linearly.
     The stream covers [0, (n - 1) / fps) s. Only pixels that change (or have not settled) are
-    processed.
+    processed. ``config`` is the sensor (`SensorConfig`, or any sensor a `SensorStage` builds of
+    that size: ``width``, ``height`` and ``start(irradiance0, rng)``).
     """
     frame_us = 1e6 / fps
     iterator = iter(frames)
@@ -52,7 +56,7 @@ def frames_to_events(
             f"frames must be uint8 of shape ({config.height}, {config.width}); "
             f"got {first.dtype} of shape {first.shape}"
         )
-    pixels = PixelArray(config, first.ravel().astype(np.float64), rng)
+    pixels = config.start(first.ravel().astype(np.float64), rng)
     previous = first.ravel()
     count = 0
     bar = tqdm(
@@ -69,7 +73,7 @@ def frames_to_events(
         previous = current
         bar.update()
     bar.close()
-    return _stream(pixels, count * frame_us, rng)
+    return pixels.finish(count * frame_us, rng)
 
 
 def rendered_frames(scene: Scene, params: dict):
@@ -104,11 +108,51 @@ def analytic_events(
 
     canvas = SparseCanvas(width, height, background)
     canvas.paint(*scene.spots_at(0.0, params))
-    pixels = PixelArray(config, canvas.irradiance, rng)
+    pixels = config.start(canvas.irradiance, rng)
     for k in tqdm(range(1, n_steps + 1), desc="sub-steps", unit="step", disable=not progress, leave=False):
         touched = canvas.paint(*scene.spots_at(times_us[k] * 1e-6, params))
         active = pixels.pending.copy()
         active[touched] = True
         idx = np.flatnonzero(active)
         pixels.feed(times_us[k - 1], times_us[k], idx, canvas.irradiance[idx])
-    return _stream(pixels, duration_us, rng)
+    return pixels.finish(duration_us, rng)
+
+
+class RenderedRoute(RouteStage):
+    """The paper's route: 8-bit frames, log irradiance linear between them."""
+
+    name = "rendered"
+    description = "8-bit frames at frame_rate_hz, log irradiance interpolated between them (the paper's)"
+    params = (Param("frame_rate_hz", float, 1000.0, "Hz", "frame rate of the rendered frames", ">0"),)
+    keeps_frames = True
+
+    def events(self, scene, params, sensor, rng, *, frames=False, progress=False):
+        source = rendered_frames(scene, params)
+        kept = None
+        if frames:
+            kept = np.stack(list(source))
+            source = iter(kept)
+        n_frames = n_rendered_frames(params)
+        stream = frames_to_events(
+            source, params["frame_rate_hz"], sensor, rng, n_frames=n_frames, progress=progress
+        )
+        return stream, kept
+
+
+class AnalyticRoute(RouteStage):
+    """The exact route: floating-point irradiance at sub-steps of bounded spot motion."""
+
+    name = "analytic"
+    description = "exact irradiance at sub-steps of at most max_substep_px spot motion (fast scenes)"
+    params = (
+        Param("max_substep_px", float, 0.5, "px", "largest spot motion between analytic samples", ">0"),
+    )
+
+    def events(self, scene, params, sensor, rng, *, frames=False, progress=False):
+        return analytic_events(scene, params, sensor, rng, progress=progress), None
+
+    def check(self, params: dict) -> None:
+        if params["max_substep_px"] >= 1:
+            raise ValueError(
+                f"max_substep_px must be < 1 px (a spot must not skip pixels); got {params['max_substep_px']}"
+            )

@@ -11,10 +11,11 @@ would leave again within the next step (a corner) is re-seeded at a uniform rand
 as a new track. The particle count stays N throughout.
 
 Visibility: the scene marks a sample ``visible`` when the brightest pixel of its spot (centred on a
-pixel) can trigger an ON event at the nominal threshold: ln((B + d + E_max) / (B + d)) >=
-threshold_on, with B the background, d the dark level and E_max the pixel-integrated peak after the
-light sheet. The generator keeps that flag as ``can_fire`` and counts an instant visible only where
-the sensor then left events near the particle (`visibility.visible_by_events`).
+pixel) can fire by the sensor's rule (`SensorStage.can_fire`; for the DVS an ON event at the
+nominal threshold: ln((B + d + E_max) / (B + d)) >= threshold_on, with B the background, d the dark
+level and E_max the pixel-integrated peak after the light sheet). The generator keeps that flag as
+``can_fire`` and counts an instant visible only where the sensor then left events near the particle
+(`visibility.visible_by_events`).
 """
 
 from __future__ import annotations
@@ -26,8 +27,45 @@ import pandas as pd
 
 from .flow import AbcFlow
 from .optics import centred_peak_pixel, light_sheet, particle_sigma_px
+from .params import Param
+from .stages import SceneStage
 
-__all__ = ["Scene", "simulate_scene"]
+__all__ = ["ABC_PARAMS", "AbcScene", "Scene", "simulate_scene"]
+
+#: The abc scene's parameters: domain, flow (paper eq. 2), particles and their optics (eq. 3).
+ABC_PARAMS = (
+    Param("n_particles", int, 300, "particles", "mean number of particles in the domain", ">0"),
+    Param("n_particles_spread", int, 100, "particles", "half-width of the uniform draw of the count", ">=0"),
+    Param("lambda_xy_px", float, 333.3, "px", "in-plane wavelength of the ABC-like field", ">0"),
+    Param("lambda_xy_spread_px", float, 56.0, "px", "half-width of its uniform draw", ">=0"),
+    Param(
+        "lambda_z_px",
+        float,
+        12.0,
+        "px",
+        "out-of-plane wavelength (calibrated; the paper prints 0.3: preset abc-literal)",
+        ">0",
+    ),
+    Param("lambda_z_spread_px", float, 0.0, "px", "half-width of its uniform draw", ">=0"),
+    Param("amplitude_px_s", float, 500.0, "px/s", "flow amplitude A", ">0"),
+    Param("amplitude_spread_px_s", float, 100.0, "px/s", "half-width of its uniform draw", ">=0"),
+    Param("a_z", float, 0.03, "", "out-of-plane factor a of eq. 2", ">=0"),
+    Param(
+        "z_range_px", float, 12.0, "px", "thickness of the periodic domain in z (centred on the sheet)", ">0"
+    ),
+    Param("sheet_sigma_px", float, 2.0, "px", "Gaussian standard deviation of the light sheet in z", ">0"),
+    Param("integrator_step_s", float, 1e-4, "s", "RK4 step (at most 0.1 ms)", ">0"),
+    Param("peak_velocity_px_s", float, 600.0, "px/s", "the data set's peak velocity |U^| (paper)", ">0"),
+    Param("diameter_um", float, 35.0, "um", "mean particle diameter", ">0"),
+    Param("diameter_spread_um", float, 10.5, "um", "half-width of the uniform draw of the mean", ">=0"),
+    Param("diameter_rel_sigma", float, 0.2, "", "per-particle Gaussian spread, relative to the mean", ">=0"),
+    Param("magnification", float, 0.05, "", "optical magnification M", ">0"),
+    Param("pixel_pitch_um", float, 4.86, "um", "pixel size A_S", ">0"),
+    Param("f_number", float, 3.0, "", "aperture f#", ">0"),
+    Param("wavelength_um", float, 0.532, "um", "laser wavelength lambda_L", ">0"),
+    Param("p_r_min", float, 0.7, "", "lower bound of the uniform image-size scale p_r", ">0"),
+    Param("p_r_max", float, 1.3, "", "upper bound of p_r", ">0"),
+)
 
 
 @dataclass
@@ -78,8 +116,11 @@ class Scene:
         same = self.track[1:] == self.track[:-1]
         return float(speed[same].max()) if same.any() else 0.0
 
-    def ground_truth(self, params: dict) -> pd.DataFrame:
-        """The long-form ground-truth table (DESIGN.md section 3), sorted by (track_id, t)."""
+    def ground_truth(self, params: dict, can_fire) -> pd.DataFrame:
+        """The long-form ground-truth table (DESIGN.md section 3), sorted by (track_id, t).
+
+        ``can_fire`` (the sensor's rule, `SensorStage.can_fire`) maps each sample's brightest-pixel
+        irradiance above the background (DN) to the ``visible`` flag."""
         n_s, n_p = self.track.shape
         # Track by track in time order: one integer key (track ids and sample indices are bounded).
         order = np.argsort(self.track.ravel() * n_s + np.repeat(np.arange(n_s), n_p), kind="stable")
@@ -87,8 +128,7 @@ class Scene:
         u, v, w = self.flow.velocity(x, y, z)
         sigma = np.tile(self.sigma_px, n_s)[order]
         peak = self.peak(z, params)
-        level = params["background"] + params["dark_level"]
-        visible = np.log1p(centred_peak_pixel(peak, sigma) / level) >= params["threshold_on"]
+        visible = can_fire(centred_peak_pixel(peak, sigma))
         return pd.DataFrame(
             {
                 "track_id": self.track.ravel()[order],
@@ -176,3 +216,35 @@ def simulate_scene(params: dict, rng: np.random.Generator) -> Scene:
     }
     t_s = np.arange(n_samples) * gt_dt
     return Scene(t_s, out_pos, out_track, sigma, diameter, flow, draws)
+
+
+class AbcScene(SceneStage):
+    """The STELLA paper's ABC-like vortex flow (eq. 2) seeded with tracer particles (eq. 3)."""
+
+    name = "abc"
+    description = "tracer particles in the ABC-like vortex flow of the STELLA paper (eq. 2)"
+    generator = "stella-bench.abc"
+    params = ABC_PARAMS
+
+    def simulate(self, params: dict, rng: np.random.Generator) -> Scene:
+        return simulate_scene(params, rng)
+
+    def peak_velocity_px_s(self, scene: Scene, params: dict) -> float:
+        return params["peak_velocity_px_s"]
+
+    def check(self, params: dict) -> None:
+        super().check(params)
+        if params["integrator_step_s"] > 1e-4:
+            raise ValueError(
+                f"integrator_step_s must be at most 1e-4 s (0.1 ms); got {params['integrator_step_s']}"
+            )
+        if params["n_particles"] - params["n_particles_spread"] < 1:
+            raise ValueError(
+                f"n_particles - n_particles_spread must be >= 1 so that every sequence has particles; "
+                f"got {params['n_particles']} - {params['n_particles_spread']}"
+            )
+        if params["p_r_max"] < params["p_r_min"]:
+            raise ValueError(f"p_r_max must be >= p_r_min; got {params['p_r_max']} < {params['p_r_min']}")
+        for name in ("lambda_xy", "lambda_z"):
+            if params[f"{name}_spread_px"] >= params[f"{name}_px"]:
+                raise ValueError(f"{name}_spread_px must be smaller than {name}_px")

@@ -162,3 +162,10 @@ def tiny_dataset(out):
 
     generate_dataset("abc-ci", out, seed=3, overrides=TINY, progress=False)
     return out
+
+
+def can_fire(params):
+    """The selected sensor's rule of which spot can fire, for a scene's ``ground_truth``."""
+    from stella_bench.generators.params import selected_stages
+
+    return selected_stages(params)["sensor"].can_fire(params)

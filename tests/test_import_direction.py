@@ -132,3 +132,28 @@ def test_the_core_has_no_import_circle():
     for module in sorted(graph):
         if module not in state:
             visit(module, [module])
+
+
+# The generator's framework and the modules that implement its stages (registered by entry point).
+GENERATOR_FRAMEWORK = ("stages", "params", "sequence_gen", "dataset_gen")
+GENERATOR_STAGES = ("scene", "disc", "routes", "dvs", "readout")
+
+
+def generator_modules_imported(path: Path) -> set[str]:
+    """The generators' own modules a file imports (relatively or by full name), by file name."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.level == 1:
+            names.add((node.module or "").split(".")[0])
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("stella_bench.generators."):
+            names.add(node.module.split(".")[2])
+    return names
+
+
+def test_the_generator_reaches_its_stages_only_through_their_registries():
+    """A new scene, route, sensor or readout is a module and an entry point: nothing in the
+    framework that chains the stages names a built-in one."""
+    for name in GENERATOR_FRAMEWORK:
+        path = ROOT / "generators" / f"{name}.py"
+        hits = generator_modules_imported(path) & set(GENERATOR_STAGES)
+        assert not hits, f"{path.relative_to(ROOT)} imports the stage modules {sorted(hits)}"

@@ -53,16 +53,21 @@ def test_generators_names_are_frozen():
 
     assert sorted(generators.__all__) == sorted(
         [
-            "PARAMS",
+            "COMMON_PARAMS",
             "PRESETS",
-            "SENSOR_PRESETS",
             "PixelArray",
             "Preset",
+            "ReadoutStage",
+            "RouteStage",
+            "SceneStage",
             "SensorConfig",
+            "SensorStage",
+            "catalogue",
             "frames_to_events",
             "generate_dataset",
             "generate_sequence",
             "resolve_params",
             "sequence_seed",
+            "stage",
         ]
     )

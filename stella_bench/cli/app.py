@@ -63,11 +63,19 @@ def _list_row(entry) -> dict[str, Any]:
 
 def _cmd_list(args: argparse.Namespace) -> int:
     listing = {plural: [_list_row(e) for e in registry.entries()] for plural, registry in REGISTRIES.items()}
-    from stella_bench.generators.params import PARAMS, SENSOR_PRESETS
+    from stella_bench.generators.params import catalogue
 
+    owners = catalogue()
     parameters = [
-        {"name": p.name, "group": p.group, "default": p.default, "unit": p.unit, "description": p.description}
-        for p in PARAMS.values()
+        {
+            "name": p.name,
+            "group": owner,
+            "default": p.default,
+            "unit": p.unit,
+            "description": p.description,
+        }
+        for owner, _, params in owners
+        for p in params
     ]
     if args.json:
         print(json.dumps({**listing, "generator_parameters": parameters}, indent=2))
@@ -83,12 +91,16 @@ def _cmd_list(args: argparse.Namespace) -> int:
             for p in row.get("parameters", []):
                 default = f"{p['default']} {p['unit']}".strip()
                 print(f"      {p['name']} = {default}: {p['description']}")
-    sensors = "|".join(SENSOR_PRESETS)
-    print(f"generator parameters ({len(parameters)}; set with --set key=value, or sensor={sensors})")
+    print(
+        f"generator parameters ({len(parameters)}), by component; choose components with "
+        "--set scene=|route=|sensor=|readout=NAME, set parameters with --set key=value"
+    )
     width = max(len(p["name"]) for p in parameters)
-    for p in parameters:
-        default = f"{p['default']} {p['unit']}".strip()
-        print(f"  {p['name']:<{width}}  {default:<16} [{p['group']}] {p['description']}")
+    for owner, description, params in owners:
+        print(f"  {owner}: {description}")
+        for p in params:
+            default = f"{p.default} {p.unit}".strip()
+            print(f"    {p.name:<{width}}  {default:<16} {p.description}")
     return 0
 
 
@@ -289,7 +301,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a generator parameter (repeatable; sensor=ideal switches non-idealities off)",
+        help="a generator parameter, or a component: scene=, route=, sensor=, readout=NAME (repeatable; "
+        "`list` shows them; sensor=ideal switches the DVS's non-idealities off)",
     )
     p.add_argument(
         "--frames",

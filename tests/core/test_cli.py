@@ -36,6 +36,12 @@ def test_list_shows_every_registry(capsys):
     assert {"abc", "abc-ci", "abc-analytic"} <= {p["name"] for p in listing["presets"]}
     units = {p["name"]: p["unit"] for p in listing["generator_parameters"]}
     assert units["refractory_us"] == "us" and units["amplitude_px_s"] == "px/s"
+    # Grouped by the component that reads them; each parameter is declared once.
+    owner = {p["name"]: p["group"] for p in listing["generator_parameters"]}
+    assert len(owner) == len(listing["generator_parameters"])
+    assert owner["disc_rate_hz"] == "scene disc" and owner["lambda_z_px"] == "scene abc"
+    assert owner["frame_rate_hz"] == "route rendered" and owner["threshold_on"] == "sensor dvs"
+    assert owner["readout_rate_eps"] == "readout arbiter" and owner["width_px"] == "sequence"
 
 
 def test_info_on_a_sequence(capsys, sequence_path, events, ground_truth):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scenes import can_fire
 from stella_bench.generators.disc import DISC_PATTERNS, MarkerLine, simulate_disc
 from stella_bench.generators.optics import spot_profile
 from stella_bench.generators.params import resolve_params
@@ -20,7 +21,7 @@ def disc_params(**extra):
 def test_ground_truth_follows_eq_4_with_speed_r_omega():
     params = disc_params(disc_rate_hz=10.0)
     scene = simulate_disc(params, np.random.default_rng(0))
-    gt = scene.ground_truth(params)
+    gt = scene.ground_truth(params, can_fire(params))
     omega = 2 * np.pi * 10.0
     assert scene.omega == pytest.approx(omega)
     row = gt[gt["track_id"] == 7]
@@ -99,9 +100,8 @@ def test_events_fall_on_the_particles_circles_on_events_ahead_and_off_events_beh
 
 
 def test_the_disc_needs_the_exact_route_and_rings_it_can_fill():
-    params = resolve_params({"scene": "disc"})
-    with pytest.raises(ValueError, match="scene=disc needs route=analytic"):
-        generate_sequence(params, np.random.SeedSequence(0))
+    with pytest.raises(ValueError, match="scene=disc needs route=analytic; got route=rendered"):
+        resolve_params({"scene": "disc"})  # refused before anything is simulated
     with pytest.raises(ValueError, match=r"disc_rings=100 is too many for pattern PI1 \(48 images\)"):
         simulate_disc(disc_params(disc_rings=100), np.random.default_rng(0))
 
@@ -113,7 +113,7 @@ def test_the_disc_preset_sweeps_patterns_and_rates_over_a_rotation_each():
     assert {s["disc_rate_hz"] for s in sweep} == {2.5, 5.0, 10.0, 20.0, 30.0, 49.5}
     assert all(s["duration_s"] * s["disc_rate_hz"] >= 1.0 - 1e-12 for s in sweep)
     assert disc.splits() == ["test"] * disc.n_sequences
-    assert PRESETS["disc-ci"].overrides["readout"] is True
+    assert PRESETS["disc-ci"].overrides["readout"] == "arbiter"
 
 
 def test_a_sweeping_preset_gives_each_sequence_its_parameters_and_resumes(tmp_path):
@@ -128,8 +128,8 @@ def test_a_sweeping_preset_gives_each_sequence_its_parameters_and_resumes(tmp_pa
     rates = []
     for entry in dataset:
         with dataset.open(entry) as seq:
-            rates.append(seq.attrs["params"]["disc_rate_hz"])
-            assert seq.attrs["params"]["duration_s"] == 0.002  # the user's --set wins over the sweep
+            rates.append(seq.params["disc_rate_hz"])
+            assert seq.params["duration_s"] == 0.002  # the user's --set wins over the sweep
             assert entry.split == "test"
     assert rates == [2.5, 5.0]
     assert dataset.manifest.params["sequence_overrides"][1]["disc_rate_hz"] == 5.0

@@ -8,7 +8,7 @@ import re
 
 import numpy as np
 import pytest
-from scenes import SMALL_DISC
+from scenes import SMALL_DISC, can_fire
 from scipy.optimize import linear_sum_assignment
 from stella_bench.generators.disc import simulate_disc
 from stella_bench.generators.disc_fit import fit_rotation
@@ -81,7 +81,8 @@ def test_the_pivot_rate_rings_and_images_are_recovered(rate_hz, eccentricity_px,
     assert disc.fit.omega > 0 and abs(disc.fit.rate_hz / rate_hz - 1) < 1e-3
     # Every image the data set shows is found: an image that trails the marker line closely
     # enough to lie in its mask (fast discs) has no events and is never visible.
-    truth = scene.ground_truth(resolve_params({**SMALL, **extra, "duration_s": 0.01}))
+    p = resolve_params({**SMALL, "readout": "arbiter", **extra, "duration_s": 0.01})
+    truth = scene.ground_truth(p, can_fire(p))
     shown = truth.groupby("track_id")["visible"].any().to_numpy()
     assert disc.summary()["ring_counts"] == np.bincount(scene.ring[shown], minlength=4)[1:].tolist()
     assert shown.sum() >= len(shown) - 3
@@ -97,7 +98,8 @@ def test_the_pivot_rate_rings_and_images_are_recovered(rate_hz, eccentricity_px,
     latency_us = float(np.median(delay_s) * 1e6)
     assert 0 < latency_us < 1000
     gt = disc.ground_truth(0.02, 1000.0, 320, 240, latency_us=latency_us)
-    truth = scene.ground_truth(resolve_params({**SMALL, "duration_s": 0.02, "gt_rate_hz": 1000.0}))
+    p = resolve_params({**SMALL, "duration_s": 0.02, "gt_rate_hz": 1000.0})
+    truth = scene.ground_truth(p, can_fire(p))
     by_track = gt.set_index(["track_id", "t"])
     pairs = dict(zip(fitted.tolist(), true.tolist(), strict=True))
     mine = by_track.loc[[(f, t) for f, t in zip(gt["track_id"], gt["t"], strict=True)]]

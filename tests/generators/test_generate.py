@@ -51,7 +51,7 @@ def test_abc_is_calibrated_and_abc_literal_keeps_the_printed_value():
 def test_abc_literal_generates(tmp_path):
     manifest = generate_dataset("abc-literal", tmp_path / "lit", seed=0, overrides=TINY, progress=False)
     with open_dataset(manifest.parent).open(open_dataset(manifest.parent).sequences()[0]) as seq:
-        assert seq.attrs["params"]["lambda_z_px"] == 0.3 and seq.n_events > 0
+        assert seq.params["lambda_z_px"] == 0.3 and seq.n_events > 0
 
 
 def test_abc_ci_data_set(tmp_path):
@@ -63,7 +63,14 @@ def test_abc_ci_data_set(tmp_path):
         gt = seq.ground_truth()
         assert (seq.width, seq.height) == (256, 192) and len(ev) > 10_000
         assert seq.attrs["peak_velocity_px_s"] == 600.0 and seq.attrs["seed"] == 3
-        assert seq.attrs["params"]["route"] == "rendered" and "draws" in seq.attrs["params"]
+        # Stored by component, only the components used (format minor 1): no disc_* keys here.
+        stored = seq.attrs["params"]
+        assert set(stored) == {"common", "scene", "route", "sensor", "readout", "draws"}
+        assert stored["route"] == {"name": "rendered", "params": {"frame_rate_hz": 1000.0}}
+        assert stored["readout"] == {"name": "none", "params": {}}
+        assert stored["scene"]["name"] == "abc" and "lambda_z_px" in stored["scene"]["params"]
+        assert not any(k.startswith(("disc_", "readout_")) for k in seq.params)
+        assert seq.params["route"] == "rendered" and seq.params["width_px"] == 256
         # Every pixel keeps the refractory period between its events.
         pix = ev.y.astype(np.int64) * seq.width + ev.x
         order = np.lexsort((ev.t, pix))
@@ -124,19 +131,27 @@ def test_a_folder_made_with_other_parameters_is_refused_unless_forced(tmp_path):
         "abc-ci", out, seed=0, overrides={**TINY, "threshold_on": 0.3}, force=True, progress=False
     )
     with open_sequence(out / "seq_000.h5") as seq:
-        assert seq.attrs["params"]["threshold_on"] == 0.3
+        assert seq.params["threshold_on"] == 0.3
 
 
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
         (["generate", "nope"], "unknown preset 'nope'; valid: abc, abc-literal, abc-analytic, abc-ci"),
-        (["generate", "abc-ci", "--set", "speed=3"], "unknown parameter 'speed'; valid: sensor, width_px"),
+        (["generate", "abc-ci", "--set", "speed=3"], "unknown parameter 'speed'; `stella-bench list` shows"),
         (["generate", "abc-ci", "--set", "threshold_on=0"], "threshold_on must be > 0 log; got 0.0"),
         (["generate", "abc-ci", "--set", "refractory_us=-5"], "refractory_us must be >= 0 us; got -5.0"),
         (["generate", "abc-ci", "--set", "n_particles=0"], "n_particles must be > 0 particles; got 0"),
-        (["generate", "abc-ci", "--set", "max_substep_px=1"], "max_substep_px must be < 1 px"),
-        (["generate", "abc-ci", "--set", "route=magic"], "route must be one of rendered, analytic"),
+        (
+            ["generate", "abc-ci", "--set", "route=analytic", "--set", "max_substep_px=1"],
+            "max_substep_px must be < 1 px",
+        ),
+        (
+            ["generate", "abc-ci", "--set", "max_substep_px=0.2"],
+            "max_substep_px is a parameter of route analytic, which this sequence does not use",
+        ),
+        (["generate", "disc-ci", "--set", "route=rendered"], "scene=disc needs route=analytic"),
+        (["generate", "abc-ci", "--set", "route=magic"], "route must be one of analytic, rendered"),
         (["generate", "abc-ci", "--set", "lowpass=maybe"], "lowpass must be true or false"),
         (["generate", "abc-ci", "--set", "duration_s=inf"], "duration_s must be finite; got inf"),
         (["generate", "abc-ci", "--set", "amplitude_px_s=inf"], "amplitude_px_s must be finite"),
@@ -167,5 +182,6 @@ def test_command_line_generate_and_ideal_sensor(tmp_path, capsys):
     assert main(["generate", "abc-ci", "--out", str(out), "--sequences", "1", *sets]) == 0
     assert "manifest.json" in capsys.readouterr().out
     with open_sequence(out / "seq_000.h5") as seq:
-        p = seq.attrs["params"]
+        p = seq.params
+        assert p["sensor"] == "dvs"  # the alias names the component it configures
         assert (p["noise"], p["mismatch"], p["lowpass"], p["refractory"]) == (False, False, False, False)

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from scenes import can_fire
 from stella_bench.generators import resolve_params
 from stella_bench.generators.flow import AbcFlow
 from stella_bench.generators.optics import centred_peak_pixel, particle_sigma_px, spot_profile
@@ -60,7 +61,7 @@ def test_the_field_is_divergence_free():
 
 def test_ground_truth_is_valid_and_its_velocity_is_the_derivative_of_its_positions(scene_and_params):
     scene, params = scene_and_params
-    gt = validate_ground_truth(scene.ground_truth(params))
+    gt = validate_ground_truth(scene.ground_truth(params, can_fire(params)))
     dt = 1 / params["gt_rate_hz"]
     worst = 0.0
     for _, track in gt.groupby("track_id"):
@@ -77,7 +78,7 @@ def test_particle_count_in_view_is_constant_and_reentry_makes_a_new_track(scene_
     scene, params = scene_and_params
     n = scene.draws["n_particles"]
     assert scene.pos.shape[1] == n
-    gt = scene.ground_truth(params)
+    gt = scene.ground_truth(params, can_fire(params))
     assert (gt.groupby("t").size() == n).all()
     lo = np.array([-0.5, -0.5, -params["z_range_px"] / 2])
     hi = lo + np.array([params["width_px"], params["height_px"], params["z_range_px"]])
@@ -94,7 +95,7 @@ def test_particle_count_in_view_is_constant_and_reentry_makes_a_new_track(scene_
 
 def test_visibility_rule(scene_and_params):
     scene, params = scene_and_params
-    gt = scene.ground_truth(params)
+    gt = scene.ground_truth(params, can_fire(params))
     level = params["background"] + params["dark_level"]
     brightest = centred_peak_pixel(gt["peak"].to_numpy(), gt["sigma_px"].to_numpy())
     expected = np.log((level + brightest) / level) >= params["threshold_on"]
@@ -118,6 +119,6 @@ def test_median_track_lasts_between_0_2_and_1_s_at_the_papers_parameters():
     # The light sheet and the z range were chosen for this (issue: 0.2 .. 1.0 s); a 1 kHz
     # ground truth is enough to measure durations and keeps the test at one 2 s advection.
     params = resolve_params({"gt_rate_hz": 1000.0})
-    gt = simulate_scene(params, np.random.default_rng(0)).ground_truth(params)
+    gt = simulate_scene(params, np.random.default_rng(0)).ground_truth(params, can_fire(params))
     durations = gt.groupby("track_id")["t"].agg(lambda t: t.max() - t.min())
     assert 0.2 <= durations.median() <= 1.0
