@@ -27,7 +27,7 @@ from stella_bench.data.sequence import flat_params, open_sequence, write_sequenc
 from stella_bench.grid.executors import check_executor, dask_client
 from stella_bench.grid.registry import PRESETS as PRESET_REGISTRY
 
-from .params import resolve_params, selected_stages
+from .params import resolve_params, restore_params, selected_stages
 from .presets import Preset
 from .sequence_gen import GENERATOR_NAME, generate_sequence
 
@@ -78,6 +78,9 @@ def _check_folder(out: Path, plan: dict[str, Any], force: bool) -> None:
         )
     elif any(out.iterdir()):
         raise ValueError(f"{out} is not empty and holds no data set; choose another --out or pass --force")
+    if previous is not None and isinstance(previous.get("params"), dict):
+        with contextlib.suppress(ValueError):  # what no longer resolves stays as it was, and differs
+            previous = {**previous, "params": restore_params(previous["params"])}
     if previous is not None and previous != plan:
         differ = sorted(k for k in plan if previous.get(k) != plan[k])
         if "params" in differ:
@@ -93,7 +96,7 @@ def _is_complete(path: Path, params: dict, seed: int, index: int) -> bool:
     try:
         with open_sequence(path) as seq:
             attrs = seq.attrs
-            stored = {k: v for k, v in flat_params(attrs.get("params", {})).items() if k != "draws"}
+            stored = restore_params(flat_params(attrs.get("params", {})))  # either layout
             return (
                 stored == params
                 and attrs.get("seed") == seed

@@ -32,6 +32,7 @@ __all__ = [
     "nested_params",
     "parse_set",
     "resolve_params",
+    "restore_params",
     "selected_stages",
 ]
 
@@ -223,6 +224,20 @@ def resolve_params(*overrides: Mapping[str, Any]) -> dict[str, Any]:
     for component in components.values():
         component.check(checked)
     return checked
+
+
+def restore_params(stored: Mapping[str, Any]) -> dict[str, Any]:
+    """The resolved parameters a sequence or data set was made with, from what it stored.
+
+    ``stored`` is flat (`stella_bench.data.sequence.flat_params` reads a file's): the selectors and
+    the chosen components' parameters are resolved again and everything else is dropped, so a file
+    of the older flat layout (every component's parameters, ``readout`` a bool, no ``sensor``)
+    compares equal to the same parameters resolved today. Raises ``ValueError`` when they no
+    longer resolve.
+    """
+    selectors = {kind: stored[kind] for kind in KINDS if kind in stored}
+    known = resolve_params(selectors)
+    return resolve_params(selectors, {k: v for k, v in stored.items() if k in known and k not in KINDS})
 
 
 def parse_set(item: str) -> tuple[str, Any]:

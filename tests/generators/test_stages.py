@@ -194,3 +194,37 @@ def test_every_built_in_parameter_has_one_owner_and_every_component_loads():
         "readout arbiter",
     }
     assert stage("readout", "none").params == ()
+
+
+def test_a_data_set_in_the_old_flat_layout_is_kept_and_resumed(tmp_path):
+    """Files and manifests written before the layout by component hold every component's
+    parameters, ``readout`` as a bool and no ``sensor``: the same parameters, so nothing is remade."""
+    import json
+
+    import h5py
+    from scenes import TINY
+    from stella_bench.generators.dataset_gen import generate_dataset
+
+    out = tmp_path / "data"
+    generate_dataset("abc-ci", out, seed=3, n_sequences=1, overrides=TINY, progress=False)
+    every = {p.name: p.default for _, _, params in catalogue() for p in params}
+
+    def old_layout(flat):
+        old = {**every, **{k: v for k, v in flat.items() if k != "sensor"}}
+        return {**old, "readout": flat["readout"] == "arbiter"}
+
+    with h5py.File(out / "seq_000.h5", "r+") as f:
+        stored = json.loads(f.attrs["params"])
+        f.attrs["params"] = json.dumps(old_layout(flat_params(stored)), sort_keys=True)
+        del f.attrs["format_minor_version"]
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["params"]["params"] = old_layout(manifest["params"]["params"])
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    before = (out / "seq_000.h5").stat().st_mtime_ns
+
+    generate_dataset("abc-ci", out, seed=3, n_sequences=2, overrides=TINY, progress=False)  # resumes
+    assert (out / "seq_000.h5").stat().st_mtime_ns == before  # kept, not remade
+    with open_sequence(out / "seq_000.h5") as old, open_sequence(out / "seq_001.h5") as new:
+        assert "disc_rate_hz" in old.params and old.params["readout"] is False
+        assert "disc_rate_hz" not in new.params and new.params["readout"] == "none"
+        assert old.params["lambda_z_px"] == new.params["lambda_z_px"] == 12.0
