@@ -143,6 +143,8 @@ def _print_sequence(s: dict[str, Any], indent: str = "") -> None:
         for k in ("split", "generator", "generator_version", "seed")
         if k in s
     ]
+    if "components" in s:
+        rows.append(("made by", ", ".join(f"{kind} {name}" for kind, name in s["components"].items())))
     if "row_timestamp_ratio" in s:
         rows.append(("readout ratio", _readout_text(s)))
     for label, value in rows:

@@ -10,7 +10,7 @@ import h5py
 
 from stella_bench.data.dataset import MANIFEST_NAME, open_dataset
 from stella_bench.data.schema import SPLITS
-from stella_bench.data.sequence import SequenceFile, open_sequence
+from stella_bench.data.sequence import COMPONENT_KINDS, SequenceFile, open_sequence
 from stella_bench.errors import DataFileError
 
 __all__ = ["dataset_summary", "describe_path", "sequence_summary"]
@@ -51,6 +51,9 @@ def sequence_summary(seq: SequenceFile, *, check: bool = False) -> dict[str, Any
         "readout_lost_events",
     )
     summary.update({k: seq.attrs[k] for k in keep if k in seq.attrs})
+    components = {kind: seq.params[kind] for kind in COMPONENT_KINDS if kind in seq.params}
+    if components:  # a generated sequence: what made it (scene, route, sensor, readout)
+        summary["components"] = components
     return summary
 
 

@@ -185,3 +185,6 @@ def test_command_line_generate_and_ideal_sensor(tmp_path, capsys):
         p = seq.params
         assert p["sensor"] == "dvs"  # the alias names the component it configures
         assert (p["noise"], p["mismatch"], p["lowpass"], p["refractory"]) == (False, False, False, False)
+    # `info` names the components that made it.
+    assert main(["info", str(out / "seq_000.h5")]) == 0
+    assert "scene abc, route rendered, sensor dvs, readout none" in capsys.readouterr().out
