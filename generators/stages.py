@@ -21,6 +21,7 @@ a third-party package does (pyproject.toml), so a new scene is one module plus o
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -44,6 +45,7 @@ __all__ = [
     "SceneStage",
     "SensorStage",
     "Stage",
+    "StageLoadWarning",
     "stage",
     "stages_of",
 ]
@@ -169,13 +171,29 @@ def stage(kind: str, name: str) -> Stage:
         that kind.
     """
     registry, base = KINDS[kind]
-    obj = registry.get(name)
-    instance = obj() if isinstance(obj, type) else obj
+    try:
+        obj = registry.get(name)
+        instance = obj() if isinstance(obj, type) else obj
+    except ValueError:
+        raise
+    except Exception as exc:  # a package's broken entry point: one line naming it, not a traceback
+        raise ValueError(f"{kind} {name!r} cannot be loaded: {type(exc).__name__}: {exc}") from None
     if not isinstance(instance, base):
         raise ValueError(f"{kind} {name!r} is a {type(instance).__name__}, not a {base.__name__}")
     return instance
 
 
 def stages_of(kind: str) -> list[Stage]:
-    """Every registered component of ``kind``, in registration order (each loaded)."""
-    return [stage(kind, entry.name) for entry in KINDS[kind][0].entries()]
+    """Every registered component of ``kind`` that loads, in registration order; one that does not
+    is left out with a `StageLoadWarning` (it fails only where it is chosen)."""
+    loaded = []
+    for entry in KINDS[kind][0].entries():
+        try:
+            loaded.append(stage(kind, entry.name))
+        except ValueError as exc:
+            warnings.warn(f"{kind}: {exc}", StageLoadWarning, stacklevel=2)
+    return loaded
+
+
+class StageLoadWarning(UserWarning):
+    """A registered generator component could not be loaded."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib
 import textwrap
+import warnings
 
 import numpy as np
 import pytest
@@ -132,6 +133,31 @@ def test_a_scene_from_its_own_package_is_listed_and_generates(throwaway_scene, t
     # ON events lead the spot (its front brightens pixels), OFF events trail it.
     on = events.p == 1
     assert ahead[on].mean() > 0.5 and ahead[~on].mean() < -0.5
+
+
+def test_a_broken_component_fails_only_where_it_is_chosen(throwaway_scene, capsys, monkeypatch):
+    entry_points = throwaway_scene / "throwaway_scene-0.1.dist-info" / "entry_points.txt"
+    entry_points.write_text(
+        entry_points.read_text().replace("\n\n", "\nbroken = throwaway_scene:Missing\n\n", 1)
+    )
+    importlib.invalidate_caches()
+    monkeypatch.setattr(SCENES, "_entries", {})
+    monkeypatch.setattr(SCENES, "_scanned", False)
+    with (
+        pytest.warns(UserWarning, match="scene: cannot load 'broken'"),
+        pytest.raises(ValueError, match="scene must be one of abc, disc, line; got 'nope'"),
+    ):
+        resolve_params({"scene": "nope"})  # the names offered leave it out
+    assert resolve_params({"scene": "line", "route": "analytic"})["scene"] == "line"
+    with pytest.raises(ValueError, match="cannot load 'broken' .entry point throwaway_scene:Missing."):
+        resolve_params({"scene": "broken"})
+    capsys.readouterr()
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")  # as a user's session shows it (the suite raises warnings)
+        assert main(["list"]) == 0  # listed without it, and one warning line names it
+    out, err = capsys.readouterr()
+    assert "scene line" in out and "broken" not in out
+    assert err.count("\n") == 1 and "warning: scene: cannot load 'broken'" in err
 
 
 def test_parameters_are_one_namespace_among_the_components_chosen(throwaway_scene):
