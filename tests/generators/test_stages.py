@@ -149,7 +149,7 @@ def test_a_broken_component_fails_only_where_it_is_chosen(throwaway_scene, capsy
     ):
         resolve_params({"scene": "nope"})  # the names offered leave it out
     assert resolve_params({"scene": "line", "route": "analytic"})["scene"] == "line"
-    with pytest.raises(ValueError, match="cannot load 'broken' .entry point throwaway_scene:Missing."):
+    with pytest.raises(ValueError, match=r"cannot load 'broken' \(entry point throwaway_scene:Missing\)"):
         resolve_params({"scene": "broken"})
     capsys.readouterr()
     with warnings.catch_warnings():
