@@ -40,13 +40,14 @@ class Preset:
     def splits(self, n: int | None = None) -> list[str]:
         """The split of each of the first ``n`` sequences: train first, then val, then test.
 
-        Val and test get round(share x n) sequences, at least one each when n >= 3 and the share is
-        not zero; train the rest.
+        Test gets round(share x n) sequences and at least one whenever its share is not zero (so
+        `run`'s default split is never empty); val round(share x n), at least one when n >= 3 and
+        its share is not zero; train the rest.
         """
         n = self.n_sequences if n is None else n
         _, val_share, test_share = self.split_shares
-        n_val = max(1 if n >= 3 and val_share > 0 else 0, round(val_share * n))
-        n_test = max(1 if n >= 3 and test_share > 0 else 0, round(test_share * n))
+        n_test = min(n, max(1 if test_share > 0 else 0, round(test_share * n)))
+        n_val = min(n - n_test, max(1 if n >= 3 and val_share > 0 else 0, round(val_share * n)))
         n_train = max(0, n - n_val - n_test)
         labels = [SPLITS[0]] * n_train + [SPLITS[1]] * n_val + [SPLITS[2]] * n_test
         return (labels + [SPLITS[2]] * n)[:n]

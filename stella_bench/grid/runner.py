@@ -127,7 +127,13 @@ def plan_grid(
     dataset = open_dataset(dataset_dir)
     entries = dataset.sequences(None if split == "all" else split)
     if not entries:
-        raise ValueError(f"data set {dataset.manifest.name!r} has no sequence in split {split!r}")
+        held = {s: len(dataset.sequences(s)) for s in SPLITS if dataset.sequences(s)}
+        there = ", ".join(f"{s} ({n})" for s, n in held.items()) or "no sequences at all"
+        hint = "".join(f"--split {s} or " for s in held)
+        raise ValueError(
+            f"data set {dataset.manifest.name!r} has no sequence in split {split!r}; it has {there}: "
+            f"pass {hint}--split all"
+        )
     entries = entries[:n_sequences]
     store = ResultsStore(out, dataset_dir, force=force)
     store.check_sequences(dataset, entries, verify=verify, progress=progress)

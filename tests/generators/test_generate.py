@@ -27,6 +27,16 @@ def test_splits_of_the_paper_preset():
     assert PRESETS["abc-ci"].splits() == ["train", "val", "test"]
 
 
+def test_a_few_sequences_still_give_a_test_sequence():
+    # `generate abc --sequences 1` put its one sequence in train, so `run` (split test) found nothing.
+    abc = PRESETS["abc"]
+    assert abc.splits(1) == ["test"]
+    assert abc.splits(2) == ["train", "test"]
+    assert abc.splits(3) == ["train", "val", "test"]
+    assert abc.splits(48).count("test") == 10 and abc.splits(48).count("val") == 5  # as before
+    assert PRESETS["disc"].splits(2) == ["test", "test"]
+
+
 @pytest.mark.parametrize("name", ["abc", "abc-analytic", "abc-ci", "abc-literal"])
 def test_abc_presets_keep_eq_2_continuous_where_z_wraps(name):
     # The z term of eq. 2 is periodic in lambda_z; the domain in z is periodic in z_range. The

@@ -167,3 +167,14 @@ def test_an_edited_plugin_is_rerun_and_only_its_latest_results_are_read(tiny_dat
     assert len(list(out.glob("cells/*/*/cell.json"))) == 6
     (row,) = build_leaderboard(out, split="all", n_boot=10).itertuples()
     assert row.n_sequences == 3 and row.status == "ok"
+
+
+def test_an_empty_split_names_the_splits_there_are(tmp_path):
+    from scenes import TINY
+
+    from stella_bench.generators.dataset_gen import generate_dataset
+
+    generate_dataset("abc-ci", tmp_path / "one", seed=3, n_sequences=1, overrides=TINY, progress=False)
+    pattern = r"has no sequence in split 'train'; it has test \(1\): pass --split test or --split all"
+    with pytest.raises(ValueError, match=pattern):
+        plan_grid(tmp_path / "one", tmp_path / "r", specs("detector", ["dbscan"]), [], split="train")
