@@ -171,7 +171,6 @@ def test_an_edited_plugin_is_rerun_and_only_its_latest_results_are_read(tiny_dat
 
 def test_an_empty_split_names_the_splits_there_are(tmp_path):
     from scenes import TINY
-
     from stella_bench.generators.dataset_gen import generate_dataset
 
     generate_dataset("abc-ci", tmp_path / "one", seed=3, n_sequences=1, overrides=TINY, progress=False)
