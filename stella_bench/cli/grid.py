@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from pathlib import Path
@@ -130,11 +131,28 @@ def _fmt(value: Any, fmt: str) -> str:
 
 def _cmd_score(args: argparse.Namespace) -> int:
     from stella_bench.reports.columns import metric_specs
-    from stella_bench.reports.compare import check_fail_metrics, compare_pairs, worse_metrics
+    from stella_bench.reports.compare import (
+        MIN_SEQUENCES_FOR_INTERVALS,
+        check_fail_metrics,
+        compare_pairs,
+        split_size,
+        worse_metrics,
+    )
 
     check_run_options(**_run_options(args))
     fail = check_fail_metrics([m.strip() for m in (args.fail_if_worse or "").split(",") if m.strip()])
     out = args.out or str(Path("stella-results") / Path(args.dataset).resolve().name)
+    n = split_size(args.dataset, args.split, args.sequences)
+    if 0 < n < MIN_SEQUENCES_FOR_INTERVALS:
+        few = (
+            f"split {args.split!r} of {args.dataset} holds {n} sequence{'s' * (n > 1)}, and intervals over "
+            f"fewer than {MIN_SEQUENCES_FOR_INTERVALS} collapse, so any difference looks significant"
+        )
+        if fail:
+            raise ValueError(
+                f"--fail-if-worse cannot judge: {few}; pass --split all or generate more sequences"
+            )
+        print(f"stella-bench: note: {few}; compare on --split all or more sequences", file=sys.stderr)
     comparison = compare_pairs(
         args.dataset,
         out,
@@ -149,10 +167,14 @@ def _cmd_score(args: argparse.Namespace) -> int:
         progress=_progress(),
     )
     new_label, base_label = f"{args.detector}/{args.tracker}", "/".join(comparison.baseline_pair)
-    print(f"new: {new_label}; baseline: {base_label} ({comparison.baseline_reason})")
-    print(f"split {args.split}, {comparison.n_sequences} sequences; [95 % bootstrap interval over sequences]")
     specs = metric_specs()
     worse = set(worse_metrics(comparison, list(specs)))
+    failed = [m for m in fail if m in worse]
+    if args.json:
+        print(json.dumps(_comparison_json(comparison, new_label, args.split, specs, worse, failed), indent=2))
+        return 1 if failed else 0
+    print(f"new: {new_label}; baseline: {base_label} ({comparison.baseline_reason})")
+    print(f"split {args.split}, {comparison.n_sequences} sequences; [95 % bootstrap interval over sequences]")
     print(f"{'metric':<20}{'new':>28}{'baseline':>28}{'new - baseline':>16}  intervals")
     for name, spec in specs.items():
         a, b = comparison.new[name], comparison.baseline[name]
@@ -167,11 +189,43 @@ def _cmd_score(args: argparse.Namespace) -> int:
         )
         mark = "  WORSE" if name in worse else ""
         print(f"{name:<20}{left:>28}{right:>28}{_fmt(diff, spec.format):>16}  {overlap}{mark}")
-    failed = [m for m in fail if m in worse]
     if failed:
         print(f"worse than the baseline beyond the intervals: {', '.join(failed)}", file=sys.stderr)
         return 1
     return 0
+
+
+def _json_number(value: Any) -> Any:
+    """A metric for JSON: NaN (undefined) as null, numpy scalars as Python numbers."""
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return None if math.isnan(value) else float(value) if isinstance(value, float) else int(value)
+    return value.item() if hasattr(value, "item") else value
+
+
+def _comparison_json(comparison, new_label: str, split: str, specs, worse, failed) -> dict[str, Any]:
+    """`score --json`: both pairs' pooled metrics with their intervals, and the verdicts."""
+
+    def side(values, intervals):
+        return {
+            name: {
+                "value": _json_number(values[name]),
+                "interval": [_json_number(v) for v in intervals[name]],
+            }
+            for name in specs
+        }
+
+    return {
+        "new": {"pair": new_label, "metrics": side(comparison.new, comparison.intervals_new)},
+        "baseline": {
+            "pair": "/".join(comparison.baseline_pair),
+            "reason": comparison.baseline_reason,
+            "metrics": side(comparison.baseline, comparison.intervals_baseline),
+        },
+        "split": split,
+        "n_sequences": comparison.n_sequences,
+        "worse": sorted(worse),
+        "failed": failed,
+    }
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -260,6 +314,7 @@ def add_grid_commands(sub) -> None:
     p.add_argument("--fail-if-worse", metavar="METRIC,...", help="exit 1 if one is worse beyond its interval")
     p.add_argument("--out", help="results folder (default: stella-results/<data set folder name>)")
     p.add_argument("--n-boot", type=int, default=1000, help="bootstrap resamples for the intervals")
+    p.add_argument("--json", action="store_true", help="print the comparison as JSON (for CI)")
     _add_run_options(p)
     p.set_defaults(func=_cmd_score)
 

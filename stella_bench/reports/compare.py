@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from stella_bench.data.dataset import open_dataset
 from stella_bench.grid.plugin_spec import PluginSpec
 from stella_bench.grid.registry import DETECTORS, TRACKERS
 from stella_bench.grid.results import iter_cells
@@ -25,6 +26,15 @@ __all__ = ["DEFAULT_BASELINE", "Comparison", "compare_pairs", "parse_pair", "wor
 
 #: STELLA's default pipeline, the baseline when a results folder has no leaderboard to pick from.
 DEFAULT_BASELINE = ("dbscan", "kalman")
+#: Fewer sequences than this give bootstrap intervals that collapse (one sequence: a point), so a
+#: difference "beyond the intervals" is noise: `--fail-if-worse` refuses to judge on them.
+MIN_SEQUENCES_FOR_INTERVALS = 3
+
+
+def split_size(dataset_dir: str | os.PathLike, split: str, n_sequences: int | None = None) -> int:
+    """How many sequences a comparison on ``split`` (first ``n_sequences``) pools."""
+    entries = open_dataset(dataset_dir).sequences(None if split == "all" else split)
+    return len(entries[:n_sequences])
 
 
 def parse_pair(text: str) -> tuple[str, str]:
@@ -120,7 +130,8 @@ def compare_pairs(
         else:
             pair = DEFAULT_BASELINE
             reason = (
-                "STELLA's default pipeline (no leaderboard in the results folder yet to pick the best from)"
+                f"STELLA's default pipeline: {results_dir} holds no results of registered pairs to pick "
+                "the best from (pass --baseline D/T, or --out the folder of an earlier run)"
             )
     base_det = resolve_names("detector", [pair[0]], {})[0]
     base_trk = resolve_names("tracker", [pair[1]], {})[0]

@@ -3,6 +3,7 @@ the Dask executor against the local pool."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -74,6 +75,29 @@ def test_score_prints_both_pairs_and_fails_only_when_worse_beyond_the_intervals(
     # Without --baseline, the best registered pair stored is the baseline.
     assert main([*base, "--detector", "dbscan", "--tracker", "kalman"]) == 0
     assert "the best registered pair by hota" in capsys.readouterr().out
+    # --json for CI: both pairs, every metric with its interval, and the verdict.
+    assert main([*base, *plain, "--fail-if-worse", "medae_xy", "--json"]) == 1
+    report = json.loads(capsys.readouterr().out)
+    assert report["failed"] == ["medae_xy"] and report["n_sequences"] == 3
+    assert report["baseline"]["pair"] == "dbscan/kalman-corr" and report["baseline"]["reason"] == "given"
+    lo, hi = report["new"]["metrics"]["medae_xy"]["interval"]
+    assert lo <= report["new"]["metrics"]["medae_xy"]["value"] <= hi
+
+
+def test_score_on_too_few_sequences_says_so_and_will_not_judge(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "r"
+    one = ["score", str(tiny_dataset), "--out", str(out), "--split", "test", "--detector", "dbscan"]
+    # One test sequence: every interval is a point, so --fail-if-worse refuses before any work.
+    assert main([*one, "--tracker", "kalman-corr", "--fail-if-worse", "medae_xy"]) == 2
+    err = capsys.readouterr().err
+    assert "--fail-if-worse cannot judge: split 'test' of" in err and "holds 1 sequence," in err
+    assert "pass --split all or generate more sequences" in err and err.count("\n") == 1
+    assert not out.exists()
+    # Without it the comparison runs, with a note; the fallback baseline names the folder searched.
+    assert main([*one, "--tracker", "kalman-corr"]) == 0
+    captured = capsys.readouterr()
+    assert "note: split 'test' of" in captured.err and "compare on --split all" in captured.err
+    assert f"baseline: dbscan/kalman (STELLA's default pipeline: {out} holds no results" in captured.out
 
 
 @pytest.mark.parametrize(
