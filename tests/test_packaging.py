@@ -56,6 +56,7 @@ def test_wheel_holds_every_package_folder_and_no_generic_top_level_name(wheel):
             inner = init.relative_to(ROOT / folder).parent.parts
             assert "/".join((*package.split("."), *inner, "__init__.py")) in names, init
     assert any(n.endswith("entry_points.txt") for n in names)
+    assert any(n.endswith("/LICENSE") for n in names)  # setuptools ships it in the dist-info
 
 
 @pytest.mark.slow
@@ -84,3 +85,17 @@ def test_installed_wheel_imports_the_mapped_packages(wheel, tmp_path):
     for package, file in zip(["stella_bench", *MAPPED], files, strict=True):
         assert Path(file).is_relative_to(target), (package, file)
         assert Path(file).parent == target / package.replace(".", "/")
+
+
+def test_license_and_citation_match_the_package():
+    import yaml
+
+    from stella_bench._version import __version__
+
+    assert (ROOT / "LICENSE").read_text().startswith("MIT License")
+    assert 'license = "MIT"' in (ROOT / "pyproject.toml").read_text()
+    citation = yaml.safe_load((ROOT / "CITATION.cff").read_text())
+    assert citation["cff-version"] == "1.2.0" and citation["license"] == "MIT"
+    assert citation["version"] == __version__  # bumped with the package
+    (paper,) = citation["references"]
+    assert paper["title"].startswith("STELLA: a modular framework")

@@ -21,6 +21,7 @@ from typing import Any
 from stella_bench._version import __version__
 from stella_bench.cli.formats import add_format_commands, print_event_file
 from stella_bench.cli.grid import add_grid_commands
+from stella_bench.cli.help_format import DefaultsHelpFormatter
 from stella_bench.cli.info import describe_path
 from stella_bench.cli.train import add_train_command
 from stella_bench.data.dataset import verify_dataset
@@ -264,7 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stella-bench",
         description="Benchmark data sets, baselines and metrics for event-based particle tracking.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"stella-bench {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -287,7 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "generate",
         help="generate a data set from a preset (resumable; same seed, same bytes)",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
     )
     p.add_argument("preset", help="preset name (see `stella-bench list`)")
     p.add_argument("--out", required=True, help="data set folder")
@@ -319,7 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "score-tracks",
         help="score a tracks file from any tracker against a sequence's ground truth",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
     )
     p.add_argument("--dataset", required=True, help="data set folder")
     p.add_argument("--tracks", required=True, help="tracks file (csv, parquet, h5, STELLA npz, trackpy csv)")

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from stella_bench.cli.help_format import DefaultsHelpFormatter
 from stella_bench.formats import READ_FORMATS, WRITE_FORMATS
 
 __all__ = ["add_format_commands", "print_event_file"]
@@ -89,7 +90,7 @@ def _cmd_disc_gt(args: argparse.Namespace) -> int:
 
 def add_format_commands(sub) -> None:
     """Add ``convert``, ``import`` and ``disc-gt`` to the CLI's subparsers."""
-    fmt = argparse.ArgumentDefaultsHelpFormatter
+    fmt = DefaultsHelpFormatter
     p = sub.add_parser("convert", help="convert an event file to another format", formatter_class=fmt)
     p.add_argument("source", help="input event file")
     p.add_argument("target", help="output file (format from its suffix unless --to)")

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from stella_bench.cli.help_format import DefaultsHelpFormatter
 from stella_bench.errors import DataFileError
 from stella_bench.grid.executors import EXECUTORS
 from stella_bench.grid.plugin_spec import parse_plugin_sets
@@ -267,7 +268,7 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
 
 def add_grid_commands(sub) -> None:
     """Add ``run``, ``leaderboard``, ``score`` and ``demo`` to the CLI's subparsers."""
-    fmt = argparse.ArgumentDefaultsHelpFormatter
+    fmt = DefaultsHelpFormatter
     p = sub.add_parser(
         "run", help="run detectors x trackers on a data set into a results folder", formatter_class=fmt
     )

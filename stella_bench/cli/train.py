@@ -7,6 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from stella_bench.cli.help_format import DefaultsHelpFormatter
 from stella_bench.grid.plugin_spec import parse_value
 from stella_bench.grid.registry import DETECTORS
 
@@ -68,7 +69,7 @@ def add_train_command(sub) -> None:
     p = sub.add_parser(
         "train",
         help="train a learned detector on a data set's train split (early stopping on val; resumable)",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
     )
     p.add_argument("detector", help="a trainable detector (heatmap, recurrent)")
     p.add_argument("--dataset", help="data set folder with train and val sequences")

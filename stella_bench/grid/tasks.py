@@ -115,12 +115,13 @@ class _Stage:
         self.cpu_s = time.process_time() - self.cpu0
         self.peak_rss_mb = _peak_rss_mb()
 
-    def summary(self, events_in: int) -> dict[str, Any]:
+    def summary(self, n_in: int, what: str = "events") -> dict[str, Any]:
+        """Timings, with the stage's input counted in ``what`` (``events``, ``track_rows``)."""
         return {
             "wall_s": self.wall_s,
             "cpu_s": self.cpu_s,
-            "events_in": int(events_in),
-            "events_per_s": events_in / self.wall_s if self.wall_s > 0 else None,
+            f"{what}_in": int(n_in),
+            f"{what}_per_s": n_in / self.wall_s if self.wall_s > 0 else None,
             "peak_rss_mb": self.peak_rss_mb,
             "peak_rss_scope": "stage" if self.rss_is_stage else "process",
         }
@@ -247,7 +248,7 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
                 raise ValueError(f"sequence {task.sequence!r} records no peak_velocity_px_s")
             with _Stage() as timing:
                 scores = evaluate(tracks, gt, peak_velocity_px_s=float(peak), **task.scoring)
-            record["timing"]["scoring"] = timing.summary(len(tracks))
+            record["timing"]["scoring"] = timing.summary(len(tracks), "track_rows")
             record.update(status="ok", metrics=scores.metrics, n_track_rows=len(tracks))
         except Exception as exc:
             record.update(status=_status_of(exc), error=_error(exc, stage))

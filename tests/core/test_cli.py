@@ -138,3 +138,17 @@ def test_a_closed_stdout_ends_quietly():
     proc.stderr.close()
     proc.wait(timeout=60)
     assert err == "" and proc.returncode == 141
+
+
+def test_help_shows_each_default_once_and_none_that_is_not_there():
+    import argparse
+
+    from stella_bench.cli import build_parser
+
+    (sub,) = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    for name, parser in sub.choices.items():
+        text = parser.format_help()
+        assert "(default: None)" not in text and "(default: False)" not in text, name
+    score = sub.choices["score"].format_help()
+    assert "(default: 1000)" in score  # a real default is shown
+    assert score.count("stella-results/") == 1  # the help that names its default gets no second one

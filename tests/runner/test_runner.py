@@ -127,6 +127,8 @@ def test_a_cell_stores_tracks_scores_metrics_and_timings(tiny_dataset, tmp_path)
         timing = cell["timing"][stage]
         assert timing["wall_s"] > 0 and timing["cpu_s"] >= 0 and timing["peak_rss_mb"] > 0
     assert cell["timing"]["detection"]["events_in"] == cell["events_in"] > 0
+    # Scoring reads the track rows, not events, and says so.
+    assert "events_in" not in cell["timing"]["scoring"] and cell["timing"]["scoring"]["track_rows_in"] > 0
     scores = load_scores(folder)
     assert scores.metrics["medae_xy"] == pytest.approx(cell["metrics"]["medae_xy"])
     assert len(scores.errors["xy"]) == cell["metrics"]["n_pairs"]
