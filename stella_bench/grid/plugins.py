@@ -7,6 +7,18 @@ one-line meaning (`param`), and implement one method, ``_detect`` or ``_track``;
 ``run`` validates what goes in and what comes out, so a plugin cannot hand the runner a malformed
 table.
 
+The contract between the two (the README's "Adding an algorithm" states the same):
+
+- **A detector links.** It windows the events, finds clusters in each window and links them
+  across windows (STELLA's global clusters): one ``cluster_id`` per particle for every window in
+  which it was seen. Its rows are the cluster's events (``kind`` 'events', each at its own t) or
+  one detection per window (``kind`` 'points': centroid t, x, y), in any order.
+- **A tracker smooths.** It may assume the table passed `validate_clusters` (columns, dtypes,
+  finite values, kinds) and that each ``cluster_id`` is one particle's chain; it estimates
+  positions and velocities along each chain and returns tracks (`TRACK_COLUMNS`). The built-in
+  trackers never join two clusters, so a detector that gives each window's cluster a new id
+  gets one-sample tracks from every one of them: linking belongs in the detector.
+
 Examples
 --------
 >>> from dataclasses import dataclass

@@ -12,9 +12,12 @@ pyproject.toml).
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
+from pathlib import Path
 from typing import Any
 
 __all__ = [
@@ -29,8 +32,31 @@ __all__ = [
 ]
 
 
+def _import(module_name: str) -> Any:
+    """Import a module as ``python -m`` would: from ``sys.path``, then from the current directory.
+
+    The console script's ``sys.path`` starts at its own ``bin/`` folder, not at the directory it
+    runs in, so ``myalgo.detect:MyDetector`` beside the user would not be found. The directory is
+    appended (installed packages win), and stays, so that spawned workers find the module too.
+    """
+    try:
+        return importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        top = module_name.split(".")[0]
+        here = os.getcwd()
+        beside = (Path(here) / f"{top}.py").is_file() or (Path(here) / top).is_dir()
+        if exc.name != top or not beside or here in sys.path:
+            raise
+        sys.path.append(here)
+        importlib.invalidate_caches()
+        return importlib.import_module(module_name)
+
+
 def load_object(spec: str) -> Any:
     """Import ``module:attr`` (``attr`` may be dotted) and return the object.
+
+    The module is looked up on ``sys.path`` (installed packages, ``PYTHONPATH``) and then in the
+    current directory.
 
     Raises
     ------
@@ -41,9 +67,12 @@ def load_object(spec: str) -> Any:
     if not sep or not module_name or not attr:
         raise ValueError(f"expected 'module:attr'; got {spec!r}")
     try:
-        obj: Any = importlib.import_module(module_name)
+        obj: Any = _import(module_name)
     except ImportError as exc:
-        raise ValueError(f"cannot import module {module_name!r} for {spec!r}: {exc}") from None
+        raise ValueError(
+            f"cannot import module {module_name!r} for {spec!r}: {exc} (looked on sys.path and in "
+            "the current directory; install its package or add its folder to PYTHONPATH)"
+        ) from None
     for part in attr.split("."):
         try:
             obj = getattr(obj, part)

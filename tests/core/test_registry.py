@@ -80,3 +80,20 @@ def test_entry_points_are_found_lazily_and_a_broken_one_is_reported(tmp_path, mo
 def test_the_four_registries_exist():
     assert list(REGISTRIES) == ["presets", "detectors", "trackers", "metrics"]
     assert all(r.group == f"stella_bench.{name}" for name, r in REGISTRIES.items())
+
+
+def test_module_attr_finds_a_module_in_the_current_directory(tmp_path, monkeypatch):
+    # The console script's sys.path starts at its bin/ folder: `stella-bench run ... --detectors
+    # myalgo.detect:Mine` in the folder holding myalgo/ failed with "cannot import module".
+    package = tmp_path / "myalgo_beside"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "detect.py").write_text("class Mine:\n    name = 'mine'\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", ".", str(tmp_path))])
+    assert load_object("myalgo_beside.detect:Mine").name == "mine"
+    assert str(tmp_path) in sys.path  # kept, so that spawned workers find it too
+    with pytest.raises(ValueError, match=r"looked on sys\.path and in the current directory"):
+        load_object("not_beside_either:Mine")
+    for name in ("myalgo_beside.detect", "myalgo_beside"):
+        sys.modules.pop(name, None)
