@@ -23,6 +23,7 @@ from stella_bench.cli.formats import add_format_commands, print_event_file
 from stella_bench.cli.grid import add_grid_commands
 from stella_bench.cli.help_format import DefaultsHelpFormatter
 from stella_bench.cli.info import describe_path
+from stella_bench.cli.show import add_show_command
 from stella_bench.cli.train import add_train_command
 from stella_bench.data.dataset import verify_dataset
 from stella_bench.data.track_files import TRACK_FORMATS, TrackExtentWarning
@@ -340,6 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_grid_commands(sub)
     add_format_commands(sub)
     add_train_command(sub)
+    add_show_command(sub)
     return parser
 
 

@@ -199,3 +199,20 @@ def test_generate_on_dask_writes_the_same_bytes_as_locally(tmp_path):
     result = cli("generate", "abc-ci", "--out", str(dask), "--executor", "dask", "--workers", "2", *tiny)
     assert result.returncode == 0, result.stderr[-2000:]
     assert (local / "manifest.json").read_text() == (dask / "manifest.json").read_text()
+
+
+def test_show_draws_a_results_folders_tracks_and_names_the_pairs_it_holds(tiny_dataset, tmp_path, capsys):
+    results = tmp_path / "r"
+    run = ["run", str(tiny_dataset), "--out", str(results), "--detectors", "dbscan", "--trackers", "kalman"]
+    assert main([*run, "--workers", "1"]) == 0
+    sequence = str(tiny_dataset / "seq_002.h5")  # the test split's one sequence
+    out = tmp_path / "s.png"
+    assert (
+        main(["show", sequence, "--results", str(results), "--pair", "dbscan/kalman", "--out", str(out)]) == 0
+    )
+    assert out.is_file()
+    capsys.readouterr()
+    assert (
+        main(["show", sequence, "--results", str(results), "--pair", "kdtree/kalman", "--out", str(out)]) == 2
+    )
+    assert "holds no kdtree/kalman for sequence 'seq_002'; it holds dbscan/kalman" in capsys.readouterr().err

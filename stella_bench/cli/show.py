@@ -1,0 +1,107 @@
+"""``stella-bench show``: a sequence's events, ground truth and tracks as a PNG or an MP4."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from stella_bench.cli.help_format import DefaultsHelpFormatter
+from stella_bench.data.sequence import open_sequence
+
+__all__ = ["add_show_command", "stored_tracks"]
+
+_SUFFIXES = (".png", ".mp4")
+
+
+def stored_tracks(results: str, sequence: str, pair: str) -> pd.DataFrame:
+    """The tracks a results folder holds for ``sequence`` and ``pair`` (DETECTOR/TRACKER labels).
+
+    Raises
+    ------
+    ValueError
+        Naming the pairs the folder holds for that sequence when ``pair`` is not among them.
+    """
+    from stella_bench.grid.results import iter_cells, read_table_npz
+    from stella_bench.reports.compare import parse_pair
+
+    detector, tracker = parse_pair(pair)
+    cells = [c for c in iter_cells(results) if c["sequence"] == sequence]
+    for cell in cells:
+        if (cell["detector_label"], cell["tracker_label"]) == (detector, tracker):
+            if cell["status"] != "ok":
+                raise ValueError(f"{results}: {pair} on {sequence} is {cell['status']}, it has no tracks")
+            return read_table_npz(Path(cell["path"]) / "tracks.npz")
+    held = sorted({f"{c['detector_label']}/{c['tracker_label']}" for c in cells})
+    raise ValueError(
+        f"{results} holds no {pair} for sequence {sequence!r}; it holds "
+        f"{', '.join(held[:12]) + (' ...' if len(held) > 12 else '') if held else 'nothing for it'}"
+    )
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    from stella_bench.data.track_files import read_tracks
+    from stella_bench.reports.pictures import draw_span, write_movie, write_picture
+
+    out = Path(args.out)
+    if out.suffix.lower() not in _SUFFIXES:
+        raise ValueError(f"--out must end in .png or .mp4; got {args.out!r}")
+    if args.tracks and args.results:
+        raise ValueError("give --tracks FILE or --results DIR --pair D/T, not both")
+    if args.frame_us < 1:
+        raise ValueError(f"--frame-us must be >= 1 us; got {args.frame_us}")
+    if bool(args.results) != bool(args.pair):
+        raise ValueError("--results and --pair go together: --results DIR --pair DETECTOR/TRACKER")
+    with open_sequence(args.sequence) as seq:
+        end_us = round(seq.duration_s * 1e6)
+        t0 = args.t0
+        t1 = min(end_us, t0 + 50_000) if args.t1 is None else args.t1
+        if not 0 <= t0 < t1 <= end_us:
+            raise ValueError(f"--t0 and --t1 must satisfy 0 <= t0 < t1 <= {end_us} us; got {t0} and {t1}")
+        events = seq.events(t0, t1)
+        truth = seq.ground_truth() if seq.has_ground_truth else None
+        name = Path(args.sequence).stem
+    tracks, label = None, "predicted"
+    if args.tracks:
+        tracks, label = read_tracks(args.tracks, args.format, fps=args.fps).tracks, Path(args.tracks).name
+    elif args.results:
+        tracks, label = stored_tracks(args.results, name, args.pair), args.pair
+    t0_s, t1_s = t0 * 1e-6, t1 * 1e-6
+    if out.suffix.lower() == ".png":
+        n_tracks = 0 if tracks is None else tracks["track_id"].nunique()
+        title = (
+            f"{name}  {t0_s:.4f}-{t1_s:.4f} s  {len(events):,} events  "
+            f"ground truth {'none' if truth is None else truth['track_id'].nunique()} tracks  "
+            f"{label}: {n_tracks if tracks is not None else 'none'}"
+        )
+        figure = draw_span(events, truth, tracks, t0_s=t0_s, t1_s=t1_s, title=title, tracks_label=label)
+        write_picture(out, figure)
+        print(f"wrote {out}")
+    else:
+        n = write_movie(out, events, truth, tracks, t0_s=t0_s, t1_s=t1_s, frame_s=args.frame_us * 1e-6)
+        print(f"wrote {out} ({n} frames of {args.frame_us:g} us)")
+    return 0
+
+
+def add_show_command(sub: Any) -> None:
+    """Add ``show`` to the CLI's subparsers."""
+    from stella_bench.data.track_files import TRACK_FORMATS
+
+    p = sub.add_parser(
+        "show",
+        help="draw a sequence's events, ground truth and tracks over a time span (PNG or MP4)",
+        formatter_class=DefaultsHelpFormatter,
+    )
+    p.add_argument("sequence", help="sequence file (.h5)")
+    p.add_argument("--out", required=True, help="picture to write: FILE.png, or FILE.mp4 for a movie")
+    p.add_argument("--tracks", help="a tracks file to draw (any format score-tracks reads)")
+    p.add_argument("--format", default="auto", choices=("auto", *TRACK_FORMATS), help="--tracks format")
+    p.add_argument("--fps", type=float, help="frame rate in Hz (trackpy csv only)")
+    p.add_argument("--results", help="a results folder of `run`: draw the tracks of --pair")
+    p.add_argument("--pair", metavar="DETECTOR/TRACKER", help="the pair whose stored tracks are drawn")
+    p.add_argument("--t0", type=int, default=0, help="start of the span, us")
+    p.add_argument("--t1", type=int, help="end of the span (exclusive), us (default: t0 + 50 ms)")
+    p.add_argument("--frame-us", type=int, default=2000, help="events per movie frame, us (mp4 only)")
+    p.set_defaults(func=_cmd_show)
