@@ -49,7 +49,7 @@ def pixel_colour(figure, ax, x, y):
     figure.canvas.draw()
     buffer = np.asarray(figure.canvas.buffer_rgba())[..., :3] / 255.0
     col, row = ax.transData.transform((x, y))
-    return buffer[buffer.shape[0] - int(round(row)), int(round(col))]
+    return buffer[buffer.shape[0] - round(float(row)), round(float(col))]
 
 
 def test_ground_truth_is_drawn_white_and_tracks_green_where_they_are():
