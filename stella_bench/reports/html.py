@@ -3,7 +3,9 @@
 Fig. 7a: MedAE_u/|U^| against MedAE_xy, both lower is better. Fig. 7b: t_covered against
 N_tracks/N_GT, t_covered higher is better and N_tracks/N_GT best at 1, taken as |log(N_tracks/N_GT)|
 (too many tracks and too few count alike: 2 and 0.5 are equally far from 1). Colour = detector,
-marker = tracker; the Pareto front (the pairs no other pair beats in both) is circled and joined.
+marker = tracker family (filled, or hollow for its ``-corr`` variant); the Pareto front (the pairs
+no other pair beats in both) is circled and joined. Each figure's title names the data set, the
+split and the date it was drawn.
 
 The page embeds the figures as base64 PNG and needs no server, script or network; every name that
 comes from a plugin or a data set is HTML-escaped.
@@ -12,6 +14,7 @@ comes from a plugin or a data set is HTML-escaped.
 from __future__ import annotations
 
 import base64
+import datetime
 import html
 import io
 import math
@@ -24,9 +27,32 @@ import pandas as pd
 from stella_bench.data._atomic import atomic_path, atomic_write_text
 from stella_bench.reports.columns import DISC_MARKDOWN_METRICS, INTERVAL_METRICS, format_metric, metric_specs
 
-__all__ = ["pareto_front", "write_figures", "write_html"]
+__all__ = ["figure_title", "pareto_front", "tracker_styles", "write_figures", "write_html"]
 
-_MARKERS = ("o", "s", "^", "v", "D", "P", "X", "<", ">", "*", "h", "p", "8", "H", "d")
+#: Few and distinct: one per tracker family; a family beyond these reuses them in order.
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+#: A tracker name ending in this is its family's ON-event-lead corrected variant (drawn hollow).
+_CORRECTED = "-corr"
+
+
+def tracker_styles(trackers: list[str]) -> dict[str, tuple[str, bool]]:
+    """Each tracker's (marker, filled): one marker per family (the name without ``-corr``, in
+    sorted order), filled for the plain tracker and hollow for its ``-corr`` variant, so twelve
+    trackers need six shapes."""
+    families = sorted({t.removesuffix(_CORRECTED) for t in trackers})
+    return {
+        t: (_MARKERS[families.index(t.removesuffix(_CORRECTED)) % len(_MARKERS)], not t.endswith(_CORRECTED))
+        for t in trackers
+    }
+
+
+def figure_title(table: pd.DataFrame, figure: str, date: str) -> str:
+    """'Fig. 7a: abc-ci, split all, 2026-12-17': what the figure shows, of which data, when."""
+    datasets = ", ".join(sorted(map(str, table["dataset"].unique()))) if "dataset" in table else "?"
+    splits = ", ".join(sorted(map(str, table["split"].unique()))) if "split" in table else "?"
+    return f"Fig. {figure.removeprefix('fig')}: {datasets}, split {splits}, {date}"
+
+
 FIGURES = {
     "fig7a": ("medae_xy", "medae_u_rel", "MedAE_xy (px)", "MedAE_u / |U^|"),
     "fig7b": ("n_tracks_over_n_gt", "t_covered", "N_tracks / N_GT", "t_covered"),
@@ -55,7 +81,7 @@ def _costs(table: pd.DataFrame, figure: str) -> np.ndarray:
     return np.column_stack([spread, -table["t_covered"].to_numpy(float)])
 
 
-def _figure_png(table: pd.DataFrame, figure: str) -> bytes:
+def _figure_png(table: pd.DataFrame, figure: str, date: str) -> bytes:
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -64,17 +90,22 @@ def _figure_png(table: pd.DataFrame, figure: str) -> bytes:
     x_col, y_col, x_label, y_label = FIGURES[figure]
     detectors = sorted(table["detector"].unique())
     trackers = sorted(table["tracker"].unique())
+    styles = tracker_styles(trackers)
     colours = plt.get_cmap("tab10")
     fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=110)
     x, y = table[x_col].to_numpy(float), table[y_col].to_numpy(float)
     for i, row in enumerate(table.itertuples(index=False)):
         if not (math.isfinite(x[i]) and math.isfinite(y[i])):
             continue
+        colour = colours(detectors.index(row.detector) % 10)
+        marker, filled = styles[row.tracker]
         ax.scatter(
             x[i],
             y[i],
-            color=colours(detectors.index(row.detector) % 10),
-            marker=_MARKERS[trackers.index(row.tracker) % len(_MARKERS)],
+            marker=marker,
+            facecolors=colour if filled else "none",
+            edgecolors=colour,
+            linewidths=1.3,
             s=46,
             zorder=3,
         )
@@ -88,14 +119,17 @@ def _figure_png(table: pd.DataFrame, figure: str) -> bytes:
     ax.set_xlabel(x_label)
     ax.set_ylabel(y_label)
     ax.grid(True, color="0.9", zorder=0)
+    families = {t.removesuffix(_CORRECTED): styles[t][0] for t in trackers}
     handles = [
         plt.Line2D([], [], color=colours(i % 10), marker="o", ls="", label=str(d))
         for i, d in enumerate(detectors)
-    ] + [
-        plt.Line2D([], [], color="0.4", marker=_MARKERS[i % len(_MARKERS)], ls="", label=str(t))
-        for i, t in enumerate(trackers)
-    ]
-    ax.legend(handles=handles, fontsize=6, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+    ] + [plt.Line2D([], [], color="0.4", marker=m, ls="", label=str(f)) for f, m in families.items()]
+    if any(t.endswith(_CORRECTED) for t in trackers):
+        handles.append(
+            plt.Line2D([], [], color="0.4", marker="o", mfc="none", ls="", label="hollow: -corr variant")
+        )
+    ax.legend(handles=handles, fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+    ax.set_title(figure_title(table, figure, date), fontsize=9)
     fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png")
@@ -103,12 +137,14 @@ def _figure_png(table: pd.DataFrame, figure: str) -> bytes:
     return buffer.getvalue()
 
 
-def write_figures(table: pd.DataFrame, out: Path) -> dict[str, Path]:
-    """``fig7a.png`` and ``fig7b.png`` in ``out``; returns their paths."""
+def write_figures(table: pd.DataFrame, out: Path, date: str | None = None) -> dict[str, Path]:
+    """``fig7a.png`` and ``fig7b.png`` in ``out``, titled with the data set, split and ``date``
+    (default: today, UTC); returns their paths."""
+    date = date or datetime.datetime.now(datetime.UTC).date().isoformat()
     paths = {}
     for figure in FIGURES:
         path = Path(out) / f"{figure}.png"
-        data = _figure_png(table, figure)
+        data = _figure_png(table, figure, date)
         with atomic_path(path) as tmp:
             tmp.write_bytes(data)
         paths[figure] = path
@@ -181,8 +217,8 @@ def write_html(
         data = base64.b64encode(Path(figure_path).read_bytes()).decode("ascii")
         x_col, y_col = FIGURES[name][:2]
         caption = (
-            f"{name}: {esc(y_col)} against {esc(x_col)}; colour = detector, marker = tracker, "
-            "circled = Pareto front."
+            f"{name}: {esc(y_col)} against {esc(x_col)}; colour = detector, "
+            "marker = tracker family (hollow: its -corr variant), circled = Pareto front."
         )
         images.append(
             f'<figure><img id="{name}" alt="{name}" src="data:image/png;base64,{data}">'

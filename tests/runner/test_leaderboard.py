@@ -148,3 +148,17 @@ def test_pareto_front_by_hand():
     costs = np.array([[1.0, 5.0], [2.0, 2.0], [3.0, 3.0], [5.0, 1.0], [math.nan, 0.0], [2.0, 2.0]])
     # (3, 3) is beaten by (2, 2); ties are not domination; NaN never on the front.
     assert list(pareto_front(costs)) == [True, True, False, True, False, True]
+
+
+def test_figures_use_few_marker_shapes_and_say_what_and_when():
+    import pandas as pd
+
+    from stella_bench.reports.html import figure_title, tracker_styles
+
+    families = ["kalman", "kalman-rts", "spline", "hybrid-xk-us", "hybrid-xk-uks", "hybrid-xks-uks"]
+    styles = tracker_styles([*families, *(f"{f}-corr" for f in families)])
+    assert len({marker for marker, _ in styles.values()}) == 6  # twelve trackers, six shapes
+    for family in families:  # a -corr variant: its family's shape, hollow
+        assert styles[f"{family}-corr"] == (styles[family][0], False) and styles[family][1]
+    table = pd.DataFrame({"dataset": ["abc-ci", "abc-ci"], "split": ["all", "all"]})
+    assert figure_title(table, "fig7b", "2026-12-17") == "Fig. 7b: abc-ci, split all, 2026-12-17"
