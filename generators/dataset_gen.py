@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm.auto import tqdm
 
+from stella_bench._progress import progress_bar
 from stella_bench._version import __version__
 from stella_bench._workers import children_ignore_interrupts, init_worker, stop_processes
 from stella_bench.data._atomic import atomic_write_text
@@ -132,7 +132,7 @@ def _forget_plan_if_nothing_made(out: Path, n: int, created: bool) -> None:
 def _make_all(jobs: list[tuple], *, total: int, desc: str, executor, scheduler, workers, progress) -> None:
     """Make each sequence of ``jobs`` (argument tuples of `_make_sequence` before ``progress``),
     locally or on Dask, with a progress bar over the ``total`` sequences of the data set."""
-    bar = tqdm(total=total, initial=total - len(jobs), desc=desc, unit="seq", disable=not progress)
+    bar = progress_bar(total=total, initial=total - len(jobs), desc=desc, unit="seq", progress=progress)
     if executor == "dask" and jobs:
         with dask_client(scheduler, workers) as client:
             from distributed import as_completed as dask_completed

@@ -31,8 +31,8 @@ import numpy as np
 import pandas as pd
 from scipy import ndimage
 from scipy.spatial import cKDTree
-from tqdm.auto import tqdm
 
+from stella_bench._progress import progress_bar
 from stella_bench._validation import check_finite_number, check_positive
 from stella_bench._version import __version__
 from stella_bench.data.diagnostics import READOUT_RATIO_MIN, readout_ok, row_timestamp_ratio
@@ -404,7 +404,7 @@ def write_disc_dataset(
     check_empty_output(out)
     check_positive("gt_rate_hz", gt_rate_hz)
     check_finite_number("latency_us", latency_us)
-    bar = tqdm(total=4, desc="disc-gt", unit="stage", disable=not progress, leave=False)
+    bar = progress_bar(total=4, desc="disc-gt", unit="stage", progress=progress, leave=False)
     bar.set_postfix_str("reading")
     events, attrs = read_recording_for_dataset(recording, from_format)
     bar.update()

@@ -12,8 +12,8 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 import numpy as np
-from tqdm.auto import tqdm
 
+from stella_bench._progress import progress_bar
 from stella_bench.data.events import EventStream
 
 from .dvs import SensorConfig
@@ -59,11 +59,11 @@ def frames_to_events(
     pixels = config.start(first.ravel().astype(np.float64), rng)
     previous = first.ravel()
     count = 0
-    bar = tqdm(
+    bar = progress_bar(
         total=None if n_frames is None else n_frames - 1,
         desc="frames",
         unit="frame",
-        disable=not progress,
+        progress=progress,
         leave=False,
     )
     for count, frame in enumerate(iterator, start=1):
@@ -109,7 +109,9 @@ def analytic_events(
     canvas = SparseCanvas(width, height, background)
     canvas.paint(*scene.spots_at(0.0, params))
     pixels = config.start(canvas.irradiance, rng)
-    for k in tqdm(range(1, n_steps + 1), desc="sub-steps", unit="step", disable=not progress, leave=False):
+    for k in progress_bar(
+        range(1, n_steps + 1), desc="sub-steps", unit="step", progress=progress, leave=False
+    ):
         touched = canvas.paint(*scene.spots_at(times_us[k] * 1e-6, params))
         active = pixels.pending.copy()
         active[touched] = True

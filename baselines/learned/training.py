@@ -264,7 +264,8 @@ def train(
     """
     require(f"detector {detector!r}", "torch")
     import torch
-    from tqdm.auto import tqdm
+
+    from stella_bench._progress import progress_bar
 
     from .networks import build_network
 
@@ -341,12 +342,12 @@ def train(
             make_batch(val_pool, val_idx[i : i + recipe.batch], val_rng, **sample_kw)
             for i in range(0, len(val_idx), recipe.batch)
         ]
-        bar = tqdm(
+        bar = progress_bar(
             total=recipe.epochs * recipe.steps_per_epoch,
             initial=resumed_from * recipe.steps_per_epoch,
             desc=f"train {detector}",
             unit="step",
-            disable=not progress,
+            progress=progress,
         )
         try:
             while meta["epoch"] < recipe.epochs and not (

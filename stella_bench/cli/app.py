@@ -196,7 +196,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
-    problems = verify_dataset(args.dataset, progress=sys.stderr.isatty())
+    problems = verify_dataset(args.dataset, progress=True)
     for problem in problems:
         print(problem)
     if problems:
@@ -222,7 +222,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         overrides=overrides,
         frames=args.frames,
         force=args.force,
-        progress=sys.stderr.isatty(),
+        progress=True,
     )
     print(f"wrote {manifest}")
     return 0

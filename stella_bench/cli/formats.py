@@ -4,7 +4,6 @@ event file)."""
 from __future__ import annotations
 
 import argparse
-import sys
 from typing import Any
 
 import numpy as np
@@ -44,7 +43,7 @@ def _cmd_convert(args: argparse.Namespace) -> int:
         t0_us=args.t0,
         t1_us=args.t1,
         force=args.force,
-        progress=sys.stderr.isatty(),
+        progress=True,
     )
     print(f"wrote {result['n_events']:,} events to {result['target']}")
     return 0
@@ -75,7 +74,7 @@ def _cmd_disc_gt(args: argparse.Namespace) -> int:
             gt_rate_hz=args.gt_rate_hz,
             from_format=args.from_format,
             name=args.name,
-            progress=sys.stderr.isatty(),
+            progress=True,
         )
     s = disc.summary()
     print(

@@ -4,7 +4,6 @@ learned `heatmap` and `recurrent`) to a data set, found through the registry lik
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from stella_bench.cli.help_format import DefaultsHelpFormatter
@@ -51,7 +50,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path(f"{args.detector}-{dataset.resolve().name}.npz")
     if out.exists() and not args.force:
         raise ValueError(f"{out} exists; pass --force to train again (or choose another --out)")
-    result = cls.train(dataset, out, recipe=recipe, progress=sys.stderr.isatty(), restart=args.force)
+    result = cls.train(dataset, out, recipe=recipe, progress=True, restart=args.force)
     resumed = f", resumed after epoch {result.resumed_from}" if result.resumed_from else ""
     print(
         f"wrote {result.path}: the weights of epoch {result.best_epoch} of {result.epochs_run} "

@@ -263,13 +263,13 @@ def verify_dataset(directory: str | os.PathLike, *, progress: bool = False) -> l
     list of VerifyProblem
         Empty when every file is present and unchanged.
     """
-    from tqdm.auto import tqdm
+    from stella_bench._progress import progress_bar
 
     dataset = open_dataset(directory)
     paths = [(entry, dataset.file_path(entry)) for entry in dataset]
     total = sum(p.stat().st_size for _, p in paths if p.is_file())
     problems = []
-    with tqdm(total=total, unit="B", unit_scale=True, desc="verify", disable=not progress) as bar:
+    with progress_bar(total=total, unit="B", unit_scale=True, desc="verify", progress=progress) as bar:
         for entry, path in paths:
             if not path.is_file():
                 problems.append(VerifyProblem(entry.file, "missing"))

@@ -20,8 +20,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm.auto import tqdm
 
+from stella_bench._progress import progress_bar
 from stella_bench.data.events import EventStream
 from stella_bench.errors import DataFileError
 from stella_bench.formats._common import sensor_extent, span_mask
@@ -105,7 +105,9 @@ def _read_raw(path, evt, t0_us, t1_us, width, height, progress: bool) -> Recordi
     header, chunks = iter_raw(path, width=width, height=height, evt=evt)
     parts, triggers = [], []
     size = os.path.getsize(path) - header.data_offset
-    bar = tqdm(total=size, unit="B", unit_scale=True, desc=f"read {Path(path).name}", disable=not progress)
+    bar = progress_bar(
+        total=size, unit="B", unit_scale=True, desc=f"read {Path(path).name}", progress=progress
+    )
     for chunk in chunks:
         bar.update(min(CHUNK_BYTES, size - bar.n))
         parts.append(_select((chunk.x, chunk.y, chunk.t, chunk.p), t0_us, t1_us))

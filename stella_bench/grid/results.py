@@ -307,6 +307,10 @@ class ResultsStore:
         name = f"{_safe(detector.label)}+{_safe(tracker.label)}-{key}"
         return self.root / "cells" / _safe(sequence) / name
 
+    def external_cell_path(self, sequence: str, name: str, identity: dict[str, Any]) -> Path:
+        """Where a submitted result (`stella_bench.grid.external`) of ``sequence`` is stored."""
+        return self.root / "cells" / _safe(sequence) / f"{_safe(name)}+external-{digest(identity)}"
+
     # --- the data it reads ----------------------------------------------------------------------
 
     def check_sequences(self, dataset, entries, *, verify: bool = False, progress: bool = False) -> int:
@@ -321,7 +325,7 @@ class ResultsStore:
         DataFileError
             Naming a file that is missing or whose sha256 differs from the manifest's.
         """
-        from tqdm.auto import tqdm
+        from stella_bench._progress import progress_bar
 
         record_path = self.root / VERIFIED_FILE
         known = read_json(record_path) if record_path.is_file() else {}
@@ -334,8 +338,8 @@ class ResultsStore:
             if verify or known.get(entry.file) != stamp:
                 todo.append((entry, path, stamp))
         total = sum(stamp["bytes"] for *_, stamp in todo)
-        with tqdm(
-            total=total, unit="B", unit_scale=True, desc="check sequences", disable=not progress
+        with progress_bar(
+            total=total, unit="B", unit_scale=True, desc="check sequences", progress=progress
         ) as bar:
             for entry, path, stamp in todo:
                 if sha256_file(path, progress=bar.update) != entry.sha256:

@@ -14,8 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from tqdm.auto import tqdm
-
+from stella_bench._progress import progress_bar
 from stella_bench._validation import check_choice
 from stella_bench.data.dataset import open_dataset
 from stella_bench.data.schema import SPLITS
@@ -255,12 +254,12 @@ def run_grid(
     workers = check_run_options(executor=executor, workers=workers, scheduler=scheduler, timeout_s=timeout_s)
     statuses: Counter = Counter()
     n_cells = len(plan.cell_paths)
-    bar = tqdm(
+    bar = progress_bar(
         total=n_cells,
         initial=n_cells - len(plan.cells),
         desc=f"run {plan.store.dataset_name}",
         unit="cell",
-        disable=not progress,
+        progress=progress,
     )
     detections_left = [len(plan.detections)]
 

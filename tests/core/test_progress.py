@@ -1,0 +1,24 @@
+"""Progress off a terminal: plain lines in a log, none for a short task, none when hidden."""
+
+from stella_bench import _progress
+from stella_bench._progress import progress_bar
+
+
+def test_off_a_terminal_each_redraw_is_one_plain_line(capsys, monkeypatch):
+    monkeypatch.setattr(_progress, "LOG_INTERVAL_S", 0.0)  # a line at every update
+    for _ in progress_bar(range(3), progress=True, desc="work", unit="seq", miniters=1):
+        pass
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert "\r" not in err and len(lines) >= 2 and all(line.startswith("work:") for line in lines)
+    assert "3/3" in lines[-1] and err.endswith("\n")
+
+
+def test_a_task_shorter_than_the_interval_prints_nothing_and_hidden_prints_nothing(capsys):
+    with progress_bar(total=3, progress=True, desc="work") as bar:  # 30 s before the first line
+        for stage in ("a", "b", "c"):
+            bar.set_postfix_str(stage)  # a forced redraw waits too
+            bar.update()
+    for _ in progress_bar(range(3), progress=False, desc="work"):
+        pass
+    assert capsys.readouterr().err == ""
