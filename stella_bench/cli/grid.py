@@ -30,7 +30,9 @@ DEMO_SEED = 0
 
 
 def _progress() -> bool:
-    return sys.stderr.isatty()
+    """Bars are always on: `stella_bench._progress.progress_bar` draws them on a terminal and
+    prints a line every 30 s in a log."""
+    return True
 
 
 def _timeout(value: float) -> float | None:
@@ -229,6 +231,25 @@ def _comparison_json(comparison, new_label: str, split: str, specs, worse, faile
     }
 
 
+def _cmd_submit(args: argparse.Namespace) -> int:
+    from stella_bench.grid.external import EXTERNAL, submit_tracks
+
+    out = args.out or str(Path("stella-results") / Path(args.dataset).resolve().name)
+    cells = submit_tracks(
+        args.dataset,
+        args.tracks,
+        args.name,
+        out,
+        format=args.format,
+        fps=args.fps,
+        split=args.split,
+        progress=_progress(),
+    )
+    print(f"scored {len(cells)} sequences of split {args.split} as {args.name}/{EXTERNAL} into {out}")
+    print(f"next: stella-bench leaderboard {out} --out DIR --split {args.split}")
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from stella_bench.generators.dataset_gen import generate_dataset
 
@@ -267,7 +288,7 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
 
 
 def add_grid_commands(sub) -> None:
-    """Add ``run``, ``leaderboard``, ``score`` and ``demo`` to the CLI's subparsers."""
+    """Add ``run``, ``leaderboard``, ``score``, ``submit`` and ``demo`` to the CLI's subparsers."""
     fmt = DefaultsHelpFormatter
     p = sub.add_parser(
         "run", help="run detectors x trackers on a data set into a results folder", formatter_class=fmt
@@ -318,6 +339,26 @@ def add_grid_commands(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the comparison as JSON (for CI)")
     _add_run_options(p)
     p.set_defaults(func=_cmd_score)
+
+    from stella_bench.data.track_files import TRACK_FORMATS
+
+    p = sub.add_parser(
+        "submit",
+        help="score an outside tracker's tracks (one file per sequence) into a results folder",
+        formatter_class=fmt,
+    )
+    p.add_argument("dataset", help="data set folder")
+    p.add_argument(
+        "--tracks",
+        required=True,
+        help="folder of tracks files, one per sequence: <sequence>.csv|parquet|h5|npz",
+    )
+    p.add_argument("--name", required=True, help="the row's label (its tracker column reads 'external')")
+    p.add_argument("--out", help="results folder (default: stella-results/<data set folder name>)")
+    p.add_argument("--format", default="auto", choices=("auto", *TRACK_FORMATS), help="tracks file format")
+    p.add_argument("--fps", type=float, help="frame rate in Hz (trackpy csv only)")
+    p.add_argument("--split", default="test", choices=SPLIT_CHOICES, help="sequences submitted")
+    p.set_defaults(func=_cmd_submit)
 
     p = sub.add_parser(
         "demo", help="generate abc-ci, run every pair, write and print the leaderboard", formatter_class=fmt

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from stella_bench.data.dataset import open_dataset
-from stella_bench.grid.plugin_spec import PluginSpec
+from stella_bench.grid.external import EXTERNAL
 from stella_bench.grid.registry import DETECTORS, TRACKERS
 from stella_bench.grid.results import iter_cells
 from stella_bench.grid.runner import data_faults, plan_grid, resolve_names, run_grid
@@ -72,7 +72,9 @@ def best_registered_pair(
     return str(scored["detector"].iloc[0]), str(scored["tracker"].iloc[0])
 
 
-def _pair_scores(results_dir, split: str, detector: PluginSpec, tracker: PluginSpec, n_boot: int):
+def _pair_scores(results_dir, split: str, detector: str, tracker: str, n_boot: int, sequences=None):
+    """Pooled metrics, intervals and the sequences of the stored cells labelled detector/tracker
+    (only those of ``sequences`` when given; each of them must be there)."""
     from stella_bench.grid.tasks import load_scores
     from stella_bench.metrics import pool
     from stella_bench.metrics.intervals import bootstrap_intervals
@@ -80,20 +82,26 @@ def _pair_scores(results_dir, split: str, detector: PluginSpec, tracker: PluginS
     cells = [
         c
         for c in iter_cells(results_dir)
-        if c["detector_label"] == detector.label
-        and c["tracker_label"] == tracker.label
+        if c["detector_label"] == detector
+        and c["tracker_label"] == tracker
         and (split == "all" or c["split"] == split)
+        and (sequences is None or c["sequence"] in sequences)
     ]
+    held = {c["sequence"] for c in cells}
+    lacking = sorted(set(sequences or ()) - held)
+    if not cells or lacking:
+        which = f"sequence {lacking[0]} (of {len(lacking)})" if lacking else f"split {split!r}"
+        raise ValueError(f"{results_dir} holds no results of {detector}/{tracker} on {which}")
     bad = [c for c in cells if c["status"] != "ok"]
     if bad:
         first = bad[0]
         error = (first.get("error") or {}).get("message", "")
         raise ValueError(
-            f"{detector.label}/{tracker.label} is {first['status']} on {len(bad)} of {len(cells)} sequences "
+            f"{detector}/{tracker} is {first['status']} on {len(bad)} of {len(cells)} sequences "
             f"(first: {first['sequence']}: {error}); see {first['path']}"
         )
     scores = [load_scores(c["path"]) for c in sorted(cells, key=lambda c: c["sequence"])]
-    return pool(scores), bootstrap_intervals(scores, n_boot=n_boot), len(scores)
+    return pool(scores), bootstrap_intervals(scores, n_boot=n_boot), held
 
 
 def compare_pairs(
@@ -133,17 +141,21 @@ def compare_pairs(
                 f"STELLA's default pipeline: {results_dir} holds no results of registered pairs to pick "
                 "the best from (pass --baseline D/T, or --out the folder of an earlier run)"
             )
-    base_det = resolve_names("detector", [pair[0]], {})[0]
-    base_trk = resolve_names("tracker", [pair[1]], {})[0]
-    for det, trk in ((new_det, new_trk), (base_det, base_trk)):
+    pairs = [(new_det, new_trk)]
+    if pair[1] != EXTERNAL:  # a submitted row (`stella-bench submit`) is read, not run
+        pairs.append(
+            (resolve_names("detector", [pair[0]], {})[0], resolve_names("tracker", [pair[1]], {})[0])
+        )
+    for det, trk in pairs:
         plan = plan_grid(dataset_dir, results_dir, [det], [trk], split=split, n_sequences=n_sequences)
         run_grid(plan, progress=progress, **(run_options or {}))
         faults = data_faults(plan)
         if faults:  # the data, not the plugin: no comparison on it means anything
             raise ValueError("; ".join(faults))
-    new, new_iv, n = _pair_scores(results_dir, split, new_det, new_trk, n_boot)
-    base, base_iv, _ = _pair_scores(results_dir, split, base_det, base_trk, n_boot)
-    return Comparison(new, base, new_iv, base_iv, pair, reason, n)
+    base_labels = (pairs[1][0].label, pairs[1][1].label) if len(pairs) > 1 else pair
+    new, new_iv, held = _pair_scores(results_dir, split, new_det.label, new_trk.label, n_boot)
+    base, base_iv, _ = _pair_scores(results_dir, split, *base_labels, n_boot, sequences=held)
+    return Comparison(new, base, new_iv, base_iv, pair, reason, len(held))
 
 
 def worse_metrics(comparison: Comparison, metrics: list[str]) -> list[str]:

@@ -1,0 +1,149 @@
+"""Results from outside stella-bench as cells of a results folder: one tracks file per sequence.
+
+A researcher whose tracker is not a Python plugin (a MATLAB pipeline, STELLA's GUI, trackpy)
+exports one tracks file per sequence, named after the sequence (``seq_012.csv``, ``seq_012.npz``,
+any format `stella_bench.data.track_files.read_tracks` reads), and `submit_tracks` scores each
+exactly as `run` scores a cell (same metrics, same scoring options) and stores it as a cell of
+kind ``external``: detector label = the submission's name, tracker label ``external``. The
+leaderboard pools and bootstraps those cells like any others, and `score --baseline
+NAME/external` compares a plugin with them.
+
+A cell's path derives from the data set, the sequence, the name, the tracks file's sha256 and the
+scoring, so submitting a changed file makes a new cell, and the leaderboard reads the newest.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from stella_bench._progress import progress_bar
+from stella_bench._version import __version__
+from stella_bench.data.dataset import MANIFEST_NAME, open_dataset, sha256_file
+from stella_bench.data.track_files import read_tracks
+from stella_bench.grid.results import ResultsStore, commit_folder, file_digests, write_json, write_table_npz
+from stella_bench.grid.runner import DEFAULT_SCORING
+from stella_bench.grid.tasks import CELL_FILE, save_scores
+
+__all__ = ["EXTERNAL", "find_track_files", "submit_tracks"]
+
+#: The tracker label of every submitted cell (the detector label is the submission's name).
+EXTERNAL = "external"
+_SUFFIXES = (".csv", ".parquet", ".h5", ".hdf5", ".npz")
+
+
+def find_track_files(tracks_dir: str | os.PathLike, sequences: list[str]) -> dict[str, Path]:
+    """The tracks file of each sequence in ``tracks_dir``: ``<sequence>.<csv|parquet|h5|npz>``.
+
+    Raises
+    ------
+    ValueError
+        Naming the sequences without a file, or with several.
+    """
+    folder = Path(tracks_dir)
+    if not folder.is_dir():
+        raise ValueError(f"--tracks {folder}: not a folder (one tracks file per sequence)")
+    found: dict[str, list[Path]] = {s: [] for s in sequences}
+    for path in sorted(folder.iterdir()):
+        if path.suffix.lower() in _SUFFIXES and path.stem in found:
+            found[path.stem].append(path)
+    missing = [s for s, paths in found.items() if not paths]
+    if missing:
+        shown = ", ".join(missing[:8]) + (" ..." if len(missing) > 8 else "")
+        raise ValueError(
+            f"--tracks {folder}: no tracks file for {len(missing)} of {len(sequences)} sequences "
+            f"({shown}); name each <sequence>{'|'.join(_SUFFIXES)}"
+        )
+    several = [s for s, paths in found.items() if len(paths) > 1]
+    if several:
+        raise ValueError(f"--tracks {folder}: several files for {', '.join(several)}; keep one each")
+    return {s: paths[0] for s, paths in found.items()}
+
+
+def submit_tracks(
+    dataset_dir: str | os.PathLike,
+    tracks_dir: str | os.PathLike,
+    name: str,
+    out: str | os.PathLike,
+    *,
+    format: str = "auto",
+    fps: float | None = None,
+    split: str = "test",
+    scoring: dict[str, Any] | None = None,
+    progress: bool = False,
+) -> list[Path]:
+    """Score one tracks file per sequence of ``split`` and store each as an ``external`` cell.
+
+    Every file is read and scored before anything is written, so a bad file leaves the results
+    folder as it was. Returns the cell folders.
+
+    Raises
+    ------
+    ValueError
+        For a bad name, a missing or unreadable tracks file, or a sequence without ground truth
+        (one line naming it).
+    """
+    from stella_bench.metrics import evaluate  # scoring is a subpackage: imported where it is used
+
+    if not isinstance(name, str) or not name.strip() or "/" in name or name == EXTERNAL:
+        raise ValueError(f"--name must be a non-empty label without '/' (not {EXTERNAL!r}); got {name!r}")
+    scoring = {**DEFAULT_SCORING, **(scoring or {})}
+    dataset = open_dataset(dataset_dir)
+    entries = dataset.sequences(None if split == "all" else split)
+    if not entries:
+        raise ValueError(f"data set {dataset.manifest.name!r} has no sequence in split {split!r}")
+    files = find_track_files(tracks_dir, [e.name for e in entries])
+    manifest_sha256 = sha256_file(dataset.path / MANIFEST_NAME)
+    ds = {"name": dataset.manifest.name, "manifest_sha256": manifest_sha256}
+    scored = []
+    for entry in progress_bar(entries, progress=progress, desc=f"score {name}", unit="seq"):
+        path = files[entry.name]
+        tracks = read_tracks(path, format, fps=fps).tracks
+        with dataset.open(entry) as seq:
+            gt, peak = seq.ground_truth(), seq.attrs.get("peak_velocity_px_s")
+        if gt is None or peak is None:
+            raise ValueError(
+                f"{dataset.path / entry.file}: no ground truth (or peak velocity) to score against"
+            )
+        scores = evaluate(tracks, gt, peak_velocity_px_s=float(peak), **scoring)
+        source = {"file": path.name, "sha256": sha256_file(path), "format": format}
+        record = {
+            "kind": "external",
+            "dataset": ds,
+            "sequence": entry.name,
+            "split": entry.split,
+            "detector": {"name": name, "kind": "external", "source": source},
+            "detector_label": name,
+            "tracker": {"name": EXTERNAL, "kind": "external"},
+            "tracker_label": EXTERNAL,
+            "scoring": scoring,
+            "version": __version__,
+            "status": "ok",
+            "metrics": scores.metrics,
+            "n_track_rows": len(tracks),
+        }
+        identity = {
+            "dataset": ds["manifest_sha256"],
+            "sequence": entry.name,
+            "name": name,
+            "source": source,
+            "scoring": scoring,
+            "version": __version__,
+        }
+        scored.append((identity, record, tracks, scores))
+    store = ResultsStore(out, dataset_dir)  # made (or checked to be this data set's) only now
+    written = []
+    for identity, record, tracks, scores in scored:
+        folder = store.external_cell_path(record["sequence"], name, identity)
+
+        def write(target: Path, record=record, tracks=tracks, scores=scores) -> None:
+            write_table_npz(target / "tracks.npz", tracks)
+            save_scores(target / "scores.npz", scores)
+            write_json(target / "metrics.json", scores.metrics)
+            record["files"] = file_digests(target)
+            write_json(target / CELL_FILE, record)
+
+        commit_folder(folder, write, replace=True)
+        written.append(folder)
+    return written

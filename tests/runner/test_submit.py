@@ -1,0 +1,138 @@
+"""Results from outside as leaderboard rows: `stella-bench submit` scores one tracks file per
+sequence (our CSV, STELLA's GUI npz, a trackpy CSV) into a results folder, and `leaderboard` and
+`score --baseline NAME/external` treat them like any pair."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from stella_bench.cli import main
+from stella_bench.data.dataset import open_dataset
+from stella_bench.data.track_files import write_tracks
+from stella_bench.grid.results import read_json
+
+
+def truth_of(dataset, name):
+    with dataset.open(name) as seq:
+        return seq.ground_truth()
+
+
+@pytest.fixture
+def perfect(tiny_dataset, tmp_path):
+    """The ground truth itself as a submission: one CSV per sequence."""
+    folder = tmp_path / "perfect"
+    folder.mkdir()
+    dataset = open_dataset(tiny_dataset)
+    for entry in dataset.sequences():
+        gt = truth_of(dataset, entry.name)
+        write_tracks(folder / f"{entry.name}.csv", gt[["track_id", "t", "x", "y", "u", "v"]])
+    return folder
+
+
+def test_a_submission_is_a_leaderboard_row_that_scores_the_truth_perfectly(
+    tiny_dataset, perfect, tmp_path, capsys
+):
+    results, board = tmp_path / "r", tmp_path / "board"
+    submit = ["submit", str(tiny_dataset), "--tracks", str(perfect), "--name", "truth", "--out", str(results)]
+    assert main([*submit, "--split", "all"]) == 0
+    assert "scored 3 sequences of split all as truth/external" in capsys.readouterr().out
+    assert main(["leaderboard", str(results), "--out", str(board), "--split", "all"]) == 0
+    table = pd.read_csv(board / "leaderboard.csv")
+    (row,) = table[(table["detector"] == "truth") & (table["tracker"] == "external")].to_dict("records")
+    # The ground truth's own positions: zero error, every visible instant covered, one track each.
+    assert row["n_ok"] == 3 and row["medae_xy"] == 0.0 and row["medae_u"] == 0.0
+    assert row["t_covered"] == 1.0 and row["medae_xy_lo"] == row["medae_xy_hi"] == 0.0
+    (cell,) = [read_json(p) for p in results.glob("cells/seq_000/truth+external-*/cell.json")]
+    assert cell["kind"] == "external" and cell["detector"]["source"]["file"] == "seq_000.csv"
+
+
+def test_score_takes_a_submission_as_its_baseline(tiny_dataset, perfect, tmp_path, capsys):
+    results = tmp_path / "r"
+    assert (
+        main(
+            [
+                "submit",
+                str(tiny_dataset),
+                "--tracks",
+                str(perfect),
+                "--name",
+                "truth",
+                "--out",
+                str(results),
+                "--split",
+                "all",
+            ]
+        )
+        == 0
+    )
+    capsys.readouterr()
+    score = ["score", str(tiny_dataset), "--out", str(results), "--split", "all", "--workers", "1"]
+    assert (
+        main(
+            [*score, "--detector", "dbscan", "--tracker", "kalman", "--baseline", "truth/external", "--json"]
+        )
+        == 0
+    )
+    report = json.loads(capsys.readouterr().out)
+    assert report["baseline"]["pair"] == "truth/external" and report["n_sequences"] == 3
+    assert report["baseline"]["metrics"]["medae_xy"]["value"] == 0.0
+    assert report["new"]["metrics"]["medae_xy"]["value"] > 0.0  # dbscan/kalman, worse than the truth
+    assert "medae_xy" in report["worse"]
+
+
+def test_stella_npz_and_trackpy_csv_exports_are_read_with_their_units(tiny_dataset, tmp_path, capsys):
+    dataset = open_dataset(tiny_dataset)
+    (entry,) = dataset.sequences("test")
+    gt = truth_of(dataset, entry.name)
+    for fmt in ("stella-npz", "trackpy-csv"):
+        folder = tmp_path / fmt
+        folder.mkdir()
+        if fmt == "stella-npz":  # the GUI's export: 1-based pixels, t in us, velocities in px/us
+            np.savez(
+                folder / f"{entry.name}.npz",
+                t=gt["t"].to_numpy() * 1e6,
+                x=gt["x"].to_numpy() + 1.0,
+                y=gt["y"].to_numpy() + 1.0,
+                u=gt["u"].to_numpy() * 1e-6,
+                v=gt["v"].to_numpy() * 1e-6,
+                trackID=gt["track_id"].to_numpy(),
+            )
+            extra = []
+        else:  # trackpy: frame numbers at the ground-truth rate, particle ids
+            rate = 1.0 / np.diff(np.unique(gt["t"]))[0]
+            frames = pd.DataFrame(
+                {
+                    "frame": np.rint(gt["t"] * rate).astype(int),
+                    "particle": gt["track_id"],
+                    "x": gt["x"],
+                    "y": gt["y"],
+                }
+            )
+            frames.to_csv(folder / f"{entry.name}.csv", index=False)
+            extra = ["--fps", str(rate)]
+        out = tmp_path / f"r-{fmt}"
+        argv = ["submit", str(tiny_dataset), "--tracks", str(folder), "--name", fmt, "--out", str(out)]
+        assert main([*argv, "--format", fmt, *extra]) == 0
+        (cell,) = [read_json(p) for p in out.glob("cells/*/*/cell.json")]
+        assert cell["metrics"]["medae_xy"] == pytest.approx(0.0, abs=1e-9), fmt  # units converted
+        assert cell["metrics"]["t_covered"] == pytest.approx(1.0), fmt
+    capsys.readouterr()
+
+
+def test_a_missing_or_bad_file_is_one_line_and_writes_nothing(tiny_dataset, perfect, tmp_path, capsys):
+    out = tmp_path / "r"
+    (perfect / "seq_001.csv").unlink()
+    argv = ["submit", str(tiny_dataset), "--tracks", str(perfect), "--name", "truth", "--out", str(out)]
+    assert main([*argv, "--split", "all"]) == 2
+    err = capsys.readouterr().err
+    assert "no tracks file for 1 of 3 sequences (seq_001)" in err and err.count("\n") == 1
+    (perfect / "seq_001.csv").write_text("track_id,t,x,y\n0,0.0,zero,1\n")
+    assert main([*argv, "--split", "all"]) == 2
+    assert "seq_001.csv" in capsys.readouterr().err
+    assert not out.exists()  # nothing scored, nothing stored
+    assert main([*argv[:-2], "--name", "a/b"]) == 2
+    assert "--name must be a non-empty label without '/'" in capsys.readouterr().err
