@@ -7,6 +7,7 @@ import pytest
 
 from stella_bench.data.events import EventStream
 from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table
+from stella_bench.grid.conformance import noise_events
 from stella_bench.grid.plugins import Detector, Tracker
 from stella_bench.grid.registry import DETECTORS, TRACKERS
 from stella_bench.grid.runner import available_names
@@ -51,17 +52,8 @@ def test_detector_finds_one_cluster_per_spot(name, spot_clusters, two_spots):
 def test_detector_on_empty_and_noise_only_streams(name):
     detector = DETECTORS.get(name)()
     assert len(detector.run(EventStream.empty(WIDTH, HEIGHT))) == 0
-    rng = np.random.default_rng(1)
-    n = 3000  # 3000 events scattered over 100 ms: no particle anywhere
-    noise = EventStream(
-        rng.integers(0, WIDTH, n),
-        rng.integers(0, HEIGHT, n),
-        np.sort(rng.integers(0, 100_000, n)),
-        rng.integers(0, 2, n),
-        WIDTH,
-        HEIGHT,
-    )
-    assert detector.run(noise)["cluster_id"].nunique() <= 1
+    # 3000 events scattered over 100 ms: no particle anywhere (the public kit's stream, 128 x 64 px)
+    assert detector.run(noise_events())["cluster_id"].nunique() <= 1
 
 
 @pytest.mark.parametrize("name", RUNNABLE)

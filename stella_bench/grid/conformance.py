@@ -1,0 +1,125 @@
+"""The conformance kit: what every detector and tracker must do, as checks a plugin's own tests call.
+
+``check_detector(MyDetector)`` and ``check_tracker(MyTracker, MyDetector())`` raise
+``AssertionError`` with a message naming what failed. The streams are exact: spots moving at
+constant velocity through the generator's ideal sensor (no noise, no mismatch, no low-pass) on
+the analytic route, so the expectations follow from the motion alone.
+
+- a detector declares itself (``name``, ``description``, a ``Params`` dataclass whose every
+  field has a unit and a description), finds nothing in an empty stream, one cluster for one
+  spot (it links across windows), two for two spots, and at most one in 3000 scattered events;
+- a tracker declares itself, returns no rows for no clusters, and follows one spot at 500 px/s:
+  the median position error along the path and the median velocity error within tolerances.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from stella_bench.data.events import EventStream
+from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table
+from stella_bench.grid.plugins import Detector, Tracker
+
+__all__ = ["check_detector", "check_tracker", "noise_events", "spot_events"]
+
+WIDTH_PX, HEIGHT_PX = 128, 64
+#: The abc preset's image size for a 35 um particle.
+SIGMA_PX = 0.92
+
+
+def spot_events(
+    x0_px, y0_px, u_px_s, duration_s: float, *, v_px_s=0.0, sigma_px: float = SIGMA_PX
+) -> EventStream:
+    """Events of spots moving in straight lines at constant velocity, one per entry of the
+    (broadcast) arguments, through the ideal sensor's exact route on a 128 x 64 px sensor (seed 0)."""
+    from stella_bench.generators.params import resolve_params
+    from stella_bench.generators.routes import analytic_events
+    from stella_bench.generators.scene import Scene
+
+    x0, y0, u, v = np.broadcast_arrays(
+        *(np.atleast_1d(np.asarray(a, float)) for a in (x0_px, y0_px, u_px_s, v_px_s))
+    )
+    t = np.linspace(0.0, duration_s, 2001)
+    pos = np.zeros((len(t), len(u), 3))
+    pos[:, :, 0] = x0 + u * t[:, None]
+    pos[:, :, 1] = y0 + v * t[:, None]
+    track = np.broadcast_to(np.arange(len(u)), pos.shape[:2]).copy()
+    scene = Scene(t, pos, track, np.full(len(u), sigma_px), np.full(len(u), 35.0), None, {})
+    params = resolve_params(
+        {"width_px": WIDTH_PX, "height_px": HEIGHT_PX, "duration_s": duration_s, "route": "analytic"},
+        {"sensor": "ideal"},
+    )
+    from stella_bench.generators.dvs import SensorConfig
+
+    sensor = SensorConfig.from_params(params, WIDTH_PX, HEIGHT_PX)
+    return analytic_events(scene, params, sensor, np.random.default_rng(0))
+
+
+def noise_events(n: int = 3000, duration_us: int = 100_000, seed: int = 1) -> EventStream:
+    """``n`` events scattered uniformly over the 128 x 64 px sensor and ``duration_us``: no
+    particle anywhere."""
+    rng = np.random.default_rng(seed)
+    return EventStream(
+        rng.integers(0, WIDTH_PX, n),
+        rng.integers(0, HEIGHT_PX, n),
+        np.sort(rng.integers(0, duration_us, n)),
+        rng.integers(0, 2, n),
+        WIDTH_PX,
+        HEIGHT_PX,
+    )
+
+
+def _check_declaration(cls: type, base: type, kind: str) -> None:
+    assert isinstance(cls, type) and issubclass(cls, base), f"{cls!r} is not a {base.__name__} subclass"
+    assert isinstance(cls.name, str) and cls.name, f"{kind} {cls.__name__} has no name"
+    assert cls.description, f"{kind} {cls.name!r} has no one-line description"
+    assert dataclasses.is_dataclass(cls.Params), f"{kind} {cls.name!r}: Params is not a dataclass"
+    for field in cls.describe():
+        assert field["description"], f"{kind} {cls.name!r}: parameter {field['name']!r} has no description"
+        assert "unit" in field, f"{kind} {cls.name!r}: parameter {field['name']!r} has no unit"
+
+
+def check_detector(cls: type[Detector], **params: Any) -> None:
+    """Check a detector class (instantiated with ``params``) against the contract."""
+    _check_declaration(cls, Detector, "detector")
+    detector = cls(**params)
+    assert len(detector.run(EventStream.empty(WIDTH_PX, HEIGHT_PX))) == 0, "clusters in an empty stream"
+    one = detector.run(spot_events(10.0, 30.0, 500.0, 0.16))["cluster_id"].nunique()
+    assert one == 1, (
+        f"one spot crossing for 160 ms gave {one} cluster ids; a detector links its windows' clusters "
+        "into one id per particle (the contract in stella_bench/grid/plugins.py)"
+    )
+    two = detector.run(spot_events([10.0, 110.0], [15.0, 45.0], [500.0, -400.0], 0.12))
+    assert two["cluster_id"].nunique() == 2, f"two spots gave {two['cluster_id'].nunique()} cluster ids"
+    found = detector.run(noise_events())["cluster_id"].nunique()
+    assert found <= 1, f"3000 scattered noise events gave {found} clusters"
+
+
+def check_tracker(
+    cls: type[Tracker],
+    detector: Detector,
+    *,
+    position_tol_px: float = 1.0,
+    velocity_tol: float = 0.05,
+    **params: Any,
+) -> None:
+    """Check a tracker class (with ``params``) on ``detector``'s clusters of one spot moving at
+    500 px/s along y = 30 px: median position error below ``position_tol_px`` and median velocity
+    error below ``velocity_tol`` of the speed, away from where the spot enters and leaves."""
+    _check_declaration(cls, Tracker, "tracker")
+    tracker = cls(**params)
+    assert len(tracker.run(empty_table(CLUSTER_COLUMNS), None)) == 0, "tracks from no clusters"
+    speed = 500.0
+    events = spot_events(10.0, 30.0, speed, 0.16)
+    tracks = tracker.run(detector.run(events), events)
+    x_true = 10.0 + speed * tracks["t"].to_numpy()
+    inside = (x_true > 20) & (x_true < 80)
+    assert inside.sum() > 20, f"only {int(inside.sum())} track samples along the spot's path"
+    error = np.hypot(tracks["x"].to_numpy()[inside] - x_true[inside], tracks["y"].to_numpy()[inside] - 30.0)
+    assert np.median(error) < position_tol_px, f"median position error {np.median(error):.3f} px"
+    du = np.median(np.abs(tracks["u"].to_numpy()[inside] - speed))
+    dv = np.median(np.abs(tracks["v"].to_numpy()[inside]))
+    assert max(du, dv) < velocity_tol * speed, f"median velocity error {max(du, dv):.1f} px/s at {speed} px/s"

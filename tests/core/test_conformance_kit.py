@@ -1,0 +1,33 @@
+"""The public conformance kit (`stella_bench.grid.conformance`) passes the built-ins and catches a
+detector that breaks the contract (one that leaves linking to the tracker)."""
+
+import numpy as np
+import pytest
+from stella_bench.baselines.dbscan import DbscanDetector
+
+from stella_bench.grid.conformance import check_detector, check_tracker
+from stella_bench.grid.registry import TRACKERS
+
+
+def test_the_kit_passes_a_built_in_pair():
+    check_detector(DbscanDetector)
+    check_tracker(TRACKERS.get("kalman"), DbscanDetector(), correction=True)
+
+
+class Unlinked(DbscanDetector):
+    """Gives every window's cluster a new id: it leaves linking to the tracker."""
+
+    name = "unlinked"
+    description = "dbscan without linking"
+
+    def _detect(self, events):
+        clusters = super()._detect(events)
+        window = np.floor(clusters["t"].to_numpy() / self.params.dt_s).astype(np.int64)
+        return clusters.assign(cluster_id=clusters["cluster_id"].to_numpy() * 100_000 + window)
+
+
+def test_the_kit_names_a_detector_that_does_not_link():
+    with pytest.raises(
+        AssertionError, match="a detector links its windows' clusters into one id per particle"
+    ):
+        check_detector(Unlinked)
