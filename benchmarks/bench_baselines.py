@@ -43,7 +43,7 @@ def main() -> None:
         with open_sequence(args.sequence) as seq:
             events, duration = seq.events(), seq.duration_s
     else:
-        events, _, _, _ = generate_sequence(
+        events, _, _, _, _ = generate_sequence(
             resolve_params({"duration_s": args.duration_s}), sequence_seed(0, 0)
         )
         duration = args.duration_s

@@ -34,7 +34,7 @@ def one_case(pattern: str, rate_hz: float, seed: int = 0) -> dict:
         }
     )
     start = time.perf_counter()
-    events, gt, attrs, _ = generate_sequence(params, np.random.SeedSequence(seed))
+    events, gt, attrs, _, _ = generate_sequence(params, np.random.SeedSequence(seed))
     generate_s = time.perf_counter() - start
     scene = simulate_disc(params, np.random.default_rng(np.random.SeedSequence(seed)))
     start = time.perf_counter()

@@ -46,7 +46,7 @@ def source_events(path: str | None) -> EventStream:
     from stella_bench.generators.dataset_gen import sequence_seed
     from stella_bench.generators.sequence_gen import generate_sequence
 
-    events, _, _, _ = generate_sequence(resolve_params({}), sequence_seed(0, 0))
+    events, _, _, _, _ = generate_sequence(resolve_params({}), sequence_seed(0, 0))
     return events
 
 

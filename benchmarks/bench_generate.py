@@ -52,7 +52,7 @@ def main() -> None:
     params = resolve_params(PRESETS[args.preset].overrides, overrides)
 
     wall, cpu = time.perf_counter(), time.process_time()
-    events, gt, attrs, _ = generate_sequence(params, sequence_seed(args.seed, 0))
+    events, gt, attrs, _, _ = generate_sequence(params, sequence_seed(args.seed, 0))
     wall_gen, cpu_gen = time.perf_counter() - wall, time.process_time() - cpu
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "seq.h5"

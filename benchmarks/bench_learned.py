@@ -39,7 +39,7 @@ def main() -> None:
         with open_sequence(args.sequence) as seq:
             events = seq.events(0, t1_us)
     else:
-        events, _, _, _ = generate_sequence(
+        events, _, _, _, _ = generate_sequence(
             resolve_params({"duration_s": args.duration_s}), sequence_seed(0, 0)
         )
     on = events.on()

@@ -1,7 +1,7 @@
 """Data set generators (installed as ``stella_bench.generators``): the ABC-like vortex flow, particle
 optics, rendering, the DVS pixel model fed by rendered frames or exact sub-steps, and the presets.
 
-A sequence is made by four registered stages, one of each kind: scene, route, sensor and readout
+A sequence is made by registered stages, one of each kind: scene, route, sensor, readout and camera
 (`stella_bench.generators.stages`); each declares its own parameters.
 
 Physics only: imports the core, never ``stella_bench.metrics`` or ``stella_bench.baselines``.
@@ -13,11 +13,12 @@ from .params import COMMON_PARAMS, catalogue, resolve_params
 from .presets import PRESETS, Preset
 from .routes import frames_to_events
 from .sequence_gen import generate_sequence
-from .stages import ReadoutStage, RouteStage, SceneStage, SensorStage, stage
+from .stages import CameraStage, ReadoutStage, RouteStage, SceneStage, SensorStage, stage
 
 __all__ = [
     "COMMON_PARAMS",
     "PRESETS",
+    "CameraStage",
     "PixelArray",
     "Preset",
     "ReadoutStage",

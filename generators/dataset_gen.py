@@ -110,11 +110,11 @@ def _is_complete(path: Path, params: dict, seed: int, index: int) -> bool:
 def _make_sequence(
     out: str, index: int, params: dict, seed: int, split: str, frames: bool, progress: bool
 ) -> int:
-    events, gt, attrs, rendered = generate_sequence(
+    events, gt, attrs, rendered, camera = generate_sequence(
         params, sequence_seed(seed, index), frames=frames, progress=progress
     )
     attrs = {**attrs, "seed": seed, "sequence_index": index, "split": split}
-    write_sequence(Path(out) / _file_name(index), events, gt, attrs, frames=rendered)
+    write_sequence(Path(out) / _file_name(index), events, gt, attrs, frames=rendered, camera=camera)
     return len(events)
 
 

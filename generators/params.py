@@ -130,7 +130,13 @@ COMMON_PARAMS: dict[str, tuple[Param, ...]] = {
 _COMMON: dict[str, Param] = {p.name: p for section in COMMON_PARAMS.values() for p in section}
 
 #: The component of each kind when nothing selects another.
-DEFAULT_STAGES: dict[str, str] = {"scene": "abc", "route": "rendered", "sensor": "dvs", "readout": "none"}
+DEFAULT_STAGES: dict[str, str] = {
+    "scene": "abc",
+    "route": "rendered",
+    "sensor": "dvs",
+    "readout": "none",
+    "camera": "none",
+}
 
 
 def _select(kind: str, value: Any) -> tuple[str, dict[str, Any]]:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 import pandas as pd
 
@@ -12,15 +14,27 @@ from stella_bench.data.events import EventStream
 from .params import nested_params, selected_stages
 from .visibility import visible_by_events
 
-__all__ = ["GENERATOR_NAME", "generate_sequence"]
+__all__ = ["GENERATOR_NAME", "GeneratedSequence", "generate_sequence"]
 
 #: The ``generator`` attribute of an abc sequence (each scene names its own).
 GENERATOR_NAME = "stella-bench.abc"
+#: The camera's random stream: a child of the sequence's seed that the events never draw from.
+_CAMERA_STREAM = 0x63616D
+
+
+class GeneratedSequence(NamedTuple):
+    """One simulated sequence: what `write_sequence` stores."""
+
+    events: EventStream
+    ground_truth: pd.DataFrame
+    attrs: dict
+    frames: np.ndarray | None  # the rendered route's frames, when asked
+    camera: Any = None  # the camera stage's `CameraRecording`, or None
 
 
 def generate_sequence(
     params: dict, seed: np.random.SeedSequence, *, frames: bool = False, progress: bool = False
-) -> tuple[EventStream, pd.DataFrame, dict, np.ndarray | None]:
+) -> GeneratedSequence:
     """Simulate one sequence: the scene, then its events by the route through the sensor, then the
     readout (each the component ``params`` selects; `stella_bench.generators.stages`).
 
@@ -35,8 +49,9 @@ def generate_sequence(
 
     Returns
     -------
-    events, ground_truth, attrs, frames
-        ``attrs`` are the sequence-file attributes (without split); ``frames`` is None unless asked.
+    GeneratedSequence
+        events, ground_truth, attrs (the sequence-file attributes, without split), frames (None
+        unless asked) and camera (the camera stage's recording; None without a camera).
     """
     rng = np.random.default_rng(seed)
     stage = selected_stages(params)
@@ -61,4 +76,8 @@ def generate_sequence(
         **counts,
         **removed,
     }
-    return events, gt, attrs, kept_frames
+    camera_rng = np.random.default_rng(
+        np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, _CAMERA_STREAM))
+    )
+    recording = stage["camera"].record(scene, params, camera_rng)
+    return GeneratedSequence(events, gt, attrs, kept_frames, recording)

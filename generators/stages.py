@@ -1,4 +1,4 @@
-"""The generator's four stages as registered components: scene, route, sensor and readout.
+"""The generator's stages as registered components: scene, route, sensor, readout and camera.
 
 A sequence is made by one component of each kind, chained:
 
@@ -9,7 +9,10 @@ A sequence is made by one component of each kind, chained:
 - **route** (``stella_bench.routes``): how irradiance is sampled over time and fed to the sensor;
 - **sensor** (``stella_bench.sensors``): the pixel model turning irradiance into events, and the
   rule saying which spot can fire at all;
-- **readout** (``stella_bench.readouts``): what happens to the events between pixel and file.
+- **readout** (``stella_bench.readouts``): what happens to the events between pixel and file;
+- **camera** (``stella_bench.cameras``): a frame camera recording the same scene beside the event
+  sensor (``none`` by default), the conventional-PTV reference. It is a kind of its own, not a
+  sensor, so that both record one scene and one ground truth in one sequence file.
 
 Each component declares its own parameters (`stella_bench.generators.params.Param`) and has a
 name; a preset or ``--set`` selects one per kind (``scene=disc``) and sets parameters by their flat
@@ -35,11 +38,13 @@ if TYPE_CHECKING:
     from .params import Param
 
 __all__ = [
+    "CAMERAS",
     "KINDS",
     "READOUTS",
     "ROUTES",
     "SCENES",
     "SENSORS",
+    "CameraStage",
     "ReadoutStage",
     "RouteStage",
     "SceneStage",
@@ -137,6 +142,18 @@ class SensorStage(Stage):
         raise NotImplementedError
 
 
+class CameraStage(Stage):
+    """A frame camera watching the same scene beside the event sensor (the conventional-PTV
+    reference): frames integrated over each exposure, with their mid-exposure times."""
+
+    kind = "camera"
+
+    def record(self, scene: Any, params: dict[str, Any], rng: np.random.Generator) -> Any:
+        """The camera's recording of ``scene`` (a `stella_bench.generators.camera.CameraRecording`),
+        or None for no camera. ``rng`` is the camera's own stream: the events do not depend on it."""
+        raise NotImplementedError
+
+
 class ReadoutStage(Stage):
     """Between pixel and file."""
 
@@ -151,6 +168,7 @@ SCENES = Registry("scene", "stella_bench.scenes")
 ROUTES = Registry("route", "stella_bench.routes")
 SENSORS = Registry("sensor", "stella_bench.sensors")
 READOUTS = Registry("readout", "stella_bench.readouts")
+CAMERAS = Registry("camera", "stella_bench.cameras")
 
 #: kind -> (registry, base class), in the order the stages run.
 KINDS: dict[str, tuple[Registry, type[Stage]]] = {
@@ -158,6 +176,7 @@ KINDS: dict[str, tuple[Registry, type[Stage]]] = {
     "route": (ROUTES, RouteStage),
     "sensor": (SENSORS, SensorStage),
     "readout": (READOUTS, ReadoutStage),
+    "camera": (CAMERAS, CameraStage),
 }
 
 

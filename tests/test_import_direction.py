@@ -136,7 +136,7 @@ def test_the_core_has_no_import_circle():
 
 # The generator's framework and the modules that implement its stages (registered by entry point).
 GENERATOR_FRAMEWORK = ("stages", "params", "sequence_gen", "dataset_gen")
-GENERATOR_STAGES = ("scene", "disc", "routes", "dvs", "readout")
+GENERATOR_STAGES = ("scene", "disc", "routes", "dvs", "readout", "camera")
 
 
 def generator_modules_imported(path: Path) -> set[str]:

@@ -54,6 +54,7 @@ def test_generators_names_are_frozen():
     assert sorted(generators.__all__) == sorted(
         [
             "COMMON_PARAMS",
+            "CameraStage",
             "PRESETS",
             "PixelArray",
             "Preset",

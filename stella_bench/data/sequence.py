@@ -5,7 +5,10 @@ Layout (DESIGN.md section 4)::
     /events/x  uint16   /events/y  uint16   /events/t  int64 (us)   /events/p  int8
     /events/ms_to_idx   uint64: index of the first event with t >= k ms, k = 0 .. K
     /ground_truth/<column>   one dataset per column (see `stella_bench.data.schema`)
-    /frames             optional uint8 [n, height, width]
+    /frames             optional uint8 [n, height, width]: the rendered route's frames
+    /camera/frames      optional uint16 [n, height, width]: a frame camera's recording of the scene
+    /camera/t_us        float64 [n]: each camera frame's mid-exposure time (us); attrs rate_hz,
+                        exposure_us, bits
     /ms_to_idx, /t_offset    DSEC compatibility: a hard link to /events/ms_to_idx and 0 (us)
     attrs: format, format_version (1), format_minor_version, width, height, duration_s, and the
            optional data set attributes (peak_velocity_px_s, gt_rate_hz, generator,
@@ -57,7 +60,7 @@ FORMAT_VERSION = 1
 #: 1: ``params`` grouped by component (`flat_params`); 0 (the attribute absent): one flat dict.
 FORMAT_MINOR_VERSION = 1
 #: The generator's stages, as keys of a minor-1 ``params``.
-COMPONENT_KINDS = ("scene", "route", "sensor", "readout")
+COMPONENT_KINDS = ("scene", "route", "sensor", "readout", "camera")
 
 _EVENT_CHUNK = 1 << 16  # events per chunk: 128 KiB of x, 512 KiB of t before compression
 _COUNT_BLOCK = 1 << 24  # events per block when a whole column is scanned
@@ -138,12 +141,32 @@ def _check_frames(frames, width: int, height: int) -> np.ndarray | None:
     return frames
 
 
+def _check_camera(camera, width: int, height: int, duration_us: float):
+    """(frames, t_us, attrs) of a camera recording, checked; None for none."""
+    if camera is None:
+        return None
+    frames, t_us, attrs = np.asarray(camera.frames), np.asarray(camera.t_us, np.float64), dict(camera.attrs)
+    if frames.dtype != np.uint16 or frames.ndim != 3 or frames.shape[1:] != (height, width):
+        raise ValueError(
+            f"camera.frames must be uint16 of shape (n, height={height}, width={width}); "
+            f"got {frames.dtype} of shape {frames.shape}"
+        )
+    if t_us.shape != (len(frames),) or not np.all(np.isfinite(t_us)) or np.any(np.diff(t_us) <= 0):
+        raise ValueError("camera.t_us must give one increasing, finite mid-exposure time (us) per frame")
+    if len(t_us) and (t_us[0] < 0 or t_us[-1] >= duration_us):
+        raise ValueError(f"camera.t_us must lie in 0 .. duration_s * 1e6 = {duration_us:.0f} us")
+    if not all(isinstance(v, int | float | str | bool) for v in attrs.values()):
+        raise ValueError("camera.attrs must hold numbers, strings or bools")
+    return frames, t_us, attrs
+
+
 def write_sequence(
     path: str | os.PathLike,
     events: EventStream,
     ground_truth: pd.DataFrame | None,
     attrs: Mapping[str, Any],
     frames: np.ndarray | None = None,
+    camera: Any = None,
 ) -> Path:
     """Write one sequence file atomically; everything is validated before anything is written.
 
@@ -164,6 +187,10 @@ def write_sequence(
         are taken from ``events``.
     frames : (n, height, width) ndarray of uint8, optional
         Rendered frames.
+    camera : optional
+        A frame camera's recording of the same scene (``frames`` (n, height, width) uint16,
+        ``t_us`` (n,) mid-exposure times in us, ``attrs`` a dict of scalars such as rate_hz,
+        exposure_us, bits), stored as ``/camera/frames``, ``/camera/t_us`` and ``/camera`` attrs.
 
     Returns
     -------
@@ -191,6 +218,7 @@ def write_sequence(
         validate_ground_truth(ground_truth)
         check_table_columns(ground_truth, "ground_truth")
     frames = _check_frames(frames, events.width, events.height)
+    camera = _check_camera(camera, events.width, events.height, duration_us)
     n_ms = math.ceil(duration_us / 1000)
 
     path = Path(path)
@@ -212,6 +240,14 @@ def write_sequence(
             write_table(f, "ground_truth", ground_truth)
         if frames is not None:
             f.create_dataset("frames", data=frames, chunks=(1, *frames.shape[1:]), **COMPRESSION)
+        if camera is not None:
+            camera_frames, camera_t_us, camera_attrs = camera
+            group = f.create_group("camera")
+            chunks = (1, *camera_frames.shape[1:]) if len(camera_frames) else None
+            group.create_dataset("frames", data=camera_frames, chunks=chunks, **COMPRESSION)
+            group.create_dataset("t_us", data=camera_t_us)
+            for key in sorted(camera_attrs):
+                group.attrs[key] = camera_attrs[key]
     return path
 
 
@@ -373,6 +409,28 @@ class SequenceFile:
         if "frames" not in self._file:
             return None
         return self._read("frames", np.s_[start:stop])
+
+    @property
+    def n_camera_frames(self) -> int:
+        """Frames of the camera recording (`write_sequence`'s ``camera``); 0 without one."""
+        return int(self._file["camera/frames"].shape[0]) if "camera" in self._file else 0
+
+    def camera_frames(self, start: int | None = None, stop: int | None = None) -> np.ndarray | None:
+        """Camera frames ``start:stop``, uint16 [n, height, width] in digital numbers; None without."""
+        if "camera" not in self._file:
+            return None
+        return self._read("camera/frames", np.s_[start:stop])
+
+    def camera_t_us(self) -> np.ndarray | None:
+        """Mid-exposure time of every camera frame, us (float64); None without a camera."""
+        return self._read("camera/t_us") if "camera" in self._file else None
+
+    @property
+    def camera_attrs(self) -> dict[str, Any]:
+        """The camera's settings stored with its frames (rate_hz, exposure_us, bits); {} without."""
+        if "camera" not in self._file:
+            return {}
+        return {k: _python_value(v) for k, v in self._file["camera"].attrs.items()}
 
 
 _REQUIRED_EVENT_DATASETS = ("x", "y", "t", "p", "ms_to_idx")

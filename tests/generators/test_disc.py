@@ -83,7 +83,7 @@ def test_events_fall_on_the_particles_circles_on_events_ahead_and_off_events_beh
     # The ideal sensor (no low-pass lag): ON events come from a spot's brightening front, OFF
     # events from its dimming back, each within the spot's width (sigma 1.5 px) of its circle.
     params = disc_params(disc_rate_hz=20.0, duration_s=0.004, readout=False, sensor="ideal")
-    events, _, attrs, _ = generate_sequence(params, np.random.SeedSequence(4))
+    events, _, attrs, _, _ = generate_sequence(params, np.random.SeedSequence(4))
     assert attrs["peak_velocity_px_s"] == pytest.approx(2 * np.pi * 261.5 * 20.0)
     assert attrs["generator"] == "stella-bench.disc" and len(events) > 1000
     scene = simulate_disc(params, np.random.default_rng(np.random.SeedSequence(4)))  # the same draws
@@ -187,7 +187,7 @@ def test_the_marker_lines_events_are_removed_unless_kept_and_its_geometry_is_sto
         ("masked", {}),
         ("kept", {"disc_keep_marker": True}),
     ):
-        events, gt, attrs, _ = generate_sequence(disc_params(**small, **extra), np.random.SeedSequence(5))
+        events, gt, attrs, _, _ = generate_sequence(disc_params(**small, **extra), np.random.SeedSequence(5))
         counts[name] = len(events)
         if name == "masked":
             marker = MarkerLine.from_dict(attrs["params"]["draws"]["marker"])

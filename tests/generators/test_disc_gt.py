@@ -37,7 +37,7 @@ def small_disc(rate_hz: float, eccentricity_px: float, rotations: float = 1.02, 
             **extra,
         }
     )
-    events, _, attrs, _ = generate_sequence(params, np.random.SeedSequence(seed))
+    events, _, attrs, _, _ = generate_sequence(params, np.random.SeedSequence(seed))
     return events, attrs, simulate_disc(params, np.random.default_rng(np.random.SeedSequence(seed)))
 
 

@@ -75,7 +75,7 @@ def test_abc_ci_data_set(tmp_path):
         assert seq.attrs["peak_velocity_px_s"] == 600.0 and seq.attrs["seed"] == 3
         # Stored by component, only the components used (format minor 1): no disc_* keys here.
         stored = seq.attrs["params"]
-        assert set(stored) == {"common", "scene", "route", "sensor", "readout", "draws"}
+        assert set(stored) == {"common", "scene", "route", "sensor", "readout", "camera", "draws"}
         assert stored["route"] == {"name": "rendered", "params": {"frame_rate_hz": 1000.0}}
         assert stored["readout"] == {"name": "none", "params": {}}
         assert stored["scene"]["name"] == "abc" and "lambda_z_px" in stored["scene"]["params"]

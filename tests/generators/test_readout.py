@@ -96,7 +96,7 @@ def test_on_a_disc_rate_sweep_the_ratio_falls_and_losses_appear():
     ratios, losses = [], []
     for rate_hz in (2.5, 10.0, 49.5):  # the same disc, faster: more events per row and us
         params = resolve_params({**SMALL_DISC, "disc_rate_hz": rate_hz, "duration_s": 0.004, "readout": True})
-        _, _, attrs, _ = generate_sequence(params, np.random.SeedSequence(2))
+        _, _, attrs, _, _ = generate_sequence(params, np.random.SeedSequence(2))
         ratios.append(attrs["row_timestamp_ratio"])
         losses.append(attrs["readout_lost_events"])
     assert ratios == sorted(ratios, reverse=True) and ratios[0] > 0.9 and ratios[-1] < 0.2

@@ -193,7 +193,7 @@ def test_stored_layout_reads_back_flat_and_the_old_flat_layout_reads_as_it_is():
     for overrides in ({}, {"scene": "disc", "route": "analytic", "readout": "arbiter"}):
         params = resolve_params(overrides)
         nested = nested_params(params, draws={"n_particles": 3})
-        assert set(nested) == {"common", "scene", "route", "sensor", "readout", "draws"}
+        assert set(nested) == {"common", "scene", "route", "sensor", "readout", "camera", "draws"}
         assert flat_params(nested) == {**params, "draws": {"n_particles": 3}}
     # Minor 0 files hold one flat dict of every parameter (readout a bool): read as they are.
     old = {"scene": "disc", "disc_rate_hz": 20.0, "readout": True, "route": "analytic", "draws": {}}

@@ -89,7 +89,7 @@ def test_generated_ground_truth_scores_perfectly_against_itself():
     params = resolve_params(
         {"width_px": 96, "height_px": 64, "n_particles": 8, "n_particles_spread": 0, "duration_s": 0.06}
     )
-    _, gt, attrs, _ = generate_sequence(params, sequence_seed(0, 0))
+    _, gt, attrs, _, _ = generate_sequence(params, sequence_seed(0, 0))
     assert gt["visible"].any() and (gt["can_fire"] & ~gt["visible"]).any()
     assert not (gt["visible"] & ~gt["can_fire"]).any()
     tracks = gt.loc[gt["visible"], ["track_id", "t", "x", "y", "u", "v"]]
