@@ -24,11 +24,14 @@ class _LogLines:
 
     def __init__(self, stream: Any) -> None:
         self.stream = stream
+        self._last = ""
 
     def write(self, text: str) -> None:
         line = text.replace("\r", "").rstrip()
-        if line:
+        state = line.rsplit("[", 1)[0]  # the bar and counts, without the timings
+        if line and state != self._last:  # tqdm redraws its final state once more on close
             self.stream.write(line + "\n")
+            self._last = state
 
     def flush(self) -> None:
         self.stream.flush()

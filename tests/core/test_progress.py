@@ -12,6 +12,7 @@ def test_off_a_terminal_each_redraw_is_one_plain_line(capsys, monkeypatch):
     lines = err.splitlines()
     assert "\r" not in err and len(lines) >= 2 and all(line.startswith("work:") for line in lines)
     assert "3/3" in lines[-1] and err.endswith("\n")
+    assert sum("3/3" in line for line in lines) == 1  # the final state once (tqdm draws it again on close)
 
 
 def test_a_task_shorter_than_the_interval_prints_nothing_and_hidden_prints_nothing(capsys):
