@@ -28,7 +28,8 @@ class _LogLines:
 
     def write(self, text: str) -> None:
         line = text.replace("\r", "").rstrip()
-        state = line.rsplit("[", 1)[0]  # the bar and counts, without the timings
+        # What the bar says (description, percent, n/total), not how wide it is drawn or the timings.
+        state = line.split("|", 1)[0] + line.rsplit("|", 1)[-1].split("[", 1)[0]
         if line and state != self._last:  # tqdm redraws its final state once more on close
             self.stream.write(line + "\n")
             self._last = state
