@@ -133,6 +133,8 @@ def submit_tracks(
         }
         scored.append((identity, record, tracks, scores))
     store = ResultsStore(out, dataset_dir)  # made (or checked to be this data set's) only now
+    # As `run` does: a sequence file changed since the manifest was written is refused, not scored.
+    store.check_sequences(dataset, entries, progress=progress)
     written = []
     for identity, record, tracks, scores in scored:
         folder = store.external_cell_path(record["sequence"], name, identity)

@@ -136,3 +136,18 @@ def test_a_missing_or_bad_file_is_one_line_and_writes_nothing(tiny_dataset, perf
     assert not out.exists()  # nothing scored, nothing stored
     assert main([*argv[:-2], "--name", "a/b"]) == 2
     assert "--name must be a non-empty label without '/'" in capsys.readouterr().err
+
+
+def test_a_sequence_file_changed_since_the_manifest_is_refused(tiny_dataset, perfect, tmp_path, capsys):
+    import shutil
+
+    import h5py
+
+    data = tmp_path / "data"
+    shutil.copytree(tiny_dataset, data)  # the shared data set stays as it is
+    with h5py.File(data / "seq_002.h5", "r+") as f:
+        f.attrs["note"] = "edited after the manifest"
+    argv = ["submit", str(data), "--tracks", str(perfect), "--name", "truth", "--out", str(tmp_path / "r")]
+    assert main(argv) == 2
+    assert "seq_002.h5: does not match its sha256 in the manifest" in capsys.readouterr().err
+    assert not list((tmp_path / "r").glob("cells/*/*"))
