@@ -23,10 +23,11 @@ from stella_bench.cli.formats import add_format_commands, print_event_file
 from stella_bench.cli.grid import add_grid_commands
 from stella_bench.cli.help_format import DefaultsHelpFormatter
 from stella_bench.cli.info import describe_path
+from stella_bench.cli.options import add_track_format_options
 from stella_bench.cli.show import add_show_command
 from stella_bench.cli.train import add_train_command
 from stella_bench.data.dataset import verify_dataset
-from stella_bench.data.track_files import TRACK_FORMATS, TrackExtentWarning
+from stella_bench.data.track_files import TrackExtentWarning
 from stella_bench.errors import USER_INPUT_ERRORS, os_error_line
 from stella_bench.grid.executors import EXECUTORS
 from stella_bench.grid.registry import METRICS, REGISTRIES
@@ -328,8 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--sequence", help="sequence name (default: the only one, or the one the file name starts with)"
     )
-    p.add_argument("--format", default="auto", choices=("auto", *TRACK_FORMATS), help="tracks file format")
-    p.add_argument("--fps", type=float, help="frame rate in Hz (trackpy csv only)")
+    add_track_format_options(p)
     p.add_argument("--gate-px", type=float, default=5.0, help="pairing gate in px")
     p.add_argument("--eval-dt-s", type=float, default=1e-3, help="evaluation grid step in s")
     p.add_argument(

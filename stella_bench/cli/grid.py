@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from stella_bench.cli.help_format import DefaultsHelpFormatter
+from stella_bench.cli.options import add_track_format_options
 from stella_bench.errors import DataFileError
 from stella_bench.grid.executors import EXECUTORS
 from stella_bench.grid.plugin_spec import parse_plugin_sets
@@ -27,12 +28,6 @@ from stella_bench.reports.leaderboard import compare_deterministic, cross_cpu_to
 __all__ = ["add_grid_commands"]
 
 DEMO_SEED = 0
-
-
-def _progress() -> bool:
-    """Bars are always on: `stella_bench._progress.progress_bar` draws them on a terminal and
-    prints a line every 30 s in a log."""
-    return True
 
 
 def _timeout(value: float) -> float | None:
@@ -72,7 +67,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         force=args.force,
         keep_failed=args.keep_failed,
         verify=args.verify,
-        progress=_progress(),
+        progress=True,
     )
     print(
         f"{len(plan.cell_paths)} cells ({_count(len(plan.sequences), 'sequence')} x "
@@ -81,7 +76,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"{len(plan.detections)} detections to run",
         file=sys.stderr,
     )
-    statuses = run_grid(plan, progress=_progress(), **_run_options(args))
+    statuses = run_grid(plan, progress=True, **_run_options(args))
     _print_statuses(statuses, Path(args.out))
     faults = data_faults(plan)
     for fault in faults:  # the data, not a plugin: the run's numbers would not mean anything
@@ -167,7 +162,7 @@ def _cmd_score(args: argparse.Namespace) -> int:
         n_sequences=args.sequences,
         n_boot=args.n_boot,
         run_options=_run_options(args),
-        progress=_progress(),
+        progress=True,
     )
     new_label, base_label = f"{args.detector}/{args.tracker}", "/".join(comparison.baseline_pair)
     specs = metric_specs()
@@ -243,7 +238,7 @@ def _cmd_submit(args: argparse.Namespace) -> int:
         format=args.format,
         fps=args.fps,
         split=args.split,
-        progress=_progress(),
+        progress=True,
     )
     print(f"scored {len(cells)} sequences of split {args.split} as {args.name}/{EXTERNAL} into {out}")
     print(f"next: stella-bench leaderboard {out} --out DIR --split {args.split}")
@@ -255,11 +250,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     dataset, results, board = out / "abc-ci", out / "results", out / "leaderboard"
-    generate_dataset("abc-ci", dataset, seed=DEMO_SEED, workers=args.workers or 1, progress=_progress())
+    generate_dataset("abc-ci", dataset, seed=DEMO_SEED, workers=args.workers or 1, progress=True)
     detectors = resolve_names("detector", "all", {})
     trackers = resolve_names("tracker", "all", {})
     plan = plan_grid(dataset, results, detectors, trackers, split="all")
-    statuses = run_grid(plan, workers=args.workers, timeout_s=600.0, progress=_progress())
+    statuses = run_grid(plan, workers=args.workers, timeout_s=600.0, progress=True)
     paths = write_leaderboard(results, board, split="all", sort=DEFAULT_SORT)
     print(Path(paths["md"]).read_text(), end="")
     _print_statuses(statuses, results)
@@ -340,8 +335,6 @@ def add_grid_commands(sub) -> None:
     _add_run_options(p)
     p.set_defaults(func=_cmd_score)
 
-    from stella_bench.data.track_files import TRACK_FORMATS
-
     p = sub.add_parser(
         "submit",
         help="score an outside tracker's tracks (one file per sequence) into a results folder",
@@ -355,8 +348,7 @@ def add_grid_commands(sub) -> None:
     )
     p.add_argument("--name", required=True, help="the row's label (its tracker column reads 'external')")
     p.add_argument("--out", help="results folder (default: stella-results/<data set folder name>)")
-    p.add_argument("--format", default="auto", choices=("auto", *TRACK_FORMATS), help="tracks file format")
-    p.add_argument("--fps", type=float, help="frame rate in Hz (trackpy csv only)")
+    add_track_format_options(p)
     p.add_argument("--split", default="test", choices=SPLIT_CHOICES, help="sequences submitted")
     p.set_defaults(func=_cmd_submit)
 

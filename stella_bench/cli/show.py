@@ -9,6 +9,7 @@ from typing import Any
 import pandas as pd
 
 from stella_bench.cli.help_format import DefaultsHelpFormatter
+from stella_bench.cli.options import add_track_format_options
 from stella_bench.data.sequence import open_sequence
 
 __all__ = ["add_show_command", "stored_tracks"]
@@ -87,8 +88,6 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 def add_show_command(sub: Any) -> None:
     """Add ``show`` to the CLI's subparsers."""
-    from stella_bench.data.track_files import TRACK_FORMATS
-
     p = sub.add_parser(
         "show",
         help="draw a sequence's events, ground truth and tracks over a time span (PNG or MP4)",
@@ -97,8 +96,7 @@ def add_show_command(sub: Any) -> None:
     p.add_argument("sequence", help="sequence file (.h5)")
     p.add_argument("--out", required=True, help="picture to write: FILE.png, or FILE.mp4 for a movie")
     p.add_argument("--tracks", help="a tracks file to draw (any format score-tracks reads)")
-    p.add_argument("--format", default="auto", choices=("auto", *TRACK_FORMATS), help="--tracks format")
-    p.add_argument("--fps", type=float, help="frame rate in Hz (trackpy csv only)")
+    add_track_format_options(p, what="--tracks")
     p.add_argument("--results", help="a results folder of `run`: draw the tracks of --pair")
     p.add_argument("--pair", metavar="DETECTOR/TRACKER", help="the pair whose stored tracks are drawn")
     p.add_argument("--t0", type=int, default=0, help="start of the span, us")
