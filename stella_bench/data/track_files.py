@@ -36,6 +36,7 @@ from stella_bench.errors import DataFileError
 
 __all__ = [
     "TRACK_FORMATS",
+    "TRACK_SUFFIXES",
     "TrackExtentWarning",
     "TrackFile",
     "read_tracks",
@@ -53,6 +54,8 @@ _SUFFIX_FORMAT = {
     ".hdf5": "h5",
     ".npz": "stella-npz",
 }
+#: File-name suffixes whose format `read_tracks` tells by itself.
+TRACK_SUFFIXES: tuple[str, ...] = tuple(_SUFFIX_FORMAT)
 _COLUMNS = [c.name for c in TRACK_COLUMNS]
 #: How far beyond the sensor's edge (px) a track may reach before `track_extent_problems` suspects
 #: another sensor size.

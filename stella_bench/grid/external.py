@@ -21,20 +21,20 @@ from typing import Any
 from stella_bench._progress import progress_bar
 from stella_bench._version import __version__
 from stella_bench.data.dataset import MANIFEST_NAME, open_dataset, sha256_file
-from stella_bench.data.track_files import read_tracks
+from stella_bench.data.track_files import TRACK_SUFFIXES, read_tracks
 from stella_bench.grid.results import ResultsStore, commit_folder, file_digests, write_json, write_table_npz
-from stella_bench.grid.runner import DEFAULT_SCORING
+from stella_bench.grid.runner import DEFAULT_SCORING, split_entries
 from stella_bench.grid.tasks import CELL_FILE, save_scores
 
 __all__ = ["EXTERNAL", "find_track_files", "submit_tracks"]
 
 #: The tracker label of every submitted cell (the detector label is the submission's name).
 EXTERNAL = "external"
-_SUFFIXES = (".csv", ".parquet", ".h5", ".hdf5", ".npz")
 
 
 def find_track_files(tracks_dir: str | os.PathLike, sequences: list[str]) -> dict[str, Path]:
-    """The tracks file of each sequence in ``tracks_dir``: ``<sequence>.<csv|parquet|h5|npz>``.
+    """The tracks file of each sequence in ``tracks_dir``: ``<sequence>`` with a suffix
+    `read_tracks` knows (`TRACK_SUFFIXES`: .csv, .parquet, .h5, .npz, ...).
 
     Raises
     ------
@@ -46,14 +46,14 @@ def find_track_files(tracks_dir: str | os.PathLike, sequences: list[str]) -> dic
         raise ValueError(f"--tracks {folder}: not a folder (one tracks file per sequence)")
     found: dict[str, list[Path]] = {s: [] for s in sequences}
     for path in sorted(folder.iterdir()):
-        if path.suffix.lower() in _SUFFIXES and path.stem in found:
+        if path.suffix.lower() in TRACK_SUFFIXES and path.stem in found:
             found[path.stem].append(path)
     missing = [s for s, paths in found.items() if not paths]
     if missing:
         shown = ", ".join(missing[:8]) + (" ..." if len(missing) > 8 else "")
         raise ValueError(
             f"--tracks {folder}: no tracks file for {len(missing)} of {len(sequences)} sequences "
-            f"({shown}); name each <sequence>{'|'.join(_SUFFIXES)}"
+            f"({shown}); name each <sequence>{'|'.join(TRACK_SUFFIXES)}"
         )
     several = [s for s, paths in found.items() if len(paths) > 1]
     if several:
@@ -90,9 +90,7 @@ def submit_tracks(
         raise ValueError(f"--name must be a non-empty label without '/' (not {EXTERNAL!r}); got {name!r}")
     scoring = {**DEFAULT_SCORING, **(scoring or {})}
     dataset = open_dataset(dataset_dir)
-    entries = dataset.sequences(None if split == "all" else split)
-    if not entries:
-        raise ValueError(f"data set {dataset.manifest.name!r} has no sequence in split {split!r}")
+    entries = split_entries(dataset, split)
     files = find_track_files(tracks_dir, [e.name for e in entries])
     manifest_sha256 = sha256_file(dataset.path / MANIFEST_NAME)
     ds = {"name": dataset.manifest.name, "manifest_sha256": manifest_sha256}

@@ -34,6 +34,7 @@ __all__ = [
     "plan_grid",
     "resolve_names",
     "run_grid",
+    "split_entries",
 ]
 
 #: The evaluation parameters every cell is scored with (`stella_bench.metrics.evaluate`'s defaults).
@@ -80,6 +81,26 @@ class GridPlan:
     sequences: list[str] = field(default_factory=list)
 
 
+def split_entries(dataset, split: str) -> list:
+    """The sequence entries of ``split`` ('all': every one) of an open data set.
+
+    Raises
+    ------
+    ValueError
+        When the split is empty, naming the splits the data set has and the ``--split`` to pass.
+    """
+    entries = dataset.sequences(None if split == "all" else split)
+    if not entries:
+        held = {s: len(dataset.sequences(s)) for s in SPLITS if dataset.sequences(s)}
+        there = ", ".join(f"{s} ({n})" for s, n in held.items()) or "no sequences at all"
+        hint = "".join(f"--split {s} or " for s in held)
+        raise ValueError(
+            f"data set {dataset.manifest.name!r} has no sequence in split {split!r}; it has {there}: "
+            f"pass {hint}--split all"
+        )
+    return entries
+
+
 def plan_grid(
     dataset_dir: str | os.PathLike,
     out: str | os.PathLike,
@@ -124,16 +145,7 @@ def plan_grid(
         raise ValueError(f"sequences must be an integer >= 1; got {n_sequences!r}")
     scoring = {**DEFAULT_SCORING, **(scoring or {})}
     dataset = open_dataset(dataset_dir)
-    entries = dataset.sequences(None if split == "all" else split)
-    if not entries:
-        held = {s: len(dataset.sequences(s)) for s in SPLITS if dataset.sequences(s)}
-        there = ", ".join(f"{s} ({n})" for s, n in held.items()) or "no sequences at all"
-        hint = "".join(f"--split {s} or " for s in held)
-        raise ValueError(
-            f"data set {dataset.manifest.name!r} has no sequence in split {split!r}; it has {there}: "
-            f"pass {hint}--split all"
-        )
-    entries = entries[:n_sequences]
+    entries = split_entries(dataset, split)[:n_sequences]
     store = ResultsStore(out, dataset_dir, force=force)
     store.check_sequences(dataset, entries, verify=verify, progress=progress)
     ds = {"name": store.dataset_name, "manifest_sha256": store.manifest_sha256}
