@@ -191,10 +191,12 @@ def resolve_params(*overrides: Mapping[str, Any]) -> dict[str, Any]:
         wrong type, or against its rule or another parameter.
     """
     chosen = dict(DEFAULT_STAGES)
-    for mapping in overrides:
+    selections = {}  # (mapping index, selector) -> (component name, alias settings), looked up once
+    for i, mapping in enumerate(overrides):
         for key, value in mapping.items():
             if key in KINDS:
-                chosen[key] = _select(key, value)[0]
+                selections[i, key] = _select(key, value)
+                chosen[key] = selections[i, key][0]
     components = {kind: stage(kind, name) for kind, name in chosen.items()}
     declared: dict[str, Param] = dict(_COMMON)
     owner = dict.fromkeys(_COMMON, "common")
@@ -208,17 +210,17 @@ def resolve_params(*overrides: Mapping[str, Any]) -> dict[str, Any]:
             declared[p.name] = p
             owner[p.name] = f"{kind} {chosen[kind]}"
     values = {name: p.default for name, p in declared.items()}
-    for mapping in overrides:
+    for i, mapping in enumerate(overrides):
         for key, value in mapping.items():
             if key in KINDS:
-                name, settings = _select(key, value)
+                name, settings = selections[i, key]
                 if name == chosen[key]:  # an alias of a component later replaced sets nothing
                     values.update(settings)
             elif key in values:
                 values[key] = value
-            elif _owners(key):
+            elif owners := _owners(key):
                 raise ValueError(
-                    f"{key} is a parameter of {' and '.join(_owners(key))}, which this sequence does "
+                    f"{key} is a parameter of {' and '.join(owners)}, which this sequence does "
                     f"not use ({', '.join(f'{k}={v}' for k, v in chosen.items())})"
                 )
             else:
