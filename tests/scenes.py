@@ -6,6 +6,10 @@ import numpy as np
 import pandas as pd
 from builders import as_truth
 
+# Spots in straight lines and their ideal-sensor events: the public conformance kit's, so that the
+# suite and a plugin's own tests use the same streams.
+from stella_bench.grid.conformance import ideal_events, line_scene  # noqa: F401 (re-exported)
+
 
 def random_scene(
     rng: np.random.Generator, *, n_tracks: int = 8, n_instants: int = 40, size: float = 40.0, dt: float = 1e-3
@@ -85,25 +89,6 @@ def random_scene(
     return pd.concat(gt_parts, ignore_index=True), pred
 
 
-def line_scene(
-    speed_px_s, duration_s: float, *, x0=5.0, y0=16.0, vy_px_s=0.0, sigma: float = 1.2, n_samples: int = 2001
-):
-    """Particles moving in straight lines at constant velocity (a `Scene` for the generator's
-    routes): one per entry of ``speed_px_s`` (x velocity), ``x0``, ``y0``, ``vy_px_s`` (scalars
-    broadcast)."""
-    from stella_bench.generators.scene import Scene
-
-    u, x0, y0, v = np.broadcast_arrays(
-        *(np.atleast_1d(np.asarray(a, float)) for a in (speed_px_s, x0, y0, vy_px_s))
-    )
-    t = np.linspace(0.0, duration_s, n_samples)
-    pos = np.zeros((n_samples, len(u), 3))
-    pos[:, :, 0] = x0 + u * t[:, None]
-    pos[:, :, 1] = y0 + v * t[:, None]
-    track = np.broadcast_to(np.arange(len(u)), (n_samples, len(u))).copy()
-    return Scene(t, pos, track, np.full(len(u), sigma), np.full(len(u), 35.0), None, {})
-
-
 def circle_scene(
     speed_px_s: float, radius_px: float, duration_s: float, *, centre=(64.0, 48.0), sigma=0.92, n_samples=4001
 ):
@@ -129,26 +114,6 @@ SMALL_DISC = {
     "disc_r_max_px": 100.0,
     "disc_rings": 3,
 }
-
-
-def ideal_events(scene, width: int, height: int, duration_s: float, **sensor):
-    """A scene's events through the ideal sensor's exact route (seed 0), ``width`` x ``height`` px."""
-    from stella_bench.generators import SensorConfig, resolve_params
-    from stella_bench.generators.routes import analytic_events
-
-    params = resolve_params(
-        {
-            "width_px": width,
-            "height_px": height,
-            "duration_s": duration_s,
-            "route": "analytic",
-            "sensor": "ideal",
-            **sensor,
-        }
-    )
-    return analytic_events(
-        scene, params, SensorConfig.from_params(params, width, height), np.random.default_rng(0)
-    )
 
 
 #: A generated abc-ci data set small enough for tests that run the grid or train: 96 x 64 px,

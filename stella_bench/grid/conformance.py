@@ -23,11 +23,51 @@ from stella_bench.data.events import EventStream
 from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table
 from stella_bench.grid.plugins import Detector, Tracker
 
-__all__ = ["check_detector", "check_tracker", "noise_events", "spot_events"]
+__all__ = ["check_detector", "check_tracker", "ideal_events", "line_scene", "noise_events", "spot_events"]
 
 WIDTH_PX, HEIGHT_PX = 128, 64
 #: The abc preset's image size for a 35 um particle.
 SIGMA_PX = 0.92
+
+
+def line_scene(
+    speed_px_s, duration_s: float, *, x0=5.0, y0=16.0, vy_px_s=0.0, sigma: float = 1.2, n_samples: int = 2001
+):
+    """Particles moving in straight lines at constant velocity (a `Scene` for the generator's
+    routes): one per entry of ``speed_px_s`` (x velocity, px/s), ``x0``, ``y0`` (px), ``vy_px_s``
+    (scalars broadcast), sampled ``n_samples`` times over ``duration_s``."""
+    from stella_bench.generators.scene import Scene
+
+    u, x0, y0, v = np.broadcast_arrays(
+        *(np.atleast_1d(np.asarray(a, float)) for a in (speed_px_s, x0, y0, vy_px_s))
+    )
+    t = np.linspace(0.0, duration_s, n_samples)
+    pos = np.zeros((n_samples, len(u), 3))
+    pos[:, :, 0] = x0 + u * t[:, None]
+    pos[:, :, 1] = y0 + v * t[:, None]
+    track = np.broadcast_to(np.arange(len(u)), (n_samples, len(u))).copy()
+    return Scene(t, pos, track, np.full(len(u), sigma), np.full(len(u), 35.0), None, {})
+
+
+def ideal_events(scene, width: int, height: int, duration_s: float, **sensor) -> EventStream:
+    """A scene's events through the ideal sensor's exact route (seed 0), ``width`` x ``height`` px;
+    ``sensor`` overrides the DVS's parameters."""
+    from stella_bench.generators.dvs import SensorConfig
+    from stella_bench.generators.params import resolve_params
+    from stella_bench.generators.routes import analytic_events
+
+    params = resolve_params(
+        {
+            "width_px": width,
+            "height_px": height,
+            "duration_s": duration_s,
+            "route": "analytic",
+            "sensor": "ideal",
+            **sensor,
+        }
+    )
+    config = SensorConfig.from_params(params, width, height)
+    return analytic_events(scene, params, config, np.random.default_rng(0))
 
 
 def spot_events(
@@ -35,27 +75,8 @@ def spot_events(
 ) -> EventStream:
     """Events of spots moving in straight lines at constant velocity, one per entry of the
     (broadcast) arguments, through the ideal sensor's exact route on a 128 x 64 px sensor (seed 0)."""
-    from stella_bench.generators.params import resolve_params
-    from stella_bench.generators.routes import analytic_events
-    from stella_bench.generators.scene import Scene
-
-    x0, y0, u, v = np.broadcast_arrays(
-        *(np.atleast_1d(np.asarray(a, float)) for a in (x0_px, y0_px, u_px_s, v_px_s))
-    )
-    t = np.linspace(0.0, duration_s, 2001)
-    pos = np.zeros((len(t), len(u), 3))
-    pos[:, :, 0] = x0 + u * t[:, None]
-    pos[:, :, 1] = y0 + v * t[:, None]
-    track = np.broadcast_to(np.arange(len(u)), pos.shape[:2]).copy()
-    scene = Scene(t, pos, track, np.full(len(u), sigma_px), np.full(len(u), 35.0), None, {})
-    params = resolve_params(
-        {"width_px": WIDTH_PX, "height_px": HEIGHT_PX, "duration_s": duration_s, "route": "analytic"},
-        {"sensor": "ideal"},
-    )
-    from stella_bench.generators.dvs import SensorConfig
-
-    sensor = SensorConfig.from_params(params, WIDTH_PX, HEIGHT_PX)
-    return analytic_events(scene, params, sensor, np.random.default_rng(0))
+    scene = line_scene(u_px_s, duration_s, x0=x0_px, y0=y0_px, vy_px_s=v_px_s, sigma=sigma_px)
+    return ideal_events(scene, WIDTH_PX, HEIGHT_PX, duration_s)
 
 
 def noise_events(n: int = 3000, duration_us: int = 100_000, seed: int = 1) -> EventStream:
