@@ -71,11 +71,13 @@ def _cmd_show(args: argparse.Namespace) -> int:
         tracks, label = stored_tracks(args.results, name, args.pair), args.pair
     t0_s, t1_s = t0 * 1e-6, t1 * 1e-6
     if out.suffix.lower() == ".png":
-        n_tracks = 0 if tracks is None else tracks["track_id"].nunique()
+
+        def count(table) -> str:
+            return "none" if table is None else f"{table['track_id'].nunique()} tracks"
+
         title = (
             f"{name}  {t0_s:.4f}-{t1_s:.4f} s  {len(events):,} events  "
-            f"ground truth {'none' if truth is None else truth['track_id'].nunique()} tracks  "
-            f"{label}: {n_tracks if tracks is not None else 'none'}"
+            f"ground truth {count(truth)}  {label}: {count(tracks)}"
         )
         figure = draw_span(events, truth, tracks, t0_s=t0_s, t1_s=t1_s, title=title, tracks_label=label)
         write_picture(out, figure)
