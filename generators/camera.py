@@ -80,24 +80,35 @@ CAMERA_PARAMS = (
 )
 
 
-def exposure_frames(scene: Any, params: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-    """Mean irradiance (DN) over each frame's exposure, (n, height, width) float64, and the
-    mid-exposure times in us. Frames are those whose exposure ends within the sequence."""
-    width, height = params["width_px"], params["height_px"]
+def _exposures(scene: Any, params: dict[str, Any]) -> tuple[np.ndarray, int]:
+    """Each frame's exposure start (us) and the sub-samples per exposure: the frames whose
+    exposure ends within the sequence, sampled so that no spot moves more than `SUBSTEP_PX`."""
     rate, exposure_us = params["camera_rate_hz"], params["camera_exposure_us"]
     n_frames = int(np.floor((params["duration_s"] - exposure_us * 1e-6) * rate + 1e-9)) + 1
-    starts_us = np.arange(n_frames) * (1e6 / rate)
     # The 1e-9 keeps a streak of exactly 4 sub-steps at 4 (float round-off would make it 5).
     n_sub = max(2, int(np.ceil(scene.fastest_px_s() * exposure_us * 1e-6 / SUBSTEP_PX - 1e-9)))
+    return np.arange(n_frames) * (1e6 / rate), n_sub
+
+
+def _exposure(scene: Any, params: dict[str, Any], canvas: SparseCanvas, start_us: float, n_sub: int):
+    """Mean irradiance (DN) over one exposure from ``start_us``, flat (height * width,) float64."""
+    exposure_us = params["camera_exposure_us"]
+    acc = np.zeros(canvas.irradiance.shape)
+    for j in range(n_sub):
+        canvas.paint(*scene.spots_at((start_us + (j + 0.5) / n_sub * exposure_us) * 1e-6, params))
+        acc += canvas.irradiance
+    return acc / n_sub
+
+
+def exposure_frames(scene: Any, params: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Mean irradiance (DN) over each frame's exposure, (n, height, width) float64, and the
+    mid-exposure times in us. Frames are those whose exposure ends within the sequence. (All in
+    memory: for tests and small sensors; the camera itself works frame by frame.)"""
+    width, height = params["width_px"], params["height_px"]
+    starts_us, n_sub = _exposures(scene, params)
     canvas = SparseCanvas(width, height, params["background"])
-    out = np.empty((n_frames, height * width))
-    for k, start in enumerate(starts_us):
-        acc = np.zeros(height * width)
-        for j in range(n_sub):
-            canvas.paint(*scene.spots_at((start + (j + 0.5) / n_sub * exposure_us) * 1e-6, params))
-            acc += canvas.irradiance
-        out[k] = acc / n_sub
-    return out.reshape(n_frames, height, width), starts_us + exposure_us / 2
+    out = np.stack([_exposure(scene, params, canvas, start, n_sub) for start in starts_us])
+    return out.reshape(len(starts_us), height, width), starts_us + params["camera_exposure_us"] / 2
 
 
 class HighSpeedCamera(CameraStage):
@@ -112,21 +123,29 @@ class HighSpeedCamera(CameraStage):
     }
 
     def record(self, scene, params: dict, rng: np.random.Generator) -> CameraRecording:
-        irradiance, t_us = exposure_frames(scene, params)
-        electrons = irradiance * params["camera_exposure_us"] * params["camera_electrons_per_dn_us"]
-        if params["camera_noise"]:
-            electrons = rng.poisson(electrons) + rng.normal(
-                0.0, params["camera_read_noise_e"], electrons.shape
-            )
-        electrons = np.clip(electrons, 0.0, params["camera_full_well_e"])
+        # Frame by frame into uint16: a 2 s recording at 700 Hz and 1280 x 720 px is 2.6 GB as
+        # digital numbers, and would be 10 GB as float64 irradiance.
+        width, height = params["width_px"], params["height_px"]
+        starts_us, n_sub = _exposures(scene, params)
+        canvas = SparseCanvas(width, height, params["background"])
+        frames = np.empty((len(starts_us), height, width), np.uint16)
+        to_electrons = params["camera_exposure_us"] * params["camera_electrons_per_dn_us"]
         top = 2 ** params["camera_bits"] - 1
-        frames = np.clip(np.rint(electrons * params["camera_gain_dn_per_e"]), 0, top).astype(np.uint16)
+        for k, start in enumerate(starts_us):
+            electrons = _exposure(scene, params, canvas, start, n_sub) * to_electrons
+            if params["camera_noise"]:
+                electrons = rng.poisson(electrons) + rng.normal(
+                    0.0, params["camera_read_noise_e"], electrons.shape
+                )
+            electrons = np.clip(electrons, 0.0, params["camera_full_well_e"])
+            dn = np.clip(np.rint(electrons * params["camera_gain_dn_per_e"]), 0, top)
+            frames[k] = dn.reshape(height, width)
         attrs = {
             "rate_hz": params["camera_rate_hz"],
             "exposure_us": params["camera_exposure_us"],
             "bits": params["camera_bits"],
         }
-        return CameraRecording(frames, t_us, attrs)
+        return CameraRecording(frames, starts_us + params["camera_exposure_us"] / 2, attrs)
 
     def check(self, params: dict) -> None:
         period_us = 1e6 / params["camera_rate_hz"]
