@@ -29,7 +29,7 @@ from stella_bench.data.schema import (
 )
 from stella_bench.data.sequence import SequenceFile, open_sequence, write_sequence
 from stella_bench.errors import DataFileError
-from stella_bench.grid.plugins import Detector, Tracker, param
+from stella_bench.grid.plugins import Detector, Pipeline, SequenceInput, Tracker, param
 
 __all__ = [
     "CLUSTER_COLUMNS",
@@ -41,8 +41,10 @@ __all__ = [
     "Detector",
     "EventStream",
     "Manifest",
+    "Pipeline",
     "SequenceEntry",
     "SequenceFile",
+    "SequenceInput",
     "Tracker",
     "__version__",
     "open_dataset",

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from stella_bench.grid.plugins import Detector, Tracker, param
+from stella_bench.grid.plugins import Detector, Pipeline, Tracker, param
 
 
 @dataclass(frozen=True)
@@ -82,3 +82,46 @@ class FailingDetector(Detector):
 
 class NoRun:
     """Not a plugin: no run method."""
+
+
+class LastEventPipeline(Pipeline):
+    """An events-only pipeline from outside stella-bench: one track through the events' mean
+    position, sampled at each ms (a plumbing check, not a tracker)."""
+
+    name = "last-event"
+    description = "one track through the events' mean position"
+    Params = NoParams
+
+    def _run(self, sequence):
+        events = sequence.events()
+        t = np.arange(0.0, sequence.duration_s, 1e-3)
+        return pd.DataFrame(
+            {
+                "track_id": np.zeros(len(t), np.int64),
+                "t": t,
+                "x": np.full(len(t), float(events.x.mean())),
+                "y": np.full(len(t), float(events.y.mean())),
+                "u": np.zeros(len(t)),
+                "v": np.zeros(len(t)),
+            }
+        )
+
+
+class FailingPipeline(Pipeline):
+    name = "failing-pipeline"
+    description = "always fails"
+    Params = NoParams
+
+    def _run(self, sequence):
+        raise RuntimeError("this pipeline always fails")
+
+
+class InvalidPipeline(Pipeline):
+    name = "invalid-pipeline"
+    description = "returns a track with a NaN time"
+    Params = NoParams
+    inputs = ("camera",)
+
+    def _run(self, sequence):
+        sequence.camera_frames(0, 1)
+        return pd.DataFrame({"track_id": [0], "t": [np.nan], "x": [1.0], "y": [1.0], "u": [0.0], "v": [0.0]})

@@ -58,6 +58,9 @@ def _list_row(entry) -> dict[str, Any]:
         row["parameters"] = [
             {k: p[k] for k in ("name", "default", "unit", "description")} for p in obj.describe()
         ]
+    if getattr(obj, "kind", None) == "pipeline":  # what it reads
+        row["inputs"] = list(obj.inputs)
+        row["details"] = f"[reads: {', '.join(obj.inputs)}]"
     if hasattr(obj, "higher_is_better"):  # a metric spec: its unit and direction are part of it
         row.update(unit=obj.unit, higher_is_better=obj.higher_is_better, target=obj.target)
         row["details"] = f"[{obj.unit or '-'}; {_direction(obj)}]"

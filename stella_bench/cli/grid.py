@@ -57,11 +57,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     sets = parse_plugin_sets(args.set)
     detectors = resolve_names("detector", args.detectors, sets)
     trackers = resolve_names("tracker", args.trackers, sets)
+    pipelines = resolve_names("pipeline", args.pipelines, sets)
     plan = plan_grid(
         args.dataset,
         args.out,
         detectors,
         trackers,
+        pipelines=pipelines,
+        require_inputs=args.pipelines not in ("all", "none"),  # named: the user expects them to run
         split=args.split,
         n_sequences=args.sequences,
         force=args.force,
@@ -69,13 +72,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
         verify=args.verify,
         progress=True,
     )
+    ran = [f"{_count(len(detectors), 'detector')} x {_count(len(trackers), 'tracker')}"]
+    if pipelines:
+        ran.append(_count(len(pipelines), "pipeline"))
     print(
         f"{len(plan.cell_paths)} cells ({_count(len(plan.sequences), 'sequence')} x "
-        f"{_count(len(detectors), 'detector')} x {_count(len(trackers), 'tracker')}): "
-        f"{plan.n_cached_cells} stored, {len(plan.cells)} to run, "
+        f"({' + '.join(ran)})): {plan.n_cached_cells} stored, {len(plan.cells)} to run, "
         f"{len(plan.detections)} detections to run",
         file=sys.stderr,
     )
+    _print_unfed(plan.unfed)
     statuses = run_grid(plan, progress=True, **_run_options(args))
     _print_statuses(statuses, Path(args.out))
     faults = data_faults(plan)
@@ -85,6 +91,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return 2
     print(f"next: stella-bench leaderboard {args.out} --out DIR --split {args.split}")
     return 0
+
+
+def _print_unfed(unfed: list[tuple[str, str, list[str]]]) -> None:
+    """One line per pipeline left out of some sequences, saying what those sequences lack."""
+    from stella_bench.grid.plugins import INPUTS
+
+    by_pipeline: dict[tuple[str, tuple[str, ...]], int] = {}
+    for _, label, missing in unfed:
+        by_pipeline[(label, tuple(missing))] = by_pipeline.get((label, tuple(missing)), 0) + 1
+    for (label, missing), n in by_pipeline.items():
+        needs = "; ".join(INPUTS[m] for m in missing)
+        print(f"pipeline {label} left out of {_count(n, 'sequence')}: it needs {needs}", file=sys.stderr)
 
 
 def _cmd_leaderboard(args: argparse.Namespace) -> int:
@@ -278,7 +296,8 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KIND.NAME.PARAM=VALUE",
-        help="a plugin parameter: detector.NAME.param=value or tracker.NAME.param=value (repeatable)",
+        help="a plugin parameter: detector.NAME.param=value, tracker.NAME.param=value or "
+        "pipeline.NAME.param=value (repeatable)",
     )
 
 
@@ -286,12 +305,22 @@ def add_grid_commands(sub) -> None:
     """Add ``run``, ``leaderboard``, ``score``, ``submit`` and ``demo`` to the CLI's subparsers."""
     fmt = DefaultsHelpFormatter
     p = sub.add_parser(
-        "run", help="run detectors x trackers on a data set into a results folder", formatter_class=fmt
+        "run",
+        help="run detectors x trackers, and pipelines, on a data set into a results folder",
+        formatter_class=fmt,
     )
     p.add_argument("dataset", help="data set folder")
     p.add_argument("--out", required=True, help="results folder (created; resumed when it exists)")
-    p.add_argument("--detectors", default="all", help="comma-separated names or module:Class, or all")
-    p.add_argument("--trackers", default="all", help="comma-separated names or module:Class, or all")
+    p.add_argument(
+        "--detectors", default="all", help="comma-separated names or module:Class, or all, or none"
+    )
+    p.add_argument("--trackers", default="all", help="comma-separated names or module:Class, or all, or none")
+    p.add_argument(
+        "--pipelines",
+        default="all",
+        help="sequence-to-tracks methods (trackpy: frame-based PTV): comma-separated names or "
+        "module:Class, or all (those the data can feed), or none",
+    )
     p.add_argument(
         "--force", action="store_true", help="redo stored results; take over another data set's folder"
     )
@@ -327,7 +356,11 @@ def add_grid_commands(sub) -> None:
     p.add_argument("dataset", help="data set folder")
     p.add_argument("--detector", required=True, help="detector name or module:Class")
     p.add_argument("--tracker", required=True, help="tracker name or module:Class")
-    p.add_argument("--baseline", metavar="DETECTOR/TRACKER", help="default: the best registered pair stored")
+    p.add_argument(
+        "--baseline",
+        metavar="DETECTOR/TRACKER",
+        help="a pair, PIPELINE/pipeline or NAME/external (default: the best registered pair stored)",
+    )
     p.add_argument("--fail-if-worse", metavar="METRIC,...", help="exit 1 if one is worse beyond its interval")
     p.add_argument("--out", help="results folder (default: stella-results/<data set folder name>)")
     p.add_argument("--n-boot", type=int, default=1000, help="bootstrap resamples for the intervals")

@@ -9,7 +9,11 @@ the analytic route, so the expectations follow from the motion alone.
   field has a unit and a description), finds nothing in an empty stream, one cluster for one
   spot (it links across windows), two for two spots, and at most one in 3000 scattered events;
 - a tracker declares itself, returns no rows for no clusters, and follows one spot at 500 px/s:
-  the median position error along the path and the median velocity error within tolerances.
+  the median position error along the path and the median velocity error within tolerances;
+- a pipeline declares itself and its inputs, finds at most one track where no particle is, follows
+  one spot at 500 px/s in one track within the same tolerances, and keeps two spots apart. It is
+  given what it declares: the spot's ideal events and what the generator's high-speed camera
+  records of it (the paper's 700 Hz setting with its noise, seed 0).
 """
 
 from __future__ import annotations
@@ -21,9 +25,18 @@ import numpy as np
 
 from stella_bench.data.events import EventStream
 from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table
-from stella_bench.grid.plugins import Detector, Tracker
+from stella_bench.grid.plugins import INPUTS, Detector, Pipeline, SequenceInput, Tracker
 
-__all__ = ["check_detector", "check_tracker", "ideal_events", "line_scene", "noise_events", "spot_events"]
+__all__ = [
+    "check_detector",
+    "check_pipeline",
+    "check_tracker",
+    "ideal_events",
+    "line_scene",
+    "noise_events",
+    "spot_events",
+    "spot_sequence",
+]
 
 WIDTH_PX, HEIGHT_PX = 128, 64
 #: The abc preset's image size for a 35 um particle.
@@ -79,6 +92,36 @@ def spot_events(
     return ideal_events(scene, WIDTH_PX, HEIGHT_PX, duration_s)
 
 
+def spot_sequence(
+    x0_px,
+    y0_px,
+    u_px_s,
+    duration_s: float,
+    *,
+    v_px_s=0.0,
+    sigma_px: float = SIGMA_PX,
+    inputs=("events", "camera"),
+    camera: str = "paper-700",
+) -> SequenceInput:
+    """What a pipeline sees of spots moving at constant velocity (the arguments of `spot_events`) on
+    the 128 x 64 px sensor: their ideal events and/or the frames of the generator's high-speed
+    camera (``camera``: a camera alias, noise on, seed 0), as ``inputs`` asks."""
+    from stella_bench.generators.camera import HighSpeedCamera
+    from stella_bench.generators.params import resolve_params
+
+    scene = line_scene(u_px_s, duration_s, x0=x0_px, y0=y0_px, vy_px_s=v_px_s, sigma=sigma_px)
+    given = {}
+    if "events" in inputs:
+        given["events"] = ideal_events(scene, WIDTH_PX, HEIGHT_PX, duration_s)
+    if "camera" in inputs:
+        params = resolve_params(
+            {"width_px": WIDTH_PX, "height_px": HEIGHT_PX, "duration_s": duration_s, "camera": camera}
+        )
+        recording = HighSpeedCamera().record(scene, params, np.random.default_rng(0))
+        given.update(camera_frames=recording.frames, camera_t_us=recording.t_us, camera_attrs=recording.attrs)
+    return SequenceInput("spots", WIDTH_PX, HEIGHT_PX, duration_s, **given)
+
+
 def noise_events(n: int = 3000, duration_us: int = 100_000, seed: int = 1) -> EventStream:
     """``n`` events scattered uniformly over the 128 x 64 px sensor and ``duration_us``: no
     particle anywhere."""
@@ -119,6 +162,41 @@ def check_detector(cls: type[Detector], **params: Any) -> None:
     assert found <= 1, f"3000 scattered noise events gave {found} clusters"
 
 
+def _check_following(tracks, speed: float, position_tol_px: float, velocity_tol: float, y_px: float = 30.0):
+    """Median position and velocity errors of ``tracks`` along the path x = 10 + speed t, y = y_px,
+    away from where the spot enters and leaves; returns the track ids seen along it."""
+    x_true = 10.0 + speed * tracks["t"].to_numpy()
+    inside = (x_true > 20) & (x_true < 80)
+    assert inside.sum() > 20, f"only {int(inside.sum())} track samples along the spot's path"
+    error = np.hypot(tracks["x"].to_numpy()[inside] - x_true[inside], tracks["y"].to_numpy()[inside] - y_px)
+    assert np.median(error) < position_tol_px, f"median position error {np.median(error):.3f} px"
+    du = np.median(np.abs(tracks["u"].to_numpy()[inside] - speed))
+    dv = np.median(np.abs(tracks["v"].to_numpy()[inside]))
+    assert max(du, dv) < velocity_tol * speed, f"median velocity error {max(du, dv):.1f} px/s at {speed} px/s"
+    return set(tracks["track_id"].to_numpy()[inside].tolist())
+
+
+def check_pipeline(
+    cls: type[Pipeline], *, position_tol_px: float = 0.5, velocity_tol: float = 0.05, **params: Any
+) -> None:
+    """Check a pipeline class (with ``params``) against the contract: no more than one track where
+    no particle is; one spot at 500 px/s along y = 30 px followed in one track, median position
+    error below ``position_tol_px`` and median velocity error below ``velocity_tol`` of the speed;
+    two spots in two tracks. Each sequence holds the inputs the pipeline declares."""
+    _check_declaration(cls, Pipeline, "pipeline")
+    inputs = tuple(cls.inputs)
+    assert inputs and set(inputs) <= set(INPUTS), f"pipeline {cls.name!r} declares inputs {inputs}"
+    pipeline = cls(**params)
+    nothing = pipeline.run(spot_sequence(-100.0, -100.0, 0.0, 0.05, inputs=inputs))
+    assert nothing["track_id"].nunique() <= 1, f"{nothing['track_id'].nunique()} tracks where no particle is"
+    speed = 500.0
+    tracks = pipeline.run(spot_sequence(10.0, 30.0, speed, 0.16, inputs=inputs))
+    ids = _check_following(tracks, speed, position_tol_px, velocity_tol)
+    assert len(ids) == 1, f"one spot crossing for 160 ms gave {len(ids)} tracks along its path"
+    two = pipeline.run(spot_sequence([10.0, 110.0], [15.0, 45.0], [500.0, -400.0], 0.12, inputs=inputs))
+    assert two["track_id"].nunique() == 2, f"two spots gave {two['track_id'].nunique()} tracks"
+
+
 def check_tracker(
     cls: type[Tracker],
     detector: Detector,
@@ -136,11 +214,4 @@ def check_tracker(
     speed = 500.0
     events = spot_events(10.0, 30.0, speed, 0.16)
     tracks = tracker.run(detector.run(events), events)
-    x_true = 10.0 + speed * tracks["t"].to_numpy()
-    inside = (x_true > 20) & (x_true < 80)
-    assert inside.sum() > 20, f"only {int(inside.sum())} track samples along the spot's path"
-    error = np.hypot(tracks["x"].to_numpy()[inside] - x_true[inside], tracks["y"].to_numpy()[inside] - 30.0)
-    assert np.median(error) < position_tol_px, f"median position error {np.median(error):.3f} px"
-    du = np.median(np.abs(tracks["u"].to_numpy()[inside] - speed))
-    dv = np.median(np.abs(tracks["v"].to_numpy()[inside]))
-    assert max(du, dv) < velocity_tol * speed, f"median velocity error {max(du, dv):.1f} px/s at {speed} px/s"
+    _check_following(tracks, speed, position_tol_px, velocity_tol)

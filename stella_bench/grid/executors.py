@@ -1,10 +1,10 @@
 """Executors: run a grid's tasks on local worker processes or on a Dask cluster.
 
-Both take the detection tasks and the tracking tasks (each naming the detection it needs) and call
-``on_done(task, status)`` as tasks finish. Detections run first; a tracking task starts once its
-detection is stored. Results go to the results store by the task itself, so the order in which
-tasks finish never changes what is written: same data, same results, whatever the executor or
-the number of workers.
+Both take the detection tasks and the cell tasks (a tracking task names the detection it needs; a
+pipeline's task needs none) and call ``on_done(task, status)`` as tasks finish. Detections run
+first; a tracking task starts once its detection is stored. Results go to the results store by
+the task itself, so the order in which tasks finish never changes what is written: same data,
+same results, whatever the executor or the number of workers.
 
 ``local``: worker processes of our own rather than ``concurrent.futures``, because a task that
 hangs must be stopped: the worker running it is killed at the timeout, the task recorded as
@@ -34,7 +34,7 @@ from typing import Any
 
 from stella_bench._validation import check_choice
 from stella_bench._workers import children_ignore_interrupts, init_worker
-from stella_bench.grid.tasks import DetectTask, TrackTask, execute, record_timeout
+from stella_bench.grid.tasks import DetectTask, PipelineTask, TrackTask, execute, record_timeout
 
 __all__ = ["EXECUTORS", "check_executor", "dask_client", "run_dask", "run_local"]
 
@@ -153,12 +153,12 @@ class _Worker:
 class _Schedule:
     """Detections first; a tracking task becomes ready when its detection is stored."""
 
-    def __init__(self, detections: Sequence[DetectTask], cells: Sequence[TrackTask]) -> None:
+    def __init__(self, detections: Sequence[DetectTask], cells: Sequence[TrackTask | PipelineTask]) -> None:
         pending = {d.path for d in detections}
         self.ready: deque = deque(detections)
         self.waiting: dict[str, list[TrackTask]] = {}
         for cell in cells:
-            if cell.detection_path in pending:
+            if getattr(cell, "detection_path", None) in pending:  # a PipelineTask needs none
                 self.waiting.setdefault(cell.detection_path, []).append(cell)
             else:
                 self.ready.append(cell)
@@ -170,7 +170,7 @@ class _Schedule:
 
 def run_local(
     detections: Sequence[DetectTask],
-    cells: Sequence[TrackTask],
+    cells: Sequence[TrackTask | PipelineTask],
     *,
     workers: int,
     timeout_s: float | None,
@@ -287,7 +287,7 @@ def dask_client(scheduler: str | None, workers: int, connect_timeout_s: float = 
 
 def run_dask(
     detections: Sequence[DetectTask],
-    cells: Sequence[TrackTask],
+    cells: Sequence[TrackTask | PipelineTask],
     *,
     scheduler: str | None,
     workers: int,
@@ -306,7 +306,8 @@ def run_dask(
             by_detection[task.path] = future
             submitted[future] = task
         for task in cells:
-            deps = [by_detection[task.detection_path]] if task.detection_path in by_detection else []
+            needs = getattr(task, "detection_path", None)  # a PipelineTask needs no detection
+            deps = [by_detection[needs]] if needs in by_detection else []
             future = client.submit(_execute_with_deadline, task, timeout_s, *deps, key=f"cell-{_key(task)}")
             submitted[future] = task
         for future in as_completed(list(submitted)):

@@ -1,4 +1,4 @@
-"""A detector or tracker as the runner sees it: name, parameter overrides, resolved parameters and
+"""A detector, tracker or pipeline as the runner sees it: name, parameter overrides, resolved parameters and
 identity (what a result's path is derived from).
 
 A registered name or a ``module:Class`` string is resolved once, in the process that plans the
@@ -17,11 +17,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from stella_bench.grid.registry import DETECTORS, TRACKERS
+from stella_bench.grid.plugins import INPUTS
+from stella_bench.grid.registry import DETECTORS, PIPELINES, TRACKERS
 
 __all__ = ["PluginSpec", "parse_plugin_sets", "parse_value", "resolve_plugin"]
 
-_REGISTRIES = {"detector": DETECTORS, "tracker": TRACKERS}
+_REGISTRIES = {"detector": DETECTORS, "tracker": TRACKERS, "pipeline": PIPELINES}
 
 
 def parse_value(text: str) -> Any:
@@ -34,7 +35,8 @@ def parse_value(text: str) -> Any:
 
 
 def parse_plugin_sets(items: list[str] | None) -> dict[tuple[str, str], dict[str, Any]]:
-    """``detector.NAME.param=value`` / ``tracker.NAME.param=value`` options, by (kind, name).
+    """``detector.NAME.param=value`` / ``tracker.NAME.param=value`` / ``pipeline.NAME.param=value``
+    options, by (kind, name).
 
     NAME may itself contain dots or a ``module:Class``; the parameter is the text after the last
     dot before ``=``."""
@@ -45,7 +47,8 @@ def parse_plugin_sets(items: list[str] | None) -> dict[tuple[str, str], dict[str
         name, dot, param = rest.rpartition(".")
         if not sep or kind not in _REGISTRIES or not dot or not name or not param:
             raise ValueError(
-                f"--set {item!r}: expected detector.NAME.param=value or tracker.NAME.param=value"
+                f"--set {item!r}: expected detector.NAME.param=value, tracker.NAME.param=value or "
+                "pipeline.NAME.param=value"
             )
         out.setdefault((kind, name), {})[param] = parse_value(value)
     return out
@@ -80,12 +83,12 @@ def _source_sha256(obj: Any) -> str | None:
 
 @dataclass(frozen=True)
 class PluginSpec:
-    """A configured detector or tracker.
+    """A configured detector, tracker or pipeline.
 
     Attributes
     ----------
     kind : str
-        'detector' or 'tracker'.
+        'detector', 'tracker' or 'pipeline'.
     name : str
         The registered name, or ``module:Class``.
     overrides : dict
@@ -97,6 +100,8 @@ class PluginSpec:
     fingerprint : str or None
         What the instance's ``fingerprint()`` says identifies it beyond its parameters (a learned
         detector: the sha256 of its weights), so that new weights make new results.
+    inputs : tuple of str
+        A pipeline's declared inputs (`stella_bench.grid.plugins.INPUTS`); empty for the others.
     """
 
     kind: str
@@ -105,6 +110,7 @@ class PluginSpec:
     params: dict[str, Any] = field(default_factory=dict)
     source_sha256: str | None = None
     fingerprint: str | None = None
+    inputs: tuple[str, ...] = ()
 
     @property
     def label(self) -> str:
@@ -161,6 +167,10 @@ def resolve_plugin(kind: str, name: str, overrides: dict[str, Any] | None = None
     else:
         resolved = dict(overrides)
     fingerprint = getattr(instance, "fingerprint", None)
+    inputs = tuple(getattr(instance, "inputs", ("events",))) if kind == "pipeline" else ()
+    unknown = [i for i in inputs if i not in INPUTS]
+    if unknown:
+        raise ValueError(f"pipeline {name!r} declares unknown inputs {unknown}; valid: {', '.join(INPUTS)}")
     return PluginSpec(
         kind,
         name,
@@ -168,4 +178,5 @@ def resolve_plugin(kind: str, name: str, overrides: dict[str, Any] | None = None
         _jsonable(resolved),
         _source_sha256(obj),
         fingerprint() if callable(fingerprint) else None,
+        inputs,
     )

@@ -1,11 +1,13 @@
-"""The plugin interface: detectors and trackers, configured by a parameter dataclass.
+"""The plugin interface: detectors, trackers and pipelines, configured by a parameter dataclass.
 
 A detector turns an `EventStream` into a cluster table (the whole time-stepping scheme: windows,
 local clusters, matching to global clusters); a tracker turns a cluster table into a track
-table. Subclasses declare ``name``, a ``Params`` dataclass whose fields carry a unit and a
-one-line meaning (`param`), and implement one method, ``_detect`` or ``_track``; the public
-``run`` validates what goes in and what comes out, so a plugin cannot hand the runner a malformed
-table.
+table; a pipeline turns a whole sequence (its events, its camera frames, or both: a
+`SequenceInput`, never its ground truth) into a track table, for methods that are not a detector
+followed by a tracker (frame-based PTV, end-to-end networks). Subclasses declare ``name``, a
+``Params`` dataclass whose fields carry a unit and a one-line meaning (`param`), and implement one
+method, ``_detect``, ``_track`` or ``_run``; the public ``run`` validates what goes in and what
+comes out, so a plugin cannot hand the runner a malformed table.
 
 The contract between the two (the README's "Adding an algorithm" states the same):
 
@@ -18,6 +20,9 @@ The contract between the two (the README's "Adding an algorithm" states the same
   positions and velocities along each chain and returns tracks (`TRACK_COLUMNS`). The built-in
   trackers never join two clusters, so a detector that gives each window's cluster a new id
   gets one-sample tracks from every one of them: linking belongs in the detector.
+- **A pipeline does both.** It declares the ``inputs`` it reads ('events', 'camera') and returns
+  tracks (`TRACK_COLUMNS`) with one ``track_id`` per particle; the runner gives it only sequences
+  that hold those inputs.
 
 Examples
 --------
@@ -41,6 +46,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import Any, ClassVar, get_type_hints
 
+import numpy as np
 import pandas as pd
 
 from stella_bench.data.events import EventStream
@@ -48,12 +54,16 @@ from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table, validate_clus
 from stella_bench.errors import InvalidOutputError
 
 __all__ = [
+    "INPUTS",
     "Detector",
+    "Pipeline",
+    "SequenceInput",
     "Tracker",
     "check_fields",
     "checked_output",
     "describe_params",
     "measurements",
+    "missing_inputs",
     "param",
 ]
 
@@ -197,3 +207,134 @@ class Tracker(_Configured):
     @abstractmethod
     def _track(self, clusters: pd.DataFrame, events: EventStream | None) -> pd.DataFrame:
         """The tracker's own work (``clusters`` may be empty)."""
+
+
+#: What a pipeline may read from a sequence, and how a sequence gets it.
+INPUTS: dict[str, str] = {
+    "events": "the event stream",
+    "camera": "camera frames (generate the data set with --set camera=highspeed)",
+}
+
+
+class SequenceInput:
+    """What a pipeline sees of one sequence: its events and camera frames, never its ground truth.
+
+    Each source may be given as data or as a function that reads it on demand (the runner passes
+    an open sequence file's readers, so a pipeline that reads the frames in blocks never holds
+    them all).
+
+    Parameters
+    ----------
+    name : str
+        The sequence's name.
+    width, height : int
+        Sensor size in px (the camera sees the same pixel grid).
+    duration_s : float
+        Sequence length in s.
+    events : EventStream or callable returning one, optional
+    camera_frames : (n, height, width) uint16 ndarray, or callable (start, stop) -> such a block
+        The camera's digital numbers.
+    camera_t_us : (n,) float64 ndarray, optional
+        Each camera frame's mid-exposure time, us (required with ``camera_frames``).
+    camera_attrs : dict, optional
+        The camera's settings (rate_hz, exposure_us, bits).
+    """
+
+    def __init__(
+        self,
+        name: str,
+        width: int,
+        height: int,
+        duration_s: float,
+        *,
+        events: EventStream | Callable[[], EventStream] | None = None,
+        camera_frames: np.ndarray | Callable[[int | None, int | None], np.ndarray] | None = None,
+        camera_t_us: np.ndarray | None = None,
+        camera_attrs: dict[str, Any] | None = None,
+    ) -> None:
+        if camera_frames is not None and camera_t_us is None:
+            raise ValueError("camera_t_us must give each camera frame's mid-exposure time (us)")
+        self.name, self.width, self.height, self.duration_s = name, int(width), int(height), float(duration_s)
+        self._events = events
+        self._frames = camera_frames
+        self._t_us = None if camera_t_us is None else np.asarray(camera_t_us, np.float64)
+        self.camera_attrs: dict[str, Any] = dict(camera_attrs or {})
+
+    def __repr__(self) -> str:
+        return f"SequenceInput({self.name!r}, inputs {sorted(self.inputs)})"
+
+    @classmethod
+    def from_file(cls, name: str, seq: Any) -> SequenceInput:
+        """The inputs of an open `stella_bench.data.sequence.SequenceFile` (read while it is open)."""
+        has_camera = seq.n_camera_frames > 0
+        return cls(
+            name,
+            seq.width,
+            seq.height,
+            seq.duration_s,
+            events=seq.events if seq.n_events > 0 else None,
+            camera_frames=seq.camera_frames if has_camera else None,
+            camera_t_us=seq.camera_t_us() if has_camera else None,
+            camera_attrs=seq.camera_attrs if has_camera else None,
+        )
+
+    @property
+    def inputs(self) -> frozenset[str]:
+        """The names (of `INPUTS`) this sequence holds."""
+        return frozenset(
+            name for name, held in (("events", self._events), ("camera", self._frames)) if held is not None
+        )
+
+    def events(self) -> EventStream:
+        """The event stream."""
+        if self._events is None:
+            raise ValueError(f"sequence {self.name!r} holds no events")
+        return self._events() if callable(self._events) else self._events
+
+    @property
+    def n_camera_frames(self) -> int:
+        return 0 if self._t_us is None else len(self._t_us)
+
+    def camera_frames(self, start: int | None = None, stop: int | None = None) -> np.ndarray:
+        """Camera frames ``start:stop``, uint16 (n, height, width), digital numbers."""
+        if self._frames is None:
+            raise ValueError(f"sequence {self.name!r} holds no camera frames; {INPUTS['camera']}")
+        if callable(self._frames):
+            return self._frames(start, stop)
+        return self._frames[start:stop]
+
+    def camera_t_us(self) -> np.ndarray:
+        """Each camera frame's mid-exposure time, us (float64)."""
+        if self._t_us is None:
+            raise ValueError(f"sequence {self.name!r} holds no camera frames; {INPUTS['camera']}")
+        return self._t_us
+
+
+def missing_inputs(pipeline: Any, held: frozenset[str] | set[str]) -> list[str]:
+    """The inputs ``pipeline`` (class or instance) declares that a sequence holding ``held`` lacks."""
+    return [name for name in getattr(pipeline, "inputs", ("events",)) if name not in held]
+
+
+class Pipeline(_Configured):
+    """A whole sequence (`SequenceInput`) in, track table out (`TRACK_COLUMNS`).
+
+    ``inputs`` names what it reads (keys of `INPUTS`); the runner runs it only on sequences that
+    hold them, and its leaderboard row says which (a frame-based pipeline: the camera's settings).
+    """
+
+    kind = "pipeline"
+    inputs: ClassVar[tuple[str, ...]] = ("events",)
+
+    def run(self, sequence: SequenceInput) -> pd.DataFrame:
+        """Track the particles of ``sequence``; the result is validated before it is returned."""
+        if not isinstance(sequence, SequenceInput):
+            raise ValueError(f"pipeline {self.name!r} needs a SequenceInput; got {type(sequence).__name__}")
+        missing = missing_inputs(self, sequence.inputs)
+        if missing:
+            needs = "; ".join(INPUTS[m] for m in missing)
+            raise ValueError(f"pipeline {self.name!r} needs {needs}: sequence {sequence.name!r} lacks it")
+        return checked_output("pipeline", self.name, validate_tracks, self._run(sequence))
+
+    @abstractmethod
+    def _run(self, sequence: SequenceInput) -> pd.DataFrame:
+        """The pipeline's own work, on a sequence that holds its inputs."""

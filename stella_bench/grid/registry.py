@@ -1,4 +1,4 @@
-"""Registries of named components: presets, detectors, trackers and metrics.
+"""Registries of named components: presets, detectors, trackers, pipelines and metrics.
 
 Each registry is an explicit table name -> object with a one-line description. Built-ins and
 third-party packages alike register through entry points (group ``stella_bench.<kind>``), loaded
@@ -23,6 +23,7 @@ from typing import Any
 __all__ = [
     "DETECTORS",
     "METRICS",
+    "PIPELINES",
     "PRESETS",
     "REGISTRIES",
     "TRACKERS",
@@ -242,6 +243,8 @@ class Registry:
 PRESETS = Registry("preset", "stella_bench.presets", suites=True)
 DETECTORS = Registry("detector", "stella_bench.detectors", scheme_group="stella_bench.detector_schemes")
 TRACKERS = Registry("tracker", "stella_bench.trackers")
+#: Sequence-to-tracks methods that are not a detector + tracker pair (`plugins.Pipeline`).
+PIPELINES = Registry("pipeline", "stella_bench.pipelines")
 METRICS = Registry("metric", "stella_bench.metrics", suites=True)
 
 #: Every registry by its plural name, in the order `stella-bench list` prints them.
@@ -249,5 +252,6 @@ REGISTRIES: dict[str, Registry] = {
     "presets": PRESETS,
     "detectors": DETECTORS,
     "trackers": TRACKERS,
+    "pipelines": PIPELINES,
     "metrics": METRICS,
 }

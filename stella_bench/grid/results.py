@@ -5,6 +5,8 @@ Layout of a results folder::
     store.json                                        the data set the results belong to
     detections/<sequence>/<detector>-<key>/           clusters.npz, detection.json
     cells/<sequence>/<detector>+<tracker>-<key>/      tracks.npz, scores.npz, metrics.json, cell.json
+    cells/<sequence>/<pipeline>+pipeline-<key>/       the same, of a pipeline (no detection)
+    cells/<sequence>/<name>+external-<key>/           the same, of a submitted tracks file
 
 A key is the first 16 hex digits of the sha256 of the canonical JSON of everything that produced
 the result: the data set's manifest sha256, the sequence, the detector's name and effective
@@ -306,6 +308,20 @@ class ResultsStore:
         key = digest(self.cell_identity(sequence, detector, tracker, scoring))
         name = f"{_safe(detector.label)}+{_safe(tracker.label)}-{key}"
         return self.root / "cells" / _safe(sequence) / name
+
+    def pipeline_cell_identity(self, sequence: str, pipeline, scoring: dict[str, Any]) -> dict[str, Any]:
+        return {
+            "dataset": self.manifest_sha256,
+            "sequence": sequence,
+            "pipeline": pipeline.identity(),
+            "scoring": scoring,
+            "version": __version__,
+        }
+
+    def pipeline_cell_path(self, sequence: str, pipeline, scoring: dict[str, Any]) -> Path:
+        """Where a pipeline's cell (`stella_bench.grid.tasks.PipelineTask`) of ``sequence`` is stored."""
+        key = digest(self.pipeline_cell_identity(sequence, pipeline, scoring))
+        return self.root / "cells" / _safe(sequence) / f"{_safe(pipeline.label)}+pipeline-{key}"
 
     def external_cell_path(self, sequence: str, name: str, identity: dict[str, Any]) -> Path:
         """Where a submitted result (`stella_bench.grid.external`) of ``sequence`` is stored."""

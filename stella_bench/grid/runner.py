@@ -1,8 +1,11 @@
-"""Run the grid: data set x sequences x detectors x trackers, resumable, into a results store.
+"""Run the grid: data set x sequences x (detectors x trackers, and pipelines), resumable, into a
+results store.
 
 `plan_grid` turns names into tasks, skipping every result already stored (unless ``force``);
 `run_grid` runs them on an executor with a progress bar over cells. Detection is the expensive
-stage: it runs once per (sequence, detector, parameters) and every tracker reuses it.
+stage: it runs once per (sequence, detector, parameters) and every tracker reuses it. A pipeline
+(`stella_bench.grid.plugins.Pipeline`) makes its cell in one task, on the sequences that hold its
+inputs.
 """
 
 from __future__ import annotations
@@ -20,9 +23,17 @@ from stella_bench.data.dataset import open_dataset
 from stella_bench.data.schema import SPLITS
 from stella_bench.grid.executors import check_executor, run_dask, run_local
 from stella_bench.grid.plugin_spec import PluginSpec, resolve_plugin
-from stella_bench.grid.registry import DETECTORS, TRACKERS
+from stella_bench.grid.plugins import INPUTS, missing_inputs
+from stella_bench.grid.registry import DETECTORS, PIPELINES, TRACKERS
 from stella_bench.grid.results import ResultsStore, read_json, stored_record
-from stella_bench.grid.tasks import CELL_FILE, DATA_STAGE, DETECTION_FILE, DetectTask, TrackTask
+from stella_bench.grid.tasks import (
+    CELL_FILE,
+    DATA_STAGE,
+    DETECTION_FILE,
+    DetectTask,
+    PipelineTask,
+    TrackTask,
+)
 
 __all__ = [
     "DEFAULT_SCORING",
@@ -43,18 +54,19 @@ SPLIT_CHOICES = (*SPLITS, "all")
 
 
 def resolve_names(kind: str, names: str | list[str], sets: dict[tuple[str, str], dict]) -> list[PluginSpec]:
-    """Plugin specs for ``names`` ('all', a comma-separated string or a list) with their ``--set``
-    overrides. A ``--set`` for a plugin that is not in the run is refused (a typo would otherwise
-    silently run the defaults)."""
-    registry = {"detector": DETECTORS, "tracker": TRACKERS}[kind]
+    """Plugin specs for ``names`` ('all', 'none', a comma-separated string or a list) with their
+    ``--set`` overrides. A ``--set`` for a plugin that is not in the run is refused (a typo would
+    otherwise silently run the defaults)."""
+    registry = {"detector": DETECTORS, "tracker": TRACKERS, "pipeline": PIPELINES}[kind]
     if isinstance(names, str):
-        names = (
-            available_names(registry)
-            if names == "all"
-            else [n.strip() for n in names.split(",") if n.strip()]
-        )
-    if not names:
-        raise ValueError(f"no {kind}s given; name them or pass 'all'")
+        if names == "all":
+            names = available_names(registry)
+        elif names == "none":
+            names = []
+        else:
+            names = [n.strip() for n in names.split(",") if n.strip()]
+            if not names:
+                raise ValueError(f"no {kind}s given; name them, or pass 'all' or 'none'")
     specs = [resolve_plugin(kind, n, sets.get((kind, n), {})) for n in dict.fromkeys(names)]
     for set_kind, set_name in sets:
         if set_kind == kind and set_name not in names:
@@ -74,11 +86,13 @@ class GridPlan:
 
     store: ResultsStore
     detections: list[DetectTask]
-    cells: list[TrackTask]
+    cells: list[TrackTask | PipelineTask]
     cell_paths: list[Path]  # every cell of the grid, done or to do
     n_cached_cells: int = 0
     n_cached_detections: int = 0
     sequences: list[str] = field(default_factory=list)
+    #: (sequence, pipeline label, the inputs it lacks): pipelines left out where the data cannot feed them.
+    unfed: list[tuple[str, str, list[str]]] = field(default_factory=list)
 
 
 def split_entries(dataset, split: str) -> list:
@@ -107,6 +121,8 @@ def plan_grid(
     detectors: list[PluginSpec],
     trackers: list[PluginSpec],
     *,
+    pipelines: list[PluginSpec] = (),
+    require_inputs: bool = False,
     split: str = "test",
     n_sequences: int | None = None,
     force: bool = False,
@@ -122,7 +138,12 @@ def plan_grid(
     dataset_dir, out : path
         The data set and the results folder.
     detectors, trackers : list of PluginSpec
-        From `resolve_names`.
+        From `resolve_names`: every detector runs with every tracker.
+    pipelines : list of PluginSpec
+        From `resolve_names`: each runs alone, on the sequences that hold its inputs.
+    require_inputs : bool
+        Refuse (rather than leave out, listed in ``GridPlan.unfed``) a pipeline on a sequence that
+        lacks its inputs: for pipelines the user named.
     split : str
         'train', 'val', 'test' or 'all'.
     n_sequences : int, optional
@@ -146,11 +167,37 @@ def plan_grid(
     scoring = {**DEFAULT_SCORING, **(scoring or {})}
     dataset = open_dataset(dataset_dir)
     entries = split_entries(dataset, split)[:n_sequences]
+    if not (detectors and trackers) and not pipelines:
+        raise ValueError("nothing to run: give detectors and trackers, or pipelines")
+    fed, unfed = _feed_pipelines(dataset, entries, pipelines, require_inputs)
+    if not (detectors and trackers) and not any(fed.values()):
+        needs = "; ".join(sorted({INPUTS[m] for *_, missing in unfed for m in missing}))
+        raise ValueError(
+            f"nothing to run: no sequence of split {split!r} holds what the pipelines need ({needs})"
+        )
     store = ResultsStore(out, dataset_dir, force=force)
     store.check_sequences(dataset, entries, verify=verify, progress=progress)
     ds = {"name": store.dataset_name, "manifest_sha256": store.manifest_sha256}
-    plan = GridPlan(store, [], [], [], sequences=[e.name for e in entries])
+    plan = GridPlan(store, [], [], [], sequences=[e.name for e in entries], unfed=unfed)
     for entry in entries:
+        for spec in fed[entry.name]:
+            cell_path = store.pipeline_cell_path(entry.name, spec, scoring)
+            plan.cell_paths.append(cell_path)
+            if not force and _reusable(cell_path, CELL_FILE, keep_failed, verify):
+                plan.n_cached_cells += 1
+                continue
+            plan.cells.append(
+                PipelineTask(
+                    str(dataset.path.resolve()),
+                    ds,
+                    entry.name,
+                    entry.split,
+                    spec,
+                    str(cell_path),
+                    scoring,
+                    replace=force or cell_path.exists(),
+                )
+            )
         for det in detectors:
             det_path = store.detection_path(entry.name, det)
             det_needed = False
@@ -192,6 +239,36 @@ def plan_grid(
                     )
                 )
     return plan
+
+
+def _inputs_held(dataset, entry) -> frozenset[str]:
+    """The pipeline inputs (`INPUTS`) a sequence file holds."""
+    with dataset.open(entry) as seq:
+        held = {"events"} if seq.n_events > 0 else set()
+        if seq.n_camera_frames > 0:
+            held.add("camera")
+    return frozenset(held)
+
+
+def _feed_pipelines(dataset, entries, pipelines, require: bool):
+    """The pipelines each sequence can feed ({name: [spec, ...]}), and (sequence, label, missing
+    inputs) for those it cannot; with ``require``, a ValueError naming the first such pair."""
+    fed: dict[str, list[PluginSpec]] = {e.name: [] for e in entries}
+    unfed: list[tuple[str, str, list[str]]] = []
+    for entry in entries if pipelines else ():
+        held = _inputs_held(dataset, entry)
+        for spec in pipelines:
+            missing = missing_inputs(spec, held)
+            if missing and require:
+                raise ValueError(
+                    f"pipeline {spec.label!r} needs {'; '.join(INPUTS[m] for m in missing)}: sequence "
+                    f"{entry.name!r} of {dataset.path} lacks it"
+                )
+            if missing:
+                unfed.append((entry.name, spec.label, missing))
+            else:
+                fed[entry.name].append(spec)
+    return fed, unfed
 
 
 class StoredResultWarning(UserWarning):

@@ -1,9 +1,10 @@
 """The units of work of a grid run and what a worker does with each.
 
 A `DetectTask` runs one detector on one sequence and stores its cluster table; a `TrackTask` runs
-one tracker on a stored detection, scores the tracks against the ground truth and stores the cell.
-Both are plain data (picklable, executor-independent): the local process pool and a Dask cluster
-run the same `execute`. A plugin's exception, a schema failure of its output or (set by the
+one tracker on a stored detection, scores the tracks against the ground truth and stores the cell;
+a `PipelineTask` runs one pipeline on one sequence, scores its tracks and stores the cell (it
+needs no detection). All are plain data (picklable, executor-independent): the local process pool
+and a Dask cluster run the same `execute`. A plugin's exception, a schema failure of its output or (set by the
 executor) a timeout becomes the result's status; nothing a plugin does stops the grid.
 """
 
@@ -26,7 +27,7 @@ from stella_bench.data.schema import validate_clusters, validate_tracks
 from stella_bench.data.sequence import flat_params
 from stella_bench.errors import InvalidOutputError
 from stella_bench.grid.plugin_spec import PluginSpec
-from stella_bench.grid.plugins import Detector, Tracker, checked_output
+from stella_bench.grid.plugins import Detector, Pipeline, SequenceInput, Tracker, checked_output
 from stella_bench.grid.results import (
     commit_folder,
     file_digests,
@@ -36,13 +37,24 @@ from stella_bench.grid.results import (
     write_table_npz,
 )
 
-__all__ = ["DATA_STAGE", "DetectTask", "TrackTask", "execute", "record_timeout"]
+__all__ = [
+    "DATA_STAGE",
+    "PIPELINE",
+    "DetectTask",
+    "PipelineTask",
+    "TrackTask",
+    "execute",
+    "input_label",
+    "record_timeout",
+]
 
 DETECTION_FILE = "detection.json"
 CELL_FILE = "cell.json"
 #: The stage of an error raised while reading the data set (not a plugin's fault): `run` reports
 #: such a failure and exits non-zero, naming the file.
 DATA_STAGE = "data"
+#: The tracker label of a pipeline's cell (the detector label is the pipeline's).
+PIPELINE = "pipeline"
 
 
 @dataclass(frozen=True)
@@ -80,6 +92,36 @@ class TrackTask:
     @property
     def label(self) -> str:
         return f"{self.sequence}: {self.detector.label} + {self.tracker.label}"
+
+
+@dataclass(frozen=True)
+class PipelineTask:
+    """Run ``pipeline`` on ``sequence`` of the data set, score its tracks, store the cell."""
+
+    dataset_dir: str
+    dataset: dict[str, str]
+    sequence: str
+    split: str
+    pipeline: PluginSpec
+    path: str
+    scoring: dict[str, Any] = field(default_factory=dict)
+    replace: bool = False
+
+    @property
+    def label(self) -> str:
+        return f"{self.sequence}: {self.pipeline.label} ({PIPELINE})"
+
+
+def input_label(inputs, camera_attrs: dict[str, Any]) -> str:
+    """What a cell's method read, for its leaderboard row: 'events', or the camera's settings
+    ('frames 700 Hz, 79.6 us')."""
+    parts = []
+    if "camera" in inputs:
+        rate, exposure = camera_attrs.get("rate_hz"), camera_attrs.get("exposure_us")
+        parts.append(f"frames {rate:g} Hz, {exposure:g} us" if rate and exposure else "frames")
+    if "events" in inputs:
+        parts.append("events")
+    return " + ".join(parts)
 
 
 def _peak_rss_reset() -> bool:
@@ -209,8 +251,6 @@ def _rotation_rate_hz(attrs: dict[str, Any]) -> float | None:
 
 
 def _run_cell(task: TrackTask) -> dict[str, Any]:
-    from stella_bench.metrics import evaluate  # scoring is a subpackage: imported where it is used
-
     record = _cell_record(task)
     detection = read_json(Path(task.detection_path) / DETECTION_FILE)
     record["timing"] = {"detection": detection.get("timing")}
@@ -232,6 +272,7 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
                 gt = seq.ground_truth()
                 peak = seq.attrs.get("peak_velocity_px_s")
                 record["disc_rate_hz"] = _rotation_rate_hz(seq.attrs)
+                record["duration_s"] = seq.duration_s
             stage = "loading"
             tracker = task.tracker.instantiate()
             stage = "tracking"
@@ -242,17 +283,82 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
             record["timing"]["tracking"] = timing.summary(len(events))
             record["n_cluster_rows"] = len(clusters)
             stage = "scoring"
-            if gt is None:
-                raise ValueError(f"sequence {task.sequence!r} has no ground truth to score against")
-            if peak is None:
-                raise ValueError(f"sequence {task.sequence!r} records no peak_velocity_px_s")
             with _Stage() as timing:
-                scores = evaluate(tracks, gt, peak_velocity_px_s=float(peak), **task.scoring)
+                scores = _score(task, tracks, gt, peak)
             record["timing"]["scoring"] = timing.summary(len(tracks), "track_rows")
             record.update(status="ok", metrics=scores.metrics, n_track_rows=len(tracks))
         except Exception as exc:
             record.update(status=_status_of(exc), error=_error(exc, stage))
             scores = None
+    _write_cell(task, record, tracks, scores)
+    return {"status": record["status"]}
+
+
+def _pipeline_record(task: PipelineTask) -> dict[str, Any]:
+    return {
+        "kind": "pipeline",
+        "dataset": task.dataset,
+        "sequence": task.sequence,
+        "split": task.split,
+        "pipeline": task.pipeline.to_dict(),
+        "detector_label": task.pipeline.label,
+        "tracker_label": PIPELINE,
+        "scoring": task.scoring,
+        "version": __version__,
+    }
+
+
+def _score(task, tracks, gt, peak):
+    """The sequence's scores of ``tracks`` (ValueError where it cannot be scored)."""
+    from stella_bench.metrics import evaluate  # scoring is a subpackage: imported where it is used
+
+    if gt is None:
+        raise ValueError(f"sequence {task.sequence!r} has no ground truth to score against")
+    if peak is None:
+        raise ValueError(f"sequence {task.sequence!r} records no peak_velocity_px_s")
+    return evaluate(tracks, gt, peak_velocity_px_s=float(peak), **task.scoring)
+
+
+def _run_pipeline(task: PipelineTask) -> dict[str, Any]:
+    record = _pipeline_record(task)
+    record["timing"] = {}
+    record["events_in"] = 0
+    tracks = scores = None
+    stage = DATA_STAGE
+    try:
+        dataset = open_dataset(task.dataset_dir)
+        with dataset.open(task.sequence) as seq:
+            gt = seq.ground_truth()
+            peak = seq.attrs.get("peak_velocity_px_s")
+            record["disc_rate_hz"] = _rotation_rate_hz(seq.attrs)
+            record["duration_s"] = seq.duration_s
+            sequence = SequenceInput.from_file(task.sequence, seq)
+            stage = "loading"
+            pipeline = task.pipeline.instantiate()
+            inputs = getattr(pipeline, "inputs", ("events",))
+            record["input"] = input_label(inputs, sequence.camera_attrs)
+            stage = PIPELINE
+            with _Stage() as timing:
+                tracks = pipeline.run(sequence)
+                if not isinstance(pipeline, Pipeline):  # our base class's run() validated already
+                    tracks = checked_output("pipeline", task.pipeline.label, validate_tracks, tracks)
+        n_in = seq.n_events if "events" in inputs else sequence.n_camera_frames
+        record["events_in"] = seq.n_events if "events" in inputs else 0
+        record["timing"][PIPELINE] = timing.summary(n_in, "events" if "events" in inputs else "frames")
+        stage = "scoring"
+        with _Stage() as timing:
+            scores = _score(task, tracks, gt, peak)
+        record["timing"]["scoring"] = timing.summary(len(tracks), "track_rows")
+        record.update(status="ok", metrics=scores.metrics, n_track_rows=len(tracks))
+    except Exception as exc:
+        record.update(status=_status_of(exc), error=_error(exc, stage))
+        scores = None
+    _write_cell(task, record, tracks, scores)
+    return {"status": record["status"]}
+
+
+def _write_cell(task, record: dict[str, Any], tracks, scores) -> None:
+    """Store a cell: its tracks and scores where it has them, and its record with their digests."""
 
     def write(folder: Path) -> None:
         if tracks is not None:
@@ -264,7 +370,6 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
         write_json(folder / CELL_FILE, record)
 
     commit_folder(Path(task.path), write, replace=task.replace)
-    return {"status": record["status"]}
 
 
 def save_scores(path: Path, scores) -> None:
@@ -290,24 +395,26 @@ def load_scores(folder: str | os.PathLike):
     return SequenceScores(metrics=metrics, stats=stats, errors=errors)
 
 
-def execute(task: DetectTask | TrackTask) -> dict[str, Any]:
+def execute(task: DetectTask | TrackTask | PipelineTask) -> dict[str, Any]:
     """Run one task and store its result; returns ``{"status": ...}``."""
     if isinstance(task, DetectTask):
         return _run_detection(task)
+    if isinstance(task, PipelineTask):
+        return _run_pipeline(task)
     return _run_cell(task)
 
 
-def record_timeout(task: DetectTask | TrackTask, timeout_s: float, note: str = "") -> None:
+def record_timeout(task: DetectTask | TrackTask | PipelineTask, timeout_s: float, note: str = "") -> None:
     """Store ``timeout`` (or, with ``note``, ``failed``) as the task's result when the executor had
     to stop it: past its time limit, or its worker died."""
     status = "failed" if note else "timeout"
     message = note or f"ran longer than the timeout of {timeout_s:g} s and was stopped"
-    error = {
-        "stage": "tracking" if isinstance(task, TrackTask) else "detection",
-        "type": status,
-        "message": message,
-    }
-    if isinstance(task, DetectTask):
+    stage = {DetectTask: "detection", TrackTask: "tracking", PipelineTask: PIPELINE}[type(task)]
+    error = {"stage": stage, "type": status, "message": message}
+    if isinstance(task, PipelineTask):
+        record = {**_pipeline_record(task), "status": status, "error": error, "timing": {}}
+        commit_folder(Path(task.path), lambda f: write_json(f / CELL_FILE, record), replace=True)
+    elif isinstance(task, DetectTask):
         record = {**_detection_record(task), "status": status, "error": error, "events_in": 0}
         commit_folder(Path(task.path), lambda f: write_json(f / DETECTION_FILE, record), replace=True)
     else:

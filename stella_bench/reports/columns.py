@@ -21,12 +21,19 @@ __all__ = [
     "column_docs",
     "format_metric",
     "metric_specs",
+    "shows_input",
 ]
 
 #: Metrics with a bootstrap interval in the leaderboard (columns ``<metric>_lo`` and ``<metric>_hi``).
 INTERVAL_METRICS = ("medae_xy", "medae_u_rel", "t_covered")
 #: Columns that depend on the machine, left out when leaderboards are compared.
-TIMING_COLUMNS = ("detect_s_per_mevent", "track_s_per_mevent", "events_per_s", "peak_rss_mb")
+TIMING_COLUMNS = (
+    "detect_s_per_mevent",
+    "track_s_per_mevent",
+    "events_per_s",
+    "s_per_recorded_s",
+    "peak_rss_mb",
+)
 IDENTITY_COLUMNS = ("dataset", "split", "detector", "tracker")
 #: Columns of the Markdown table, in order.
 MARKDOWN_METRICS = ("medae_xy", "medae_u_rel", "t_covered", "n_tracks_over_n_gt", "hota", "idf1", "mota")
@@ -44,6 +51,11 @@ _EXTRA_COLUMNS: dict[str, tuple[str, str]] = {
     "detect_s_per_mevent": ("s", "detection wall time per million events of the sequences"),
     "track_s_per_mevent": ("s", "tracking wall time per million events of the sequences"),
     "events_per_s": ("1/s", "events of the sequences per second of detection plus tracking"),
+    "s_per_recorded_s": (
+        "s/s",
+        "wall seconds (detection + tracking, or the pipeline) per second of recording: below 1 is "
+        "faster than real time",
+    ),
     "peak_rss_mb": ("MB", "largest peak memory of one stage"),
 }
 
@@ -60,7 +72,16 @@ def column_docs() -> dict[str, dict[str, str]]:
         "dataset": {"unit": "", "description": "data set name (from its manifest)"},
         "split": {"unit": "", "description": "the sequences pooled"},
         "detector": {"unit": "", "description": "detector name, with any overridden parameters"},
-        "tracker": {"unit": "", "description": "tracker name, with any overridden parameters"},
+        "tracker": {
+            "unit": "",
+            "description": "tracker name, with any overridden parameters ('pipeline': a sequence-to-tracks "
+            "method; 'external': a submitted tracks file)",
+        },
+        "input": {
+            "unit": "",
+            "description": "what the method read: events, or a camera's frames (frame rate, exposure); "
+            "'tracks file' for a submission",
+        },
     }
     for name, spec in metric_specs().items():
         docs[name] = {"unit": spec.unit, "description": spec.description}
@@ -83,3 +104,9 @@ def format_metric(value: Any, fmt: str, missing: str = "-") -> str:
     if fmt.endswith("d"):
         return format(int(value), fmt) if float(value).is_integer() else format(value, ".4g")
     return format(value, fmt)
+
+
+def shows_input(table) -> bool:
+    """Whether the Markdown and HTML tables show the ``input`` column: where some row read anything
+    but events (a board of event pairs alone reads as it always has)."""
+    return "input" in table.columns and bool((table["input"].fillna("events") != "events").any())

@@ -19,6 +19,7 @@ from stella_bench.grid.external import EXTERNAL
 from stella_bench.grid.registry import DETECTORS, TRACKERS
 from stella_bench.grid.results import iter_cells
 from stella_bench.grid.runner import data_faults, plan_grid, resolve_names, run_grid
+from stella_bench.grid.tasks import PIPELINE
 from stella_bench.reports.columns import DEFAULT_SORT, metric_specs
 from stella_bench.reports.leaderboard import build_leaderboard, sort_key
 
@@ -141,18 +142,31 @@ def compare_pairs(
                 f"STELLA's default pipeline: {results_dir} holds no results of registered pairs to pick "
                 "the best from (pass --baseline D/T, or --out the folder of an earlier run)"
             )
-    pairs = [(new_det, new_trk)]
-    if pair[1] != EXTERNAL:  # a submitted row (`stella-bench submit`) is read, not run
-        pairs.append(
-            (resolve_names("detector", [pair[0]], {})[0], resolve_names("tracker", [pair[1]], {})[0])
+    runs = [([new_det], [new_trk], [])]
+    base_labels = pair
+    if pair[1] == PIPELINE:  # a pipeline's row: detector column = the pipeline
+        spec = resolve_names("pipeline", [pair[0]], {})[0]
+        runs.append(([], [], [spec]))
+        base_labels = (spec.label, PIPELINE)
+    elif pair[1] != EXTERNAL:  # a submitted row (`stella-bench submit`) is read, not run
+        det, trk = resolve_names("detector", [pair[0]], {})[0], resolve_names("tracker", [pair[1]], {})[0]
+        runs.append(([det], [trk], []))
+        base_labels = (det.label, trk.label)
+    for dets, trks, pipes in runs:
+        plan = plan_grid(
+            dataset_dir,
+            results_dir,
+            dets,
+            trks,
+            pipelines=pipes,
+            require_inputs=True,
+            split=split,
+            n_sequences=n_sequences,
         )
-    for det, trk in pairs:
-        plan = plan_grid(dataset_dir, results_dir, [det], [trk], split=split, n_sequences=n_sequences)
         run_grid(plan, progress=progress, **(run_options or {}))
         faults = data_faults(plan)
         if faults:  # the data, not the plugin: no comparison on it means anything
             raise ValueError("; ".join(faults))
-    base_labels = (pairs[1][0].label, pairs[1][1].label) if len(pairs) > 1 else pair
     new, new_iv, held = _pair_scores(results_dir, split, new_det.label, new_trk.label, n_boot)
     base, base_iv, _ = _pair_scores(results_dir, split, *base_labels, n_boot, sequences=held)
     return Comparison(new, base, new_iv, base_iv, pair, reason, len(held))

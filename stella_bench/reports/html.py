@@ -25,7 +25,13 @@ import numpy as np
 import pandas as pd
 
 from stella_bench.data._atomic import atomic_path, atomic_write_text
-from stella_bench.reports.columns import DISC_MARKDOWN_METRICS, INTERVAL_METRICS, format_metric, metric_specs
+from stella_bench.reports.columns import (
+    DISC_MARKDOWN_METRICS,
+    INTERVAL_METRICS,
+    format_metric,
+    metric_specs,
+    shows_input,
+)
 
 __all__ = ["figure_title", "pareto_front", "tracker_styles", "write_figures", "write_html"]
 
@@ -187,9 +193,11 @@ def write_html(
     specs = metric_specs()
     esc = html.escape
     shown = [*_COLUMNS, *(m for m in DISC_MARKDOWN_METRICS if m in table.columns)]
+    with_input = shows_input(table)
+    names = ("detector", "tracker", *(["input"] if with_input else []), "status", *shown)
     head = "".join(
         f'<th title="{esc(docs[c]["description"])}">{esc(c)}</th>'
-        for c in ("detector", "tracker", "status", *shown, "detect_s_per_mevent", "track_s_per_mevent")
+        for c in (*names, "detect_s_per_mevent", "track_s_per_mevent", "s_per_recorded_s")
     )
     head = "<th>#</th>" + head
     rows = []
@@ -198,6 +206,7 @@ def write_html(
             f"<td>{i}</td>",
             f'<td class="name">{esc(str(row["detector"]))}</td>',
             f'<td class="name">{esc(str(row["tracker"]))}</td>',
+            *([f'<td class="name">{esc(str(row["input"]))}</td>'] if with_input else []),
             f'<td class="name" title="{esc(str(row["error"]))}">{esc(str(row["status"]))}</td>',
         ]
         for c in shown:
@@ -209,6 +218,7 @@ def write_html(
         cells += [
             f"<td>{_cell(row['detect_s_per_mevent'], '.3g')}</td>",
             f"<td>{_cell(row['track_s_per_mevent'], '.3g')}</td>",
+            f"<td>{_cell(row.get('s_per_recorded_s', math.nan), '.3g')}</td>",
         ]
         css = "" if row["status"] == "ok" else ' class="notok"'
         rows.append(f'<tr{css} data-rank="{i}">' + "".join(cells) + "</tr>")

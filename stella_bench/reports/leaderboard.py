@@ -39,6 +39,7 @@ from stella_bench.reports.columns import (
     column_docs,
     format_metric,
     metric_specs,
+    shows_input,
 )
 from stella_bench.reports.html import write_figures, write_html
 
@@ -127,6 +128,7 @@ def build_leaderboard(
             "split": split,
             "detector": detector,
             "tracker": tracker,
+            "input": _input_text(cells),
             "n_sequences": len(cells),
             **{f"n_{s}": counts[s] for s in STATUSES},
             "status": _status_text(counts),
@@ -149,6 +151,7 @@ def build_leaderboard(
         rows.append(row)
     columns = [
         *IDENTITY_COLUMNS,
+        "input",
         "n_sequences",
         *(f"n_{s}" for s in STATUSES),
         "status",
@@ -177,6 +180,18 @@ def build_leaderboard(
             ["detector", "tracker", "ring", "n_pairs", "speed_ratio", "speed_spread"]
         ]
     return table
+
+
+def _input_text(cells: list[dict]) -> str:
+    """What a row's method read (`stella_bench.grid.tasks.input_label`): 'events' for a detector +
+    tracker pair, the camera's settings for a frame-based pipeline, 'tracks file' for a submission;
+    the distinct values joined where its sequences differ."""
+    seen = []
+    for cell in cells:
+        text = cell.get("input") or ("tracks file" if cell.get("kind") == "external" else "events")
+        if text not in seen:
+            seen.append(text)
+    return "; ".join(seen)
 
 
 def _rate_rows(detector: str, tracker: str, cells: list[dict], scores: list) -> list[dict[str, Any]]:
@@ -213,20 +228,29 @@ def _error_line(cell: dict) -> str:
 
 
 def _timing_columns(cells: list[dict]) -> dict[str, float]:
-    detect_s, track_s, events, rss = 0.0, 0.0, 0, 0.0
+    detect_s, track_s, pipeline_s, events, recorded_s, rss = 0.0, 0.0, 0.0, 0, 0.0, 0.0
     for cell in cells:
         timing = cell.get("timing") or {}
         detection, tracking = timing.get("detection") or {}, timing.get("tracking") or {}
+        pipeline = timing.get("pipeline") or {}
         detect_s += detection.get("wall_s") or 0.0  # every cell of a sequence shares one detection
         track_s += tracking.get("wall_s") or 0.0
+        pipeline_s += pipeline.get("wall_s") or 0.0
         events += cell.get("events_in") or 0
-        rss = max(rss, detection.get("peak_rss_mb") or 0.0, tracking.get("peak_rss_mb") or 0.0)
-    if events == 0:
-        return {c: math.nan for c in TIMING_COLUMNS}
+        recorded_s += cell.get("duration_s") or math.nan  # a cell stored before durations were: NaN
+        rss = max(
+            rss,
+            detection.get("peak_rss_mb") or 0.0,
+            tracking.get("peak_rss_mb") or 0.0,
+            pipeline.get("peak_rss_mb") or 0.0,
+        )
+    wall_s = detect_s + track_s + pipeline_s
+    per_mevent = events > 0 and not pipeline_s  # a pipeline's time is not split into the two stages
     return {
-        "detect_s_per_mevent": detect_s / events * 1e6,
-        "track_s_per_mevent": track_s / events * 1e6,
-        "events_per_s": events / (detect_s + track_s) if detect_s + track_s > 0 else math.nan,
+        "detect_s_per_mevent": detect_s / events * 1e6 if per_mevent else math.nan,
+        "track_s_per_mevent": track_s / events * 1e6 if per_mevent else math.nan,
+        "events_per_s": events / wall_s if events > 0 and wall_s > 0 else math.nan,
+        "s_per_recorded_s": wall_s / recorded_s if recorded_s > 0 and wall_s > 0 else math.nan,
         "peak_rss_mb": rss or math.nan,
     }
 
@@ -235,10 +259,14 @@ def markdown_table(table: pd.DataFrame, sort: str = DEFAULT_SORT) -> str:
     """The main columns as a Markdown table, intervals in brackets."""
     specs = metric_specs()
     shown = [*MARKDOWN_METRICS, *(m for m in DISC_MARKDOWN_METRICS if m in table.columns)]
-    head = ["#", "detector", "tracker", "status", *shown, "det s/M ev", "trk s/M ev"]
+    with_input = shows_input(table)
+    head = ["#", "detector", "tracker", *(["input"] if with_input else []), "status", *shown]
+    head += ["det s/M ev", "trk s/M ev", "s/s recorded"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for i, row in enumerate(table.to_dict("records"), 1):
-        cells = [str(i), _md(row["detector"]), _md(row["tracker"]), _md(row["status"])]
+        cells = [str(i), _md(row["detector"]), _md(row["tracker"])]
+        cells += [_md(row["input"])] if with_input else []
+        cells.append(_md(row["status"]))
         for m in shown:
             text = format_metric(row[m], specs[m].format)
             if m in INTERVAL_METRICS and text != "-" and not math.isnan(row[f"{m}_lo"]):
@@ -248,6 +276,7 @@ def markdown_table(table: pd.DataFrame, sort: str = DEFAULT_SORT) -> str:
         cells += [
             format_metric(row["detect_s_per_mevent"], ".3g"),
             format_metric(row["track_s_per_mevent"], ".3g"),
+            format_metric(row.get("s_per_recorded_s", math.nan), ".3g"),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

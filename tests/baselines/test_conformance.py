@@ -1,4 +1,4 @@
-"""One kit every registered detector and tracker runs (the registry is the list of cases)."""
+"""One kit every registered detector, tracker and pipeline runs (the registry is the list of cases)."""
 
 import dataclasses
 
@@ -7,9 +7,9 @@ import pytest
 
 from stella_bench.data.events import EventStream
 from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table
-from stella_bench.grid.conformance import noise_events
-from stella_bench.grid.plugins import Detector, Tracker
-from stella_bench.grid.registry import DETECTORS, TRACKERS
+from stella_bench.grid.conformance import check_pipeline, noise_events, spot_sequence
+from stella_bench.grid.plugins import INPUTS, Detector, Tracker
+from stella_bench.grid.registry import DETECTORS, PIPELINES, TRACKERS
 from stella_bench.grid.runner import available_names
 
 from .conftest import HEIGHT, WIDTH
@@ -128,3 +128,22 @@ def test_a_wrong_parameter_name_or_type_is_named(name):
         cls(dt_s="fast")
     with pytest.raises(ValueError, match=r"dt_s must be > 0; got -1\.0"):
         cls(dt_s=-1)
+
+
+@pytest.mark.parametrize("name", available_names(PIPELINES))
+def test_pipeline_passes_the_public_kit(name):
+    """Declaration, nothing where no particle is, one spot followed in one track (0.5 px, 5 %),
+    two spots kept apart: on the inputs it declares."""
+    check_pipeline(PIPELINES.get(name))
+
+
+@pytest.mark.parametrize("name", available_names(PIPELINES))
+def test_pipeline_names_a_wrong_parameter_and_a_missing_input(name):
+    cls = PIPELINES.get(name)
+    with pytest.raises(ValueError, match=rf"pipeline '{name}' has no parameter\(s\) \['no_such'\]"):
+        cls(no_such=1.0)
+    lacking = [i for i in INPUTS if i not in cls.inputs] or []
+    if cls.inputs != tuple(INPUTS):  # a sequence holding only what it does not read
+        sequence = spot_sequence(10.0, 30.0, 500.0, 0.02, inputs=lacking)
+        with pytest.raises(ValueError, match=rf"pipeline '{name}' needs .* sequence 'spots' lacks it"):
+            cls().run(sequence)

@@ -27,12 +27,22 @@ def test_version(capsys):
 def test_list_shows_every_registry(capsys):
     status, out, _ = run(capsys, "list")
     assert status == 0
-    for section in ("presets", "detectors", "trackers", "metrics"):
+    for section in ("presets", "detectors", "trackers", "pipelines", "metrics"):
         assert section in out
     assert "generator parameters" in out and "threshold_on" in out
+    assert "[reads: camera]" in out  # a pipeline says what it reads
     status, out, _ = run(capsys, "list", "--json")
     listing = json.loads(out)
-    assert set(listing) == {"presets", "detectors", "trackers", "metrics", "generator_parameters"}
+    assert set(listing) == {
+        "presets",
+        "detectors",
+        "trackers",
+        "pipelines",
+        "metrics",
+        "generator_parameters",
+    }
+    trackpy = next(p for p in listing["pipelines"] if p["name"] == "trackpy")
+    assert trackpy["inputs"] == ["camera"] and "max_speed_px_s" in {p["name"] for p in trackpy["parameters"]}
     assert {"abc", "abc-ci", "abc-analytic"} <= {p["name"] for p in listing["presets"]}
     units = {p["name"]: p["unit"] for p in listing["generator_parameters"]}
     assert units["refractory_us"] == "us" and units["amplitude_px_s"] == "px/s"

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from stella_bench.baselines.dbscan import DbscanDetector
 
-from stella_bench.grid.conformance import check_detector, check_tracker
+from stella_bench.grid.conformance import check_detector, check_pipeline, check_tracker
 from stella_bench.grid.registry import TRACKERS
 
 
@@ -31,3 +31,22 @@ def test_the_kit_names_a_detector_that_does_not_link():
         AssertionError, match="a detector links its windows' clusters into one id per particle"
     ):
         check_detector(Unlinked)
+
+
+def test_the_kit_passes_the_trackpy_pipeline_and_names_one_that_fragments():
+    from stella_bench.baselines.trackpy_ptv import TrackpyPipeline
+
+    check_pipeline(TrackpyPipeline)
+
+    class Fragmenting(TrackpyPipeline):
+        """Starts a new track every 10 frames: it does not link."""
+
+        name = "fragmenting"
+
+        def _track(self, sequence):
+            tracks = super()._track(sequence)
+            frame = np.rint(tracks["t"].to_numpy() * sequence.camera_attrs["rate_hz"]).astype(np.int64)
+            return tracks.assign(track_id=tracks["track_id"].to_numpy() * 1000 + frame // 10)
+
+    with pytest.raises(AssertionError, match=r"one spot crossing for 160 ms gave [0-9]+ tracks"):
+        check_pipeline(Fragmenting)

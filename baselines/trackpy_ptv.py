@@ -1,0 +1,160 @@
+"""Conventional PTV on a high-speed camera's frames: trackpy's locate and link, as a pipeline.
+
+The STELLA paper's reference is a frame camera with conventional PTV. This pipeline reads a
+sequence's camera frames (`/camera/frames`, generated with ``--set camera=highspeed``), finds the
+particles of each frame with trackpy's Crocker-Grier locator (bandpass, local maxima, integrated
+brightness ``mass`` above ``minmass``, sub-pixel centroid), links them frame to frame within a
+search range and keeps trajectories of at least ``min_frames`` frames. Each sample is stamped with
+its frame's mid-exposure time; velocities are finite differences of the positions along each
+trajectory (central inside, one-sided at the ends), since trackpy gives none.
+
+The search range is given as a speed, ``max_speed_px_s``, and turned into pixels per frame with
+the camera's frame rate, so one setting serves 129 Hz and 700 Hz alike.
+
+Defaults were chosen on the val split of ``abc-camera`` at both paper settings
+(``benchmarks/choose_trackpy.py``); they were never looked at on a test split.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import warnings
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+import pandas as pd
+
+from stella_bench.data.schema import TRACK_COLUMNS, empty_table
+from stella_bench.grid.plugins import Pipeline, SequenceInput, check_fields, param
+
+__all__ = ["TrackpyParams", "TrackpyPipeline", "frame_rate_hz", "quiet_trackpy"]
+
+INSTALL_PTV = "pip install 'stella-bench[ptv]'"
+#: Frames handed to trackpy at a time: a full 2 s recording at 700 Hz is 2.6 GB of uint16, so the
+#: pipeline never holds more than this many frames (about 120 MB at 1280 x 720).
+BLOCK_FRAMES = 64
+
+
+@dataclass(frozen=True)
+class TrackpyParams:
+    diameter_px: int = param(5, "px", "feature diameter trackpy looks for (odd; about 4 sigma of a spot)")
+    minmass: float = param(300.0, "DN", "least integrated brightness of a feature after the bandpass")
+    max_speed_px_s: float = param(1000.0, "px/s", "fastest particle linked: search range = this / frame rate")
+    memory_frames: int = param(3, "frames", "frames a particle may go undetected and keep its trajectory")
+    min_frames: int = param(3, "frames", "shortest trajectory kept (shorter ones are dropped as stubs)")
+
+    def __post_init__(self) -> None:
+        check_fields(self, positive=("max_speed_px_s",), non_negative=("minmass", "memory_frames"))
+        check_fields(self, at_least_one=("min_frames",))
+        if self.diameter_px < 3 or self.diameter_px % 2 == 0:
+            raise ValueError(f"diameter_px must be an odd integer >= 3; got {self.diameter_px!r}")
+
+
+def _velocities(t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """dx/dt along one trajectory: central differences inside, one-sided at the ends, 0 alone."""
+    return np.gradient(x, t) if len(t) > 1 else np.zeros(len(t))
+
+
+class TrackpyPipeline(Pipeline):
+    """trackpy (locate, link) on the camera frames: the conventional-PTV reference."""
+
+    name = "trackpy"
+    description = "frame-based PTV: trackpy locate + link on the camera frames (extra [ptv])"
+    Params = TrackpyParams
+    inputs: ClassVar[tuple[str, ...]] = ("camera",)
+
+    @classmethod
+    def unavailable_reason(cls) -> str | None:
+        if importlib.util.find_spec("trackpy") is None:
+            return f"needs trackpy (the 'ptv' extra), not installed; install it with: {INSTALL_PTV}"
+        return None
+
+    def features(self, sequence: SequenceInput) -> pd.DataFrame:
+        """trackpy's features of every camera frame: x, y (px), mass (DN), frame (index).
+
+        trackpy keeps a feature when its mass exceeds ``minmass`` after every other step, so the
+        features at a higher minmass are exactly these with ``mass > minmass`` (what a sweep over
+        minmass uses: ``benchmarks/choose_trackpy.py``)."""
+        import trackpy
+
+        p = self.params
+        found = [pd.DataFrame({"x": [], "y": [], "mass": [], "frame": np.empty(0, np.int64)})]
+        n = sequence.n_camera_frames
+        for start in range(0, n, BLOCK_FRAMES):
+            block = sequence.camera_frames(start, min(n, start + BLOCK_FRAMES)).astype(np.float64)
+            for k, frame in enumerate(block):
+                spots = trackpy.locate(frame, p.diameter_px, minmass=p.minmass)
+                if len(spots):
+                    found.append(spots[["x", "y", "mass"]].assign(frame=start + k))
+        return pd.concat(found, ignore_index=True)
+
+    def link(self, features: pd.DataFrame, t_us: np.ndarray, rate_hz: float) -> pd.DataFrame:
+        """Tracks (`TRACK_COLUMNS`) from ``features`` (`features`' columns) of frames stamped
+        ``t_us`` (mid-exposure, us) at ``rate_hz``."""
+        import trackpy
+
+        p = self.params
+        features = features[features["mass"] > p.minmass]
+        if features.empty:
+            return empty_table(TRACK_COLUMNS)
+        linked = trackpy.link(
+            features.reset_index(drop=True), p.max_speed_px_s / rate_hz, memory=p.memory_frames
+        )
+        linked = trackpy.filter_stubs(linked, p.min_frames).reset_index(drop=True)
+        if linked.empty:
+            return empty_table(TRACK_COLUMNS)
+        linked = linked.assign(t=t_us[linked["frame"].to_numpy()] * 1e-6)
+        linked = linked.sort_values(["particle", "t"], kind="stable")
+        parts = []
+        for particle, path in linked.groupby("particle", sort=True):
+            t, x, y = (path[c].to_numpy(np.float64) for c in ("t", "x", "y"))
+            parts.append(
+                pd.DataFrame(
+                    {
+                        "track_id": int(particle),
+                        "t": t,
+                        "x": x,
+                        "y": y,
+                        "u": _velocities(t, x),
+                        "v": _velocities(t, y),
+                    }
+                )
+            )
+        return pd.concat(parts, ignore_index=True).astype({"track_id": np.int64})
+
+    def _run(self, sequence: SequenceInput) -> pd.DataFrame:
+        from stella_bench.errors import MissingExtraError
+
+        reason = self.unavailable_reason()
+        if reason:
+            raise MissingExtraError(f"pipeline 'trackpy' {reason}")
+        with quiet_trackpy():
+            return self._track(sequence)
+
+    def _track(self, sequence: SequenceInput) -> pd.DataFrame:
+        return self.link(self.features(sequence), sequence.camera_t_us(), frame_rate_hz(sequence))
+
+
+def frame_rate_hz(sequence: SequenceInput) -> float:
+    """The camera's frame rate: as recorded, else from the median frame period."""
+    rate_hz = float(sequence.camera_attrs.get("rate_hz") or 0.0)
+    t_us = sequence.camera_t_us()
+    if rate_hz <= 0:
+        rate_hz = 1e6 / float(np.median(np.diff(t_us))) if len(t_us) > 1 else 1.0
+    return rate_hz
+
+
+@contextlib.contextmanager
+def quiet_trackpy() -> Iterator[None]:
+    """trackpy without its log lines and warnings: what it says is not the user's to act on ("no
+    maxima survived" on a frame without particles, deprecations of the pandas API it calls)."""
+    import trackpy
+
+    trackpy.quiet()
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", module=r"trackpy(\.|$)")
+        warnings.filterwarnings("ignore", "No maxima survived", UserWarning)
+        yield
