@@ -25,7 +25,7 @@ from stella_bench.data._npz import save_npz
 from stella_bench.data.dataset import open_dataset
 from stella_bench.data.schema import validate_clusters, validate_tracks
 from stella_bench.data.sequence import flat_params
-from stella_bench.errors import InvalidOutputError
+from stella_bench.errors import DataFileError, InvalidOutputError
 from stella_bench.grid.plugin_spec import PluginSpec
 from stella_bench.grid.plugins import Detector, Pipeline, SequenceInput, Tracker, checked_output
 from stella_bench.grid.results import (
@@ -303,6 +303,7 @@ def _pipeline_record(task: PipelineTask) -> dict[str, Any]:
         "pipeline": task.pipeline.to_dict(),
         "detector_label": task.pipeline.label,
         "tracker_label": PIPELINE,
+        "input": input_label(task.pipeline.inputs, {}),  # the camera's settings once it is read
         "scoring": task.scoring,
         "version": __version__,
     }
@@ -335,7 +336,7 @@ def _run_pipeline(task: PipelineTask) -> dict[str, Any]:
             sequence = SequenceInput.from_file(task.sequence, seq)
             stage = "loading"
             pipeline = task.pipeline.instantiate()
-            inputs = getattr(pipeline, "inputs", ("events",))
+            inputs = task.pipeline.inputs
             record["input"] = input_label(inputs, sequence.camera_attrs)
             stage = PIPELINE
             with _Stage() as timing:
@@ -351,6 +352,9 @@ def _run_pipeline(task: PipelineTask) -> dict[str, Any]:
         record["timing"]["scoring"] = timing.summary(len(tracks), "track_rows")
         record.update(status="ok", metrics=scores.metrics, n_track_rows=len(tracks))
     except Exception as exc:
+        # The sequence file failing while the pipeline reads it is a fault of the data, not of the
+        # pipeline: `run` reports it and exits non-zero.
+        stage = DATA_STAGE if isinstance(exc, DataFileError) else stage
         record.update(status=_status_of(exc), error=_error(exc, stage))
         scores = None
     _write_cell(task, record, tracks, scores)
