@@ -5,8 +5,9 @@
 eq. 2's z term over the 12 px periodic z domain (README, "Calibrating abc"). ``abc-literal`` keeps
 the paper's printed lambda_z = 0.3 +- 56e-6 px, a stress case whose in-plane velocity swings by +-A
 at 20-100 Hz. ``abc-analytic`` is ``abc`` through the exact sub-stepped route; ``abc-ci`` the same
-physics at a size that takes seconds; ``disc`` and ``disc-ci`` the rotating disc
-(``generators/disc.py``).
+physics at a size that takes seconds; ``abc-camera`` the calibrated physics (0.5 s sequences) with
+the paper's high-speed camera recording the same scene (`generators/camera.py`), for event-based
+against frame-based PTV; ``disc`` and ``disc-ci`` the rotating disc (``generators/disc.py``).
 """
 
 from __future__ import annotations
@@ -101,6 +102,18 @@ PRESETS: dict[str, Preset] = {
             {**_ABC, "route": "analytic"},
         ),
         Preset("abc-ci", "abc physics at 256 x 192 px, ~30 particles, 0.25 s: seconds to make", 3, _CI),
+        Preset(
+            "abc-camera",
+            "abc (calibrated) with the paper's high-speed camera beside the event sensor (700 Hz, 79.6 us; "
+            "--set camera=paper-129 for 129 Hz, 325 us), 0.5 s: event pipelines against frame-based PTV",
+            6,
+            {**_ABC, "duration_s": 0.5, "camera": "paper-700"},
+            split_shares=(
+                0.0,
+                1 / 3,
+                2 / 3,
+            ),  # a comparison benchmark: val to choose settings, test to compare
+        ),
         Preset(
             "disc",
             "the rotating disc: patterns PI1..PI4 x rates 2.5..49.5 Hz, each over one rotation or more",
