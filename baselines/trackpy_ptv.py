@@ -11,8 +11,12 @@ trajectory (central inside, one-sided at the ends), since trackpy gives none.
 The search range is given as a speed, ``max_speed_px_s``, and turned into pixels per frame with
 the camera's frame rate, so one setting serves 129 Hz and 700 Hz alike.
 
-Defaults were chosen on the val split of ``abc-camera`` at both paper settings
-(``benchmarks/choose_trackpy.py``); they were never looked at on a test split.
+The defaults were chosen on the val split of ``abc-camera`` at both paper settings (2 sequences
+each, ``benchmarks/choose_trackpy.py``: the best mean HOTA of a three-stage search over diameter,
+minmass, memory, stub length and speed); no test split was looked at. Val HOTA at them: 0.831 at
+700 Hz / 79.6 us, 0.825 at 129 Hz / 325 us. The speed matters most: at 1000 px/s the gate cut
+the fastest abc particles (up to 1,370 px/s) into stubs (val HOTA 0.728 and 0.772). On another
+data set (other speeds, seeding, optics or camera) choose them again.
 """
 
 from __future__ import annotations
@@ -40,11 +44,11 @@ BLOCK_FRAMES = 64
 
 @dataclass(frozen=True)
 class TrackpyParams:
-    diameter_px: int = param(5, "px", "feature diameter trackpy looks for (odd; about 4 sigma of a spot)")
-    minmass: float = param(300.0, "DN", "least integrated brightness of a feature after the bandpass")
-    max_speed_px_s: float = param(1000.0, "px/s", "fastest particle linked: search range = this / frame rate")
-    memory_frames: int = param(3, "frames", "frames a particle may go undetected and keep its trajectory")
-    min_frames: int = param(3, "frames", "shortest trajectory kept (shorter ones are dropped as stubs)")
+    diameter_px: int = param(7, "px", "feature diameter trackpy looks for (odd)")
+    minmass: float = param(100.0, "DN", "least integrated brightness of a feature after the bandpass")
+    max_speed_px_s: float = param(2000.0, "px/s", "fastest particle linked: search range = this / frame rate")
+    memory_frames: int = param(1, "frames", "frames a particle may go undetected and keep its trajectory")
+    min_frames: int = param(5, "frames", "shortest trajectory kept (shorter ones are dropped as stubs)")
 
     def __post_init__(self) -> None:
         check_fields(self, positive=("max_speed_px_s",), non_negative=("minmass", "memory_frames"))
