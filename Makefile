@@ -15,8 +15,9 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@
 
+# One pytest worker per CPU (pytest-xdist): the suite takes about 6 min on 2 cores, 9 on one.
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto
 
 # The learned detectors' extra `ai` on PyTorch's CPU build (on Linux a plain `pip install torch`
 # takes a CUDA build of several GB). TORCH names what pip installs first: this project's machines
@@ -33,8 +34,9 @@ $(AI_STAMP): pyproject.toml | $(BIN)/python
 demo: $(STAMP)
 	$(BIN)/stella-bench demo --out demo-output
 
-# The CI leaderboard: abc-ci (seed 0), every registered pair, all three sequences, written to
-# leaderboards/ci/. (No abc-ci sequence is in the learned detectors' training data: their weights
+# The CI leaderboard: abc-ci (seed 0) with the paper's 700 Hz camera beside the event sensor (the
+# camera draws from its own random stream: the events are those of plain abc-ci), every registered
+# pair and pipeline (trackpy on the camera frames), all three sequences, written to leaderboards/ci/. (No abc-ci sequence is in the learned detectors' training data: their weights
 # come from abc's train split, another preset.) Every metric must equal the committed
 # leaderboard.csv (timings excepted; the learned detectors' rows within a relative 1e-3, as their
 # convolutions round differently on another CPU); a change that moves a score fails here until the
@@ -44,7 +46,7 @@ ci-leaderboard: $(STAMP)
 	rm -rf $(CI_OUT)
 	mkdir -p $(CI_OUT)
 	cp leaderboards/ci/leaderboard.csv $(CI_OUT)/committed.csv
-	$(BIN)/stella-bench generate abc-ci --out $(CI_OUT)/abc-ci --seed 0
+	$(BIN)/stella-bench generate abc-ci --out $(CI_OUT)/abc-ci --seed 0 --set camera=paper-700
 	$(BIN)/stella-bench run $(CI_OUT)/abc-ci --out $(CI_OUT)/results --split all
 	$(BIN)/stella-bench leaderboard $(CI_OUT)/results --out leaderboards/ci --split all --check $(CI_OUT)/committed.csv
 

@@ -268,10 +268,20 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     dataset, results, board = out / "abc-ci", out / "results", out / "leaderboard"
-    generate_dataset("abc-ci", dataset, seed=DEMO_SEED, workers=args.workers or 1, progress=True)
+    # The CI leaderboard's data: abc-ci with the paper's 700 Hz camera, so that the frame-based
+    # reference (trackpy) stands beside the event pipelines.
+    generate_dataset(
+        "abc-ci",
+        dataset,
+        seed=DEMO_SEED,
+        workers=args.workers or 1,
+        overrides={"camera": "paper-700"},
+        progress=True,
+    )
     detectors = resolve_names("detector", "all", {})
     trackers = resolve_names("tracker", "all", {})
-    plan = plan_grid(dataset, results, detectors, trackers, split="all")
+    pipelines = resolve_names("pipeline", "all", {})
+    plan = plan_grid(dataset, results, detectors, trackers, pipelines=pipelines, split="all")
     statuses = run_grid(plan, workers=args.workers, timeout_s=600.0, progress=True)
     paths = write_leaderboard(results, board, split="all", sort=DEFAULT_SORT)
     print(Path(paths["md"]).read_text(), end="")
@@ -386,7 +396,10 @@ def add_grid_commands(sub) -> None:
     p.set_defaults(func=_cmd_submit)
 
     p = sub.add_parser(
-        "demo", help="generate abc-ci, run every pair, write and print the leaderboard", formatter_class=fmt
+        "demo",
+        help="generate abc-ci (with the 700 Hz camera), run every pair and pipeline, write and print the "
+        "leaderboard",
+        formatter_class=fmt,
     )
     p.add_argument("--out", default="demo-output", help="folder for the data set, results and leaderboard")
     p.add_argument("--workers", type=int, help="worker processes (default: the CPU count)")

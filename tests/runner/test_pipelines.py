@@ -5,9 +5,11 @@ cannot feed is refused in one line, and a failing or invalid one is recorded, ne
 from __future__ import annotations
 
 import math
+from dataclasses import asdict
 
 import pytest
 import scenes
+from stella_bench.baselines.trackpy_ptv import TrackpyPipeline
 from stella_bench.generators.dataset_gen import generate_dataset
 
 from stella_bench.cli import main
@@ -59,7 +61,8 @@ def test_a_pipeline_is_a_row_beside_the_pairs_saying_what_it_read(camera_dataset
     assert math.isnan(table.at[("trackpy", "pipeline"), "detect_s_per_mevent"])
     assert table.at[("dbscan", "kalman"), "detect_s_per_mevent"] > 0
     record = read_json(next((tmp_path / "r" / "cells").glob("*/trackpy+pipeline-*/cell.json")))
-    assert record["kind"] == "pipeline" and record["pipeline"]["params"]["diameter_px"] == 5
+    # The effective parameters, defaults included, are what the cell's identity is made of.
+    assert record["kind"] == "pipeline" and record["pipeline"]["params"] == asdict(TrackpyPipeline().params)
     assert record["timing"]["pipeline"]["frames_in"] == 42  # 60 ms at 700 Hz, 79.6 us exposures
 
 
