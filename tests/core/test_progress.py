@@ -23,3 +23,18 @@ def test_a_task_shorter_than_the_interval_prints_nothing_and_hidden_prints_nothi
     for _ in progress_bar(range(3), progress=False, desc="work"):
         pass
     assert capsys.readouterr().err == ""
+
+
+def test_a_long_step_without_updates_still_prints_a_line_every_interval(capsys, monkeypatch):
+    import threading
+    import time
+
+    monkeypatch.setattr(_progress, "LOG_INTERVAL_S", 0.2)
+    with progress_bar(total=2, progress=True, desc="slow", unit="cell") as bar:
+        time.sleep(0.9)  # one step that takes four intervals: no update, so tqdm itself draws nothing
+        bar.update(2)
+    lines = capsys.readouterr().err.splitlines()
+    waiting = [line for line in lines if "0/2" in line]
+    assert len(waiting) >= 2, lines  # the heartbeat's lines, the same count with a later time
+    assert sum("2/2" in line for line in lines) == 1
+    assert not [t for t in threading.enumerate() if t.name == "progress-heartbeat"]  # stopped on close
