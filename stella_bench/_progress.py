@@ -13,6 +13,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+import weakref
 from typing import Any
 
 from tqdm.auto import tqdm
@@ -59,12 +60,14 @@ class _LogBar(tqdm):
         self._beat_stop = threading.Event()
         self._beat = None
         if self.delay > 0 and not self.disable:
-            self._beat = threading.Thread(target=self._heartbeat, name="progress-heartbeat", daemon=True)
+            # The thread holds the bar weakly: a bar its caller never closed is still collected
+            # (tqdm then closes it), rather than kept alive by its own heartbeat and left in tqdm's
+            # list of open bars, which would push every later bar down a line.
+            args = (weakref.ref(self), self._beat_stop, self.delay)
+            self._beat = threading.Thread(
+                target=_heartbeat, args=args, name="progress-heartbeat", daemon=True
+            )
             self._beat.start()
-
-    def _heartbeat(self) -> None:
-        while not self._beat_stop.wait(self.delay):
-            self.refresh()
 
     def close(self) -> None:
         stop = getattr(self, "_beat_stop", None)  # tqdm's __del__ may close a bar __init__ left half-made
@@ -80,6 +83,16 @@ class _LogBar(tqdm):
         if started is not None and self._time() - started < self.delay:
             return None
         return super().refresh(nolock=nolock, lock_args=lock_args)
+
+
+def _heartbeat(bar_ref: weakref.ref, stop: threading.Event, interval_s: float) -> None:
+    """Redraw the bar every ``interval_s`` until it is closed or collected."""
+    while not stop.wait(interval_s):
+        bar = bar_ref()
+        if bar is None or bar.disable:
+            return
+        bar.refresh()
+        del bar  # no reference held while waiting
 
 
 def progress_bar(iterable: Any = None, *, progress: bool = True, **kwargs: Any) -> tqdm:

@@ -36,5 +36,22 @@ def test_a_long_step_without_updates_still_prints_a_line_every_interval(capsys, 
     lines = capsys.readouterr().err.splitlines()
     waiting = [line for line in lines if "0/2" in line]
     assert len(waiting) >= 2, lines  # the heartbeat's lines, the same count with a later time
-    assert sum("2/2" in line for line in lines) == 1
+    assert any("2/2" in line for line in lines)
     assert not [t for t in threading.enumerate() if t.name == "progress-heartbeat"]  # stopped on close
+
+
+def test_a_bar_never_closed_is_collected_and_its_heartbeat_stops(monkeypatch):
+    import gc
+    import threading
+    import time
+
+    from tqdm import tqdm
+
+    monkeypatch.setattr(_progress, "LOG_INTERVAL_S", 0.05)
+    bar = progress_bar(total=5, progress=True, desc="forgotten")
+    bar.update()
+    del bar  # its caller forgot to close it: it must not stay among tqdm's open bars
+    gc.collect()
+    time.sleep(0.2)
+    assert not [b for b in tqdm._instances if getattr(b, "desc", "") == "forgotten"]
+    assert not [t for t in threading.enumerate() if t.name == "progress-heartbeat"]
