@@ -129,6 +129,14 @@ def _readout_text(s: dict[str, Any]) -> str:
     return f"{ratio:.3f} unique timestamps per event and row: {verdict}{lost}"
 
 
+def _camera_text(s: dict[str, Any]) -> str:
+    camera = s.get("camera")
+    if not s.get("n_camera_frames") or not camera:
+        return "none"
+    settings = f"{camera.get('rate_hz', 0):g} Hz, {camera.get('exposure_us', 0):g} us exposure"
+    return f"{s['n_camera_frames']:,} ({settings}, {camera.get('bits', '?')} bit)"
+
+
 def _print_sequence(s: dict[str, Any], indent: str = "") -> None:
     gt = "none"
     if s["n_gt_tracks"] is not None:
@@ -142,6 +150,7 @@ def _print_sequence(s: dict[str, Any], indent: str = "") -> None:
         ("event rate", f"{s['event_rate_hz']:,.0f} events/s"),
         ("ground truth", gt),
         ("frames", f"{s['n_frames']:,}" if s["n_frames"] else "none"),
+        ("camera frames", _camera_text(s)),
         ("file size", _si(s["file_size_bytes"], "B")),
     ]
     rows += [

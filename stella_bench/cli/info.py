@@ -34,6 +34,8 @@ def sequence_summary(seq: SequenceFile, *, check: bool = False) -> dict[str, Any
         "n_off": seq.n_events - n_on,
         "event_rate_hz": seq.n_events / seq.duration_s,
         "n_frames": seq.n_frames,
+        "n_camera_frames": seq.n_camera_frames,
+        "camera": seq.camera_attrs or None,  # rate_hz, exposure_us, bits of a camera recording
         "file_size_bytes": os.path.getsize(seq.path),
     }
     gt = seq.ground_truth(columns=["track_id", "visible"]) if seq.has_ground_truth else None

@@ -98,3 +98,15 @@ def test_a_generated_sequence_stores_the_camera_frames(tmp_path):
         assert seq.camera_attrs == {"rate_hz": 129.0, "exposure_us": 325.0, "bits": 12}
         assert seq.params["camera"] == "highspeed" and seq.params["camera_exposure_us"] == 325.0
         assert seq.camera_frames(2, 4).shape == (2, 64, 96)
+
+
+def test_info_names_the_camera_recording(tmp_path, capsys):
+    from stella_bench.generators.dataset_gen import generate_dataset
+
+    from stella_bench.cli import main
+
+    overrides = {**TINY, "camera": "paper-700"}
+    generate_dataset("abc-ci", tmp_path / "d", seed=3, n_sequences=1, overrides=overrides, progress=False)
+    assert main(["info", str(tmp_path / "d" / "seq_000.h5")]) == 0
+    # 700 Hz, 79.6 us, 60 ms: frames k = 0 .. 41 (the last exposure ends at 41 / 700 s + 79.6 us).
+    assert "camera frames     42 (700 Hz, 79.6 us exposure, 12 bit)" in capsys.readouterr().out
