@@ -6,7 +6,8 @@ particles of each frame with trackpy's Crocker-Grier locator (bandpass, local ma
 brightness ``mass`` above ``minmass``, sub-pixel centroid), links them frame to frame within a
 search range and keeps trajectories of at least ``min_frames`` frames. Each sample is stamped with
 its frame's mid-exposure time; velocities are finite differences of the positions along each
-trajectory (central inside, one-sided at the ends), since trackpy gives none.
+trajectory (`finite_difference_velocity`: central inside, one-sided at the ends), since trackpy
+gives none.
 
 The search range is given as a speed, ``max_speed_px_s``, and turned into pixels per frame with
 the camera's frame rate, so one setting serves 129 Hz and 700 Hz alike.
@@ -32,6 +33,7 @@ import numpy as np
 import pandas as pd
 
 from stella_bench.data.schema import TRACK_COLUMNS, empty_table
+from stella_bench.data.track_files import finite_difference_velocity
 from stella_bench.grid.plugins import Pipeline, SequenceInput, check_fields, param
 
 __all__ = ["TrackpyParams", "TrackpyPipeline", "frame_rate_hz", "quiet_trackpy"]
@@ -55,11 +57,6 @@ class TrackpyParams:
         check_fields(self, at_least_one=("min_frames",))
         if self.diameter_px < 3 or self.diameter_px % 2 == 0:
             raise ValueError(f"diameter_px must be an odd integer >= 3; got {self.diameter_px!r}")
-
-
-def _velocities(t: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """dx/dt along one trajectory: central differences inside, one-sided at the ends, 0 alone."""
-    return np.gradient(x, t) if len(t) > 1 else np.zeros(len(t))
 
 
 class TrackpyPipeline(Pipeline):
@@ -110,24 +107,15 @@ class TrackpyPipeline(Pipeline):
         linked = trackpy.filter_stubs(linked, p.min_frames).reset_index(drop=True)
         if linked.empty:
             return empty_table(TRACK_COLUMNS)
-        linked = linked.assign(t=t_us[linked["frame"].to_numpy()] * 1e-6)
-        linked = linked.sort_values(["particle", "t"], kind="stable")
-        parts = []
-        for particle, path in linked.groupby("particle", sort=True):
-            t, x, y = (path[c].to_numpy(np.float64) for c in ("t", "x", "y"))
-            parts.append(
-                pd.DataFrame(
-                    {
-                        "track_id": int(particle),
-                        "t": t,
-                        "x": x,
-                        "y": y,
-                        "u": _velocities(t, x),
-                        "v": _velocities(t, y),
-                    }
-                )
-            )
-        return pd.concat(parts, ignore_index=True).astype({"track_id": np.int64})
+        tracks = pd.DataFrame(
+            {
+                "track_id": linked["particle"].to_numpy(np.int64),
+                "t": t_us[linked["frame"].to_numpy()] * 1e-6,
+                "x": linked["x"].to_numpy(np.float64),
+                "y": linked["y"].to_numpy(np.float64),
+            }
+        )
+        return finite_difference_velocity(tracks)
 
     def _run(self, sequence: SequenceInput) -> pd.DataFrame:
         from stella_bench.errors import MissingExtraError

@@ -39,6 +39,7 @@ __all__ = [
     "TRACK_SUFFIXES",
     "TrackExtentWarning",
     "TrackFile",
+    "finite_difference_velocity",
     "read_tracks",
     "track_extent_problems",
     "warn_on_extent",
@@ -131,7 +132,10 @@ def _read_stella_npz(path: Path) -> pd.DataFrame:
     )
 
 
-def _finite_difference_velocity(df: pd.DataFrame) -> pd.DataFrame:
+def finite_difference_velocity(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` (track_id, t in s, x, y in px) sorted by (track_id, t), with u, v (px/s): finite
+    differences of the positions along each track, central inside, one-sided at its ends, 0 for a
+    single-sample track (for trackers that give positions only: trackpy)."""
     df = df.sort_values(["track_id", "t"], kind="stable").reset_index(drop=True)
     u, v = np.zeros(len(df)), np.zeros(len(df))
     bounds = np.flatnonzero(np.diff(df["track_id"].to_numpy())) + 1
@@ -148,7 +152,7 @@ def _read_trackpy(path: Path, fps: float) -> pd.DataFrame:
     _require(path, raw.columns, ["frame", "x", "y", "particle"], "trackpy-csv")
     df = pd.DataFrame({"track_id": raw["particle"], "t": raw["frame"] / fps, "x": raw["x"], "y": raw["y"]})
     df = df[np.isfinite(df[["t", "x", "y"]].to_numpy(float)).all(axis=1)]
-    return _finite_difference_velocity(df)
+    return finite_difference_velocity(df)
 
 
 def _reason(exc: BaseException) -> str:
