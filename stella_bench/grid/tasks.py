@@ -250,6 +250,14 @@ def _rotation_rate_hz(attrs: dict[str, Any]) -> float | None:
     return float(fitted["rate_hz"]) if isinstance(fitted, dict) else None
 
 
+def _truth(seq, record: dict[str, Any]) -> tuple[Any, Any]:
+    """What scoring a cell needs from its open sequence, the ground truth and |U^| (px/s); the
+    sequence's rotation rate (a disc) and duration (s) go into the cell's record."""
+    record["disc_rate_hz"] = _rotation_rate_hz(seq.attrs)
+    record["duration_s"] = seq.duration_s
+    return seq.ground_truth(), seq.attrs.get("peak_velocity_px_s")
+
+
 def _run_cell(task: TrackTask) -> dict[str, Any]:
     record = _cell_record(task)
     detection = read_json(Path(task.detection_path) / DETECTION_FILE)
@@ -269,10 +277,7 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
             dataset = open_dataset(task.dataset_dir)
             with dataset.open(task.sequence) as seq:
                 events = seq.events()
-                gt = seq.ground_truth()
-                peak = seq.attrs.get("peak_velocity_px_s")
-                record["disc_rate_hz"] = _rotation_rate_hz(seq.attrs)
-                record["duration_s"] = seq.duration_s
+                gt, peak = _truth(seq, record)
             stage = "loading"
             tracker = task.tracker.instantiate()
             stage = "tracking"
@@ -329,10 +334,7 @@ def _run_pipeline(task: PipelineTask) -> dict[str, Any]:
     try:
         dataset = open_dataset(task.dataset_dir)
         with dataset.open(task.sequence) as seq:
-            gt = seq.ground_truth()
-            peak = seq.attrs.get("peak_velocity_px_s")
-            record["disc_rate_hz"] = _rotation_rate_hz(seq.attrs)
-            record["duration_s"] = seq.duration_s
+            gt, peak = _truth(seq, record)
             sequence = SequenceInput.from_file(task.sequence, seq)
             stage = "loading"
             pipeline = task.pipeline.instantiate()
