@@ -19,12 +19,13 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+import stella_bench  # noqa: F401 (registers the HDF5 filters the sequence files use)
 from stella_bench.data.sequence import flat_params
 
 
 def _arrays(handle: h5py.File) -> dict[str, np.ndarray]:
     out = {}
-    for group in ("events", "ground_truth", "frames"):
+    for group in ("events", "ground_truth", "frames", "camera"):
         if group not in handle:
             continue
         node = handle[group]

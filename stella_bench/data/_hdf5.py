@@ -1,7 +1,19 @@
-"""HDF5 storage shared by the file formats: chunked, gzip-compressed columns and long-form tables.
+"""HDF5 storage shared by the file formats: chunked, compressed columns and long-form tables.
 
 A table is a group with one 1-D dataset per column and a ``columns`` attribute (JSON list) that
-keeps the column order (HDF5 lists members alphabetically). Any HDF5 tool reads it, no plugin.
+keeps the column order (HDF5 lists members alphabetically).
+
+Two codecs, each with HDF5's byte shuffle in front:
+
+- `COMPRESSION`, gzip level 4: the interchange files (event files, track files) that any HDF5
+  tool reads without a plugin;
+- `SEQUENCE_COMPRESSION`, Zstandard level 1 (HDF5 filter 32015, from ``hdf5plugin``): the data
+  sets' sequence files. A full ``abc`` sequence holds ~750 MB of mostly float64 columns whose
+  mantissas do not compress; gzip spent 15 s of a 56 s generation on them, Zstandard 1.5 s for
+  a file 4 % larger, and it decompresses 2-3 x faster (benchmarks/README.md). Reading them needs
+  the filter: ``import hdf5plugin`` before h5py opens a file (this module does), or
+  ``HDF5_PLUGIN_PATH=$(python -c "import hdf5plugin; print(hdf5plugin.PLUGIN_PATH)")`` for
+  h5dump, MATLAB and other HDF5 tools.
 """
 
 from __future__ import annotations
@@ -10,11 +22,13 @@ import json
 from typing import Any
 
 import h5py
+import hdf5plugin
 import numpy as np
 import pandas as pd
 
 __all__ = [
     "COMPRESSION",
+    "SEQUENCE_COMPRESSION",
     "check_table_columns",
     "create_file",
     "read_table",
@@ -24,6 +38,7 @@ __all__ = [
 ]
 
 COMPRESSION: dict[str, Any] = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+SEQUENCE_COMPRESSION: dict[str, Any] = {**hdf5plugin.Zstd(clevel=1), "shuffle": True}
 TABLE_CHUNK = 1 << 14  # rows per chunk of a table column
 
 
@@ -37,10 +52,12 @@ def create_file(path) -> h5py.File:
     return h5py.File(path, "w", rdcc_nbytes=0)
 
 
-def write_column(group: h5py.Group, name: str, data: np.ndarray, chunk: int) -> None:
+def write_column(
+    group: h5py.Group, name: str, data: np.ndarray, chunk: int, compression: dict = COMPRESSION
+) -> None:
     """A resizable, chunked, compressed 1-D dataset (an empty one is valid too)."""
     chunks = (max(1, min(len(data), chunk)),)
-    group.create_dataset(name, data=data, chunks=chunks, maxshape=(None,), **COMPRESSION)
+    group.create_dataset(name, data=data, chunks=chunks, maxshape=(None,), **compression)
 
 
 def check_table_columns(table: pd.DataFrame, label: str) -> None:
@@ -54,12 +71,12 @@ def check_table_columns(table: pd.DataFrame, label: str) -> None:
             raise ValueError(f"{label}.{name} must be numeric or bool to be stored; got dtype {dtype}")
 
 
-def write_table(parent: h5py.Group, name: str, table: pd.DataFrame) -> None:
+def write_table(parent: h5py.Group, name: str, table: pd.DataFrame, compression: dict = COMPRESSION) -> None:
     """Store ``table`` as the group ``parent[name]`` (columns checked with `check_table_columns`)."""
     group = parent.create_group(name)
     group.attrs["columns"] = json.dumps(list(table.columns))
     for column in table.columns:
-        write_column(group, column, table[column].to_numpy(), TABLE_CHUNK)
+        write_column(group, column, table[column].to_numpy(), TABLE_CHUNK, compression)
 
 
 def table_columns(group: h5py.Group) -> list[str]:

@@ -21,9 +21,12 @@ Minor version 1 stores a generated sequence's ``params`` by component:
 ``format_minor_version`` (minor 0) hold one flat dict of every parameter. `flat_params` reads
 either as one flat dict (``scene`` -> its name, then every parameter by its name).
 
-Every column is chunked and gzip-compressed (readable by any HDF5 tool, no plugin), so a time
-window is read by decompressing only the chunks it touches. Files are written to a temporary name
-and renamed into place, so an interrupted write never leaves a file that looks complete.
+Every column is chunked and compressed with Zstandard behind HDF5's shuffle (filter 32015: h5py
+reads it once ``hdf5plugin`` is imported, which this package does; other HDF5 tools need
+``HDF5_PLUGIN_PATH``, `stella_bench.data._hdf5`), so a time window is read by decompressing only
+the chunks it touches. Files written before 0.3.0 are gzip-compressed and read the same way.
+Files are written to a temporary name and renamed into place, so an interrupted write never
+leaves a file that looks complete.
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ import pandas as pd
 from stella_bench._validation import check_choice, check_positive, first_index
 from stella_bench.data._atomic import atomic_path
 from stella_bench.data._hdf5 import (
-    COMPRESSION,
+    SEQUENCE_COMPRESSION,
     check_table_columns,
     create_file,
     read_table,
@@ -232,19 +235,19 @@ def write_sequence(
             f.attrs[key] = clean_attrs[key]
         group = f.create_group("events")
         for name, data in zip("xytp", (x, y, t, p), strict=True):
-            write_column(group, name, data, _EVENT_CHUNK)
+            write_column(group, name, data, _EVENT_CHUNK, SEQUENCE_COMPRESSION)
         group.create_dataset("ms_to_idx", data=ms_to_idx(t, n_ms))
         f["ms_to_idx"] = group["ms_to_idx"]  # hard link: DSEC readers look for it at the root
         f["t_offset"] = np.int64(0)
         if ground_truth is not None:
-            write_table(f, "ground_truth", ground_truth)
+            write_table(f, "ground_truth", ground_truth, SEQUENCE_COMPRESSION)
         if frames is not None:
-            f.create_dataset("frames", data=frames, chunks=(1, *frames.shape[1:]), **COMPRESSION)
+            f.create_dataset("frames", data=frames, chunks=(1, *frames.shape[1:]), **SEQUENCE_COMPRESSION)
         if camera is not None:
             camera_frames, camera_t_us, camera_attrs = camera
             group = f.create_group("camera")
             chunks = (1, *camera_frames.shape[1:]) if len(camera_frames) else None
-            group.create_dataset("frames", data=camera_frames, chunks=chunks, **COMPRESSION)
+            group.create_dataset("frames", data=camera_frames, chunks=chunks, **SEQUENCE_COMPRESSION)
             group.create_dataset("t_us", data=camera_t_us)
             for key in sorted(camera_attrs):
                 group.attrs[key] = camera_attrs[key]

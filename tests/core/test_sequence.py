@@ -69,11 +69,27 @@ def test_layout_is_dsec_compatible(sequence_path, events):
             and f["events/t"].dtype == np.int64
             and f["events/p"].dtype == np.int8
         )
-        assert f["events/t"].chunks is not None and f["events/t"].compression == "gzip"
+        # Zstandard (HDF5 filter 32015) behind the byte shuffle, chunked (stella_bench.data._hdf5).
+        assert f["events/t"].chunks is not None and f["events/t"].shuffle
+        assert "32015" in f["events/t"]._filters and "32015" in f["ground_truth/x"]._filters
         assert np.array_equal(f["ms_to_idx"][()], f["events/ms_to_idx"][()])  # root copy for DSEC readers
         assert f["t_offset"][()] == 0
         assert f["events/ms_to_idx"].dtype == np.uint64
         assert len(f["events/ms_to_idx"]) == round(DURATION_S * 1000) + 1
+
+
+def test_files_written_with_gzip_before_0_3_read_the_same(tmp_path, events, ground_truth, monkeypatch):
+    import stella_bench.data.sequence as sequence_module
+    from stella_bench.data._hdf5 import COMPRESSION
+
+    zstd = write_sequence(tmp_path / "zstd.h5", events, ground_truth, ATTRS)
+    monkeypatch.setattr(sequence_module, "SEQUENCE_COMPRESSION", COMPRESSION)
+    gzip = write_sequence(tmp_path / "gzip.h5", events, ground_truth, ATTRS)
+    with h5py.File(gzip, "r") as f:
+        assert f["events/t"].compression == "gzip"
+    with open_sequence(zstd) as a, open_sequence(gzip) as b:
+        assert a.events().equals(b.events())
+        assert a.ground_truth().equals(b.ground_truth())
 
 
 @settings(max_examples=50, deadline=None)
