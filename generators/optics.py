@@ -43,6 +43,10 @@ def spot_profile(d: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     return 0.5 * (erf((d + 0.5) / s) - erf((d - 0.5) / s))
 
 
-def centred_peak_pixel(peak: np.ndarray, sigma: np.ndarray) -> np.ndarray:
-    """Irradiance of the brightest pixel of a spot centred on a pixel (DN)."""
-    return peak * 2 * np.pi * sigma**2 * spot_profile(np.zeros_like(sigma), sigma) ** 2
+def centred_peak_pixel(peak: np.ndarray, sigma: np.ndarray, profile0: np.ndarray | None = None) -> np.ndarray:
+    """Irradiance of the brightest pixel of a spot centred on a pixel (DN).
+
+    ``profile0``: ``spot_profile(0, sigma)`` when the caller has it (the same values)."""
+    if profile0 is None:
+        profile0 = spot_profile(np.zeros_like(sigma), sigma)
+    return peak * 2 * np.pi * sigma**2 * profile0**2

@@ -25,8 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from ._sort import counting_argsort
 from .flow import AbcFlow
-from .optics import centred_peak_pixel, light_sheet, particle_sigma_px
+from .optics import centred_peak_pixel, light_sheet, particle_sigma_px, spot_profile
 from .params import Param
 from .stages import SceneStage
 
@@ -122,17 +123,23 @@ class Scene:
         ``can_fire`` (the sensor's rule, `SensorStage.can_fire`) maps each sample's brightest-pixel
         irradiance above the background (DN) to the ``visible`` flag."""
         n_s, n_p = self.track.shape
-        # Track by track in time order: one integer key (track ids and sample indices are bounded).
-        order = np.argsort(self.track.ravel() * n_s + np.repeat(np.arange(n_s), n_p), kind="stable")
-        x, y, z = (self.pos[:, :, i].ravel()[order] for i in range(3))
+        # Track by track in time order. The samples lie in time order in the (sample, particle)
+        # array, so a stable sort by track id alone gives (track_id, t); counting sort, as ids
+        # are small integers.
+        order = counting_argsort(self.track.ravel(), int(self.track.max()) + 1)
+        particle = order % n_p
+        rows = self.pos.reshape(n_s * n_p, 3)  # a view: no copy of the positions
+        x, y, z = (rows[order, i] for i in range(3))
         u, v, w = self.flow.velocity(x, y, z)
-        sigma = np.tile(self.sigma_px, n_s)[order]
+        sigma = self.sigma_px[particle]
         peak = self.peak(z, params)
-        visible = can_fire(centred_peak_pixel(peak, sigma))
+        # The centred spot's profile depends on sigma alone: per particle, not per sample (erf).
+        profile0 = spot_profile(np.zeros(n_p), self.sigma_px)[particle]
+        visible = can_fire(centred_peak_pixel(peak, sigma, profile0))
         return pd.DataFrame(
             {
                 "track_id": self.track.ravel()[order],
-                "t": np.repeat(self.t_s, n_p)[order],
+                "t": self.t_s[order // n_p],
                 "x": x,
                 "y": y,
                 "u": u,
@@ -142,7 +149,8 @@ class Scene:
                 "sigma_px": sigma,
                 "peak": peak,
                 "visible": visible,
-            }
+            },
+            copy=False,  # the columns are new arrays: no copy into pandas blocks (~0.8 s, ~0.5 GB)
         )
 
 
@@ -191,11 +199,10 @@ def simulate_scene(params: dict, rng: np.random.Generator) -> Scene:
     out_pos[0], out_track[0] = pos.T, ids
     for k in range(1, n_samples):
         for _ in range(substeps):
-            pos = flow.rk4_step(pos, h)
+            if not flow.step_in_place(pos, h, lo, lo + size):
+                continue
             left = (pos < lo[:, None]) | (pos >= (lo + size)[:, None])
             moved = left.any(axis=0)
-            if not moved.any():
-                continue
             wrapped = np.mod(pos - lo[:, None], size[:, None])  # periodic re-entry
             wrapped[wrapped >= size[:, None]] = 0.0  # mod of a tiny negative can round up to size
             pos = lo[:, None] + wrapped
