@@ -30,6 +30,7 @@ from numba import njit
 
 from stella_bench.data.events import EventStream
 
+from ._sort import stable_argsort_pair
 from .params import Param
 from .stages import SensorStage
 
@@ -56,6 +57,19 @@ DVS_PARAMS = (
 )
 
 _SETTLED = 1e-6  # |y - L| below this (log units) counts as settled
+#: `PixelArray`'s per-pixel state, one row per pixel: column of each quantity.
+_STATE = {
+    "log": 0,  # current input L = ln(E + dark)
+    "y": 1,  # filtered signal
+    "ref": 2,  # reference level
+    "theta_on": 3,
+    "theta_off": 4,
+    "t_ready": 5,  # us: end of the refractory period
+    "base": 6,  # the reference before any event
+    "n_on": 7,  # ON and OFF event counts (whole numbers)
+    "n_off": 8,
+}
+_LOG, _Y, _REF, _THETA_ON, _THETA_OFF, _T_READY, _BASE, _N_ON, _N_OFF = range(9)
 # A level reached exactly (a signal returning to where it started) must count as crossed, whatever
 # the last bit of the float sums: levels are compared with this slack, in log units.
 _LEVEL_SLACK = 1e-9
@@ -110,68 +124,59 @@ class PixelArray:
     def __init__(self, config: SensorConfig, irradiance0: np.ndarray, rng: np.random.Generator) -> None:
         self.config = config
         n = config.width * config.height
-        self.log = np.log(np.asarray(irradiance0, np.float64) + config.dark_level)  # current input L
-        self.y = self.log.copy()  # filtered signal
-        self.base = self.y.copy()
-        self.ref = self.base.copy()  # always base + n_on theta_on - n_off theta_off, recomputed per event
-        self.n_on = np.zeros(n, np.int64)
-        self.n_off = np.zeros(n, np.int64)
-        self.t_ready = np.full(n, -np.inf)  # us: end of the refractory period
+        # One row per pixel (`_STATE` names the columns), so a pixel's state shares a cache line or
+        # two: the pixel model touches ~10 000 scattered pixels a frame, and ten separate arrays
+        # cost ten cache misses per pixel. The attributes below are column views.
+        self._state = np.empty((n, len(_STATE)))
+        for name, column in _STATE.items():
+            setattr(self, name, self._state[:, column])
+        self.log[:] = np.log(np.asarray(irradiance0, np.float64) + config.dark_level)  # current input L
+        self.y[:] = self.log  # filtered signal
+        self.base[:] = self.y
+        self.ref[:] = self.base  # always base + n_on theta_on - n_off theta_off, recomputed per event
+        self.n_on[:] = 0.0  # event counts (whole numbers, exact in float64)
+        self.n_off[:] = 0.0
+        self.t_ready[:] = -np.inf  # us: end of the refractory period
         # Pixels to process in the next interval even if their input stays: filter still moving, or a
         # crossing waiting for the end of a refractory period.
         self.pending = np.zeros(n, bool)
         if config.mismatch and config.threshold_sigma > 0:
             floor_on, floor_off = 0.1 * config.threshold_on, 0.1 * config.threshold_off
-            self.theta_on = np.maximum(rng.normal(config.threshold_on, config.threshold_sigma, n), floor_on)
-            self.theta_off = np.maximum(
+            self.theta_on[:] = np.maximum(
+                rng.normal(config.threshold_on, config.threshold_sigma, n), floor_on
+            )
+            self.theta_off[:] = np.maximum(
                 rng.normal(config.threshold_off, config.threshold_sigma, n), floor_off
             )
         else:
-            self.theta_on = np.full(n, config.threshold_on)
-            self.theta_off = np.full(n, config.threshold_off)
+            self.theta_on[:] = config.threshold_on
+            self.theta_off[:] = config.threshold_off
         self._events: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
 
     def feed(self, t0_us: float, t1_us: float, idx: np.ndarray, irradiance1: np.ndarray) -> None:
-        """Advance pixels ``idx`` over [t0_us, t1_us], their irradiance going linearly in log from its
-        current value to ``irradiance1`` (DN). Pixels not named keep their input constant and must
-        be settled (see ``pending``)."""
+        """Advance pixels ``idx`` (unique, any order) over [t0_us, t1_us], their irradiance going
+        linearly in log from its current value to ``irradiance1`` (DN). Pixels not named keep
+        their input constant and must be settled (see ``pending``)."""
         cfg = self.config
-        idx = np.asarray(idx, np.int64)
-        h = t1_us - t0_us
-        l0 = self.log[idx]
-        l1 = np.log(np.asarray(irradiance1, np.float64) + cfg.dark_level)
-        y0 = self.y[idx]
-        if cfg.lowpass:
-            mean_irradiance = np.exp(0.5 * (l0 + l1)) - cfg.dark_level
-            tau = cfg.tau_ref_us * cfg.tau_ref_irradiance / np.maximum(mean_irradiance, 1e-12)
-            tau = np.clip(tau, cfg.tau_min_us, cfg.tau_max_us)
-            slope = (l1 - l0) / h
-            # Exact solution of the first-order filter for a linear input over the interval.
-            y1 = l1 - slope * tau + (y0 - l0 + slope * tau) * np.exp(-h / tau)
-        else:
-            y1 = l1
         refractory = cfg.refractory_us if cfg.refractory else 0.0
-        fired = _fire(
+        fired = _advance(
             float(t0_us),
             float(t1_us),
-            idx,
-            y0,
-            y1,
-            l1,
-            self.ref,
-            self.base,
-            self.theta_on,
-            self.theta_off,
-            self.n_on,
-            self.n_off,
-            self.t_ready,
+            np.asarray(idx, np.int64),
+            np.asarray(irradiance1, np.float64),
+            self._state,
             self.pending,
-            float(refractory),
+            (
+                float(cfg.dark_level),
+                float(cfg.tau_ref_us * cfg.tau_ref_irradiance),
+                float(cfg.tau_min_us),
+                float(cfg.tau_max_us),
+                float(refractory),
+            ),
+            bool(cfg.lowpass),
         )
         if len(fired[0]):
             self._events.append(fired)
-        self.y[idx] = y1
-        self.log[idx] = l1
 
     def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """All events so far: pixel index, time in us (float), polarity (1 ON, 0 OFF)."""
@@ -186,26 +191,44 @@ class PixelArray:
 
 
 @njit(cache=True)
-def _fire(
-    t0, t1, idx, y0, y1, l1, ref, base, theta_on, theta_off, n_on, n_off, t_ready, pending, refractory
-):  # pragma: no cover - numba
-    """Every crossing of pixels ``idx`` (unique) over [t0, t1] us, y going linearly from y0 to y1:
-    events (pixel, time us, polarity), the counts, reference levels, refractory ends and the
-    pending flags updated in place.
+def _advance(t0, t1, idx, irradiance1, state, pending, constants, lowpass):  # pragma: no cover - numba
+    """Steps 1-4 of the module docstring for pixels ``idx`` over [t0, t1] us: the pixels' rows of
+    ``state`` (columns `_STATE`) and their pending flags updated in place, and the events
+    (pixel, time us, polarity 1 ON / 0 OFF) returned.
 
-    Pixel by pixel with scalar IEEE arithmetic in the same order as a vectorised form would take,
-    so the events do not depend on how the pixels are batched. Numba because a pixel may cross
-    several levels in one interval (a loop per pixel) and this runs once per sub-step."""
+    ``constants``: dark level (DN), tau_ref_us * tau_ref_irradiance (us DN), tau_min_us,
+    tau_max_us, refractory period (us; 0 without one).
+
+    Numba because a pixel may cross several levels in one interval (a loop per pixel) and this
+    runs once per frame or sub-step on tens of thousands of pixels. Pixel by pixel with scalar
+    IEEE arithmetic in the order numpy's array expressions took (tests/generators/test_dvs.py
+    holds that reference), so the events do not depend on how pixels are batched or ordered."""
+    dark, tau_scale, tau_min, tau_max, refractory = constants
+    h = t1 - t0
     capacity = max(16, 2 * len(idx))
     out_pix = np.empty(capacity, np.int64)
     out_t = np.empty(capacity)
     out_p = np.empty(capacity, np.int8)
     n = 0
     for j in range(len(idx)):
-        p, a, b = idx[j], y0[j], y1[j]
+        p = idx[j]
+        l0 = state[p, _LOG]
+        l1 = np.log(irradiance1[j] + dark)
+        a = state[p, _Y]  # y at t0
+        if lowpass:
+            mean_irradiance = np.exp(0.5 * (l0 + l1)) - dark
+            tau = tau_scale / max(mean_irradiance, 1e-12)
+            tau = min(max(tau, tau_min), tau_max)
+            slope = (l1 - l0) / h
+            # Exact solution of the first-order filter for a linear input over the interval.
+            b = l1 - slope * tau + (a - l0 + slope * tau) * np.exp(-h / tau)
+        else:
+            b = l1
+        row = state[p]
+        theta_on, theta_off = row[_THETA_ON], row[_THETA_OFF]
         while True:
-            up_level = ref[p] + theta_on[p]
-            down_level = ref[p] - theta_off[p]
+            up_level = row[_REF] + theta_on
+            down_level = row[_REF] - theta_off
             up = b >= up_level - _LEVEL_SLACK
             if not (up or b <= down_level + _LEVEL_SLACK):
                 break
@@ -213,7 +236,7 @@ def _fire(
             span = b - a
             frac = (level - a) / span if span != 0 else 0.0
             frac = min(max(frac, 0.0), 1.0)
-            t_event = max(t0 + frac * (t1 - t0), t_ready[p])
+            t_event = max(t0 + frac * (t1 - t0), row[_T_READY])
             if not t_event <= t1:  # waits for the next interval (refractory)
                 break
             if n == capacity:
@@ -224,14 +247,16 @@ def _fire(
             out_pix[n], out_t[n], out_p[n] = p, t_event, 1 if up else 0
             n += 1
             if up:
-                n_on[p] += 1
+                row[_N_ON] += 1.0
             else:
-                n_off[p] += 1
-            # From the integer counts, never by adding thresholds up: no drift over many events.
-            ref[p] = base[p] + n_on[p] * theta_on[p] - n_off[p] * theta_off[p]
-            t_ready[p] = t_event + refractory
-        waiting = (b >= ref[p] + theta_on[p] - _LEVEL_SLACK) or (b <= ref[p] - theta_off[p] + _LEVEL_SLACK)
-        pending[p] = waiting or abs(b - l1[j]) > _SETTLED
+                row[_N_OFF] += 1.0
+            # From the counts, never by adding thresholds up: no drift over many events.
+            row[_REF] = row[_BASE] + row[_N_ON] * theta_on - row[_N_OFF] * theta_off
+            row[_T_READY] = t_event + refractory
+        waiting = (b >= row[_REF] + theta_on - _LEVEL_SLACK) or (b <= row[_REF] - theta_off + _LEVEL_SLACK)
+        pending[p] = waiting or abs(b - l1) > _SETTLED
+        row[_Y] = b
+        row[_LOG] = l1
     return out_pix[:n].copy(), out_t[:n].copy(), out_p[:n].copy()
 
 
@@ -257,26 +282,57 @@ def _noise(config: SensorConfig, duration_us: float, rng: np.random.Generator):
     return np.concatenate(pix).astype(np.int64), np.concatenate(t), np.concatenate(p)
 
 
-def _respect_refractory(pix, t_us, is_noise, refractory_us):
+def _respect_refractory(pix, t_us, is_noise, refractory_us, n_pixels):
     """Drop noise events closer than the refractory period to another event of the same pixel.
 
     Signal events already keep the period among themselves; a noise event that would break it is
-    the one dropped (the pixel was busy), repeated until no pair breaks it."""
+    the one dropped (the pixel was busy). In rounds: each round looks at every pair of events
+    next to each other in a pixel's time order (ties in input order), drops the noise one of each
+    close pair (the later one when both are noise) all at once, and repeats until no pair breaks
+    the rule. Only pixels with a noise event take part. Returns the keep mask (N,) bool."""
+    pix = np.asarray(pix, np.int64)
+    has_noise = np.zeros(n_pixels, bool)
+    has_noise[pix[is_noise]] = True
+    idx = np.flatnonzero(has_noise[pix])
+    order = idx[stable_argsort_pair(pix[idx], t_us[idx], n_pixels)]  # by pixel, then time
     keep = np.ones(len(pix), bool)
-    involved = np.isin(pix, pix[is_noise])  # only pixels with a noise event can break the rule
-    while True:
-        idx = np.flatnonzero(keep & involved)
-        order = idx[np.lexsort((t_us[idx], pix[idx]))]
-        same = pix[order[1:]] == pix[order[:-1]]
-        close = same & (t_us[order[1:]] - t_us[order[:-1]] < refractory_us)
-        if not close.any():
-            return keep
-        later, earlier = order[1:][close], order[:-1][close]
-        drop = np.where(is_noise[later], later, earlier)  # the noise one of each close pair
-        drop = drop[is_noise[drop]]
-        if not len(drop):
-            return keep
-        keep[drop] = False
+    _drop_close_noise(order, pix, t_us, is_noise, float(refractory_us), keep)
+    return keep
+
+
+@njit(cache=True)
+def _drop_close_noise(order, pix, t_us, is_noise, refractory_us, keep):  # pragma: no cover - numba
+    """`_respect_refractory`'s rounds, pixel by pixel (a pixel's rounds never touch another's):
+    ``order`` lists the events of the pixels concerned by (pixel, time); ``keep`` is updated.
+    Numba because the rounds are a loop per pixel; numpy's version sorted millions of events
+    again in every round."""
+    n = len(order)
+    a = 0
+    while a < n:
+        b = a + 1
+        while b < n and pix[order[b]] == pix[order[a]]:
+            b += 1
+        while b - a > 1:  # rounds over this pixel's events order[a:b]
+            marks = np.zeros(b - a, np.bool_)
+            previous = -1
+            for j in range(a, b):
+                event = order[j]
+                if not keep[event]:
+                    continue
+                if previous >= 0:
+                    earlier = order[previous]
+                    if t_us[event] - t_us[earlier] < refractory_us:
+                        if is_noise[event]:
+                            marks[j - a] = True
+                        elif is_noise[earlier]:
+                            marks[previous - a] = True
+                previous = j
+            if not marks.any():
+                break
+            for j in range(a, b):
+                if marks[j - a]:
+                    keep[order[j]] = False
+        a = b
 
 
 class DvsSensor(SensorStage):
@@ -316,18 +372,21 @@ def finish_events(pixels: PixelArray, duration_us: float, rng: np.random.Generat
     (t, y, x, p). Returns x, y (uint16), t (int64 us), p (int8)."""
     cfg = pixels.config
     pix_s, t_s, p_s = pixels.events()
+    pixels._events.clear()  # the parts are concatenated now: half the memory of this step
+    n_signal = len(pix_s)
     pix_n, t_n, p_n = _noise(cfg, duration_us, rng)
     pix = np.concatenate([pix_s, pix_n])
-    t = np.concatenate([t_s, t_n])
+    t_us = np.floor(np.concatenate([t_s, t_n])).astype(np.int64)
     p = np.concatenate([p_s, p_n])
-    is_noise = np.arange(len(pix)) >= len(pix_s)
-    t_us = np.floor(t).astype(np.int64)
+    del pix_s, t_s, p_s
+    keep = (t_us >= 0) & (t_us < duration_us)
     if cfg.refractory and cfg.refractory_us > 0 and len(pix_n):
-        keep = _respect_refractory(pix, t_us, is_noise, cfg.refractory_us)
-        pix, t_us, p = pix[keep], t_us[keep], p[keep]
-    inside = (t_us >= 0) & (t_us < duration_us)
-    pix, t_us, p = pix[inside], t_us[inside], p[inside]
-    # One sort key: time, then pixel (row-major: y, then x), then polarity.
+        is_noise = np.arange(len(pix)) >= n_signal
+        keep &= _respect_refractory(pix, t_us, is_noise, cfg.refractory_us, cfg.width * cfg.height)
+    pix, t_us, p = pix[keep], t_us[keep], p[keep]
+    # One sort key: time, then pixel (row-major: y, then x), then polarity. The signal events come
+    # interval by interval, so the keys are nearly sorted: numpy's timsort is fast on that.
     order = np.argsort(t_us * (2 * cfg.width * cfg.height) + pix * 2 + p, kind="stable")
     pix, t_us, p = pix[order], t_us[order], p[order]
+    del order
     return (pix % cfg.width).astype(np.uint16), (pix // cfg.width).astype(np.uint16), t_us, p

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 import numpy as np
+from numba import njit
 
 from stella_bench._progress import progress_bar
 from stella_bench.data.events import EventStream
@@ -82,12 +83,91 @@ def rendered_frames(scene: Scene, params: dict):
     Each frame equals `render_frame` of the scene at its time; only the pixels lit now or in the
     frame before are recomputed (the rest stay at the background level)."""
     width, height = params["width_px"], params["height_px"]
+    for frame, _ in _rendered_changes(scene, params):
+        yield frame.reshape(height, width).copy()
+
+
+def _rendered_changes(scene: Scene, params: dict):
+    """Frame by frame: the current 8-bit frame (flat, row-major; updated in place, so copy what
+    you keep) and the row-major indices of the pixels that differ from the frame before (unique,
+    in no particular order; every pixel for frame 0)."""
+    width, height = params["width_px"], params["height_px"]
     canvas = SparseCanvas(width, height, params["background"])
-    frame = np.clip(np.rint(canvas.irradiance), 0, 255).astype(np.uint8)
+    frame = np.full(width * height, _quantise(np.array([canvas.background]))[0], np.uint8)
     for k in range(n_rendered_frames(params)):
         touched = canvas.paint(*scene.spots_at(k / params["frame_rate_hz"], params))
-        frame[touched] = np.clip(np.rint(canvas.irradiance[touched]), 0, 255).astype(np.uint8)
-        yield frame.reshape(height, width).copy()
+        changed = _update_frame(frame, canvas.irradiance, touched)
+        yield frame, (np.arange(width * height) if k == 0 else changed)
+
+
+def _quantise(irradiance: np.ndarray) -> np.ndarray:
+    """8-bit pixel values of irradiances (DN): rounded half to even, clipped to 0 .. 255."""
+    return np.clip(np.rint(irradiance), 0, 255).astype(np.uint8)
+
+
+@njit(cache=True)
+def _update_frame(frame, irradiance, touched):  # pragma: no cover - numba
+    """Set ``frame`` (uint8) to the quantised ``irradiance`` at the ``touched`` pixels (with
+    repeats) and return those whose value changed, each once (a repeat finds its pixel already
+    set). Numba because it replaces a comparison of two whole frames per frame (most of a
+    1280 x 720 frame never changes); `_quantise` per pixel."""
+    out = np.empty(len(touched), np.int64)
+    n = 0
+    for j in range(len(touched)):
+        p = touched[j]
+        value = min(max(np.rint(irradiance[p]), 0.0), 255.0)
+        if value != frame[p]:
+            frame[p] = np.uint8(value)
+            out[n] = p
+            n += 1
+    return out[:n].copy()
+
+
+def _rendered_events(scene: Scene, params: dict, config, rng, *, keep_frames: bool, progress: bool):
+    """The rendered route's events (as `frames_to_events` of `rendered_frames` gives them) and,
+    when asked, its frames (n, height, width) uint8.
+
+    Each interval feeds exactly the pixels whose 8-bit value changed plus those still pending,
+    found from the painted pixels instead of by comparing whole frames; the pixel model is fed
+    per pixel, so the events are those of the dense path (tests/generators/test_routes.py)."""
+    width, height, fps = params["width_px"], params["height_px"], params["frame_rate_hz"]
+    frame_us = 1e6 / fps
+    n_frames = n_rendered_frames(params)
+    changes = _rendered_changes(scene, params)
+    frame, _ = next(changes)
+    kept = [frame.reshape(height, width).copy()] if keep_frames else None
+    pixels = config.start(frame.astype(np.float64), rng)
+    pending = np.empty(0, np.int64)
+    marked = np.zeros(width * height, bool)
+    bar = progress_bar(total=n_frames - 1, desc="frames", unit="frame", progress=progress, leave=False)
+    for k, (frame, changed) in enumerate(changes, start=1):
+        idx = _union(changed, pending, marked)
+        pixels.feed((k - 1) * frame_us, k * frame_us, idx, frame[idx].astype(np.float64))
+        pending = idx[pixels.pending[idx]]
+        if keep_frames:
+            kept.append(frame.reshape(height, width).copy())
+        bar.update()
+    bar.close()
+    stream = pixels.finish((n_frames - 1) * frame_us, rng)
+    return stream, (np.stack(kept) if keep_frames else None)
+
+
+@njit(cache=True)
+def _union(a, b, marked):  # pragma: no cover - numba
+    """The pixels in ``a`` or ``b`` (each without repeats), once each: ``a``, then the rest of
+    ``b``. ``marked`` (bool, one per pixel, all False) is used as scratch and left all False."""
+    out = np.empty(len(a) + len(b), np.int64)
+    for j in range(len(a)):
+        out[j] = a[j]
+        marked[a[j]] = True
+    n = len(a)
+    for j in range(len(b)):
+        if not marked[b[j]]:
+            out[n] = b[j]
+            n += 1
+    for j in range(len(a)):
+        marked[a[j]] = False
+    return out[:n].copy()
 
 
 def n_rendered_frames(params: dict) -> int:
@@ -129,16 +209,7 @@ class RenderedRoute(RouteStage):
     keeps_frames = True
 
     def events(self, scene, params, sensor, rng, *, frames=False, progress=False):
-        source = rendered_frames(scene, params)
-        kept = None
-        if frames:
-            kept = np.stack(list(source))
-            source = iter(kept)
-        n_frames = n_rendered_frames(params)
-        stream = frames_to_events(
-            source, params["frame_rate_hz"], sensor, rng, n_frames=n_frames, progress=progress
-        )
-        return stream, kept
+        return _rendered_events(scene, params, sensor, rng, keep_frames=frames, progress=progress)
 
 
 class AnalyticRoute(RouteStage):

@@ -56,28 +56,33 @@ def generate_sequence(
     rng = np.random.default_rng(seed)
     stage = selected_stages(params)
     scene = stage["scene"].simulate(params, rng)
-    gt = scene.ground_truth(params, stage["sensor"].can_fire(params))
     sensor = stage["sensor"].build(params)
     events, kept_frames = stage["route"].events(scene, params, sensor, rng, frames=frames, progress=progress)
     events, counts = stage["readout"].read(events, params)  # what the readout lost or moved
     events, removed = stage["scene"].after_readout(scene, events, params)
+    camera_rng = np.random.default_rng(
+        np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, _CAMERA_STREAM))
+    )
+    recording = stage["camera"].record(scene, params, camera_rng)
+    # The ground truth last: it is the largest table (~0.5 GB for a full abc sequence), and the
+    # pixel model's state is gone by now. It draws nothing from ``rng``.
+    gt = scene.ground_truth(params, stage["sensor"].can_fire(params))
+    peak_velocity = stage["scene"].peak_velocity_px_s(scene, params)
+    draws = scene.draws
+    del scene
     # The scene's flag says where a spot could fire; the ground truth counts only what the sensor
     # then recorded (generators/visibility.py), so both columns are kept.
     gt = gt.rename(columns={"visible": "can_fire"})
     gt.insert(gt.columns.get_loc("can_fire"), "visible", visible_by_events(gt, events, params))
     attrs = {
         "duration_s": params["duration_s"],
-        "peak_velocity_px_s": stage["scene"].peak_velocity_px_s(scene, params),
+        "peak_velocity_px_s": peak_velocity,
         "gt_rate_hz": params["gt_rate_hz"],
         "generator": stage["scene"].generator or f"stella-bench.{params['scene']}",
         "generator_version": __version__,
-        "params": nested_params(params, draws=scene.draws),
+        "params": nested_params(params, draws=draws),
         "row_timestamp_ratio": row_timestamp_ratio(events),
         **counts,
         **removed,
     }
-    camera_rng = np.random.default_rng(
-        np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, _CAMERA_STREAM))
-    )
-    recording = stage["camera"].record(scene, params, camera_rng)
     return GeneratedSequence(events, gt, attrs, kept_frames, recording)

@@ -30,6 +30,8 @@ import numpy as np
 
 from stella_bench.data.events import EventStream
 
+from ._sort import counting_argsort
+
 __all__ = ["event_evidence", "visible_by_events"]
 
 #: Side of the spatial hash's cells, px: larger than any radius in use, so a disc touches at most
@@ -111,14 +113,15 @@ def event_evidence(
     n_cx = -(-events.width // _CELL_PX)
     n_cy = -(-events.height // _CELL_PX)
     cell = (events.y.astype(np.int64) // _CELL_PX) * n_cx + events.x.astype(np.int64) // _CELL_PX
-    order = np.argsort(cell, kind="stable")  # events are in time order: stable keeps it per cell
-    cell_start = np.searchsorted(cell[order], np.arange(n_cx * n_cy + 1)).astype(np.int64)
+    # Events are in time order: a stable sort keeps it per cell.
+    order, cell_start = counting_argsort(cell, n_cx * n_cy, return_starts=True)
     radius = np.broadcast_to(np.asarray(radius_px, np.float64), (n,))
     return _count_near(
         cell_start,
-        events.x[order].astype(np.float64),
-        events.y[order].astype(np.float64),
-        events.t[order].astype(np.float64),
+        # Integer pixels and times as stored: the kernel's arithmetic converts them exactly.
+        events.x[order],
+        events.y[order],
+        events.t[order],
         n_cx,
         n_cy,
         np.ascontiguousarray(x_px, np.float64),

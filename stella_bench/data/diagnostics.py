@@ -10,6 +10,7 @@ whose ratio exceeds `READOUT_RATIO_MIN`.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from stella_bench.data.events import EventStream
 
@@ -32,6 +33,10 @@ class RowTimestampCounter:
     def add(self, y: np.ndarray, t: np.ndarray) -> None:
         if not len(t):
             return
+        if len(t) > 1 and np.all(t[1:] >= t[:-1]):
+            # In time order (every sequence file): one pass, no sort of the whole chunk.
+            _count_in_time_order(np.asarray(y), np.asarray(t), self.total, self.unique, self.last)
+            return
         y = y.astype(np.int64)
         order = np.lexsort((t, y))
         ys, ts = y[order], t[order]
@@ -49,6 +54,19 @@ class RowTimestampCounter:
     def ratio(self) -> float | None:
         rows = self.total > 0
         return float(np.mean(self.unique[rows] / self.total[rows])) if rows.any() else None
+
+
+@njit(cache=True)
+def _count_in_time_order(y, t, total, unique, last):  # pragma: no cover - numba
+    """`RowTimestampCounter.add` for events sorted by t: an event starts a new distinct time in
+    its row when its time differs from the row's last one. Numba: one pass over ~10 M events
+    instead of a lexsort of them (2 s)."""
+    for i in range(len(t)):
+        row = y[i]
+        total[row] += 1
+        if t[i] != last[row]:
+            unique[row] += 1
+            last[row] = t[i]
 
 
 def row_timestamp_ratio(events: EventStream) -> float:

@@ -119,7 +119,8 @@ def _validate(df: pd.DataFrame, columns: tuple[Column, ...], table: str) -> pd.D
                     f"first at row {first_index(bad)}"
                 )
     id_column = next(c.name for c in columns if c.name in _ID_COLUMNS)
-    if table != "clusters":  # a cluster of kind 'events' has many rows per time: that is its point
+    if table != "clusters" and not _sorted_without_repeats(df[id_column].to_numpy(), df["t"].to_numpy()):
+        # a cluster of kind 'events' has many rows per time: that is its point
         duplicated = df.duplicated([id_column, "t"]).to_numpy()
         if duplicated.any():
             raise ValueError(
@@ -127,6 +128,16 @@ def _validate(df: pd.DataFrame, columns: tuple[Column, ...], table: str) -> pd.D
                 f"pair; first at row {first_index(duplicated)}"
             )
     return df
+
+
+def _sorted_without_repeats(ids: np.ndarray, t: np.ndarray) -> bool:
+    """True when rows are sorted by (id, t) with t strictly rising per id: then no pair repeats.
+    Two vectorised passes; pandas' ``duplicated`` hashes every pair (3 s on a 7 M-row ground
+    truth), so it only runs on tables not in that order."""
+    if len(ids) < 2:
+        return True
+    same = ids[1:] == ids[:-1]
+    return bool(np.all(ids[1:] >= ids[:-1]) and np.all(t[1:][same] > t[:-1][same]))
 
 
 def validate_tracks(df: pd.DataFrame) -> pd.DataFrame:

@@ -96,6 +96,25 @@ def test_duplicate_track_and_time_is_refused():
         validate_tracks(tracks(t=[0.0, 0.0, 0.0]))
 
 
+@pytest.mark.parametrize(
+    ("track_id", "t", "first"),
+    [
+        ([0, 0, 1], [0.0, 0.0, 0.0], 1),  # sorted by (id, t), a time repeated within track 0
+        ([1, 0, 1], [0.5, 0.0, 0.5], 2),  # not sorted: the repeat comes later
+        ([0, 1, 0], [0.0, 0.0, 0.0], 2),
+    ],
+)
+def test_a_repeated_pair_is_found_whether_or_not_rows_are_sorted(track_id, t, first):
+    with pytest.raises(
+        ValueError, match=rf"1 of 3 rows repeat an earlier \(track_id, t\) pair; first at row {first}"
+    ):
+        validate_tracks(tracks(track_id=np.array(track_id, np.int64), t=t))
+
+
+def test_sorted_rows_without_repeats_pass():
+    validate_tracks(tracks(track_id=np.array([0, 0, 2], np.int64), t=[0.0, 0.001, 0.0]))
+
+
 def test_ground_truth_needs_its_own_columns():
     with pytest.raises(
         ValueError, match=r"ground_truth is missing column\(s\) \['z', 'w', 'sigma_px', 'peak', 'visible'\]"
