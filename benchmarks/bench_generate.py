@@ -1,34 +1,138 @@
-"""Generator speed and memory: one full-scale ``abc`` sequence (1280 x 720 px, ~300 particles, 2 s).
+"""Generator speed and memory: one full-scale ``abc`` sequence (1280 x 720 px, ~350 particles, 2 s),
+parameters to a verified file on disk, optionally beside another revision of the generator.
 
-Run on demand: ``python benchmarks/bench_generate.py [--preset abc|disc-ci] [--route rendered|analytic]
-[--duration-s S] [--set key=value ...]`` (the issue's disc figure: ``--preset disc-ci --set
-disc_pattern=PI4 --set disc_rate_hz=49.5``)
-(BLAS/OpenMP pinned to one thread). Reports wall and CPU time per stage (scene, events, file),
-events written, events/s, and peak RSS. One run per call: the run itself takes tens of seconds;
-repeat the call for a median. Results are checked while timing (the file reads back the events).
+Run on demand (BLAS/OpenMP pinned to one thread; every run in a fresh process, after one warm-up run
+that fills numba's cache):
+
+    python benchmarks/bench_generate.py [--preset abc] [--route rendered|analytic]
+        [--duration-s S] [--set key=value ...] [--repeat 3] [--against-rev REV]
+
+``--against-rev REV`` (a commit, e.g. the one before a speed-up) checks REV out into a temporary git
+worktree, installs it into a throw-away virtual environment that shares this one's packages, and
+times it on the same sequence in the same run, alternating runs; it reports each side's medians,
+the ratio, and whether the two wrote the same events and ground truth (sha256 of every array).
+The disc figure of the issue: ``--preset disc-ci --set disc_pattern=PI4 --set disc_rate_hz=49.5``.
 """
 
 from __future__ import annotations
 
 import os
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
-import resource  # noqa: E402
+import hashlib  # noqa: E402
+import json  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import sysconfig  # noqa: E402
 import tempfile  # noqa: E402
-import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-import numpy as np  # noqa: E402
-from stella_bench.generators import resolve_params  # noqa: E402
-from stella_bench.generators.dataset_gen import sequence_seed  # noqa: E402
-from stella_bench.generators.params import parse_set  # noqa: E402
-from stella_bench.generators.presets import PRESETS  # noqa: E402
-from stella_bench.generators.sequence_gen import generate_sequence  # noqa: E402
+REPO = Path(__file__).resolve().parents[1]
 
-from stella_bench import open_sequence, write_sequence  # noqa: E402
+
+def measure(preset: str, overrides: dict, seed: int) -> dict:
+    """One sequence from parameters to a verified file, in this process: times (s), peak RSS (MB),
+    sizes and a digest of every stored array. Uses only API that older revisions have too."""
+    import resource
+    import time
+
+    import numpy as np
+    from stella_bench.generators import resolve_params
+    from stella_bench.generators.dataset_gen import sequence_seed
+    from stella_bench.generators.presets import PRESETS
+    from stella_bench.generators.sequence_gen import generate_sequence
+
+    from stella_bench import open_sequence, write_sequence
+
+    params = resolve_params(PRESETS[preset].overrides, overrides)
+    start = time.perf_counter()
+    events, gt, attrs, _, _ = generate_sequence(params, sequence_seed(seed, 0))
+    simulate_s = time.perf_counter() - start
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "seq.h5"
+        write_start = time.perf_counter()
+        write_sequence(path, events, gt, {**attrs, "seed": seed, "split": "test"})
+        with open_sequence(path) as seq:  # the file reads back what was generated
+            assert seq.n_events == len(events) and seq.events(0, 10_000).equals(events.window(0, 10_000))
+        write_s = time.perf_counter() - write_start
+        size_mb = path.stat().st_size / 1e6
+    digest = hashlib.sha256()
+    for name in "xytp":
+        digest.update(np.ascontiguousarray(getattr(events, name)).tobytes())
+    for column in gt.columns:
+        digest.update(column.encode() + np.ascontiguousarray(gt[column].to_numpy()).tobytes())
+    return {
+        "simulate_s": simulate_s,
+        "write_s": write_s,
+        "total_s": simulate_s + write_s,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "size_mb": size_mb,
+        "n_events": len(events),
+        "n_particles": attrs["params"]["draws"]["n_particles"],
+        "gt_rows": len(gt),
+        "sha256": digest.hexdigest(),
+        "label": f"{preset}, route {params['route']}, {params['width_px']} x {params['height_px']} px, "
+        f"{params['duration_s']} s",
+    }
+
+
+def _child(python: str, args: argparse.Namespace) -> dict:
+    command = [
+        python,
+        str(Path(__file__).resolve()),
+        "--child",
+        "--preset",
+        args.preset,
+        "--seed",
+        str(args.seed),
+    ]
+    for item in _override_items(args):
+        command += ["--set", item]
+    out = subprocess.run(command, check=True, capture_output=True, text=True, cwd=tempfile.gettempdir())
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _override_items(args: argparse.Namespace) -> list[str]:
+    items = list(args.set)
+    if args.route:
+        items.append(f"route={args.route}")
+    if args.duration_s is not None:
+        items.append(f"duration_s={args.duration_s}")
+    return items
+
+
+def _reference_python(rev: str, workdir: Path) -> str:
+    """A Python whose ``stella_bench`` is revision ``rev``: a worktree plus a virtual environment
+    that reuses this environment's packages (a .pth line) and installs only the project."""
+    tree, venv = workdir / "tree", workdir / "venv"
+    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(tree), rev], check=True)
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    site = Path(sysconfig.get_paths(vars={"base": str(venv), "platbase": str(venv)})["purelib"])
+    (site / "shared.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    python = str(venv / "bin" / "python")
+    subprocess.run(
+        [python, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation", "-e", str(tree)],
+        check=True,
+    )
+    return python
+
+
+def _report(label: str, runs: list[dict]) -> dict:
+    med = {
+        k: statistics.median(r[k] for r in runs) for k in ("simulate_s", "write_s", "total_s", "peak_rss_mb")
+    }
+    first = runs[0]
+    totals = ", ".join(f"{r['total_s']:.1f}" for r in runs)
+    print(
+        f"{label:9s} simulate {med['simulate_s']:6.2f} s + write and verify {med['write_s']:5.2f} s = "
+        f"{med['total_s']:6.2f} s, peak RSS {med['peak_rss_mb']:5.0f} MB, file {first['size_mb']:.0f} MB "
+        f"(median of {len(runs)}; totals {totals} s)"
+    )
+    return med
 
 
 def main() -> None:
@@ -39,47 +143,49 @@ def main() -> None:
     )
     parser.add_argument("--duration-s", type=float, default=None, help="default: the preset's (2 s for abc)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="more overrides (e.g. disc_rate_hz=49.5)",
-    )
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="more overrides")
+    parser.add_argument("--repeat", type=int, default=3, help="measured runs per side (median)")
+    parser.add_argument("--against-rev", default=None, metavar="REV", help="also time this git revision")
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    overrides = {k: v for k, v in (("route", args.route), ("duration_s", args.duration_s)) if v is not None}
-    overrides.update(dict(parse_set(item) for item in args.set))
-    params = resolve_params(PRESETS[args.preset].overrides, overrides)
+    if args.child:
+        from stella_bench.generators.params import parse_set
 
-    wall, cpu = time.perf_counter(), time.process_time()
-    events, gt, attrs, _, _ = generate_sequence(params, sequence_seed(args.seed, 0))
-    wall_gen, cpu_gen = time.perf_counter() - wall, time.process_time() - cpu
+        print(json.dumps(measure(args.preset, dict(parse_set(s) for s in args.set), args.seed)))
+        return
+
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "seq.h5"
-        start = time.perf_counter()
-        write_sequence(path, events, gt, {**attrs, "seed": args.seed, "split": "test"})
-        wall_write = time.perf_counter() - start
-        size = path.stat().st_size
-        with open_sequence(path) as seq:
-            assert seq.n_events == len(events) and seq.events(0, 10_000).equals(events.window(0, 10_000))
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    d = gt.groupby("track_id")["t"].agg(lambda s: s.max() - s.min())
+        sides = {"this": sys.executable}
+        if args.against_rev:
+            sides = {args.against_rev[:9]: _reference_python(args.against_rev, Path(tmp)), **sides}
+        try:
+            for python in sides.values():  # warm-up: numba compiles into its cache
+                _child(python, argparse.Namespace(**{**vars(args), "duration_s": 0.01}))
+            runs: dict[str, list[dict]] = {name: [] for name in sides}
+            for _ in range(args.repeat):  # alternate, so that drift in the machine hits both
+                for name, python in sides.items():
+                    runs[name].append(_child(python, args))
+        finally:
+            if args.against_rev:
+                subprocess.run(
+                    ["git", "-C", str(REPO), "worktree", "remove", "--force", str(Path(tmp) / "tree")]
+                )
+    first = runs["this"][0]
     print(
-        f"{args.preset}, route {params['route']}: {params['width_px']} x {params['height_px']} px, "
-        f"{attrs['params']['draws']['n_particles']} particles, {params['duration_s']} s"
+        f"{first['label']}: {first['n_particles']} particles, {first['n_events']:,} events, "
+        f"{first['gt_rows']:,} ground-truth rows"
     )
-    print(f"simulate (scene + events): {wall_gen:7.2f} s wall, {cpu_gen:7.2f} s CPU")
-    print(f"write sequence file:       {wall_write:7.2f} s wall ({size / 1e6:.0f} MB)")
-    print(
-        f"events: {len(events):,} ({events.n_on / len(events):.1%} ON), "
-        f"{len(events) / (wall_gen + wall_write) / 1e6:.2f} M events/s generated and written"
-    )
-    print(
-        f"ground truth: {len(gt):,} samples, {gt['track_id'].nunique()} tracks, "
-        f"median track {d.median():.3f} s, visible {gt['visible'].mean():.1%}"
-    )
-    print(f"peak RSS: {peak_mb:.0f} MB")
-    assert np.all(np.diff(events.t) >= 0)
+    medians = {name: _report(name, r) for name, r in runs.items()}
+    if args.against_rev:
+        ref = next(name for name in sides if name != "this")
+        same = {r["sha256"] for r in runs["this"] + runs[ref]}
+        print(
+            f"ratio this / {ref}: total {medians['this']['total_s'] / medians[ref]['total_s']:.2f}, "
+            f"simulate {medians['this']['simulate_s'] / medians[ref]['simulate_s']:.2f}, "
+            f"write {medians['this']['write_s'] / medians[ref]['write_s']:.2f}, "
+            f"peak RSS {medians['this']['peak_rss_mb'] / medians[ref]['peak_rss_mb']:.2f}"
+        )
+        print("events and ground truth: " + ("identical" if len(same) == 1 else "DIFFERENT"))
 
 
 if __name__ == "__main__":
