@@ -154,19 +154,20 @@ def _rendered_events(scene: Scene, params: dict, config, rng, *, keep_frames: bo
 
 @njit(cache=True)
 def _union(a, b, marked):  # pragma: no cover - numba
-    """The pixels in ``a`` or ``b`` (each without repeats), once each: ``a``, then the rest of
-    ``b``. ``marked`` (bool, one per pixel, all False) is used as scratch and left all False."""
+    """The pixels in ``a`` or ``b`` (either may repeat), once each, in order of first appearance.
+    ``marked`` (bool, one per pixel, all False) is scratch and is left all False. Numba: it
+    replaces a dense mask of the whole sensor per frame or sub-step."""
     out = np.empty(len(a) + len(b), np.int64)
-    for j in range(len(a)):
-        out[j] = a[j]
-        marked[a[j]] = True
-    n = len(a)
-    for j in range(len(b)):
-        if not marked[b[j]]:
-            out[n] = b[j]
-            n += 1
-    for j in range(len(a)):
-        marked[a[j]] = False
+    n = 0
+    for source in (a, b):
+        for j in range(len(source)):
+            p = source[j]
+            if not marked[p]:
+                marked[p] = True
+                out[n] = p
+                n += 1
+    for j in range(n):
+        marked[out[j]] = False
     return out[:n].copy()
 
 
@@ -189,14 +190,15 @@ def analytic_events(
     canvas = SparseCanvas(width, height, background)
     canvas.paint(*scene.spots_at(0.0, params))
     pixels = config.start(canvas.irradiance, rng)
+    pending = np.empty(0, np.int64)
+    marked = np.zeros(width * height, bool)
     for k in progress_bar(
         range(1, n_steps + 1), desc="sub-steps", unit="step", progress=progress, leave=False
     ):
         touched = canvas.paint(*scene.spots_at(times_us[k] * 1e-6, params))
-        active = pixels.pending.copy()
-        active[touched] = True
-        idx = np.flatnonzero(active)
+        idx = _union(touched, pending, marked)  # every lit pixel, and those not yet settled
         pixels.feed(times_us[k - 1], times_us[k], idx, canvas.irradiance[idx])
+        pending = idx[pixels.pending[idx]]
     return pixels.finish(duration_us, rng)
 
 

@@ -14,7 +14,7 @@ from stella_bench.generators._sort import counting_argsort, stable_argsort, stab
 from stella_bench.generators.dvs import _respect_refractory
 from stella_bench.generators.flow import AbcFlow
 from stella_bench.generators.render import SparseCanvas
-from stella_bench.generators.routes import RenderedRoute, rendered_frames
+from stella_bench.generators.routes import AnalyticRoute, RenderedRoute, rendered_frames
 
 from stella_bench.data.diagnostics import RowTimestampCounter
 
@@ -222,3 +222,30 @@ def test_the_sparse_rendered_route_gives_the_dense_routes_events():
     for name in "xytp":
         assert np.array_equal(getattr(sparse, name), getattr(dense, name))
     assert np.array_equal(frames, np.stack(list(rendered_frames(scene, params))))
+
+
+def test_the_analytic_route_feeds_the_lit_and_pending_pixels_as_a_dense_mask_does():
+    # The reference: a dense mask of the lit pixels and the pending ones, every sub-step.
+    width, height, duration = 48, 24, 0.004
+    scene = line_scene([6000.0, -9000.0], duration, x0=[4.0, 44.0], y0=[8.0, 15.0], vy_px_s=[500, 0])
+    params = resolve_params(
+        {"width_px": width, "height_px": height, "duration_s": duration, "route": "analytic"}
+    )
+    sensor = SensorConfig.from_params(params, width, height)
+    n_steps = int(np.ceil(scene.fastest_px_s() * duration / params["max_substep_px"]))
+    times_us = np.linspace(0.0, duration * 1e6, n_steps + 1)
+    canvas = SparseCanvas(width, height, params["background"])
+    canvas.paint(*scene.spots_at(0.0, params))
+    rng = np.random.default_rng(9)
+    pixels = sensor.start(canvas.irradiance, rng)
+    for k in range(1, n_steps + 1):
+        touched = canvas.paint(*scene.spots_at(times_us[k] * 1e-6, params))
+        active = pixels.pending.copy()
+        active[touched] = True
+        idx = np.flatnonzero(active)
+        pixels.feed(times_us[k - 1], times_us[k], idx, canvas.irradiance[idx])
+    dense = pixels.finish(duration * 1e6, rng)
+    sparse, _ = AnalyticRoute().events(scene, params, sensor, np.random.default_rng(9))
+    assert len(dense) > 300
+    for name in "xytp":
+        assert np.array_equal(getattr(sparse, name), getattr(dense, name))
