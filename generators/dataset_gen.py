@@ -29,7 +29,7 @@ from stella_bench.grid.registry import PRESETS as PRESET_REGISTRY
 
 from .params import resolve_params, restore_params, selected_stages
 from .presets import Preset
-from .sequence_gen import GENERATOR_NAME, generate_sequence
+from .sequence_gen import generate_sequence, generator_name
 
 __all__ = ["generate_dataset", "sequence_seed"]
 
@@ -273,7 +273,8 @@ def generate_dataset(
     entries = [sequence_entry(out, _file_name(i), splits[i]) for i in range(n)]
     manifest = Manifest(
         name=preset,  # not the folder name: the same seed gives the same bytes wherever it is written
-        generator=GENERATOR_NAME,
+        # The scene's name, as each sequence records it (a sweep over scenes lists each once).
+        generator="+".join(sorted({generator_name(params_of(i)) for i in range(n)})),
         generator_version=__version__,
         sequences=entries,
         preset=preset,

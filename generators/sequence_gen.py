@@ -14,9 +14,9 @@ from stella_bench.data.events import EventStream
 from .params import nested_params, selected_stages
 from .visibility import visible_by_events
 
-__all__ = ["GENERATOR_NAME", "GeneratedSequence", "generate_sequence"]
+__all__ = ["GENERATOR_NAME", "GeneratedSequence", "generate_sequence", "generator_name"]
 
-#: The ``generator`` attribute of an abc sequence (each scene names its own).
+#: The ``generator`` attribute of an abc sequence (each scene names its own: `generator_name`).
 GENERATOR_NAME = "stella-bench.abc"
 #: The camera's random stream: a child of the sequence's seed that the events never draw from.
 _CAMERA_STREAM = 0x63616D
@@ -30,6 +30,13 @@ class GeneratedSequence(NamedTuple):
     attrs: dict
     frames: np.ndarray | None  # the rendered route's frames, when asked
     camera: Any = None  # the camera stage's `CameraRecording`, or None
+
+
+def generator_name(params: dict) -> str:
+    """The ``generator`` a sequence of these resolved parameters records: its scene's name
+    (``stella-bench.abc``, ``stella-bench.disc``; a third-party scene's own or
+    ``stella-bench.<scene>``)."""
+    return selected_stages(params)["scene"].generator or f"stella-bench.{params['scene']}"
 
 
 def generate_sequence(
@@ -78,7 +85,7 @@ def generate_sequence(
         "duration_s": params["duration_s"],
         "peak_velocity_px_s": peak_velocity,
         "gt_rate_hz": params["gt_rate_hz"],
-        "generator": stage["scene"].generator or f"stella-bench.{params['scene']}",
+        "generator": generator_name(params),
         "generator_version": __version__,
         "params": nested_params(params, draws=draws),
         "row_timestamp_ratio": row_timestamp_ratio(events),

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import stella_bench.generators.dataset_gen as dataset_gen
+from scenes import SMALL_DISC
 from stella_bench.generators import PRESETS, generate_dataset
 
 from stella_bench import open_dataset, open_sequence, verify_dataset
@@ -87,6 +88,17 @@ def test_abc_ci_data_set(tmp_path):
         same = pix[order][1:] == pix[order][:-1]
         assert np.diff(ev.t[order])[same].min() >= 100
         assert gt["visible"].any() and gt["t"].max() == pytest.approx(0.25)
+
+
+def test_each_data_set_names_the_generator_of_its_scene(tmp_path, capsys):
+    # A small disc-ci (the disc's own generator), against abc-ci's.
+    small = {k: v for k, v in SMALL_DISC.items() if k != "scene"} | {"duration_s": 0.01}
+    disc = generate_dataset("disc-ci", tmp_path / "disc", seed=0, overrides=small, progress=False)
+    abc = generate_dataset("abc-ci", tmp_path / "abc", seed=0, overrides=TINY, progress=False)
+    assert open_dataset(disc.parent).manifest.generator == "stella-bench.disc"
+    assert open_dataset(abc.parent).manifest.generator == "stella-bench.abc"
+    assert main(["info", str(disc.parent)]) == 0
+    assert "stella-bench.disc" in capsys.readouterr().out
 
 
 def test_same_seed_same_bytes_whatever_the_worker_count(tmp_path):
