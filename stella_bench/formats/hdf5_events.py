@@ -2,18 +2,18 @@
 and Prophesee's (``/CD/events`` compound, ECF-compressed).
 
 Our own sequence files use the DSEC layout (plus attributes), so DSEC readers open them and this
-module opens DSEC's. DSEC compresses with Blosc: it is decoded when ``hdf5plugin`` is installed
-(``pip install hdf5plugin``); otherwise the error says so. Prophesee's HDF5 needs the ECF filter
-(HDF5 filter id 36559), which no Python package provides: without it, the error names it.
+module opens DSEC's. DSEC compresses with Blosc, our sequence files with Zstandard: both are
+decoded by ``hdf5plugin`` (a dependency). Prophesee's HDF5 needs the ECF filter (HDF5 filter id
+36559), which no Python package provides: without it, the error names it.
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
 from pathlib import Path
 
 import h5py
+import hdf5plugin  # noqa: F401  (registers Blosc, Zstandard and others with HDF5)
 import numpy as np
 
 from stella_bench.errors import DataFileError
@@ -22,11 +22,6 @@ from stella_bench.formats._common import sensor_extent
 __all__ = ["ECF_FILTER_ID", "hdf5_kind", "read_dsec", "read_prophesee_hdf5"]
 
 ECF_FILTER_ID = 36559
-
-
-def _plugins() -> None:
-    with contextlib.suppress(ImportError):
-        import hdf5plugin  # noqa: F401  (registers Blosc and others with HDF5)
 
 
 def hdf5_kind(path: str | os.PathLike) -> str:
@@ -47,7 +42,6 @@ def read_dsec(path: str | os.PathLike, t0_us: int | None = None, t1_us: int | No
     it is returned in the metadata by the caller), the window [t0_us, t1_us) read through
     ``ms_to_idx`` where present. Width and height: the file's attributes, else max + 1."""
     path = Path(path)
-    _plugins()
     with h5py.File(path, "r") as f:
         events = f["events"]
         n = events["t"].shape[0]
@@ -56,7 +50,7 @@ def read_dsec(path: str | os.PathLike, t0_us: int | None = None, t1_us: int | No
             x, y, t, p = (events[c][lo:hi] for c in "xytp")
         except OSError as exc:
             raise DataFileError(
-                path, f"cannot be decoded ({exc}); DSEC files are Blosc-compressed: pip install hdf5plugin"
+                path, f"cannot be decoded ({exc}); DSEC files are Blosc-compressed (hdf5plugin decodes Blosc)"
             ) from None
         attrs = dict(f.attrs)
         width = sensor_extent(x, attrs.get("width_px"), attrs.get("width"))
