@@ -16,6 +16,8 @@ import signal
 import threading
 import time
 
+from tqdm import tqdm
+
 __all__ = ["children_ignore_interrupts", "init_worker", "stop_processes"]
 
 _POLL_S = 0.5
@@ -39,6 +41,10 @@ def init_worker(parent_pid: int) -> None:  # pragma: no cover - runs in the chil
     this process's parent. Call first thing in a worker (``initializer=`` of a pool)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _raise_system_exit)
+    # tqdm's default lock is a multiprocessing semaphore, made by the first bar (even a hidden
+    # one); a worker stopped mid-sequence leaks it and the resource tracker warns on stderr at
+    # exit. A worker draws no bar of its own: a thread lock is enough.
+    tqdm.set_lock(threading.RLock())
     threading.Thread(target=_follow_parent, args=(parent_pid,), daemon=True, name="follow-parent").start()
 
 
