@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import sys
 import threading
 import time
 
@@ -24,8 +25,22 @@ _POLL_S = 0.5
 _GRACE_S = 3.0  # compiled calls of ours last milliseconds: the SystemExit comes well within it
 
 
+_RETRY_S = 0.05
+
+
 def _raise_system_exit(signum, frame):  # pragma: no cover - runs in the child process
     raise SystemExit(128 + signum)
+
+
+def _resignal_lost_exit(unraisable) -> None:  # pragma: no cover - runs in the child process
+    """``sys.unraisablehook`` of a worker. A SIGTERM that arrives while numba compiles runs its
+    handler inside one of llvmlite's ctypes callbacks, where the SystemExit cannot propagate:
+    Python would print "Exception ignored ..." and compile on. Signal again a moment later
+    instead, so that the exit is raised in ordinary code; anything else is printed as usual."""
+    if unraisable.exc_type is SystemExit:
+        threading.Timer(_RETRY_S, os.kill, (os.getpid(), signal.SIGTERM)).start()
+        return
+    sys.__unraisablehook__(unraisable)
 
 
 def _follow_parent(parent_pid: int) -> None:  # pragma: no cover - runs in the child process
@@ -41,6 +56,7 @@ def init_worker(parent_pid: int) -> None:  # pragma: no cover - runs in the chil
     this process's parent. Call first thing in a worker (``initializer=`` of a pool)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _raise_system_exit)
+    sys.unraisablehook = _resignal_lost_exit
     # tqdm's default lock is a multiprocessing semaphore, made by the first bar (even a hidden
     # one); a worker stopped mid-sequence leaks it and the resource tracker warns on stderr at
     # exit. A worker draws no bar of its own: a thread lock is enough.
