@@ -1,6 +1,7 @@
 """The wheel installs the three top-level folders as stella_bench.generators/.metrics/.baselines."""
 
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -20,11 +21,20 @@ PACKAGE_OF_FOLDER = {
 }
 
 
+# What a wheel is built from: the project, without what running the suite writes into the tree
+# (numba's caches appear and vanish under __pycache__ while other tests run beside this one).
+_NOT_SOURCES = shutil.ignore_patterns(
+    ".git", ".venv", "__pycache__", "build", "*.egg-info", "ci-output", "demo-output", "abc-output"
+)
+
+
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory):
     out = tmp_path_factory.mktemp("wheel")
+    source = tmp_path_factory.mktemp("source") / "stella-bench"
+    shutil.copytree(ROOT, source, ignore=_NOT_SOURCES)
     # No build isolation: the test extra installs setuptools, so this needs no network.
-    subprocess.run(
+    built = subprocess.run(
         [
             sys.executable,
             "-m",
@@ -35,12 +45,12 @@ def wheel(tmp_path_factory):
             "-q",
             "-w",
             str(out),
-            str(ROOT),
+            str(source),
         ],
-        check=True,
         capture_output=True,
         text=True,
     )
+    assert built.returncode == 0, built.stderr[-3000:]  # pip's own words when the build fails
     (path,) = out.glob("stella_bench-*.whl")
     return path
 
