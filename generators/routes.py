@@ -129,7 +129,7 @@ def _rendered_events(scene: Scene, params: dict, config, rng, *, keep_frames: bo
 
     Each interval feeds exactly the pixels whose 8-bit value changed plus those still pending,
     found from the painted pixels instead of by comparing whole frames; the pixel model is fed
-    per pixel, so the events are those of the dense path (tests/generators/test_routes.py)."""
+    per pixel, so the events are those of the dense path (tests/generators/test_fast_paths.py)."""
     width, height, fps = params["width_px"], params["height_px"], params["frame_rate_hz"]
     frame_us = 1e6 / fps
     n_frames = n_rendered_frames(params)
