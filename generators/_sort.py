@@ -1,9 +1,11 @@
-"""A stable argsort for non-negative integer keys: LSD radix sort, 16 bits per pass.
+"""Stable argsorts of small non-negative integer keys by counting sort, in numba.
 
-numpy's stable sort of int64 keys is a timsort (radix sort only up to 16-bit types); on the
-generator's 5-10 M event keys with no long runs it took about a second per call, and a sequence
-makes several. Radix passes take tens of milliseconds. A stable sort of given keys is one
-permutation, so the result equals ``np.argsort(keys, kind="stable")`` element for element.
+numpy's stable sort of int64 keys is a timsort (radix sort only up to 16-bit types): about a
+second on the generator's millions of track ids or grid cells with no long runs, where one
+counting pass over a small key range takes tens of milliseconds. A stable sort of given keys is
+one permutation, so each result equals ``np.argsort(..., kind="stable")`` element for element.
+(Keys from a wide range, such as the events' final (t, pixel) order, stay with numpy: they are
+nearly sorted, which timsort exploits.)
 """
 
 from __future__ import annotations
@@ -11,48 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["counting_argsort", "stable_argsort", "stable_argsort_pair"]
-
-_DIGIT_BITS = 8
-
-
-def stable_argsort(keys: np.ndarray) -> np.ndarray:
-    """Indices that sort ``keys`` (1-D, integers >= 0) stably: ``np.argsort(keys, kind="stable")``.
-
-    Returns (N,) int64."""
-    keys = np.ascontiguousarray(keys, np.int64)
-    if len(keys) and keys.min() < 0:
-        raise ValueError(f"keys must be >= 0; got a minimum of {keys.min()}")
-    top = int(keys.max()) if len(keys) else 0
-    n_passes = max(1, -(-top.bit_length() // _DIGIT_BITS))
-    return _radix_argsort(keys, n_passes)
-
-
-@njit(cache=True)
-def _radix_argsort(keys, n_passes):  # pragma: no cover - numba
-    n = len(keys)
-    order = np.arange(n)
-    current = keys.copy()
-    next_order = np.empty(n, np.int64)
-    next_keys = np.empty(n, np.int64)
-    mask = (1 << _DIGIT_BITS) - 1
-    start = np.empty(mask + 2, np.int64)
-    for k in range(n_passes):
-        shift = k * _DIGIT_BITS
-        start[:] = 0
-        for i in range(n):
-            start[((current[i] >> shift) & mask) + 1] += 1
-        for d in range(1, mask + 2):
-            start[d] += start[d - 1]
-        for i in range(n):  # in order: equal digits keep their order (stable)
-            d = (current[i] >> shift) & mask
-            j = start[d]
-            start[d] = j + 1
-            next_order[j] = order[i]
-            next_keys[j] = current[i]
-        order, next_order = next_order, order
-        current, next_keys = next_keys, current
-    return order
+__all__ = ["counting_argsort", "stable_argsort_pair"]
 
 
 def counting_argsort(keys: np.ndarray, n_keys: int, *, return_starts: bool = False):

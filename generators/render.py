@@ -12,7 +12,7 @@ from numba import njit
 
 from .optics import spot_profile
 
-__all__ = ["SparseCanvas", "render_frame"]
+__all__ = ["SparseCanvas", "quantise", "render_frame"]
 
 _SUPPORT_SIGMAS = 4.0
 
@@ -96,5 +96,9 @@ def render_frame(x, y, sigma, peak, width: int, height: int, background: float) 
     """An 8-bit frame [height, width]: background plus the spots, rounded and clipped to 0 .. 255."""
     canvas = SparseCanvas(width, height, background)
     canvas.paint(x, y, sigma, peak)
-    frame = canvas.irradiance
-    return np.clip(np.rint(frame), 0, 255).astype(np.uint8).reshape(height, width)
+    return quantise(canvas.irradiance).reshape(height, width)
+
+
+def quantise(irradiance: np.ndarray) -> np.ndarray:
+    """8-bit pixel values of irradiances (DN): rounded half to even, clipped to 0 .. 255."""
+    return np.clip(np.rint(irradiance), 0, 255).astype(np.uint8)

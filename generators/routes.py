@@ -19,7 +19,7 @@ from stella_bench.data.events import EventStream
 
 from .dvs import SensorConfig
 from .params import Param
-from .render import SparseCanvas
+from .render import SparseCanvas, quantise
 from .scene import Scene
 from .stages import RouteStage
 
@@ -93,16 +93,11 @@ def _rendered_changes(scene: Scene, params: dict):
     in no particular order; every pixel for frame 0)."""
     width, height = params["width_px"], params["height_px"]
     canvas = SparseCanvas(width, height, params["background"])
-    frame = np.full(width * height, _quantise(np.array([canvas.background]))[0], np.uint8)
+    frame = np.full(width * height, quantise(np.array([canvas.background]))[0], np.uint8)
     for k in range(n_rendered_frames(params)):
         touched = canvas.paint(*scene.spots_at(k / params["frame_rate_hz"], params))
         changed = _update_frame(frame, canvas.irradiance, touched)
         yield frame, (np.arange(width * height) if k == 0 else changed)
-
-
-def _quantise(irradiance: np.ndarray) -> np.ndarray:
-    """8-bit pixel values of irradiances (DN): rounded half to even, clipped to 0 .. 255."""
-    return np.clip(np.rint(irradiance), 0, 255).astype(np.uint8)
 
 
 @njit(cache=True)
@@ -110,7 +105,7 @@ def _update_frame(frame, irradiance, touched):  # pragma: no cover - numba
     """Set ``frame`` (uint8) to the quantised ``irradiance`` at the ``touched`` pixels (with
     repeats) and return those whose value changed, each once (a repeat finds its pixel already
     set). Numba because it replaces a comparison of two whole frames per frame (most of a
-    1280 x 720 frame never changes); `_quantise` per pixel."""
+    1280 x 720 frame never changes); `quantise` per pixel."""
     out = np.empty(len(touched), np.int64)
     n = 0
     for j in range(len(touched)):

@@ -186,6 +186,7 @@ def simulate_scene(params: dict, rng: np.random.Generator) -> Scene:
 
     lo = np.array([-0.5, -0.5, -0.5 * params["z_range_px"]])
     size = np.array([params["width_px"], params["height_px"], params["z_range_px"]], float)
+    hi = lo + size
     gt_dt = 1.0 / params["gt_rate_hz"]
     substeps = max(1, int(np.ceil(gt_dt / params["integrator_step_s"] - 1e-9)))
     h = gt_dt / substeps
@@ -199,15 +200,15 @@ def simulate_scene(params: dict, rng: np.random.Generator) -> Scene:
     out_pos[0], out_track[0] = pos.T, ids
     for k in range(1, n_samples):
         for _ in range(substeps):
-            if not flow.step_in_place(pos, h, lo, lo + size):
+            if not flow.step_in_place(pos, h, lo, hi):
                 continue
-            left = (pos < lo[:, None]) | (pos >= (lo + size)[:, None])
+            left = (pos < lo[:, None]) | (pos >= hi[:, None])
             moved = left.any(axis=0)
             wrapped = np.mod(pos - lo[:, None], size[:, None])  # periodic re-entry
             wrapped[wrapped >= size[:, None]] = 0.0  # mod of a tiny negative can round up to size
             pos = lo[:, None] + wrapped
             ahead = pos[:, moved] + h * np.stack(flow.velocity(*pos[:, moved]))
-            again = ((ahead < lo[:, None]) | (ahead >= (lo + size)[:, None])).any(axis=0)
+            again = ((ahead < lo[:, None]) | (ahead >= hi[:, None])).any(axis=0)
             if again.any():  # would leave at once: re-seed anywhere in the domain
                 reseed = np.flatnonzero(moved)[again]
                 pos[:, reseed] = _random_positions(rng, len(reseed), lo, size)

@@ -14,10 +14,8 @@ from stella_bench.data.events import EventStream
 from .params import nested_params, selected_stages
 from .visibility import visible_by_events
 
-__all__ = ["GENERATOR_NAME", "GeneratedSequence", "generate_sequence", "generator_name"]
+__all__ = ["GeneratedSequence", "generate_sequence", "generator_name"]
 
-#: The ``generator`` attribute of an abc sequence (each scene names its own: `generator_name`).
-GENERATOR_NAME = "stella-bench.abc"
 #: The camera's random stream: a child of the sequence's seed that the events never draw from.
 _CAMERA_STREAM = 0x63616D
 

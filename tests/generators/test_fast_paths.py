@@ -10,7 +10,7 @@ import pytest
 from scenes import line_scene
 from scipy.special import erf
 from stella_bench.generators import PixelArray, SensorConfig, frames_to_events, resolve_params
-from stella_bench.generators._sort import counting_argsort, stable_argsort, stable_argsort_pair
+from stella_bench.generators._sort import counting_argsort, stable_argsort_pair
 from stella_bench.generators.dvs import _respect_refractory
 from stella_bench.generators.flow import AbcFlow
 from stella_bench.generators.render import SparseCanvas
@@ -164,17 +164,15 @@ def test_refractory_noise_rounds_equal_the_reference(seed):
 
 
 @pytest.mark.parametrize(
-    ("n", "top"), [(0, 1), (1, 1), (5, 3), (10_000, 7), (10_000, 2**40), (50_000, 1 << 62)]
+    ("n", "top"), [(0, 1), (1, 1), (5, 3), (10_000, 7), (10_000, 5000), (50_000, 1 << 19)]
 )
 def test_sorts_equal_numpys_stable_argsort(n, top):
     rng = np.random.default_rng(n)
     keys = rng.integers(0, top, n)
     expected = np.argsort(keys, kind="stable")
-    assert np.array_equal(stable_argsort(keys), expected)
-    if top < 1 << 20:
-        order, starts = counting_argsort(keys, top, return_starts=True)
-        assert np.array_equal(order, expected)
-        assert np.array_equal(starts, np.searchsorted(keys[expected], np.arange(top + 1)))
+    order, starts = counting_argsort(keys, top, return_starts=True)
+    assert np.array_equal(order, expected)
+    assert np.array_equal(starts, np.searchsorted(keys[expected], np.arange(top + 1)))
     primary, secondary = keys % 97, rng.integers(0, 5, n)
     assert np.array_equal(
         stable_argsort_pair(primary, secondary, 97), np.argsort(primary * 5 + secondary, kind="stable")
@@ -182,8 +180,8 @@ def test_sorts_equal_numpys_stable_argsort(n, top):
 
 
 def test_sorts_refuse_keys_out_of_range():
-    with pytest.raises(ValueError, match="keys must be >= 0"):
-        stable_argsort(np.array([3, -1]))
+    with pytest.raises(ValueError, match=r"keys must lie in \[0, 4\)"):
+        stable_argsort_pair(np.array([3, -1]), np.zeros(2, np.int64), 4)
     with pytest.raises(ValueError, match=r"keys must lie in \[0, 4\)"):
         counting_argsort(np.array([0, 4]), 4)
 
