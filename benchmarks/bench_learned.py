@@ -1,5 +1,6 @@
 """Learned detectors' inference speed beside the image detector, on the same stretch of one
-sequence, one core each: windows/s and ON events/s.
+sequence, one core each: windows/s and ON events/s, for each inference engine (onnxruntime, the
+default, beside eager torch in the same run).
 
 Run on demand: ``python benchmarks/bench_learned.py [--sequence FILE.h5] [--duration-s S]
 [--repeat N]``. Without ``--sequence`` it generates one full-scale ``abc`` sequence (1280 x 720 px)
@@ -25,7 +26,14 @@ from stella_bench.generators.sequence_gen import generate_sequence  # noqa: E402
 from stella_bench import open_sequence  # noqa: E402
 from stella_bench.grid.registry import DETECTORS  # noqa: E402
 
-NAMES = ("image", "heatmap", "recurrent")
+#: (label, detector, parameters): the image detector is the reference of the ratios.
+RUNS = (
+    ("image", "image", {}),
+    ("heatmap", "heatmap", {}),
+    ("heatmap/torch", "heatmap", {"engine": "torch"}),
+    ("recurrent", "recurrent", {}),
+    ("recurrent/torch", "recurrent", {"engine": "torch"}),
+)
 
 
 def main() -> None:
@@ -49,15 +57,15 @@ def main() -> None:
         f"{n_windows} windows of 2 ms"
     )
     reference = None
-    for name in NAMES:
-        detector = DETECTORS.get(name)()
+    for label, name, params in RUNS:
+        detector = DETECTORS.get(name)(**params)
         detector.run(events.window(0, 20_000))  # warm-up: numba kernels, torch's first pass
         wall, clusters = timed(lambda d=detector: d.run(events), args.repeat)
         reference = reference or wall
         n = clusters["cluster_id"].nunique()
-        assert n > 0, name
+        assert n > 0, label
         print(
-            f"detector {name:<10} {wall:7.2f} s  {n_windows / wall:8.1f} windows/s  "
+            f"detector {label:<16} {wall:7.2f} s  {n_windows / wall:8.1f} windows/s  "
             f"{len(on) / wall / 1e6:6.3f} M events/s  {n:5d} clusters  ({wall / reference:.1f} x image; "
             f"median of {args.repeat})"
         )

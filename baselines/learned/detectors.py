@@ -11,7 +11,9 @@ with the ON events: those events are not handed to the trackers, so the paper's 
 correction (the ``-corr`` trackers) has nothing to measure and leaves the positions as they are.
 
 Inference runs on one thread (``threads``): the runner's workers are the parallelism, and a fixed
-thread count keeps the results bit for bit the same.
+thread count keeps the results bit for bit the same. The shipped networks run on onnxruntime by
+default (``engine``; exported from torch in memory when the detector loads, `_onnx` says why),
+or on eager torch with ``engine=torch``.
 """
 
 from __future__ import annotations
@@ -33,7 +35,17 @@ from ._torch import require, torch_threads, unavailable_reason
 from .decode import decode_heatmap
 from .inputs import planes
 
-__all__ = ["HeatmapDetector", "LearnedParams", "PointsDetector", "RecurrentDetector", "support_of"]
+__all__ = [
+    "ENGINES",
+    "HeatmapDetector",
+    "LearnedParams",
+    "PointsDetector",
+    "RecurrentDetector",
+    "ShippedParams",
+    "support_of",
+]
+
+ENGINES = ("onnxruntime", "torch")
 
 
 @dataclass(frozen=True)
@@ -48,6 +60,18 @@ class LearnedParams(SchemeParams):
         check_fields(self, positive=("support_px",), at_least_one=("threads",))
         if not 0 < self.threshold < 1:
             raise ValueError(f"threshold must lie in (0, 1); got {self.threshold!r}")
+
+
+@dataclass(frozen=True)
+class ShippedParams(LearnedParams):
+    engine: str = param(
+        "onnxruntime", "", "inference: 'onnxruntime' (the network exported on load) or 'torch'"
+    )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}; got {self.engine!r}")
 
 
 def support_of(window: EventStream, detections: np.ndarray, radius_px: float) -> np.ndarray:
@@ -148,7 +172,13 @@ class PointsDetector(Detector):
 
 
 class _ShippedNetwork(PointsDetector):
-    """A network of `networks` with weights from a model file (`model_file`)."""
+    """A network of `networks` with weights from a model file (`model_file`), run by the
+    ``engine`` the parameters name: the torch module itself, or an onnxruntime session of it."""
+
+    Params = ShippedParams
+    #: Names of the network's inputs and outputs in its ONNX export (the state last, if any).
+    onnx_inputs: ClassVar[tuple[str, ...]] = ("planes",)
+    onnx_outputs: ClassVar[tuple[str, ...]] = ("heatmap",)
 
     def _load(self) -> None:
         import torch
@@ -165,6 +195,28 @@ class _ShippedNetwork(PointsDetector):
         net.load_state_dict({k: torch.from_numpy(v) for k, v in model.weights.items()})
         self._net = net.eval()
         self._model = model
+        self._session = None
+        if self.params.engine == "onnxruntime":
+            from ._onnx import export_onnx, session
+
+            onnx = export_onnx(self._net, self._examples(), self.onnx_inputs, self.onnx_outputs)
+            self._session = session(onnx, self.params.threads)
+
+    def _examples(self) -> list:
+        """Inputs to trace the export with: any small size (the export's height and width are free)."""
+        import torch
+
+        return [torch.zeros(1, self._model.input["n_bins"], 8, 8)]
+
+    def _forward(self, *inputs: np.ndarray) -> list[np.ndarray]:
+        """One pass of the network on numpy inputs (each with its batch axis): its outputs."""
+        if self._session is not None:
+            return self._session.run(None, dict(zip(self.onnx_inputs, inputs, strict=True)))
+        import torch
+
+        with torch.inference_mode():
+            out = self._net(*(torch.from_numpy(x) for x in inputs))
+        return [o.numpy() for o in (out if isinstance(out, tuple) else (out,))]
 
     def _input(self) -> dict[str, Any]:
         return self._model.input
@@ -197,8 +249,8 @@ class _ShippedNetwork(PointsDetector):
     def fingerprint(self) -> str:
         return self._model.sha256
 
-    def _decode(self, out, width: int, height: int) -> np.ndarray:
-        out = out[0].numpy()
+    def _decode(self, out: np.ndarray, width: int, height: int) -> np.ndarray:
+        out = out[0]
         return decode_heatmap(out[0], out[1:], self._net.stride, self.params.threshold, width, height)
 
 
@@ -209,10 +261,7 @@ class HeatmapDetector(_ShippedNetwork):
     )
 
     def _step(self, x, state, width, height):
-        import torch
-
-        with torch.inference_mode():
-            out = self._net(torch.from_numpy(x)[None])
+        (out,) = self._forward(x[None])
         return self._decode(out, width, height), state
 
 
@@ -222,15 +271,17 @@ class RecurrentDetector(_ShippedNetwork):
         "learned (RVT role): ConvGRU on event tensors, state carried across windows, heatmap + offsets"
     )
     stateful = True
+    onnx_inputs = ("planes", "state")
+    onnx_outputs = ("heatmap", "next_state")
 
-    def _start(self):
+    def _examples(self) -> list:
         import torch
 
-        return torch.zeros(0)
+        return [*super()._examples(), torch.zeros(1, self._net.cell.hidden, 4, 4)]
 
     def _step(self, x, state, width, height):
-        import torch
-
-        with torch.inference_mode():
-            out, state = self._net(torch.from_numpy(x)[None], state)
+        if state is None:  # a sequence starts from a zero state (what RecurrentNet makes of an empty one)
+            cells = [-(-n // self._net.stride) for n in x.shape[1:]]
+            state = np.zeros((1, self._net.cell.hidden, *cells), np.float32)
+        out, state = self._forward(x[None], state)
         return self._decode(out, width, height), state

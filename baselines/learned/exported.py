@@ -165,12 +165,9 @@ class OnnxDetector(_Exported):
         return contextlib.nullcontext()  # the session's intra_op_num_threads is set in _load
 
     def _load(self) -> None:
-        import onnxruntime as ort
+        from ._onnx import session
 
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = self.params.threads
-        options.inter_op_num_threads = 1
-        self._session = ort.InferenceSession(str(self._file()), options, providers=["CPUExecutionProvider"])
+        self._session = session(self._file(), self.params.threads)
         if len(self._session.get_inputs()) != 1:
             raise ValueError(
                 f"detector {self.name!r}: an ONNX model takes one input (stateless); this one takes "

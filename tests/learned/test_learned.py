@@ -196,6 +196,21 @@ def test_a_thousand_particles_in_view_give_a_thousand_detections(name, thousand_
     assert checked == 3
 
 
+@pytest.mark.parametrize("name", LEARNED)
+def test_onnxruntime_and_torch_give_the_same_detections(name, thousand_spots):
+    """The default engine (the network exported to onnxruntime) against the torch module itself,
+    window after window (the recurrent state goes through each engine): their outputs differ in
+    the last bits only (about 2e-6), so every detection is the same particle to 1e-4 px."""
+    events, _ = thousand_spots
+    fast = DETECTORS.get(name)(min_windows=1).run(events)
+    exact = DETECTORS.get(name)(min_windows=1, engine="torch").run(events)
+    assert len(fast) == len(exact) > 5_000  # about 1000 per window of 2 ms
+    pd.testing.assert_frame_equal(fast.drop(columns=["x", "y"]), exact.drop(columns=["x", "y"]))
+    assert np.abs(fast[["x", "y"]].to_numpy() - exact[["x", "y"]].to_numpy()).max() < 1e-4
+    with pytest.raises(ValueError, match=r"engine must be one of \('onnxruntime', 'torch'\); got 'tf'"):
+        DETECTORS.get(name)(engine="tf")
+
+
 def test_the_threshold_and_model_are_checked(tmp_path):
     with pytest.raises(ValueError, match=r"threshold must lie in \(0, 1\); got 1.5"):
         DETECTORS.get("heatmap")(threshold=1.5)
@@ -253,22 +268,16 @@ def test_a_torchscript_export_gives_the_same_detections(name, one_spot_events, t
     save_script(net, path)
     options = {"representation": spec["representation"], "n_bins": spec["n_bins"]}
     exported = DETECTORS.get(f"torchscript:{path}")(**options).run(one_spot_events)
-    assert exported.equals(DETECTORS.get(name)().run(one_spot_events))
+    assert exported.equals(DETECTORS.get(name)(engine="torch").run(one_spot_events))
 
 
 def export_onnx(path):
     """The shipped heatmap network as an ONNX file (any sensor size); returns its n_bins."""
-    import warnings
-
     import torch
+    from stella_bench.baselines.learned._onnx import export_onnx as to_onnx
 
     net, spec = _shipped_network("heatmap")
-    x = torch.zeros(1, spec["n_bins"], 64, 96)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the legacy exporter's deprecation notice
-        torch.onnx.export(
-            net, (x,), str(path), dynamo=False, input_names=["x"], dynamic_axes={"x": {2: "h", 3: "w"}}
-        )
+    path.write_bytes(to_onnx(net, [torch.zeros(1, spec["n_bins"], 64, 96)], ["x"], ["out"]))
     return spec["n_bins"]
 
 
