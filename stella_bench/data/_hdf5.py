@@ -91,4 +91,7 @@ def read_table(group: h5py.Group, columns: list[str] | None = None) -> pd.DataFr
     unknown = [c for c in wanted if c not in stored]
     if unknown:
         raise ValueError(f"table {group.name} has no column(s) {unknown}; it has {stored}")
-    return pd.DataFrame({c: group[c][()] for c in wanted})
+    # copy=False: one block per column, as read. pandas would otherwise stack the columns of a
+    # dtype into one 2-D block, a copy that took 1.0 of the 2.0 s a full abc ground truth
+    # (7 M rows) costs to read, and doubled the memory while it ran.
+    return pd.DataFrame({c: group[c][()] for c in wanted}, copy=False)
