@@ -73,6 +73,19 @@ def candidate_pairs(pred: GridSamples, gt: GridSamples, gate_px: float) -> Candi
 
 
 def _solve_one(a: np.ndarray, b: np.ndarray, weight: np.ndarray, most_pairs: bool) -> np.ndarray:
+    """The chosen edges of one connected group."""
+    # A star, as in `_best_of_stars` (one group: scalar tests are cheaper than its sorts).
+    other = b if a.min() == a.max() else a if b.min() == b.max() else None
+    if other is not None and len(np.unique(other)) == len(other):
+        best = np.lexsort((other, weight if most_pairs else -weight))[0]
+        chosen = np.zeros(len(a), bool)
+        chosen[best] = most_pairs or weight[best] > 0
+        return chosen
+    return _solved(a, b, weight, most_pairs)
+
+
+def _solved(a: np.ndarray, b: np.ndarray, weight: np.ndarray, most_pairs: bool) -> np.ndarray:
+    """`_solve_one` by the assignment solver, whatever the group's shape."""
     rows, r = np.unique(a, return_inverse=True)
     cols, c = np.unique(b, return_inverse=True)
     if most_pairs:
@@ -88,6 +101,43 @@ def _solve_one(a: np.ndarray, b: np.ndarray, weight: np.ndarray, most_pairs: boo
     chosen[rr, cc] = True
     picked = chosen[r, c]
     return picked if most_pairs else picked & (weight > 0)
+
+
+def _distinct_per_group(values: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """How many distinct values each edge's group holds, per edge."""
+    order = np.lexsort((values, group))
+    g, v = group[order], values[order]
+    new = np.ones(len(g), bool)
+    new[1:] = (g[1:] != g[:-1]) | (v[1:] != v[:-1])
+    return np.bincount(g[new], minlength=group.max() + 1)[group]
+
+
+def _stars(a: np.ndarray, b: np.ndarray, group: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """Edges of groups that are stars: one node on one side, and each edge to a different node on
+    the other (two predictions near one particle, say: most groups that are not single pairs)."""
+    n_a, n_b = _distinct_per_group(a, group), _distinct_per_group(b, group)
+    return ((n_a == 1) & (n_b == size)) | ((n_b == 1) & (n_a == size))
+
+
+def _best_of_stars(
+    star: np.ndarray, a: np.ndarray, b: np.ndarray, weight: np.ndarray, group: np.ndarray, most_pairs: bool
+) -> np.ndarray:
+    """The chosen edge of each star group, among the edges ``star`` (indices): the one of least
+    cost (``most_pairs``) or of most score (when positive). This is what `_solve_one` makes of a
+    star, vectorised: its matrix is one row (or column) holding every edge, in the order of the
+    other side's node, and ``linear_sum_assignment`` takes the first best entry of a single row or
+    column (`tests/metrics/test_matching.py` holds the two to the same choice, ties included)."""
+    if len(star) == 0:
+        return star
+    g = group[star]
+    many_b = _distinct_per_group(b[star], g) > 1  # the centre is on side a: order by b, else by a
+    other = np.where(many_b, b[star], a[star])
+    key = weight[star] if most_pairs else -weight[star]
+    order = np.lexsort((other, key, g))
+    first = np.ones(len(order), bool)
+    first[1:] = g[order][1:] != g[order][:-1]
+    best = star[order[first]]
+    return best if most_pairs else best[weight[best] > 0]
 
 
 def assign(
@@ -115,10 +165,14 @@ def assign(
     chosen = np.zeros(len(a), bool)
     if len(a) == 0:
         return chosen
+    if group.min() == group.max():  # one group (CLEAR solves its instants one by one)
+        return _solve_one(a, b, weight, most_pairs)
     size = np.bincount(group)[group]
     single = size == 1
     chosen[single] = True if most_pairs else weight[single] > 0
-    rest = np.flatnonzero(~single)
+    star = _stars(a, b, group, size) & ~single
+    chosen[_best_of_stars(np.flatnonzero(star), a, b, weight, group, most_pairs)] = True
+    rest = np.flatnonzero(~single & ~star)
     if len(rest):
         rest = rest[np.argsort(group[rest], kind="stable")]
         bounds = np.flatnonzero(np.diff(group[rest])) + 1
