@@ -197,6 +197,7 @@ def _detection_record(task: DetectTask | TrackTask) -> dict[str, Any]:
 
 
 def _run_detection(task: DetectTask) -> dict[str, Any]:
+    _forget_inputs()
     record = _detection_record(task)
     clusters = None
     n_events = 0
@@ -258,6 +259,38 @@ def _truth(seq, record: dict[str, Any]) -> tuple[Any, Any]:
     return seq.ground_truth(), seq.attrs.get("peak_velocity_px_s")
 
 
+#: The inputs of the last cell this process scored: ``(key, (events, gt, peak, extras))``.
+_last_inputs: list = []
+
+
+def _cell_inputs(task: TrackTask, record: dict[str, Any]) -> tuple[Any, Any, Any]:
+    """A cell's events, ground truth and |U^| (px/s); its record gets the sequence's extras.
+
+    A grid runs a detection's cells one after another, each on the same sequence (twelve trackers
+    each, for a full abc sequence of 10 M events and 7 M ground-truth rows: 2.4 s to read). The
+    worker keeps the last sequence's inputs for the next cell, keyed by the file's path, size and
+    modification time, so a rewritten file is read again. The events are read-only views, and
+    scoring does not change the ground truth. Detections drop the kept inputs (`_forget_inputs`):
+    a worker holds one sequence at a time."""
+    dataset = open_dataset(task.dataset_dir)
+    with dataset.open(task.sequence) as seq:  # opening checks the file (a fault of the data is named)
+        stat = os.stat(seq.path)
+        key = (os.path.realpath(seq.path), stat.st_size, stat.st_mtime_ns)
+        if not _last_inputs or _last_inputs[0] != key:
+            _forget_inputs()
+            extras: dict[str, Any] = {}
+            events = seq.events()
+            gt, peak = _truth(seq, extras)
+            _last_inputs[:] = [key, (events, gt, peak, extras)]
+    events, gt, peak, extras = _last_inputs[1]
+    record.update(extras)
+    return events, gt, peak
+
+
+def _forget_inputs() -> None:
+    _last_inputs.clear()
+
+
 def _run_cell(task: TrackTask) -> dict[str, Any]:
     record = _cell_record(task)
     detection = read_json(Path(task.detection_path) / DETECTION_FILE)
@@ -274,10 +307,7 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
         try:
             clusters = read_table_npz(Path(task.detection_path) / "clusters.npz")
             stage = DATA_STAGE
-            dataset = open_dataset(task.dataset_dir)
-            with dataset.open(task.sequence) as seq:
-                events = seq.events()
-                gt, peak = _truth(seq, record)
+            events, gt, peak = _cell_inputs(task, record)
             stage = "loading"
             tracker = task.tracker.instantiate()
             stage = "tracking"
@@ -326,6 +356,7 @@ def _score(task, tracks, gt, peak):
 
 
 def _run_pipeline(task: PipelineTask) -> dict[str, Any]:
+    _forget_inputs()
     record = _pipeline_record(task)
     record["timing"] = {}
     record["events_in"] = 0
