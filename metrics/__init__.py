@@ -6,5 +6,15 @@ Scoring only: imports the core, never ``stella_bench.baselines``.
 
 from .evaluate import SequenceScores, evaluate, pool
 from .specs import METRIC_SPECS, METRICS, MetricSpec
+from .truth import TruthOnGrid, truth_on_grid
 
-__all__ = ["METRICS", "METRIC_SPECS", "MetricSpec", "SequenceScores", "evaluate", "pool"]
+__all__ = [
+    "METRICS",
+    "METRIC_SPECS",
+    "MetricSpec",
+    "SequenceScores",
+    "TruthOnGrid",
+    "evaluate",
+    "pool",
+    "truth_on_grid",
+]

@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from stella_bench._validation import check_positive
-from stella_bench.data.schema import validate_ground_truth, validate_tracks
+from stella_bench.data.schema import validate_tracks
 
 from .clear import clear_stats, identity_stats
 from .disc import disc_finalize, disc_stats
@@ -37,6 +37,7 @@ from .matching import Candidates, assign, candidate_pairs
 from .paper import error_summary, outlier_track_ids
 from .sampling import GridSamples, resample
 from .specs import METRICS
+from .truth import TruthOnGrid, truth_on_grid
 
 __all__ = ["InstantPairs", "SequenceScores", "evaluate", "pair_instants", "pool", "pool_stats"]
 
@@ -104,15 +105,32 @@ class InstantPairs:
         return self.cand.d[self.paired]
 
 
+def _on_grid(gt: pd.DataFrame | TruthOnGrid, eval_dt_s: float) -> TruthOnGrid:
+    """``gt`` prepared for the grid of ``eval_dt_s``: resampled from a table, or checked to be on it."""
+    if not isinstance(gt, TruthOnGrid):
+        return truth_on_grid(gt, eval_dt_s)
+    if gt.eval_dt_s != eval_dt_s:
+        raise ValueError(
+            f"gt was prepared on a grid of eval_dt_s={gt.eval_dt_s!r} s; scoring asks for {eval_dt_s!r} s"
+        )
+    return gt
+
+
 def pair_instants(
-    pred: pd.DataFrame, gt: pd.DataFrame, *, gate_px: float, eval_dt_s: float, outlier_factor: float | None
+    pred: pd.DataFrame,
+    gt: pd.DataFrame | TruthOnGrid,
+    *,
+    gate_px: float,
+    eval_dt_s: float,
+    outlier_factor: float | None,
 ) -> InstantPairs:
     """The outlier rule, the resampling and the per-instant pairing that every metric starts from
-    (steps 1-3 of the module docstring), for callers that study the pairs themselves."""
+    (steps 1-3 of the module docstring), for callers that study the pairs themselves. ``gt`` is a
+    ground-truth table or the same prepared by `truth_on_grid`."""
     dropped = outlier_track_ids(pred, outlier_factor)
     kept = pred[~pred["track_id"].isin(dropped)] if len(dropped) else pred
     p = resample(kept, eval_dt_s)
-    g = resample(gt, eval_dt_s, visible_only=True)
+    g = _on_grid(gt, eval_dt_s).samples
     cand = candidate_pairs(p, g, gate_px)
     paired = assign(cand.pred, cand.gt, cand.d, cand.group, most_pairs=True)
     return InstantPairs(p, g, cand, paired, dropped)
@@ -174,7 +192,7 @@ def _check_params(peak_velocity_px_s, gate_px, eval_dt_s, outlier_factor) -> dic
 
 def evaluate(
     pred: pd.DataFrame,
-    gt: pd.DataFrame,
+    gt: pd.DataFrame | TruthOnGrid,
     *,
     peak_velocity_px_s: float,
     gate_px: float = 5.0,
@@ -187,8 +205,10 @@ def evaluate(
     ----------
     pred : pandas.DataFrame
         Predicted tracks (`stella_bench.data.schema.TRACK_COLUMNS`: track_id, t s, x, y px, u, v px/s).
-    gt : pandas.DataFrame
-        Ground truth (`GROUND_TRUTH_COLUMNS`); only ``visible`` instants count.
+    gt : pandas.DataFrame or TruthOnGrid
+        Ground truth (`GROUND_TRUTH_COLUMNS`); only ``visible`` instants count. Or the same
+        prepared once by `truth_on_grid` for the same ``eval_dt_s`` (for many predictions of one
+        sequence: the same scores without resampling the table each time).
     peak_velocity_px_s : float
         The data set's peak velocity |U^| in px/s (divides MedAE_u into ``medae_u_rel``).
     gate_px : float, default 5.0
@@ -209,10 +229,10 @@ def evaluate(
     """
     params = _check_params(peak_velocity_px_s, gate_px, eval_dt_s, outlier_factor)
     validate_tracks(pred)
-    validate_ground_truth(gt)
     gate_px, dt = params["gate_px"], params["eval_dt_s"]
+    truth = _on_grid(gt, dt)
 
-    pairs = pair_instants(pred, gt, gate_px=gate_px, eval_dt_s=dt, outlier_factor=params["outlier_factor"])
+    pairs = pair_instants(pred, truth, gate_px=gate_px, eval_dt_s=dt, outlier_factor=params["outlier_factor"])
     p, g, cand, dropped = pairs.pred, pairs.gt, pairs.cand, pairs.dropped
     ip, ig, d = pairs.ip, pairs.ig, pairs.d
     du = np.hypot(p.u[ip] - g.u[ig], p.v[ip] - g.v[ig])
@@ -228,7 +248,7 @@ def evaluate(
         **clear_stats(p, g, cand, gate_px),
         **identity_stats(p, g, cand),
         **isbi_stats(p, g, cand, gate_px),
-        **disc_stats(np.hypot(p.u[ip], p.v[ip]), np.hypot(g.u[ig], g.v[ig]), _ring_of(gt, g)[g.track[ig]]),
+        **disc_stats(np.hypot(p.u[ip], p.v[ip]), np.hypot(g.u[ig], g.v[ig]), truth.ring[g.track[ig]]),
     }
     exact = {"xy": d, "u": du, "u_rel": du / params["peak_velocity_px_s"]}
     return SequenceScores(
@@ -237,14 +257,6 @@ def evaluate(
         errors={key: exact[key].astype(np.float32) for key in _ERROR_KEYS},
         params=params,
     )
-
-
-def _ring_of(gt: pd.DataFrame, g) -> np.ndarray:
-    """The ``ring`` of each ground-truth track of ``g`` (0 where the ground truth has none)."""
-    if "ring" not in gt.columns:
-        return np.zeros(g.n_tracks, np.int64)
-    rings = gt.groupby("track_id")["ring"].first()
-    return rings.reindex(g.track_ids).fillna(0).to_numpy(np.int64)
 
 
 def pool_stats(scores: list[SequenceScores]) -> dict[str, np.ndarray]:

@@ -46,7 +46,16 @@ def test_metrics_names_are_frozen():
     from stella_bench import metrics
 
     assert sorted(metrics.__all__) == sorted(
-        ["METRICS", "METRIC_SPECS", "MetricSpec", "SequenceScores", "evaluate", "pool"]
+        [
+            "METRICS",
+            "METRIC_SPECS",
+            "MetricSpec",
+            "SequenceScores",
+            "TruthOnGrid",
+            "evaluate",
+            "pool",
+            "truth_on_grid",
+        ]
     )
 
 

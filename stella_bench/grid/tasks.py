@@ -10,6 +10,7 @@ executor) a timeout becomes the result's status; nothing a plugin does stops the
 
 from __future__ import annotations
 
+import inspect
 import os
 import resource
 import time
@@ -259,36 +260,58 @@ def _truth(seq, record: dict[str, Any]) -> tuple[Any, Any]:
     return seq.ground_truth(), seq.attrs.get("peak_velocity_px_s")
 
 
-#: The inputs of the last cell this process scored: ``(key, (events, gt, peak, extras))``.
-_last_inputs: list = []
+@dataclass
+class _KeptSequence:
+    """What the cells of one sequence share: its events, |U^| (px/s), the record's extras (rate,
+    duration) and, once the first cell has scored, its ground truth on the evaluation grid."""
+
+    key: tuple
+    events: Any
+    peak: Any
+    extras: dict[str, Any]
+    truth: Any = None  # a TruthOnGrid
 
 
-def _cell_inputs(task: TrackTask, record: dict[str, Any]) -> tuple[Any, Any, Any]:
-    """A cell's events, ground truth and |U^| (px/s); its record gets the sequence's extras.
+#: The sequence of the cells this process ran last (one at most).
+_kept: list[_KeptSequence] = []
+
+
+def _kept_sequence(task: TrackTask, record: dict[str, Any]) -> _KeptSequence:
+    """The cell's sequence: read, or kept from the previous cell; its record gets the extras.
 
     A grid runs a detection's cells one after another, each on the same sequence (twelve trackers
-    each, for a full abc sequence of 10 M events and 7 M ground-truth rows: 2.4 s to read). The
-    worker keeps the last sequence's inputs for the next cell, keyed by the file's path, size and
-    modification time, so a rewritten file is read again. The events are read-only views, and
-    scoring does not change the ground truth. Detections drop the kept inputs (`_forget_inputs`):
-    a worker holds one sequence at a time."""
+    each, for a full abc sequence of 10 M events and 7 M ground-truth rows: 2.4 s to read and
+    1.2 s to resample). The worker keeps the last sequence's events, and its ground truth as
+    scoring needs it (a tenth of the table's 560 MB), for the next cell. They are keyed by the
+    file's path, size and modification time, so a rewritten file is read again. The events are
+    read-only views, and scoring does not change the truth. Detections drop what is kept
+    (`_forget_inputs`): a worker holds one sequence at a time."""
     dataset = open_dataset(task.dataset_dir)
     with dataset.open(task.sequence) as seq:  # opening checks the file (a fault of the data is named)
         stat = os.stat(seq.path)
         key = (os.path.realpath(seq.path), stat.st_size, stat.st_mtime_ns)
-        if not _last_inputs or _last_inputs[0] != key:
+        if not _kept or _kept[0].key != key:
             _forget_inputs()
-            extras: dict[str, Any] = {}
-            events = seq.events()
-            gt, peak = _truth(seq, extras)
-            _last_inputs[:] = [key, (events, gt, peak, extras)]
-    events, gt, peak, extras = _last_inputs[1]
-    record.update(extras)
-    return events, gt, peak
+            extras = {"disc_rate_hz": _rotation_rate_hz(seq.attrs), "duration_s": seq.duration_s}
+            _kept.append(_KeptSequence(key, seq.events(), seq.attrs.get("peak_velocity_px_s"), extras))
+    record.update(_kept[0].extras)
+    return _kept[0]
+
+
+def _ground_truth_of(task: TrackTask):
+    """The ground-truth table of the cell's sequence (None where the file has none)."""
+    with open_dataset(task.dataset_dir).open(task.sequence) as seq:
+        return seq.ground_truth()
 
 
 def _forget_inputs() -> None:
-    _last_inputs.clear()
+    _kept.clear()
+
+
+def _eval_dt_s(task: TrackTask) -> float:
+    from stella_bench.metrics.evaluate import evaluate
+
+    return task.scoring.get("eval_dt_s", inspect.signature(evaluate).parameters["eval_dt_s"].default)
 
 
 def _run_cell(task: TrackTask) -> dict[str, Any]:
@@ -307,7 +330,8 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
         try:
             clusters = read_table_npz(Path(task.detection_path) / "clusters.npz")
             stage = DATA_STAGE
-            events, gt, peak = _cell_inputs(task, record)
+            kept = _kept_sequence(task, record)
+            events = kept.events
             stage = "loading"
             tracker = task.tracker.instantiate()
             stage = "tracking"
@@ -317,9 +341,19 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
                     tracks = checked_output("tracker", task.tracker.label, validate_tracks, tracks)
             record["timing"]["tracking"] = timing.summary(len(events))
             record["n_cluster_rows"] = len(clusters)
+            del clusters  # not needed to score: out of the scoring stage's memory
+            stage = DATA_STAGE
+            dt = _eval_dt_s(task)
+            fits = kept.truth is not None and kept.truth.eval_dt_s == dt
+            gt = None if fits else _ground_truth_of(task)
             stage = "scoring"
             with _Stage() as timing:
-                scores = _score(task, tracks, gt, peak)
+                if not fits:  # the first cell of the sequence (or of another grid step)
+                    from stella_bench.metrics import truth_on_grid
+
+                    kept.truth = None if gt is None else truth_on_grid(gt, dt)
+                    del gt
+                scores = _score(task, tracks, kept.truth, kept.peak)
             record["timing"]["scoring"] = timing.summary(len(tracks), "track_rows")
             record.update(status="ok", metrics=scores.metrics, n_track_rows=len(tracks))
         except Exception as exc:

@@ -1,5 +1,5 @@
-"""A worker keeps the last sequence's events and ground truth for the next cell of the same
-sequence, and never hands out a rewritten file's old contents."""
+"""A worker keeps the last sequence's events and prepared ground truth for the next cell of the
+same sequence, and never hands out a rewritten file's old contents."""
 
 from __future__ import annotations
 
@@ -29,25 +29,51 @@ def cell(dataset, name):
 def test_the_next_cell_of_a_sequence_reuses_its_inputs_and_another_sequence_reads_its_own(dataset):
     first, second = (e.name for e in open_dataset(dataset).sequences()[:2])
     record_a, record_b = {}, {}
-    events, gt, peak = tasks._cell_inputs(cell(dataset, first), record_a)
-    again = tasks._cell_inputs(cell(dataset, first), record_b)
-    assert again[0] is events and again[1] is gt and again[2] == peak
+    kept = tasks._kept_sequence(cell(dataset, first), record_a)
+    kept.truth = "prepared"  # what the first cell's scoring leaves
+    again = tasks._kept_sequence(cell(dataset, first), record_b)
+    assert again is kept and again.truth == "prepared"
     assert record_a == record_b and "duration_s" in record_a  # the extras reach every record
-    other = tasks._cell_inputs(cell(dataset, second), {})
+    other = tasks._kept_sequence(cell(dataset, second), {})
+    assert other.truth is None
     with open_dataset(dataset).open(second) as seq:
-        assert len(other[0]) == seq.n_events
-        assert other[1].equals(seq.ground_truth())
+        assert len(other.events) == seq.n_events
+        assert other.peak == seq.attrs["peak_velocity_px_s"]
 
 
 def test_a_rewritten_file_is_read_again(dataset):
     first, second = (e.name for e in open_dataset(dataset).sequences()[:2])
-    events, _, _ = tasks._cell_inputs(cell(dataset, first), {})
+    kept = tasks._kept_sequence(cell(dataset, first), {})
     # The first sequence's file replaced by the second's: its size and time change.
     folder = open_dataset(dataset)
     shutil.copyfile(folder.file_path(second), folder.file_path(first))
     stat = os.stat(folder.file_path(first))
     os.utime(folder.file_path(first), ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))
-    reread, _, _ = tasks._cell_inputs(cell(dataset, first), {})
-    assert reread is not events
+    reread = tasks._kept_sequence(cell(dataset, first), {})
+    assert reread is not kept
     with folder.open(second) as seq:
-        assert len(reread) == seq.n_events != len(events)
+        assert len(reread.events) == seq.n_events != len(kept.events)
+
+
+def test_cells_scored_from_kept_inputs_give_the_scores_of_the_table(tiny_dataset, tmp_path):
+    """Three trackers' cells of each sequence in one worker (all but the first score against the
+    kept truth): every cell's metrics are those of its tracks scored against the table itself."""
+    from stella_bench.metrics import evaluate
+
+    from stella_bench.grid.results import read_json, read_table_npz
+    from stella_bench.grid.runner import plan_grid, resolve_names, run_grid
+
+    trackers = resolve_names("tracker", ["kalman", "spline", "kalman-rts"], {})
+    detectors = resolve_names("detector", ["pixelwise"], {})
+    plan = plan_grid(tiny_dataset, tmp_path / "r", detectors, trackers, split="all")
+    assert len({p.parent for p in plan.cell_paths}) > 1  # several sequences, one after another
+    assert run_grid(plan, workers=1, progress=False) == {"ok": len(plan.cell_paths)}
+    dataset = open_dataset(tiny_dataset)
+    for path in plan.cell_paths:
+        record = read_json(path / "cell.json")
+        with dataset.open(record["sequence"]) as seq:
+            gt, peak = seq.ground_truth(), seq.attrs["peak_velocity_px_s"]
+        tracks = read_table_npz(path / "tracks.npz")
+        alone = evaluate(tracks, gt, peak_velocity_px_s=peak, **record["scoring"])
+        expected = {k: None if v != v else v for k, v in alone.metrics.items()}  # JSON stores NaN as null
+        assert record["metrics"] == expected

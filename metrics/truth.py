@@ -1,0 +1,59 @@
+"""The ground truth as scoring sees it: the visible instants on the evaluation grid, prepared once
+per sequence for the many track tables scored against it.
+
+A full abc ground truth is 7 M rows at 10 kHz (560 MB); on the 1 ms grid its visible samples are a
+tenth of that. `evaluate` prepares it from the table on every call; a caller scoring several
+predictions of one sequence (the runner: every tracker of every detector) prepares it once with
+`truth_on_grid` and hands that to `evaluate` instead of the table, with the same results.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from stella_bench._validation import check_positive
+from stella_bench.data.schema import validate_ground_truth
+
+from .sampling import GridSamples, resample
+
+__all__ = ["TruthOnGrid", "truth_on_grid"]
+
+
+@dataclass(frozen=True)
+class TruthOnGrid:
+    """A sequence's visible ground truth on the grid ``t_k = k * eval_dt_s``.
+
+    Attributes
+    ----------
+    samples : GridSamples
+        The visible instants of every true track (`sampling.resample` with ``visible_only``).
+    ring : (T,) ndarray of int64
+        The ``ring`` of each track of ``samples`` (a disc's pattern ring; 0 where the ground truth
+        has none).
+    eval_dt_s : float
+        The grid step, s.
+    """
+
+    samples: GridSamples
+    ring: np.ndarray
+    eval_dt_s: float
+
+
+def truth_on_grid(gt: pd.DataFrame, eval_dt_s: float = 1e-3) -> TruthOnGrid:
+    """Validate a ground-truth table (`GROUND_TRUTH_COLUMNS`) and resample its visible instants on
+    the grid of step ``eval_dt_s`` (s)."""
+    eval_dt_s = check_positive("eval_dt_s", eval_dt_s)
+    validate_ground_truth(gt)
+    samples = resample(gt, eval_dt_s, visible_only=True)
+    return TruthOnGrid(samples, _ring_of(gt, samples), eval_dt_s)
+
+
+def _ring_of(gt: pd.DataFrame, g: GridSamples) -> np.ndarray:
+    """The ``ring`` of each ground-truth track of ``g`` (0 where the ground truth has none)."""
+    if "ring" not in gt.columns:
+        return np.zeros(g.n_tracks, np.int64)
+    rings = gt.groupby("track_id")["ring"].first()
+    return rings.reindex(g.track_ids).fillna(0).to_numpy(np.int64)
