@@ -244,6 +244,11 @@ def _initial_state(
     return np.column_stack([intercept, slope, var_z0, cov, var_v])
 
 
+def _in_cluster_time_order(cid: np.ndarray, t: np.ndarray) -> bool:
+    """Whether rows are sorted by cluster, then time (a stable sort would leave them as they are)."""
+    return bool(np.all((cid[1:] > cid[:-1]) | ((cid[1:] == cid[:-1]) & (t[1:] >= t[:-1]))))
+
+
 class KalmanTracker(Tracker):
     """STELLA's Kalman filter over cluster events; one sample per window. Works on 'events' and
     'points' clusters alike."""
@@ -257,7 +262,11 @@ class KalmanTracker(Tracker):
         p = self.params
         if len(clusters) == 0:
             return empty_table(TRACK_COLUMNS)
-        c = measurements(clusters).sort_values(["cluster_id", "t"], kind="stable")
+        c = measurements(clusters)
+        # The built-in detectors hand their rows in this order already (`scheme.prune`): no sort
+        # of millions of rows per cell then; a plugin's table may come in any order.
+        if not _in_cluster_time_order(c["cluster_id"].to_numpy(), c["t"].to_numpy()):
+            c = c.sort_values(["cluster_id", "t"], kind="stable")
         cid, t = c["cluster_id"].to_numpy(), c["t"].to_numpy(np.float64)
         x, y = c["x"].to_numpy(np.float64), c["y"].to_numpy(np.float64)
         # Windows [k dt, (k + 1) dt) on the grid from t = 0 (the detectors' scheme).

@@ -92,7 +92,11 @@ def prune(columns: tuple[np.ndarray, ...], kinds: str | np.ndarray, params) -> p
         codes = np.full(int(keep.sum()), CLUSTER_KINDS.index(kinds), np.int8)
     else:
         codes = np.asarray(kinds, np.int8)[keep]
-    return ClusterBook.frame((new_ids, *(c[keep] for c in columns[1:])), codes)
+    # Rows by cluster, each cluster's in their order (windows come in time order, so its rows in
+    # time): what every tracker sorts its input into, done once here rather than once per tracker
+    # (0.85 s a Kalman cell on a full abc sequence).
+    order = np.argsort(new_ids, kind="stable")
+    return ClusterBook.frame((new_ids[order], *(c[keep][order] for c in columns[1:])), codes[order])
 
 
 def match_nearest(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray]:

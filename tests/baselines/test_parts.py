@@ -108,6 +108,20 @@ def test_kalman_on_exact_points_at_constant_velocity_recovers_them():
     assert np.abs(late["u"] - 300).max() < 3 and np.abs(late["v"] + 40).max() < 3
 
 
+def test_the_detectors_hand_clusters_in_cluster_time_order_and_kalman_takes_any_order(two_spots):
+    from stella_bench.baselines.kalman import KalmanRtsTracker, _in_cluster_time_order
+
+    from stella_bench.grid.registry import DETECTORS
+
+    clusters = DETECTORS.get("pixelwise")(min_windows=1).run(two_spots)
+    assert clusters["cluster_id"].nunique() >= 2
+    assert _in_cluster_time_order(clusters["cluster_id"].to_numpy(), clusters["t"].to_numpy())
+    shuffled = clusters.iloc[np.random.default_rng(0).permutation(len(clusters))]
+    assert not _in_cluster_time_order(shuffled["cluster_id"].to_numpy(), shuffled["t"].to_numpy())
+    for tracker in (KalmanTracker(), KalmanRtsTracker()):
+        pd.testing.assert_frame_equal(tracker.run(shuffled, two_spots), tracker.run(clusters, two_spots))
+
+
 def test_correction_moves_against_the_motion_by_beta_sigma_perp():
     # Events spread 1 px (std) across a motion along +x: x* = x - 0.8 * 1 px.
     t = np.full(4, 0.001)
