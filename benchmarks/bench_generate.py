@@ -22,16 +22,16 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMB
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import contextlib  # noqa: E402
 import hashlib  # noqa: E402
 import json  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
-import sysconfig  # noqa: E402
 import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
+from _revision import revision_python  # noqa: E402
 
 
 def measure(preset: str, overrides: dict, seed: int) -> dict:
@@ -105,22 +105,6 @@ def _override_items(args: argparse.Namespace) -> list[str]:
     return items
 
 
-def _reference_python(rev: str, workdir: Path) -> str:
-    """A Python whose ``stella_bench`` is revision ``rev``: a worktree plus a virtual environment
-    that reuses this environment's packages (a .pth line) and installs only the project."""
-    tree, venv = workdir / "tree", workdir / "venv"
-    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(tree), rev], check=True)
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
-    site = Path(sysconfig.get_paths(vars={"base": str(venv), "platbase": str(venv)})["purelib"])
-    (site / "shared.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    python = str(venv / "bin" / "python")
-    subprocess.run(
-        [python, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation", "-e", str(tree)],
-        check=True,
-    )
-    return python
-
-
 def _report(label: str, runs: list[dict]) -> dict:
     med = {
         k: statistics.median(r[k] for r in runs) for k in ("simulate_s", "write_s", "total_s", "peak_rss_mb")
@@ -154,22 +138,17 @@ def main() -> None:
         print(json.dumps(measure(args.preset, dict(parse_set(s) for s in args.set), args.seed)))
         return
 
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
         sides = {"this": sys.executable}
         if args.against_rev:
-            sides = {args.against_rev[:9]: _reference_python(args.against_rev, Path(tmp)), **sides}
-        try:
-            for python in sides.values():  # warm-up: numba compiles into its cache
-                _child(python, argparse.Namespace(**{**vars(args), "duration_s": 0.01}))
-            runs: dict[str, list[dict]] = {name: [] for name in sides}
-            for _ in range(args.repeat):  # alternate, so that drift in the machine hits both
-                for name, python in sides.items():
-                    runs[name].append(_child(python, args))
-        finally:
-            if args.against_rev:
-                subprocess.run(
-                    ["git", "-C", str(REPO), "worktree", "remove", "--force", str(Path(tmp) / "tree")]
-                )
+            reference = stack.enter_context(revision_python(args.against_rev, Path(tmp)))
+            sides = {args.against_rev[:9]: reference, **sides}
+        for python in sides.values():  # warm-up: numba compiles into its cache
+            _child(python, argparse.Namespace(**{**vars(args), "duration_s": 0.01}))
+        runs: dict[str, list[dict]] = {name: [] for name in sides}
+        for _ in range(args.repeat):  # alternate, so that drift in the machine hits both
+            for name, python in sides.items():
+                runs[name].append(_child(python, args))
     first = runs["this"][0]
     print(
         f"{first['label']}: {first['n_particles']} particles, {first['n_events']:,} events, "

@@ -1,0 +1,97 @@
+"""The grid's cost on one sequence: `stella-bench run` of some detectors with every tracker, its wall
+time, the sums of its stages and their peak RSS, optionally beside another revision.
+
+Run on demand, on a generated full-size data set (its first test sequence by default):
+
+    python benchmarks/bench_grid.py DATASET [--detectors pixelwise] [--workers 1] [--repeat 1]
+        [--against-rev REV]
+
+Each run is a fresh ``python -m stella_bench run`` into its own empty results folder (nothing
+cached), so the time is the one a user's first run takes. ``--against-rev REV`` checks REV out into a
+temporary worktree (`_revision`) and alternates its runs with this tree's on the same sequence; it
+reports both sides' medians, the ratios, and whether every cell's metrics are identical.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import contextlib  # noqa: E402
+import json  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from _revision import revision_python  # noqa: E402
+
+STAGES = ("detection", "tracking", "scoring")
+
+
+def run_once(python: str, args: argparse.Namespace, out: Path) -> dict:
+    """One grid run in a fresh process: wall time (s), per-stage sums (s) and peak RSS (MB), and
+    each cell's metrics by its folder name."""
+    command = [python, "-m", "stella_bench", "run", str(Path(args.dataset).resolve()), "--out", str(out)]
+    command += ["--split", args.split, "--sequences", "1", "--detectors", args.detectors]
+    command += ["--workers", str(args.workers), "--pipelines", "none"]
+    start = time.perf_counter()
+    subprocess.run(command, check=True, capture_output=True, text=True, cwd=tempfile.gettempdir())
+    wall = time.perf_counter() - start
+    cells = [json.loads(p.read_text()) for p in sorted(out.glob("cells/*/*/cell.json"))]
+    detections = {json.dumps(c["detector"], sort_keys=True): c["timing"]["detection"] for c in cells}
+    sums = {"detection": sum(d["wall_s"] for d in detections.values())}
+    rss = {"detection": max(d["peak_rss_mb"] for d in detections.values())}
+    for stage in STAGES[1:]:
+        sums[stage] = sum(c["timing"][stage]["wall_s"] for c in cells)
+        rss[stage] = max(c["timing"][stage]["peak_rss_mb"] for c in cells)
+    metrics = {f"{c['detector_label']}+{c['tracker_label']}": c["metrics"] for c in cells}
+    return {"wall_s": wall, "stage_s": sums, "rss_mb": rss, "metrics": metrics, "n_cells": len(cells)}
+
+
+def report(label: str, runs: list[dict]) -> dict:
+    med = {"wall_s": statistics.median(r["wall_s"] for r in runs)}
+    for stage in STAGES:
+        med[stage] = statistics.median(r["stage_s"][stage] for r in runs)
+        med[f"{stage}_rss"] = statistics.median(r["rss_mb"][stage] for r in runs)
+    stages = ", ".join(f"{s} {med[s]:.1f} s ({med[f'{s}_rss']:.0f} MB)" for s in STAGES)
+    print(f"{label:9s} {runs[0]['n_cells']} cells: wall {med['wall_s']:.1f} s; stage sums {stages}")
+    return med
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("dataset", help="a generated data set (full-size abc, say)")
+    parser.add_argument("--detectors", default="pixelwise", help="as for `run` (default: pixelwise)")
+    parser.add_argument("--split", default="test", help="its first sequence is run (default: test)")
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--repeat", type=int, default=1, help="runs per side (median)")
+    parser.add_argument("--against-rev", default=None, metavar="REV", help="also time this git revision")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
+        sides = {"this": sys.executable}
+        if args.against_rev:
+            reference = stack.enter_context(revision_python(args.against_rev, Path(tmp) / "rev"))
+            sides = {args.against_rev[:9]: reference, **sides}
+        runs: dict[str, list[dict]] = {name: [] for name in sides}
+        for i in range(args.repeat):  # alternate, so that drift in the machine hits both
+            for name, python in sides.items():
+                runs[name].append(run_once(python, args, Path(tmp) / f"{name}-{i}"))
+    print(f"{args.dataset}: detectors {args.detectors}, every tracker, {args.workers} worker(s)")
+    medians = {name: report(name, r) for name, r in runs.items()}
+    if args.against_rev:
+        ref = next(name for name in sides if name != "this")
+        ratios = ", ".join(
+            f"{k} {medians['this'][k] / medians[ref][k]:.2f}" for k in ("wall_s", *STAGES) if medians[ref][k]
+        )
+        same = all(r["metrics"] == runs[ref][0]["metrics"] for r in runs["this"])
+        print(f"this / {ref}: {ratios}; every cell's metrics identical: {same}")
+
+
+if __name__ == "__main__":
+    main()
