@@ -10,6 +10,25 @@ from builders import ATTRS, HEIGHT, WIDTH, make_events, make_ground_truth
 from stella_bench import EventStream, Manifest, sequence_entry, write_manifest, write_sequence
 
 
+def pytest_configure(config):
+    """Compile the generator's numba kernels into numba's cache once, in the controller, before
+    any test (or xdist worker) starts. The fault tests of `generate` (a full disk, Ctrl-C) time
+    processes that must not be compiling: on a fresh clone a cold cache made their generate run
+    compile for tens of seconds under the suite's load, and a file-size limit made numba's own
+    cache write the first thing to fail. (A Ctrl-C during that first compile is a known problem
+    of its own, reported in issue 19's note.)"""
+    if hasattr(config, "workerinput"):  # an xdist worker: the controller has done it
+        return
+    import tempfile
+
+    from stella_bench.generators.dataset_gen import generate_dataset
+
+    with tempfile.TemporaryDirectory() as tmp:
+        generate_dataset(
+            "abc-ci", f"{tmp}/warm", n_sequences=1, overrides={"duration_s": 0.02}, progress=False
+        )
+
+
 @pytest.fixture
 def events() -> EventStream:
     return make_events()
