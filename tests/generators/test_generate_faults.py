@@ -40,9 +40,25 @@ def test_a_full_disk_is_one_line_exit_2_and_leaves_no_part_file(tmp_path, worker
     assert not list(out.glob(".*.part")) and not list(out.glob("*.h5")) and not out.exists()
 
 
+@contextlib.contextmanager
+def _interrupts_as_from_a_terminal():
+    """Python's own SIGINT handler in this process while a child starts: a child inherits an
+    ignored SIGINT (from whatever started the test process, or from an earlier test), and Python
+    then leaves it ignored, so Ctrl-C would not reach `generate` at all."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _start_generate(tmp_path, *extra):
     # Output to files, not pipes: a worker that outlives its parent would hold a pipe open forever.
-    with open(tmp_path / "stdout", "w") as out, open(tmp_path / "stderr", "w") as err:
+    with (
+        open(tmp_path / "stdout", "w") as out,
+        open(tmp_path / "stderr", "w") as err,
+        _interrupts_as_from_a_terminal(),
+    ):
         return subprocess.Popen(
             [
                 sys.executable,
