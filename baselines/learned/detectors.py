@@ -99,7 +99,7 @@ class PointsDetector(Detector):
     #: The positions are trained on the ground truth: they already sit on the particle rather than
     #: ahead of it with the ON events, so the paper's position correction would move them twice.
     corrects_lead: ClassVar[bool] = True
-    #: torch picks its convolution kernels for the CPU (oneDNN and MKL per instruction set): the
+    #: torch and onnxruntime pick their convolution kernels for the CPU (per instruction set): the
     #: detections' last bits differ between machines. The CI leaderboard's learned rows moved by
     #: at most 8e-6 (relative; HOTA's matching flipping for a few detections) between this
     #: project's AVX-512 machine and the same one limited to AVX2; 1e-3 leaves room for other
