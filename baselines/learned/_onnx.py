@@ -7,8 +7,8 @@ hands it back to the system when freed, and the next window page-faults it in ag
 `heatmap` window took 236 ms in eager torch and 87 ms when glibc was told to keep its freed
 memory. onnxruntime plans the activations in its own arena once per input shape, and its kernels
 are faster here: 65-82 ms (`benchmarks/bench_learned.py`). Its outputs differ from torch's in the
-last bits (about 2e-6 in the score and the offsets): `tests/learned/test_engines.py` holds the two
-engines to the same detections.
+last bits (about 2e-6 in the score and the offsets): a test in `tests/learned/test_learned.py`
+holds the two engines to the same detections.
 """
 
 from __future__ import annotations

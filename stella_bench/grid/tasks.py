@@ -252,11 +252,15 @@ def _rotation_rate_hz(attrs: dict[str, Any]) -> float | None:
     return float(fitted["rate_hz"]) if isinstance(fitted, dict) else None
 
 
+def _sequence_extras(seq) -> dict[str, Any]:
+    """What a cell's record notes of its open sequence: the rotation rate (a disc) and duration (s)."""
+    return {"disc_rate_hz": _rotation_rate_hz(seq.attrs), "duration_s": seq.duration_s}
+
+
 def _truth(seq, record: dict[str, Any]) -> tuple[Any, Any]:
     """What scoring a cell needs from its open sequence, the ground truth and |U^| (px/s); the
-    sequence's rotation rate (a disc) and duration (s) go into the cell's record."""
-    record["disc_rate_hz"] = _rotation_rate_hz(seq.attrs)
-    record["duration_s"] = seq.duration_s
+    sequence's extras (`_sequence_extras`) go into the cell's record."""
+    record.update(_sequence_extras(seq))
     return seq.ground_truth(), seq.attrs.get("peak_velocity_px_s")
 
 
@@ -292,8 +296,8 @@ def _kept_sequence(task: TrackTask, record: dict[str, Any]) -> _KeptSequence:
         key = (os.path.realpath(seq.path), stat.st_size, stat.st_mtime_ns)
         if not _kept or _kept[0].key != key:
             _forget_inputs()
-            extras = {"disc_rate_hz": _rotation_rate_hz(seq.attrs), "duration_s": seq.duration_s}
-            _kept.append(_KeptSequence(key, seq.events(), seq.attrs.get("peak_velocity_px_s"), extras))
+            peak = seq.attrs.get("peak_velocity_px_s")
+            _kept.append(_KeptSequence(key, seq.events(), peak, _sequence_extras(seq)))
     record.update(_kept[0].extras)
     return _kept[0]
 
