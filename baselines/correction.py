@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from stella_bench.grid.plugins import check_fields, param
+from stella_bench.grid.plugins import Range, check_fields, param
 
 __all__ = ["TrackerParams", "correct_positions", "perpendicular_spread"]
 
@@ -26,13 +26,24 @@ class TrackerParams:
 
     dt_s: float = param(2e-3, "s", "output interval; use the detector's window length")
     noise_events_px: float = param(
-        1.0, "px", "measurement noise (std) of an event's position: Kalman R = its square (STELLA's 1 px^2)"
+        1.0,
+        "px",
+        "measurement noise (std) of an event's position: Kalman R = its square (STELLA's 1 px^2)",
+        search=Range(0.2, 5.0, log=True),
     )
-    noise_points_px: float = param(0.25, "px", "measurement noise (std) of a detected point's position")
+    noise_points_px: float = param(
+        0.25,
+        "px",
+        "measurement noise (std) of a detected point's position",
+        search=Range(0.05, 2.0, log=True),
+    )
     correction: bool = param(
-        False, "", "shift positions against the motion by beta sigma_perp (paper eq. 1; event clusters only)"
+        False,
+        "",
+        "shift positions against the motion by beta sigma_perp (paper eq. 1; event clusters only)",
+        search=Range(choices=(False, True)),
     )
-    beta: float = param(0.8, "", "factor of the position correction")
+    beta: float = param(0.8, "", "factor of the position correction", search=Range(0.0, 2.0))
 
     def __post_init__(self) -> None:
         check_fields(self, positive=("dt_s", "noise_events_px", "noise_points_px"), non_negative=("beta",))

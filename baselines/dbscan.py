@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from stella_bench.data.events import EventStream
-from stella_bench.grid.plugins import Detector, check_fields, param
+from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
 from .pixel_grid import PixelGrid
 from .scheme import ClusterBook, group_median, match_nearest, prune, scheme_windows
@@ -24,11 +24,15 @@ __all__ = ["DbscanDetector", "DbscanParams", "SchemeParams"]
 class SchemeParams:
     """The time-stepping scheme's parameters, shared by the event-cluster detectors."""
 
-    dt_s: float = param(2e-3, "s", "window length")
-    match_px: float = param(7.5, "px", "gate for continuing a live cluster with a local one")
-    stitch_px: float = param(5.0, "px", "gate for joining a cluster's end to another's start")
-    min_windows: int = param(3, "windows", "clusters seen in fewer windows are dropped")
-    min_events: int = param(20, "events", "clusters with fewer events are dropped")
+    dt_s: float = param(2e-3, "s", "window length", search=Range(5e-4, 4e-3, log=True))
+    match_px: float = param(
+        7.5, "px", "gate for continuing a live cluster with a local one", search=Range(3.0, 15.0)
+    )
+    stitch_px: float = param(
+        5.0, "px", "gate for joining a cluster's end to another's start", search=Range(1.0, 12.0)
+    )
+    min_windows: int = param(3, "windows", "clusters seen in fewer windows are dropped", search=Range(1, 8))
+    min_events: int = param(20, "events", "clusters with fewer events are dropped", search=Range(5, 60))
     on_only: bool = param(True, "", "use ON events only, as the paper does")
 
     def __post_init__(self) -> None:
@@ -41,8 +45,8 @@ class SchemeParams:
 
 @dataclass(frozen=True)
 class DbscanParams(SchemeParams):
-    eps_px: float = param(4.0, "px", "DBSCAN neighbourhood radius")
-    min_samples: int = param(7, "events", "DBSCAN core-point neighbourhood size")
+    eps_px: float = param(4.0, "px", "DBSCAN neighbourhood radius", search=Range(2.0, 8.0))
+    min_samples: int = param(7, "events", "DBSCAN core-point neighbourhood size", search=Range(3, 15))
 
     def __post_init__(self) -> None:
         super().__post_init__()

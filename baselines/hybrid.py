@@ -12,7 +12,7 @@ from dataclasses import dataclass, fields
 import pandas as pd
 
 from stella_bench.data.events import EventStream
-from stella_bench.grid.plugins import Tracker, measurements, param
+from stella_bench.grid.plugins import Range, Tracker, measurements, param
 
 from .correction import correct_positions
 from .kalman import KalmanParams, KalmanTracker
@@ -27,7 +27,10 @@ _SHARED = ("dt_s", "noise_events_px", "noise_points_px", "beta")
 @dataclass(frozen=True)
 class HybridParams(KalmanParams):
     events_noise_scale: float = param(
-        2.0, "", "spline: its noise for events is this x noise_events_px (their scatter is correlated)"
+        2.0,
+        "",
+        "spline: its noise for events is this x noise_events_px (their scatter is correlated)",
+        search=Range(0.5, 5.0, log=True),
     )
 
     def __post_init__(self) -> None:

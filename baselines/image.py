@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import pandas as pd
 
 from stella_bench.data.events import EventStream
-from stella_bench.grid.plugins import Detector, check_fields, param
+from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
 from .dbscan import SchemeParams
 from .pixel_grid import PixelGrid
@@ -34,8 +34,8 @@ __all__ = ["ImageDetector", "ImageParams", "match_hungarian"]
 
 @dataclass(frozen=True)
 class ImageParams(SchemeParams):
-    disc_radius_px: int = param(3, "px", "radius of the circular averaging filter")
-    min_area_px: int = param(5, "px", "regions must be larger than this many pixels")
+    disc_radius_px: int = param(3, "px", "radius of the circular averaging filter", search=Range(1, 6))
+    min_area_px: int = param(5, "px", "regions must be larger than this many pixels", search=Range(1, 20))
 
     def __post_init__(self) -> None:
         super().__post_init__()

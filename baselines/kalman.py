@@ -34,7 +34,7 @@ import pandas as pd
 
 from stella_bench.data.events import EventStream
 from stella_bench.data.schema import TRACK_COLUMNS, empty_table
-from stella_bench.grid.plugins import Tracker, check_fields, measurements, param
+from stella_bench.grid.plugins import Range, Tracker, check_fields, measurements, param
 
 from .correction import TrackerParams, correct_positions
 
@@ -53,14 +53,25 @@ Q_PER_SECOND = (2e-3, 1e3, 4e8)
 
 @dataclass(frozen=True)
 class KalmanParams(TrackerParams):
-    q_position: float = param(Q_PER_SECOND[0], "px^2/s", "process noise density of the position")
-    q_velocity: float = param(Q_PER_SECOND[1], "px^2/s^3", "process noise density of the velocity")
-    q_acceleration: float = param(Q_PER_SECOND[2], "px^2/s^5", "process noise density of the acceleration")
+    q_position: float = param(
+        Q_PER_SECOND[0], "px^2/s", "process noise density of the position", search=Range(1e-6, 1.0, log=True)
+    )
+    q_velocity: float = param(
+        Q_PER_SECOND[1], "px^2/s^3", "process noise density of the velocity", search=Range(1.0, 1e6, log=True)
+    )
+    q_acceleration: float = param(
+        Q_PER_SECOND[2],
+        "px^2/s^5",
+        "process noise density of the acceleration",
+        search=Range(1e5, 1e11, log=True),
+    )
     noise_per_update: bool = param(
         False, "", "STELLA's model: add q once per measurement (q then in px^2, px^2/s^2, px^2/s^4)"
     )
     p0: float = param(1e9, "px^2/s^4", "initial variance of the acceleration (and of an unknown velocity)")
-    init_windows: int = param(2, "windows", "windows used for the initial position and velocity")
+    init_windows: int = param(
+        2, "windows", "windows used for the initial position and velocity", search=Range(1, 5)
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()

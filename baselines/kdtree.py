@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from stella_bench.data.events import EventStream
-from stella_bench.grid.plugins import Detector, check_fields, param
+from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
 from .dbscan import DbscanParams, local_clusters
 from .pixel_grid import PixelGrid
@@ -24,9 +24,9 @@ __all__ = ["KdtreeDetector", "KdtreeParams"]
 
 @dataclass(frozen=True)
 class KdtreeParams(DbscanParams):
-    ball_extra_px: float = param(4.0, "px", "the ball radius is eps_px + this")
+    ball_extra_px: float = param(4.0, "px", "the ball radius is eps_px + this", search=Range(0.0, 8.0))
     min_ball_events: int = param(
-        7, "events", "a live cluster continues with more events than this in its ball"
+        7, "events", "a live cluster continues with more events than this in its ball", search=Range(2, 15)
     )
 
     def __post_init__(self) -> None:

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from stella_bench.data.events import EventStream
-from stella_bench.grid.plugins import Detector, check_fields, param
+from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
 from .dbscan import SchemeParams
 from .pixel_grid import PixelGrid
@@ -26,8 +26,10 @@ __all__ = ["PixelwiseDetector", "PixelwiseParams"]
 
 @dataclass(frozen=True)
 class PixelwiseParams(SchemeParams):
-    overlap: float = param(0.4, "", "backward extension of each window, as a fraction of dt")
-    min_pixels: int = param(5, "px", "regions need at least this many active pixels")
+    overlap: float = param(
+        0.4, "", "backward extension of each window, as a fraction of dt", search=Range(0.0, 0.9)
+    )
+    min_pixels: int = param(5, "px", "regions need at least this many active pixels", search=Range(1, 15))
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -30,7 +30,7 @@ from scipy.interpolate import UnivariateSpline
 
 from stella_bench.data.events import EventStream
 from stella_bench.data.schema import TRACK_COLUMNS, empty_table
-from stella_bench.grid.plugins import Tracker, check_fields, measurements, param
+from stella_bench.grid.plugins import Range, Tracker, check_fields, measurements, param
 
 from .correction import TrackerParams, correct_positions
 from .scheme import group_median
@@ -41,7 +41,10 @@ __all__ = ["SplineParams", "SplineTracker", "fit_axis", "spline_tracks", "window
 @dataclass(frozen=True)
 class SplineParams(TrackerParams):
     events_noise_scale: float = param(
-        2.0, "", "the spline's noise for events: this x noise_events_px (their scatter is correlated)"
+        2.0,
+        "",
+        "the spline's noise for events: this x noise_events_px (their scatter is correlated)",
+        search=Range(0.5, 5.0, log=True),
     )
 
     def __post_init__(self) -> None:

@@ -27,7 +27,7 @@ import pandas as pd
 from scipy.spatial import cKDTree
 
 from stella_bench.data.events import EventStream
-from stella_bench.grid.plugins import Detector, check_fields, param
+from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
 from ..dbscan import SchemeParams
 from ..scheme import DetectionBook, scheme_windows
@@ -51,8 +51,12 @@ ENGINES = ("onnxruntime", "torch")
 @dataclass(frozen=True)
 class LearnedParams(SchemeParams):
     model: str = param("", "", "model file (.npz from `stella-bench train`); '' = the shipped abc weights")
-    threshold: float = param(0.5, "", "a heatmap peak must score at least this (0..1)")
-    support_px: float = param(3.0, "px", "events this close to a detection count for min_events")
+    threshold: float = param(
+        0.5, "", "a heatmap peak must score at least this (0..1)", search=Range(0.2, 0.9)
+    )
+    support_px: float = param(
+        3.0, "px", "events this close to a detection count for min_events", search=Range(1.0, 6.0)
+    )
     threads: int = param(1, "threads", "torch threads for inference")
 
     def __post_init__(self) -> None:

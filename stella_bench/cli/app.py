@@ -26,6 +26,7 @@ from stella_bench.cli.info import describe_path
 from stella_bench.cli.options import add_track_format_options
 from stella_bench.cli.show import add_show_command
 from stella_bench.cli.train import add_train_command
+from stella_bench.cli.tune import add_tune_command
 from stella_bench.data.dataset import verify_dataset
 from stella_bench.data.track_files import TrackExtentWarning
 from stella_bench.errors import USER_INPUT_ERRORS, os_error_line
@@ -54,9 +55,9 @@ def _list_row(entry) -> dict[str, Any]:
     if reason:
         row["unavailable"] = reason
         row["description"] = f"{description} (unavailable: {reason})"
-    if hasattr(obj, "describe"):  # a detector or tracker: its parameters, defaults and units
+    if hasattr(obj, "describe"):  # a detector or tracker: its parameters, defaults, units, ranges
         row["parameters"] = [
-            {k: p[k] for k in ("name", "default", "unit", "description")} for p in obj.describe()
+            {k: p.get(k) for k in ("name", "default", "unit", "description", "range")} for p in obj.describe()
         ]
     if getattr(obj, "kind", None) == "pipeline":  # what it reads
         row["inputs"] = list(obj.inputs)
@@ -96,7 +97,8 @@ def _cmd_list(args: argparse.Namespace) -> int:
             print(f"  {row['name']:<{width}}  {row['description']}{details}")
             for p in row.get("parameters", []):
                 default = f"{p['default']} {p['unit']}".strip()
-                print(f"      {p['name']} = {default}: {p['description']}")
+                tuned = f" [tune: {p['range']}]" if p.get("range") else ""
+                print(f"      {p['name']} = {default}: {p['description']}{tuned}")
     print(
         f"generator parameters ({len(parameters)}), by component; choose components with "
         "--set scene=|route=|sensor=|readout=NAME, set parameters with --set key=value"
@@ -353,6 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_grid_commands(sub)
     add_format_commands(sub)
     add_train_command(sub)
+    add_tune_command(sub)
     add_show_command(sub)
     return parser
 

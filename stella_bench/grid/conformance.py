@@ -6,7 +6,8 @@ constant velocity through the generator's ideal sensor (no noise, no mismatch, n
 the analytic route, so the expectations follow from the motion alone.
 
 - a detector declares itself (``name``, ``description``, a ``Params`` dataclass whose every
-  field has a unit and a description), finds nothing in an empty stream, one cluster for one
+  field has a unit and a description, and whose tuning ranges hold the defaults and accept their
+  ends), finds nothing in an empty stream, one cluster for one
   spot (it links across windows), two for two spots, and at most one in 3000 scattered events;
 - a tracker declares itself, returns no rows for no clusters, and follows one spot at 500 px/s:
   the median position error along the path and the median velocity error within tolerances;
@@ -26,6 +27,7 @@ import numpy as np
 from stella_bench.data.events import EventStream
 from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table
 from stella_bench.grid.plugins import INPUTS, Detector, Pipeline, SequenceInput, Tracker
+from stella_bench.grid.search_space import declared_space
 
 __all__ = [
     "check_detector",
@@ -144,6 +146,33 @@ def _check_declaration(cls: type, base: type, kind: str) -> None:
     for field in cls.describe():
         assert field["description"], f"{kind} {cls.name!r}: parameter {field['name']!r} has no description"
         assert "unit" in field, f"{kind} {cls.name!r}: parameter {field['name']!r} has no unit"
+    _check_search_space(cls, kind)
+
+
+def _check_search_space(cls: type, kind: str) -> None:
+    """Each declared tuning range (`stella_bench.grid.search_space`) can be searched, holds the
+    parameter's default, and its ends (or each choice) make valid parameters."""
+    try:
+        space = declared_space(cls.Params)
+    except ValueError as exc:
+        raise AssertionError(f"{kind} {cls.name!r}: {exc}") from None
+    defaults = {f.name: f.default for f in dataclasses.fields(cls.Params)}
+    for name, r in space.items():
+        values = list(r.choices) if r.choices is not None else [r.low, r.high]
+        if r.choices is not None:
+            assert defaults[name] in r.choices, f"{kind} {cls.name!r}: default of {name!r} is not a choice"
+        else:
+            assert r.low <= defaults[name] <= r.high, (
+                f"{kind} {cls.name!r}: default {defaults[name]!r} of {name!r} lies outside its range "
+                f"{r.low!r}..{r.high!r}"
+            )
+        for value in values:
+            try:
+                cls.Params(**{name: value})
+            except (ValueError, TypeError) as exc:
+                raise AssertionError(
+                    f"{kind} {cls.name!r}: {name}={value!r}, an end of its tuning range, is refused: {exc}"
+                ) from None
 
 
 def check_detector(cls: type[Detector], **params: Any) -> None:

@@ -52,11 +52,13 @@ import pandas as pd
 from stella_bench.data.events import EventStream
 from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table, validate_clusters, validate_tracks
 from stella_bench.errors import InvalidOutputError
+from stella_bench.grid.search_space import Range
 
 __all__ = [
     "INPUTS",
     "Detector",
     "Pipeline",
+    "Range",
     "SequenceInput",
     "Tracker",
     "check_fields",
@@ -68,9 +70,17 @@ __all__ = [
 ]
 
 
-def param(default: Any, unit: str, description: str) -> Any:
-    """A dataclass field with its unit ('' for none) and one-line meaning, for a ``Params`` class."""
-    return dataclasses.field(default=default, metadata={"unit": unit, "description": description})
+def param(default: Any, unit: str, description: str, *, search: Range | None = None) -> Any:
+    """A dataclass field with its unit ('' for none) and one-line meaning, for a ``Params`` class.
+
+    ``search`` is the range `stella-bench tune` may try (`Range`); without one the parameter is
+    held fixed when tuning."""
+    metadata = {"unit": unit, "description": description}
+    if search is not None:
+        if not isinstance(search, Range):
+            raise TypeError(f"search must be a Range; got {search!r}")
+        metadata["search"] = search
+    return dataclasses.field(default=default, metadata=metadata)
 
 
 def check_fields(
@@ -93,18 +103,24 @@ def check_fields(
 
 
 def describe_params(params_cls: type) -> list[dict[str, Any]]:
-    """Name, type, default, unit and description of every field of a ``Params`` dataclass."""
+    """Name, type, default, unit, description and tuning range of every field of a ``Params``
+    dataclass (``range``: the `Range` as text, or None for a parameter tuning holds fixed)."""
     hints = get_type_hints(params_cls)
-    return [
-        {
-            "name": f.name,
-            "type": getattr(hints[f.name], "__name__", str(hints[f.name])),
-            "default": f.default,
-            "unit": f.metadata.get("unit", ""),
-            "description": f.metadata.get("description", ""),
-        }
-        for f in dataclasses.fields(params_cls)
-    ]
+    rows = []
+    for f in dataclasses.fields(params_cls):
+        type_name = getattr(hints[f.name], "__name__", str(hints[f.name]))
+        search = f.metadata.get("search")
+        rows.append(
+            {
+                "name": f.name,
+                "type": type_name,
+                "default": f.default,
+                "unit": f.metadata.get("unit", ""),
+                "description": f.metadata.get("description", ""),
+                "range": search.text(type_name) if isinstance(search, Range) else None,
+            }
+        )
+    return rows
 
 
 def _coerce(kind: str, owner: str, name: str, value: Any, expected: Any) -> Any:

@@ -50,3 +50,31 @@ def test_the_kit_passes_the_trackpy_pipeline_and_names_one_that_fragments():
 
     with pytest.raises(AssertionError, match=r"one spot crossing for 160 ms gave [0-9]+ tracks"):
         check_pipeline(Fragmenting)
+
+
+def _with_eps_range(search):
+    from dataclasses import dataclass
+
+    from stella_bench.baselines.dbscan import DbscanParams
+
+    from stella_bench.grid.plugins import param
+
+    @dataclass(frozen=True)
+    class Params(DbscanParams):
+        eps_px: float = param(4.0, "px", "DBSCAN neighbourhood radius", search=search)
+
+    return type("Ranged", (DbscanDetector,), {"name": "ranged", "Params": Params})
+
+
+@pytest.mark.parametrize(
+    ("low", "high", "says"),
+    [
+        (5.0, 8.0, r"default 4.0 of 'eps_px' lies outside its range 5.0..8.0"),
+        (-1.0, 8.0, r"eps_px=-1.0, an end of its tuning range, is refused: eps_px must be > 0"),
+    ],
+)
+def test_the_kit_names_a_tuning_range_that_misses_the_default_or_breaks_the_plugin(low, high, says):
+    from stella_bench.grid.plugins import Range
+
+    with pytest.raises(AssertionError, match=says):
+        check_detector(_with_eps_range(Range(low, high)))
