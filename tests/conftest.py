@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+import scenes
 from builders import ATTRS, HEIGHT, WIDTH, make_events, make_ground_truth
 
 from stella_bench import EventStream, Manifest, sequence_entry, write_manifest, write_sequence
@@ -69,3 +70,10 @@ def dataset_dir(tmp_path):
     )
     write_manifest(directory, manifest)
     return directory
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory):
+    """A tiny generated data set (three sequences, one per split), shared by the runner's and the
+    tuning's tests."""
+    return scenes.tiny_dataset(tmp_path_factory.mktemp("tiny") / "abc-tiny")

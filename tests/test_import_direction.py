@@ -66,7 +66,7 @@ def test_only_the_learned_detectors_import_torch():
 
 
 # The core's floors, from the ground up: each folder imports only itself and the floors below it.
-CORE_FLOORS = ("root", "data", "formats", "grid", "reports", "cli")
+CORE_FLOORS = ("root", "data", "formats", "grid", "reports", "tuning", "cli")
 PLUGIN_PACKAGES = ("generators", "metrics", "baselines")  # above the core; imported lazily (test above)
 
 

@@ -10,9 +10,8 @@ from pathlib import Path
 from typing import Any
 
 from stella_bench.cli.help_format import DefaultsHelpFormatter
-from stella_bench.cli.options import add_track_format_options
+from stella_bench.cli.options import add_execution_options, add_track_format_options, execution_options
 from stella_bench.errors import DataFileError
-from stella_bench.grid.executors import EXECUTORS
 from stella_bench.grid.plugin_spec import parse_plugin_sets
 from stella_bench.grid.runner import (
     SPLIT_CHOICES,
@@ -30,17 +29,32 @@ __all__ = ["add_grid_commands"]
 DEMO_SEED = 0
 
 
-def _timeout(value: float) -> float | None:
-    return None if value == 0 else value
-
-
 def _run_options(args: argparse.Namespace) -> dict[str, Any]:
-    return {
-        "executor": args.executor,
-        "workers": args.workers,
-        "scheduler": args.scheduler,
-        "timeout_s": _timeout(args.timeout),
-    }
+    return execution_options(args)
+
+
+def _tuned_pairs(files: list[str], sets) -> list:
+    """The (detector, tracker) specs of each ``--params`` file, with ``--set`` on top."""
+    from stella_bench.tuning.params_file import read_params_file, tuned_specs
+
+    return [tuned_specs(read_params_file(f), sets) for f in files]
+
+
+def _note_tuned_on(pairs, dataset: str, split: str) -> None:
+    """Say so when a tuned pair is scored on the very split (of the same data set) it was tuned on."""
+    from stella_bench.data.dataset import sha256_file
+
+    sha = (
+        sha256_file(Path(dataset) / "manifest.json") if (Path(dataset) / "manifest.json").is_file() else None
+    )
+    for det, _ in pairs:
+        tuning = det.tuning or {}
+        if sha and tuning.get("dataset_sha256") == sha and split in (tuning.get("split"), "all"):
+            print(
+                f"stella-bench: note: {tuning.get('file')} was tuned on split {tuning.get('split')!r} of "
+                "this data set: its scores there are optimistic",
+                file=sys.stderr,
+            )
 
 
 def _count(n: int, noun: str) -> str:
@@ -58,12 +72,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     detectors = resolve_names("detector", args.detectors, sets)
     trackers = resolve_names("tracker", args.trackers, sets)
     pipelines = resolve_names("pipeline", args.pipelines, sets)
+    pairs = _tuned_pairs(args.params, {})
+    _note_tuned_on(pairs, args.dataset, args.split)
     plan = plan_grid(
         args.dataset,
         args.out,
         detectors,
         trackers,
         pipelines=pipelines,
+        pairs=pairs,
         require_inputs=args.pipelines not in ("all", "none"),  # named: the user expects them to run
         split=args.split,
         n_sequences=args.sequences,
@@ -75,6 +92,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     ran = [f"{_count(len(detectors), 'detector')} x {_count(len(trackers), 'tracker')}"]
     if pipelines:
         ran.append(_count(len(pipelines), "pipeline"))
+    if pairs:
+        ran.append(_count(len(pairs), "tuned pair"))
     print(
         f"{len(plan.cell_paths)} cells ({_count(len(plan.sequences), 'sequence')} x "
         f"({' + '.join(ran)})): {plan.n_cached_cells} stored, {len(plan.cells)} to run, "
@@ -169,20 +188,31 @@ def _cmd_score(args: argparse.Namespace) -> int:
                 f"--fail-if-worse cannot judge: {few}; pass --split all or generate more sequences"
             )
         print(f"stella-bench: note: {few}; compare on --split all or more sequences", file=sys.stderr)
+    sets = parse_plugin_sets(args.set)
+    tuned = None
+    if args.params:
+        if args.detector or args.tracker:
+            raise ValueError("--params names the pair itself; give it without --detector and --tracker")
+        tuned = _tuned_pairs([args.params], sets)[0]
+        _note_tuned_on([tuned], args.dataset, args.split)
+        args.detector, args.tracker = tuned[0].name, tuned[1].name
+    elif not (args.detector and args.tracker):
+        raise ValueError("score needs --detector and --tracker, or --params FILE (a tuned configuration)")
     comparison = compare_pairs(
         args.dataset,
         out,
         args.detector,
         args.tracker,
         baseline=args.baseline,
-        sets=parse_plugin_sets(args.set),
+        sets=sets,
+        tuned=tuned,
         split=args.split,
         n_sequences=args.sequences,
         n_boot=args.n_boot,
         run_options=_run_options(args),
         progress=True,
     )
-    new_label, base_label = f"{args.detector}/{args.tracker}", "/".join(comparison.baseline_pair)
+    new_label, base_label = "/".join(comparison.new_pair), "/".join(comparison.baseline_pair)
     specs = metric_specs()
     worse = set(worse_metrics(comparison, list(specs)))
     failed = [m for m in fail if m in worse]
@@ -295,20 +325,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--split", default="test", choices=SPLIT_CHOICES, help="sequences to run and pool")
     p.add_argument("--sequences", type=int, help="only the first N sequences of the split")
-    p.add_argument("--workers", type=int, help="worker processes (default: the CPU count)")
-    p.add_argument("--executor", default="local", choices=EXECUTORS, help="where the cells run")
-    p.add_argument("--scheduler", help="Dask scheduler address (executor dask; default: a LocalCluster)")
-    p.add_argument(
-        "--timeout", type=float, default=1800.0, help="seconds a detection or a cell may run (0: no limit)"
-    )
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KIND.NAME.PARAM=VALUE",
-        help="a plugin parameter: detector.NAME.param=value, tracker.NAME.param=value or "
-        "pipeline.NAME.param=value (repeatable)",
-    )
+    add_execution_options(p, timeout_help="seconds a detection or a cell may run (0: no limit)")
 
 
 def add_grid_commands(sub) -> None:
@@ -344,6 +361,14 @@ def add_grid_commands(sub) -> None:
         action="store_true",
         help="hash every sequence file and stored result (by default only those whose size or time changed)",
     )
+    p.add_argument(
+        "--params",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="a tuned configuration (`stella-bench tune`'s params.json): its pair runs beside the grid, "
+        "labelled NAME[tuned] (repeatable; --detectors none --trackers none --pipelines none: it alone)",
+    )
     _add_run_options(p)
     p.set_defaults(func=_cmd_run)
 
@@ -364,8 +389,11 @@ def add_grid_commands(sub) -> None:
         "score", help="score a new detector x tracker against a registered baseline", formatter_class=fmt
     )
     p.add_argument("dataset", help="data set folder")
-    p.add_argument("--detector", required=True, help="detector name or module:Class")
-    p.add_argument("--tracker", required=True, help="tracker name or module:Class")
+    p.add_argument("--detector", help="detector name or module:Class (or --params)")
+    p.add_argument("--tracker", help="tracker name or module:Class (or --params)")
+    p.add_argument(
+        "--params", metavar="FILE", help="score a tuned configuration (`stella-bench tune`'s params.json)"
+    )
     p.add_argument(
         "--baseline",
         metavar="DETECTOR/TRACKER",

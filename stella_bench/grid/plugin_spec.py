@@ -20,7 +20,7 @@ from typing import Any
 from stella_bench.grid.plugins import INPUTS
 from stella_bench.grid.registry import DETECTORS, PIPELINES, TRACKERS
 
-__all__ = ["PluginSpec", "parse_plugin_sets", "parse_value", "resolve_plugin"]
+__all__ = ["PluginSpec", "base_name", "parse_plugin_sets", "parse_value", "resolve_plugin", "tuning_text"]
 
 _REGISTRIES = {"detector": DETECTORS, "tracker": TRACKERS, "pipeline": PIPELINES}
 
@@ -52,6 +52,20 @@ def parse_plugin_sets(items: list[str] | None) -> dict[tuple[str, str], dict[str
             )
         out.setdefault((kind, name), {})[param] = parse_value(value)
     return out
+
+
+def tuning_text(tuning: dict[str, Any] | None) -> str:
+    """A spec's tuning origin as one phrase: 'tuned (val, 40 trials)', or '' for defaults."""
+    if not tuning:
+        return ""
+    n = tuning.get("n_trials")
+    trials = f", {n} trial{'s' * (n != 1)}" if isinstance(n, int) else ""
+    return f"tuned ({tuning.get('split', '?')}{trials})"
+
+
+def base_name(label: str) -> str:
+    """The plugin name of a label: ``dbscan[eps_px=5.0]`` -> ``dbscan``."""
+    return str(label).split("[", 1)[0]
 
 
 def _jsonable(value: Any) -> Any:
@@ -102,6 +116,10 @@ class PluginSpec:
         detector: the sha256 of its weights), so that new weights make new results.
     inputs : tuple of str
         A pipeline's declared inputs (`stella_bench.grid.plugins.INPUTS`); empty for the others.
+    tuning : dict or None
+        Where the parameters came from when a tuned configuration (`stella-bench tune`'s params
+        file) set them: the split and trial count it was tuned on, the study, and ``params``, the
+        names it set. Part of the identity, and the label reads ``name[tuned]``.
     """
 
     kind: str
@@ -111,19 +129,27 @@ class PluginSpec:
     source_sha256: str | None = None
     fingerprint: str | None = None
     inputs: tuple[str, ...] = ()
+    tuning: dict[str, Any] | None = None
 
     @property
     def label(self) -> str:
-        """The name, with the overridden parameters in brackets: ``dbscan[eps_px=5.0]``."""
-        if not self.overrides:
-            return self.name
-        shown = ",".join(f"{k}={self.params.get(k, v)}" for k, v in sorted(self.overrides.items()))
-        return f"{self.name}[{shown}]"
+        """The name, with the overridden parameters in brackets: ``dbscan[eps_px=5.0]``; a tuned
+        configuration's as ``dbscan[tuned]`` (its values are in the params file and the cell), with
+        any parameter set beyond it: ``dbscan[tuned,eps_px=5.0]``."""
+        from_file = set(self.tuning.get("params", ())) if self.tuning else set()
+        shown = [
+            f"{k}={self.params.get(k, v)}" for k, v in sorted(self.overrides.items()) if k not in from_file
+        ]
+        if self.tuning:
+            shown.insert(0, "tuned")
+        return f"{self.name}[{','.join(shown)}]" if shown else self.name
 
     def identity(self) -> dict[str, Any]:
         ident = {"name": self.name, "params": self.params, "source_sha256": self.source_sha256}
         if self.fingerprint is not None:  # only where there is one: other results keep their paths
             ident["fingerprint"] = self.fingerprint
+        if self.tuning is not None:  # a tuned row is its own result, even where its values match a --set
+            ident["tuning"] = self.tuning
         return ident
 
     def instantiate(self) -> Any:
@@ -134,9 +160,11 @@ class PluginSpec:
         return dataclasses.asdict(self)
 
 
-def resolve_plugin(kind: str, name: str, overrides: dict[str, Any] | None = None) -> PluginSpec:
+def resolve_plugin(
+    kind: str, name: str, overrides: dict[str, Any] | None = None, *, tuning: dict[str, Any] | None = None
+) -> PluginSpec:
     """Load ``name`` (registered, or ``module:Class``), build it once with ``overrides`` and record
-    its effective parameters.
+    its effective parameters (and ``tuning``, the origin of tuned ones: `PluginSpec.tuning`).
 
     Raises
     ------
@@ -179,4 +207,5 @@ def resolve_plugin(kind: str, name: str, overrides: dict[str, Any] | None = None
         _source_sha256(obj),
         fingerprint() if callable(fingerprint) else None,
         inputs,
+        _jsonable(tuning) if tuning is not None else None,
     )

@@ -10,6 +10,7 @@ inputs.
 
 from __future__ import annotations
 
+import json
 import os
 import warnings
 from collections import Counter
@@ -122,6 +123,7 @@ def plan_grid(
     trackers: list[PluginSpec],
     *,
     pipelines: list[PluginSpec] = (),
+    pairs: list[tuple[PluginSpec, PluginSpec]] = (),
     require_inputs: bool = False,
     split: str = "test",
     n_sequences: int | None = None,
@@ -141,6 +143,9 @@ def plan_grid(
         From `resolve_names`: every detector runs with every tracker.
     pipelines : list of PluginSpec
         From `resolve_names`: each runs alone, on the sequences that hold its inputs.
+    pairs : list of (detector, tracker) PluginSpec
+        Pairs run beside the grid (a tuned configuration: its detector's parameters were tuned
+        with that tracker alone).
     require_inputs : bool
         Refuse (rather than leave out, listed in ``GridPlan.unfed``) a pipeline on a sequence that
         lacks its inputs: for pipelines the user named.
@@ -167,10 +172,11 @@ def plan_grid(
     scoring = {**DEFAULT_SCORING, **(scoring or {})}
     dataset = open_dataset(dataset_dir)
     entries = split_entries(dataset, split)[:n_sequences]
-    if not (detectors and trackers) and not pipelines:
+    combos = _detector_trackers(detectors, trackers, pairs)
+    if not combos and not pipelines:
         raise ValueError("nothing to run: give detectors and trackers, or pipelines")
     fed, unfed = _feed_pipelines(dataset, entries, pipelines, require_inputs)
-    if not (detectors and trackers) and not any(fed.values()):
+    if not combos and not any(fed.values()):
         needs = "; ".join(sorted({INPUTS[m] for *_, missing in unfed for m in missing}))
         raise ValueError(
             f"nothing to run: no sequence of split {split!r} holds what the pipelines need ({needs})"
@@ -198,10 +204,10 @@ def plan_grid(
                     replace=force or cell_path.exists(),
                 )
             )
-        for det in detectors:
+        for det, det_trackers in combos:
             det_path = store.detection_path(entry.name, det)
             det_needed = False
-            for trk in trackers:
+            for trk in det_trackers:
                 cell_path = store.cell_path(entry.name, det, trk, scoring)
                 plan.cell_paths.append(cell_path)
                 if not force and _reusable(cell_path, CELL_FILE, keep_failed, verify):
@@ -239,6 +245,18 @@ def plan_grid(
                     )
                 )
     return plan
+
+
+def _detector_trackers(detectors, trackers, pairs) -> list[tuple[PluginSpec, list[PluginSpec]]]:
+    """Each detector with the trackers it runs with: the grid's (every detector x every tracker)
+    and then the extra pairs', one detection shared by all of a detector's (equal identities)."""
+    combos: dict[str, tuple[PluginSpec, list[PluginSpec]]] = {}
+    for det, trk in [(d, t) for d in detectors for t in trackers] + list(pairs):
+        key = json.dumps(det.identity(), sort_keys=True)
+        _, held = combos.setdefault(key, (det, []))
+        if all(t.identity() != trk.identity() for t in held):
+            held.append(trk)
+    return list(combos.values())
 
 
 def _inputs_held(dataset, entry) -> frozenset[str]:

@@ -77,6 +77,11 @@ def column_docs() -> dict[str, dict[str, str]]:
             "description": "tracker name, with any overridden parameters ('pipeline': a sequence-to-tracks "
             "method; 'external': a submitted tracks file)",
         },
+        "tuning": {
+            "unit": "",
+            "description": "where a tuned row's parameters came from: 'tuned (SPLIT, N trials)' "
+            "(`stella-bench tune`'s params file), '' for the plugins' defaults; only where some row is tuned",
+        },
         "input": {
             "unit": "",
             "description": "what the method read: events, or a camera's frames (frame rate, exposure); "

@@ -57,6 +57,7 @@ class Comparison:
     baseline_pair: tuple[str, str]
     baseline_reason: str
     n_sequences: int
+    new_pair: tuple[str, str] = ("", "")  # the new pair's labels (``pixelwise[tuned]``, ...)
 
 
 def best_registered_pair(
@@ -113,23 +114,31 @@ def compare_pairs(
     *,
     baseline: str | None = None,
     sets: dict | None = None,
+    tuned: tuple | None = None,
     split: str = "test",
     n_sequences: int | None = None,
     n_boot: int = 1000,
     run_options: dict[str, Any] | None = None,
     progress: bool = True,
 ) -> Comparison:
-    """Run (or reuse) the new pair and the baseline on the data set and compare them."""
+    """Run (or reuse) the new pair and the baseline on the data set and compare them.
+
+    ``tuned`` is the new pair's (detector, tracker) specs when they come from a tuned params file
+    (`stella_bench.tuning.params_file.tuned_specs`, ``--set`` applied): then ``detector`` and
+    ``tracker`` are their names and ``sets`` is not used again."""
     sets = sets or {}
     for kind, name in sets:
         if (kind, name) not in (("detector", detector), ("tracker", tracker)):
             raise ValueError(f"--set {kind}.{name}...: {name!r} is not the {kind} being scored")
-    new_det = resolve_names(
-        "detector", [detector], {k: v for k, v in sets.items() if k == ("detector", detector)}
-    )[0]
-    new_trk = resolve_names(
-        "tracker", [tracker], {k: v for k, v in sets.items() if k == ("tracker", tracker)}
-    )[0]
+    if tuned is not None:
+        new_det, new_trk = tuned
+    else:
+        new_det = resolve_names(
+            "detector", [detector], {k: v for k, v in sets.items() if k == ("detector", detector)}
+        )[0]
+        new_trk = resolve_names(
+            "tracker", [tracker], {k: v for k, v in sets.items() if k == ("tracker", tracker)}
+        )[0]
     if baseline is not None:
         pair, reason = parse_pair(baseline), "given"
     else:
@@ -169,7 +178,7 @@ def compare_pairs(
             raise ValueError("; ".join(faults))
     new, new_iv, held = _pair_scores(results_dir, split, new_det.label, new_trk.label, n_boot)
     base, base_iv, _ = _pair_scores(results_dir, split, *base_labels, n_boot, sequences=held)
-    return Comparison(new, base, new_iv, base_iv, pair, reason, len(held))
+    return Comparison(new, base, new_iv, base_iv, pair, reason, len(held), (new_det.label, new_trk.label))
 
 
 def worse_metrics(comparison: Comparison, metrics: list[str]) -> list[str]:

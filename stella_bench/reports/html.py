@@ -194,7 +194,15 @@ def write_html(
     esc = html.escape
     shown = [*_COLUMNS, *(m for m in DISC_MARKDOWN_METRICS if m in table.columns)]
     with_input = shows_input(table)
-    names = ("detector", "tracker", *(["input"] if with_input else []), "status", *shown)
+    with_tuning = "tuning" in table.columns
+    names = (
+        "detector",
+        "tracker",
+        *(["tuning"] if with_tuning else []),
+        *(["input"] if with_input else []),
+        "status",
+        *shown,
+    )
     head = "".join(
         f'<th title="{esc(docs[c]["description"])}">{esc(c)}</th>'
         for c in (*names, "detect_s_per_mevent", "track_s_per_mevent", "s_per_recorded_s")
@@ -206,6 +214,7 @@ def write_html(
             f"<td>{i}</td>",
             f'<td class="name">{esc(str(row["detector"]))}</td>',
             f'<td class="name">{esc(str(row["tracker"]))}</td>',
+            *([f'<td class="name">{esc(str(row["tuning"] or "default"))}</td>'] if with_tuning else []),
             *([f'<td class="name">{esc(str(row["input"]))}</td>'] if with_input else []),
             f'<td class="name" title="{esc(str(row["error"]))}">{esc(str(row["status"]))}</td>',
         ]

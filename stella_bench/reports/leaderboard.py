@@ -26,6 +26,7 @@ import pandas as pd
 
 from stella_bench._validation import check_choice
 from stella_bench.data._atomic import atomic_path, atomic_write_text
+from stella_bench.grid.plugin_spec import base_name, tuning_text
 from stella_bench.grid.registry import DETECTORS, TRACKERS
 from stella_bench.grid.results import STATUSES, ResultsStore, iter_cells
 from stella_bench.reports.columns import (
@@ -133,6 +134,7 @@ def build_leaderboard(
             **{f"n_{s}": counts[s] for s in STATUSES},
             "status": _status_text(counts),
             "error": next((_error_line(c) for c in cells if c["status"] != "ok"), ""),
+            "tuning": _tuning_text(cells),
         }
         row.update({m: math.nan for m in metric_names})
         row.update({f"{m}_{end}": math.nan for m in INTERVAL_METRICS for end in ("lo", "hi")})
@@ -160,7 +162,9 @@ def build_leaderboard(
         *TIMING_COLUMNS,
         "error",
     ]
-    table = pd.DataFrame(rows, columns=columns)
+    table = pd.DataFrame(rows, columns=[*columns[:4], "tuning", *columns[4:]])
+    if not table["tuning"].astype(bool).any():  # a board without tuned rows reads as it always has
+        table = table.drop(columns=["tuning"])
     # Scores that need ground truth of a kind (the disc's rings) appear only where some row has them.
     hidden = [
         m for m in metric_names if getattr(specs[m], "only_where_defined", False) and table[m].isna().all()
@@ -180,6 +184,16 @@ def build_leaderboard(
             ["detector", "tracker", "ring", "n_pairs", "speed_ratio", "speed_spread"]
         ]
     return table
+
+
+def _tuning_text(cells: list[dict]) -> str:
+    """'tuned (val, 40 trials)' for a row whose parameters came from a tuned params file, else ''."""
+    for cell in cells:
+        for kind in ("detector", "tracker"):
+            text = tuning_text((cell.get(kind) or {}).get("tuning"))
+            if text:
+                return text
+    return ""
 
 
 def _input_text(cells: list[dict]) -> str:
@@ -260,11 +274,20 @@ def markdown_table(table: pd.DataFrame, sort: str = DEFAULT_SORT) -> str:
     specs = metric_specs()
     shown = [*MARKDOWN_METRICS, *(m for m in DISC_MARKDOWN_METRICS if m in table.columns)]
     with_input = shows_input(table)
-    head = ["#", "detector", "tracker", *(["input"] if with_input else []), "status", *shown]
+    with_tuning = "tuning" in table.columns
+    head = [
+        "#",
+        "detector",
+        "tracker",
+        *(["tuning"] if with_tuning else []),
+        *(["input"] if with_input else []),
+    ]
+    head += ["status", *shown]
     head += ["det s/M ev", "trk s/M ev", "s/s recorded"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for i, row in enumerate(table.to_dict("records"), 1):
         cells = [str(i), _md(row["detector"]), _md(row["tracker"])]
+        cells += [_md(row["tuning"] or "default")] if with_tuning else []
         cells += [_md(row["input"])] if with_input else []
         cells.append(_md(row["status"]))
         for m in shown:
@@ -398,8 +421,8 @@ def compare_deterministic(
         named = dict(zip(key, row, strict=True))
         row_rtol = max(
             rtol,
-            plugin_rtol.get(("detector", named["detector"]), 0.0),
-            plugin_rtol.get(("tracker", named["tracker"]), 0.0),
+            plugin_rtol.get(("detector", base_name(named["detector"])), 0.0),
+            plugin_rtol.get(("tracker", base_name(named["tracker"])), 0.0),
         )
         for column in columns_a:
             if column in key:
@@ -415,7 +438,7 @@ def cross_cpu_tolerances(table: pd.DataFrame) -> dict[tuple[str, str], float]:
     one (a name no longer registered, or that fails to load, is compared exactly)."""
     out = {}
     for kind, registry in (("detector", DETECTORS), ("tracker", TRACKERS)):
-        for name in table[kind].dropna().unique():
+        for name in {base_name(n) for n in table[kind].dropna().unique()}:
             try:
                 rtol = float(getattr(registry.get(str(name)), "cross_cpu_rtol", 0.0))
             except (ValueError, ImportError):

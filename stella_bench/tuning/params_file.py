@@ -1,0 +1,169 @@
+"""Tuned configurations as data: the params file `stella-bench tune` writes and `run`/`score`
+read with ``--params``.
+
+One file holds one detector x tracker pair: each plugin's name and the values the study chose (and
+any it held fixed with ``--set``), where they came from (study, trial, trial count, split, the data
+set's manifest sha256) and the trial's scores on that split. It is JSON, so a paper's supplement
+can carry it and a reader can see what was tuned::
+
+    {"format": "stella-bench tuned parameters", "format_version": 1,
+     "detector": {"name": "pixelwise", "params": {"overlap": 0.31, "min_pixels": 4}},
+     "tracker": {"name": "kalman", "params": {"q_velocity": 2300.0}},
+     "tuning": {"split": "val", "n_trials": 40, "study": "...", "trial": 17, ...},
+     "dataset": {"name": "abc", "manifest_sha256": "..."},
+     "val_scores": {"hota": 0.71, ...}}
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from stella_bench._version import __version__
+from stella_bench.data._atomic import atomic_write_text
+from stella_bench.errors import DataFileError
+from stella_bench.grid.plugin_spec import PluginSpec, resolve_plugin, tuning_text
+
+__all__ = ["FORMAT", "TunedPair", "read_params_file", "tuned_specs", "write_params_file"]
+
+FORMAT = "stella-bench tuned parameters"
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class TunedPair:
+    """A detector x tracker pair with tuned parameters.
+
+    Attributes
+    ----------
+    detector, tracker : str
+        Registered names or ``module:Class``.
+    detector_params, tracker_params : dict
+        The values the study chose (and those it held fixed), by parameter name.
+    tuning : dict
+        The origin: ``split``, ``n_trials``, ``study``, ``trial``, ``objectives``, ``seed``.
+    dataset : dict
+        The data set tuned on: ``name`` and ``manifest_sha256``.
+    scores : dict
+        The trial's pooled metrics on the tuning split.
+    """
+
+    detector: str
+    tracker: str
+    detector_params: dict[str, Any]
+    tracker_params: dict[str, Any]
+    tuning: dict[str, Any]
+    dataset: dict[str, Any] = field(default_factory=dict)
+    scores: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def origin(self) -> str:
+        """'tuned (val, 40 trials)': what the leaderboard's tuning column says."""
+        return tuning_text(self.tuning)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "stella_bench_version": __version__,
+            "detector": {"name": self.detector, "params": self.detector_params},
+            "tracker": {"name": self.tracker, "params": self.tracker_params},
+            "tuning": self.tuning,
+            "dataset": self.dataset,
+            "val_scores": self.scores,
+        }
+
+
+def _json_value(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value.item() if hasattr(value, "item") else value
+
+
+def write_params_file(path: str | os.PathLike, pair: TunedPair) -> Path:
+    """Write ``pair`` to ``path`` atomically (a reader never sees half a file); returns the path."""
+    data = pair.to_dict()
+    data["val_scores"] = {k: _json_value(v) for k, v in pair.scores.items()}
+    atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False) + "\n")
+    return Path(path)
+
+
+def _table(path: Path, data: dict, key: str) -> dict:
+    value = data.get(key)
+    if not isinstance(value, dict):
+        raise DataFileError(path, f"is not a tuned params file: {key!r} must be a table; got {value!r}")
+    return value
+
+
+def read_params_file(path: str | os.PathLike) -> TunedPair:
+    """The tuned pair in ``path``.
+
+    Raises
+    ------
+    FileNotFoundError
+        When there is no such file.
+    DataFileError
+        One line naming the file: not JSON, not a params file, or a key missing.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"--params {path}: no such file")
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DataFileError(path, f"is not JSON ({exc})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise DataFileError(path, f'is not a tuned params file (no "format": "{FORMAT}")')
+    if data.get("format_version") != FORMAT_VERSION:
+        raise DataFileError(
+            path,
+            f"has format_version {data.get('format_version')!r}; this stella-bench reads {FORMAT_VERSION}",
+        )
+    plugins = {}
+    for kind in ("detector", "tracker"):
+        table = _table(path, data, kind)
+        name, params = table.get("name"), table.get("params", {})
+        if not isinstance(name, str) or not name or not isinstance(params, dict):
+            raise DataFileError(path, f"{kind} needs a name and a params table; got {table!r}")
+        plugins[kind] = (name, params)
+    tuning = _table(path, data, "tuning")
+    return TunedPair(
+        plugins["detector"][0],
+        plugins["tracker"][0],
+        plugins["detector"][1],
+        plugins["tracker"][1],
+        {**tuning, "file": path.name},
+        data.get("dataset") or {},
+        data.get("val_scores") or {},
+    )
+
+
+def tuned_specs(
+    pair: TunedPair, sets: dict[tuple[str, str], dict[str, Any]] | None = None
+) -> tuple[PluginSpec, PluginSpec]:
+    """The pair's detector and tracker specs: the tuned values, then any ``--set`` on top of them.
+
+    Raises
+    ------
+    ValueError
+        When a plugin refuses a tuned value (it changed since the file was written), naming the file.
+    """
+    sets = sets or {}
+    specs = []
+    for kind, name, params in (
+        ("detector", pair.detector, pair.detector_params),
+        ("tracker", pair.tracker, pair.tracker_params),
+    ):
+        origin = {k: pair.tuning.get(k) for k in ("file", "study", "trial", "n_trials", "split")}
+        origin["dataset_sha256"] = pair.dataset.get("manifest_sha256")
+        origin["params"] = sorted(params)
+        try:
+            spec = resolve_plugin(kind, name, {**params, **sets.get((kind, name), {})}, tuning=origin)
+        except ValueError as exc:
+            raise ValueError(f"--params {pair.tuning.get('file')}: {exc}") from None
+        specs.append(spec)
+    return specs[0], specs[1]

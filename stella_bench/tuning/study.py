@@ -1,0 +1,559 @@
+"""`stella-bench tune`: an Optuna study over one detector x tracker pair's declared ranges, scored
+on the val (or train) split with the same cell code as `run`.
+
+How it stays honest and resumable:
+
+- **A trial is a run.** Its parameters become plugin specs, `plan_grid` and `run_grid` run them
+  on the split's sequences (caching, statuses, timeouts and plugin isolation as in `run`), and the
+  pooled metrics are the objectives. A trial whose cells fail, time out or score nothing is told
+  to Optuna as failed, with the reason in its ``error`` attribute; the study goes on.
+- **The test split is never opened.** Only the tuning split's sequences are planned, and
+  ``--split test`` (or ``all``) is refused.
+- **Seeded per trial.** Before each ask the sampler is rebuilt with a seed drawn from the study
+  seed and the count of trials before it, so one worker's study is the same whether it ran at once
+  or was killed and resumed (Optuna's own sampler state lives only in memory).
+- **Resumable.** The study lives in Optuna's storage (a SQLite file in ``--out`` by default).
+  ``--trials N`` is the study's total: a rerun adds the trials still missing. A process holds a
+  slot lock (``.slots/K.lock``) for its life and records it on its trials, so a rerun finds the
+  trials of a killed process (slot free, trial still RUNNING), marks them stale and runs their
+  parameters again.
+- **Shared.** Processes on one storage tune one study. On a local SQLite or journal file they
+  take turns (a file lock beside it) to count and ask, so N trials are N in all; each process runs
+  its cells in its own results folder (``results-K``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import socket
+import warnings
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from stella_bench._progress import progress_bar
+from stella_bench._validation import check_choice
+from stella_bench.data.dataset import open_dataset, sha256_file
+from stella_bench.grid.plugin_spec import resolve_plugin
+from stella_bench.grid.registry import DETECTORS, TRACKERS
+from stella_bench.grid.results import read_json
+from stella_bench.grid.runner import data_faults, plan_grid, run_grid, split_entries
+from stella_bench.grid.search_space import Range, field_types, load_space_file, space_of
+from stella_bench.grid.tasks import CELL_FILE, load_scores
+from stella_bench.tuning.objectives import Objective, objective_values, parse_objectives
+from stella_bench.tuning.params_file import TunedPair, write_params_file
+
+__all__ = ["TUNE_SPLITS", "TuneResult", "plan_space", "storage_url", "tune"]
+
+#: The splits a study may read: never the test split, which the leaderboard reports.
+TUNE_SPLITS = ("val", "train")
+#: Scores kept on every trial (and in the params file), beside the objectives.
+REPORTED_METRICS = ("medae_xy", "medae_u_rel", "t_covered", "n_tracks_over_n_gt", "hota")
+_STALE_KEY = "stella_bench_stale_trials"
+_SETUP_KEY = "stella_bench_setup"
+_SEED_STRIDE = 1_000_003
+
+
+@dataclass
+class TuneResult:
+    """What a `tune` call leaves: the study, its trial counts, the best trials and the files."""
+
+    study_name: str
+    storage: str
+    n_complete: int
+    n_failed: int
+    best: list[dict[str, Any]]
+    files: list[Path]
+
+
+def storage_url(out: Path, storage: str | None) -> str:
+    """The storage: ``--storage`` as given (an SQLAlchemy URL, or a journal file path ending in
+    .log or .journal), else a SQLite file ``study.db`` in ``out``."""
+    return storage if storage else f"sqlite:///{(out / 'study.db').resolve()}"
+
+
+def _local_file(url: str) -> Path | None:
+    """The file behind a local storage (SQLite or journal), for the ask lock; None for a server."""
+    if url.startswith("sqlite:///"):
+        return Path(url[len("sqlite:///") :])
+    if "://" not in url:
+        return Path(url)
+    return None
+
+
+def _open_storage(url: str):
+    import optuna
+
+    if "://" not in url:  # a journal file: Optuna's advice for many processes on one machine
+        if not url.endswith((".log", ".journal")):
+            raise ValueError(
+                f"--storage {url!r}: expected a database URL (sqlite:///FILE) or a .log/.journal file"
+            )
+        from optuna.storages.journal import JournalFileBackend, JournalStorage
+
+        Path(url).parent.mkdir(parents=True, exist_ok=True)
+        return JournalStorage(JournalFileBackend(url))
+    if url.startswith("sqlite:///"):
+        Path(url[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
+        # Several processes on one SQLite file wait for each other's writes rather than fail.
+        return optuna.storages.RDBStorage(url, engine_kwargs={"connect_args": {"timeout": 120}})
+    return optuna.storages.RDBStorage(url)
+
+
+def plan_space(
+    detector: str,
+    tracker: str,
+    sets: dict[tuple[str, str], dict[str, Any]],
+    space_file: str | os.PathLike | None = None,
+) -> tuple[dict[str, dict[str, Range]], bool]:
+    """The ranges tuned, by kind, and whether the tracker's ``dt_s`` follows the detector's.
+
+    A tracker's ``dt_s`` is its output interval, "use the detector's window length": when the
+    detector's window is tuned and the tracker's interval is neither tuned nor set, it follows.
+
+    Raises
+    ------
+    ValueError
+        For a bad range, an unknown parameter in the ``--space`` file, or nothing to tune.
+    """
+    overrides = load_space_file(space_file) if space_file else {}
+    space = {}
+    for kind, name, registry in (("detector", detector, DETECTORS), ("tracker", tracker, TRACKERS)):
+        params_cls = getattr(registry.get(name), "Params", None)
+        fixed = tuple(sets.get((kind, name), {}))
+        space[kind] = space_of(kind, name, params_cls, overrides.get(kind), fixed=fixed)
+    tracker_fields = getattr(getattr(TRACKERS.get(tracker), "Params", None), "__dataclass_fields__", {})
+    follows = (
+        "dt_s" in space["detector"]
+        and "dt_s" in tracker_fields
+        and "dt_s" not in space["tracker"]
+        and "dt_s" not in sets.get(("tracker", tracker), {})
+    )
+    if not space["detector"] and not space["tracker"]:
+        raise ValueError(
+            f"nothing to tune: {detector} and {tracker} declare no parameter ranges (or all are fixed); "
+            "give ranges with --space FILE"
+        )
+    return space, follows
+
+
+def _field_types(name: str, registry) -> dict[str, str]:
+    params_cls = getattr(registry.get(name), "Params", None)
+    return field_types(params_cls) if params_cls is not None else {}
+
+
+def _distributions(space: dict[str, dict[str, Range]], types: dict[str, dict[str, str]]) -> dict[str, Any]:
+    """Optuna's distributions, keyed ``detector.NAME`` / ``tracker.NAME``: an int field steps in
+    integers, a float field is continuous (or on ``step``), choices are categorical."""
+    from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
+
+    out = {}
+    for kind, ranges in space.items():
+        for name, r in sorted(ranges.items()):
+            key = f"{kind}.{name}"
+            if r.choices is not None:
+                out[key] = CategoricalDistribution(list(r.choices))
+            elif types[kind].get(name) == "int":
+                out[key] = IntDistribution(int(r.low), int(r.high), log=r.log, step=int(r.step or 1))
+            else:
+                out[key] = FloatDistribution(float(r.low), float(r.high), log=r.log, step=r.step)
+    return out
+
+
+@contextlib.contextmanager
+def _file_lock(path: Path | None) -> Iterator[None]:
+    """An exclusive lock on ``path`` (created) for the block; nothing when ``path`` is None."""
+    if path is None:
+        yield
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+class _Slot:
+    """This process's slot in ``out``: the lowest K whose ``.slots/K.lock`` no live process holds.
+    It names the process's results folder and marks its trials, so that a rerun can tell a
+    killed process's trials (their slot free) from those of one still running."""
+
+    def __init__(self, out: Path) -> None:
+        self.folder = out / ".slots"
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.host = socket.gethostname()
+        k = 0
+        while True:
+            handle = open(self.folder / f"{k}.lock", "a+")  # noqa: SIM115 - held for the process's life
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.close()
+                k += 1
+                continue
+            self.k, self._handle = k, handle
+            break
+
+    def owner(self) -> dict[str, Any]:
+        return {"host": self.host, "folder": str(self.folder.resolve()), "slot": self.k}
+
+    def is_dead(self, owner: Any) -> bool:
+        """Whether a trial's owner is a process of this folder on this host that is gone."""
+        if not isinstance(owner, dict) or owner.get("host") != self.host:
+            return False
+        if owner.get("folder") != str(self.folder.resolve()):
+            return False
+        if owner.get("slot") == self.k:
+            return True  # our slot: its last holder is gone, or we would not hold it
+        try:
+            with open(self.folder / f"{owner.get('slot')}.lock", "a+") as handle:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                fcntl.flock(handle, fcntl.LOCK_UN)
+            return True
+        except (BlockingIOError, OSError):
+            return False
+
+    def close(self) -> None:
+        self._handle.close()
+
+
+def _setup(dataset, entries, split, objectives, space, follows, sets, detector, tracker, seed) -> dict:
+    """What a study is: a stored study with another setup is refused rather than mixed with."""
+    return {
+        "dataset": {
+            "name": dataset.manifest.name,
+            "manifest_sha256": sha256_file(dataset.path / "manifest.json"),
+        },
+        "split": split,
+        "sequences": [e.name for e in entries],
+        "detector": detector,
+        "tracker": tracker,
+        "objectives": [o.to_dict() for o in objectives],
+        "space": {k: {n: r.to_dict() for n, r in sorted(v.items())} for k, v in space.items()},
+        "tracker_dt_follows_detector": follows,
+        "fixed": {f"{k}.{n}": v for (k, n), v in sorted(sets.items())},
+        "seed": seed,
+    }
+
+
+def _load_study(storage, name: str, objectives: list[Objective], setup: dict):
+    import optuna
+
+    study = optuna.create_study(
+        storage=storage, study_name=name, directions=[o.direction for o in objectives], load_if_exists=True
+    )
+    held = study.user_attrs.get(_SETUP_KEY)
+    if held is None:
+        study.set_user_attr(_SETUP_KEY, json.loads(json.dumps(setup)))
+    elif held != json.loads(json.dumps(setup)):
+        differ = sorted(k for k in setup if held.get(k) != json.loads(json.dumps(setup[k])))
+        raise ValueError(
+            f"study {name!r} in the storage was set up with another {', '.join(differ)}; pass --study NAME "
+            "for a new study, or --out another folder"
+        )
+    return study
+
+
+def _counted(study) -> list:
+    """The trials that count towards ``--trials``: all but the stale ones and the waiting."""
+    from optuna.trial import TrialState
+
+    stale = set(study.user_attrs.get(_STALE_KEY, []))
+    live = (TrialState.COMPLETE, TrialState.FAIL, TrialState.PRUNED, TrialState.RUNNING)
+    return [t for t in study.get_trials(deepcopy=False) if t.state in live and t.number not in stale]
+
+
+def _retire_dead_trials(study, slot: _Slot, *, locked: bool) -> int:
+    """Mark the RUNNING trials of killed processes stale (failed, not counted) and enqueue their
+    parameters, so they run again; returns how many.
+
+    ``locked``: the caller holds the ask lock, inside which every process asks for a trial and
+    records its owner; a RUNNING trial without an owner then comes from a process killed between
+    the two, and is dead too."""
+    from optuna.trial import TrialState
+
+    stale = list(study.user_attrs.get(_STALE_KEY, []))
+    n = 0
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        owner = t.user_attrs.get("owner")
+        if not (slot.is_dead(owner) or (locked and owner is None)):
+            continue
+        stale.append(t.number)
+        study.set_user_attr(_STALE_KEY, stale)
+        study.tell(t.number, state=TrialState.FAIL, skip_if_finished=True)
+        study.enqueue_trial(t.params, user_attrs={"retry_of": t.number})
+        n += 1
+    return n
+
+
+def _sampler(seed: int, index: int, n_objectives: int):
+    import optuna
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return optuna.samplers.TPESampler(
+            seed=(seed * _SEED_STRIDE + index) % 2**32,
+            multivariate=True,
+            constant_liar=True,
+        )
+
+
+def _trial_specs(params: dict[str, Any], detector: str, tracker: str, sets, follows: bool, ints):
+    overrides: dict[str, dict[str, Any]] = {"detector": {}, "tracker": {}}
+    for key, value in params.items():
+        kind, _, name = key.partition(".")
+        overrides[kind][name] = int(value) if name in ints[kind] else value
+    det = {**sets.get(("detector", detector), {}), **overrides["detector"]}
+    trk = {**sets.get(("tracker", tracker), {}), **overrides["tracker"]}
+    if follows:
+        trk["dt_s"] = det["dt_s"]
+    return det, trk
+
+
+def _evaluate(
+    dataset_dir, results_dir, det_over, trk_over, detector, tracker, split, n_sequences, run_options
+):
+    """Run one parameter set; (pooled metrics, None) or (None, the reason it failed)."""
+    from stella_bench.metrics import pool
+
+    try:
+        det = resolve_plugin("detector", detector, det_over)
+        trk = resolve_plugin("tracker", tracker, trk_over)
+    except ValueError as exc:  # a combination the plugin refuses: this trial fails, the study goes on
+        return None, f"refused: {exc}"
+    plan = plan_grid(dataset_dir, results_dir, [det], [trk], split=split, n_sequences=n_sequences)
+    run_grid(plan, progress=False, **run_options)
+    faults = data_faults(plan)
+    if faults:  # the data, not the trial: no trial on it would mean anything
+        raise ValueError("; ".join(faults))
+    for path in plan.cell_paths:
+        record = read_json(path / CELL_FILE)
+        if record["status"] != "ok":
+            error = (record.get("error") or {}).get("message", "")
+            return None, f"{record['sequence']}: {record['status']}: {error}"[:500]
+    return pool(load_scores(p) for p in plan.cell_paths), None
+
+
+def tune(
+    dataset_dir: str | os.PathLike,
+    out: str | os.PathLike,
+    detector: str,
+    tracker: str,
+    *,
+    trials: int = 50,
+    objectives: str | list[str] = "hota",
+    split: str = "val",
+    seed: int = 0,
+    storage: str | None = None,
+    study_name: str | None = None,
+    space_file: str | os.PathLike | None = None,
+    sets: dict[tuple[str, str], dict[str, Any]] | None = None,
+    n_sequences: int | None = None,
+    run_options: dict[str, Any] | None = None,
+    progress: bool = True,
+) -> TuneResult:
+    """Tune ``detector`` x ``tracker`` on ``split`` of a data set; write the best parameters.
+
+    Parameters
+    ----------
+    dataset_dir, out : path
+        The data set, and the folder of the study (``study.db``), the trials' results
+        (``results-K``) and the tuned params (``params.json``, or ``pareto/`` for several
+        objectives).
+    trials : int
+        The study's total trial count (a rerun adds what is missing).
+    objectives : str or list of str
+        Registered metrics (`stella_bench.tuning.objectives.parse_objectives`).
+    split : {'val', 'train'}
+    seed : int
+        The sampler's seed (one worker: the same study whether run at once or resumed).
+    storage : str, optional
+        An Optuna storage URL or journal file (default: ``sqlite:///<out>/study.db``).
+    study_name : str, optional
+        Default ``DETECTOR+TRACKER``.
+    space_file : path, optional
+        A ``--space`` file (`stella_bench.grid.search_space.load_space_file`).
+    sets : dict
+        ``--set`` values, by (kind, name): held fixed.
+    n_sequences : int, optional
+        Only the first n sequences of the split.
+    run_options : dict
+        `run_grid`'s executor, workers, scheduler and timeout_s, for each trial.
+    """
+    import optuna
+
+    check_choice("split", split, TUNE_SPLITS)
+    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
+        raise ValueError(f"trials must be an integer >= 1; got {trials!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
+    parsed = parse_objectives(objectives)
+    sets = dict(sets or {})
+    for kind, name in sets:
+        if (kind, name) not in (("detector", detector), ("tracker", tracker)):
+            raise ValueError(f"--set {kind}.{name}...: {name!r} is not the {kind} being tuned")
+    resolve_plugin("detector", detector, sets.get(("detector", detector), {}))  # bad names and sets fail here
+    resolve_plugin("tracker", tracker, sets.get(("tracker", tracker), {}))
+    space, follows = plan_space(detector, tracker, sets, space_file)
+    dataset = open_dataset(dataset_dir)
+    entries = split_entries(dataset, split)[:n_sequences]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    url = storage_url(out, storage)
+    name = study_name or f"{detector}+{tracker}"
+    setup = _setup(dataset, entries, split, parsed, space, follows, sets, detector, tracker, seed)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    types = {"detector": _field_types(detector, DETECTORS), "tracker": _field_types(tracker, TRACKERS)}
+    distributions = _distributions(space, types)
+    ints = {kind: {n for n, t in held.items() if t == "int"} for kind, held in types.items()}
+    local = _local_file(url)
+    ask_lock = local.with_name(local.name + ".lock") if local is not None else None
+    run_options = dict(run_options or {})
+    slot = _Slot(out)
+    try:
+        with _file_lock(ask_lock):
+            study = _load_study(_open_storage(url), name, parsed, setup)
+            _retire_dead_trials(study, slot, locked=ask_lock is not None)
+            done = len(_counted(study))
+        results_dir = out / f"results-{slot.k}"
+        bar = progress_bar(
+            total=trials, initial=min(done, trials), desc=f"tune {name}", unit="trial", progress=progress
+        )
+        try:
+            while True:
+                with _file_lock(ask_lock):
+                    counted = _counted(study)
+                    if len(counted) >= trials:
+                        break
+                    study.sampler = _sampler(seed, len(counted), len(parsed))
+                    trial = study.ask(distributions)
+                    trial.set_user_attr("owner", slot.owner())
+                det_over, trk_over = _trial_specs(trial.params, detector, tracker, sets, follows, ints)
+                metrics, error = _evaluate(
+                    dataset_dir,
+                    results_dir,
+                    det_over,
+                    trk_over,
+                    detector,
+                    tracker,
+                    split,
+                    n_sequences,
+                    run_options,
+                )
+                values = None if metrics is None else objective_values(parsed, metrics)
+                if metrics is not None:
+                    trial.set_user_attr("scores", {m: _number(metrics.get(m)) for m in _reported(parsed)})
+                if values is None:
+                    trial.set_user_attr(
+                        "error", error or "an objective is undefined (NaN): nothing was scored"
+                    )
+                    study.tell(trial, state=optuna.trial.TrialState.FAIL)
+                else:
+                    study.tell(trial, values)
+                bar.update()
+                bar.set_postfix_str(_best_text(study, parsed))
+        finally:
+            bar.close()
+        files = _write_best(out, study, parsed, detector, tracker, sets, follows, ints, setup, trials)
+        return _result(study, name, url, files)
+    finally:
+        slot.close()
+
+
+def _reported(objectives: list[Objective]) -> list[str]:
+    return list(dict.fromkeys([*REPORTED_METRICS, *(o.metric for o in objectives)]))
+
+
+def _number(value: Any) -> float | int | None:
+    if value is None:
+        return None
+    value = value.item() if hasattr(value, "item") else value
+    if isinstance(value, float) and value != value:
+        return None
+    return value
+
+
+def _best_text(study, objectives: list[Objective]) -> str:
+    from optuna.trial import TrialState
+
+    complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    if not complete:
+        return "no trial scored yet"
+    if len(objectives) == 1:
+        return f"best {objectives[0].metric} {study.best_value:.4g} (trial {study.best_trial.number})"
+    return f"Pareto front {len(study.best_trials)} trials"
+
+
+def _tuning_record(setup: dict, study, trial, trials: int) -> dict[str, Any]:
+    return {
+        "study": study.study_name,
+        "trial": trial.number,
+        "n_trials": trials,
+        "split": setup["split"],
+        "sequences": setup["sequences"],
+        "objectives": setup["objectives"],
+        "objective_values": list(trial.values),
+        "sampler": "optuna TPESampler (multivariate, constant liar), seeded per trial",
+        "seed": setup["seed"],
+        "space": setup["space"],
+    }
+
+
+def _write_best(out, study, objectives, detector, tracker, sets, follows, ints, setup, trials) -> list[Path]:
+    """params.json (one objective) or pareto/params-<trial>.json and pareto/front.json (several)."""
+    from optuna.trial import TrialState
+
+    if not study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+        raise ValueError(
+            f"no trial of study {study.study_name!r} scored: every one failed (see each trial's 'error' "
+            f"attribute in the storage)"
+        )
+    best = [study.best_trial] if len(objectives) == 1 else sorted(study.best_trials, key=lambda t: t.number)
+    files = []
+    for trial in best:
+        det, trk = _trial_specs(trial.params, detector, tracker, sets, follows, ints)
+        pair = TunedPair(
+            detector,
+            tracker,
+            det,
+            trk,
+            _tuning_record(setup, study, trial, trials),
+            setup["dataset"],
+            trial.user_attrs.get("scores", {}),
+        )
+        path = out / "params.json" if len(objectives) == 1 else out / "pareto" / f"params-{trial.number}.json"
+        files.append(write_params_file(path, pair))
+    if len(objectives) > 1:
+        front = [
+            {"trial": t.number, "file": f.name, "values": list(t.values)}
+            for t, f in zip(best, files, strict=True)
+        ]
+        from stella_bench.data._atomic import atomic_write_text
+
+        atomic_write_text(
+            out / "pareto" / "front.json",
+            json.dumps({"objectives": setup["objectives"], "front": front}, indent=2) + "\n",
+        )
+    return files
+
+
+def _result(study, name: str, url: str, files: list[Path]) -> TuneResult:
+    from optuna.trial import TrialState
+
+    stale = set(study.user_attrs.get(_STALE_KEY, []))
+    trials = [t for t in study.get_trials(deepcopy=False) if t.number not in stale]
+    best = [study.best_trial] if len(study.directions) == 1 else study.best_trials
+    return TuneResult(
+        name,
+        url,
+        sum(t.state == TrialState.COMPLETE for t in trials),
+        sum(t.state == TrialState.FAIL for t in trials),
+        [{"trial": t.number, "values": list(t.values), "params": dict(t.params)} for t in best],
+        files,
+    )

@@ -1,0 +1,84 @@
+"""Tuned configurations as data: a params file round-trips into tuned plugin specs, labelled
+NAME[tuned], their own results (identity), with --set on top; a bad file is one line."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from stella_bench.errors import DataFileError
+from stella_bench.grid.plugin_spec import resolve_plugin
+from stella_bench.tuning.params_file import TunedPair, read_params_file, tuned_specs, write_params_file
+
+
+def _pair(**tracker_params) -> TunedPair:
+    return TunedPair(
+        "dbscan",
+        "kalman",
+        {"eps_px": 3.25, "min_samples": 5},
+        {"q_velocity": 2500.0, **tracker_params},
+        {"study": "s", "trial": 7, "n_trials": 20, "split": "val"},
+        {"name": "abc", "manifest_sha256": "ab" * 32},
+        {"hota": 0.7},
+    )
+
+
+def test_a_params_file_round_trips_into_tuned_specs(tmp_path):
+    path = write_params_file(tmp_path / "params.json", _pair())
+    det, trk = tuned_specs(read_params_file(path))
+    assert (det.label, trk.label) == ("dbscan[tuned]", "kalman[tuned]")
+    assert det.params["eps_px"] == 3.25 and det.params["min_samples"] == 5
+    assert det.params["dt_s"] == 2e-3  # untuned fields keep their defaults
+    assert trk.params["q_velocity"] == 2500.0
+    assert det.tuning["n_trials"] == 20 and det.tuning["split"] == "val"
+    assert read_params_file(path).origin == "tuned (val, 20 trials)"
+
+
+def test_a_tuned_spec_is_its_own_result_even_where_a_set_gives_the_same_values(tmp_path):
+    det, _ = tuned_specs(read_params_file(write_params_file(tmp_path / "p.json", _pair())))
+    same = resolve_plugin("detector", "dbscan", {"eps_px": 3.25, "min_samples": 5})
+    assert same.params == det.params
+    assert same.identity() != det.identity()  # so its cell.json (label, origin) is never reused
+
+
+def test_a_set_on_top_of_a_tuned_file_shows_in_the_label(tmp_path):
+    pair = read_params_file(write_params_file(tmp_path / "p.json", _pair()))
+    det, _ = tuned_specs(pair, {("detector", "dbscan"): {"match_px": 9.0}})
+    assert det.label == "dbscan[tuned,match_px=9.0]" and det.params["match_px"] == 9.0
+
+
+def test_a_value_the_plugin_refuses_names_the_file(tmp_path):
+    pair = read_params_file(write_params_file(tmp_path / "p.json", _pair(q_speed=1.0)))
+    with pytest.raises(
+        ValueError, match=r"--params p\.json: tracker 'kalman' has no parameter\(s\) \['q_speed'\]"
+    ):
+        tuned_specs(pair)
+
+
+@pytest.mark.parametrize(
+    ("content", "says"),
+    [
+        ("{oops", "is not JSON"),
+        (json.dumps({"format": "something else"}), "is not a tuned params file"),
+        (
+            json.dumps({"format": "stella-bench tuned parameters", "format_version": 99}),
+            "format_version 99",
+        ),
+        (
+            json.dumps({"format": "stella-bench tuned parameters", "format_version": 1, "detector": {}}),
+            "detector needs a name",
+        ),
+    ],
+)
+def test_a_bad_params_file_is_one_line_naming_it(tmp_path, content, says):
+    path = tmp_path / "params.json"
+    path.write_text(content)
+    with pytest.raises(DataFileError, match=says) as info:
+        read_params_file(path)
+    assert str(info.value).startswith(str(path)) and "\n" not in str(info.value)
+
+
+def test_a_missing_params_file_is_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no such file"):
+        read_params_file(tmp_path / "nope.json")

@@ -1,0 +1,284 @@
+"""`stella-bench tune` end to end on the tiny data set: seeded and resumable (also after SIGKILL),
+shared by two processes, failing trials recorded, the test split never read, bad input one line."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import optuna
+import pytest
+
+from stella_bench.cli.app import main
+from stella_bench.tuning.study import tune
+
+PAIR = {"detector": "dbscan", "tracker": "kalman"}
+RUN = {"workers": 1, "timeout_s": 300.0}
+
+
+def trials_of(out: Path, name: str = "dbscan+kalman") -> list[tuple]:
+    """(state, params, values) of the study's trials that count (not the stale ones), in order."""
+    study = optuna.load_study(study_name=name, storage=f"sqlite:///{out / 'study.db'}")
+    stale = set(study.user_attrs.get("stella_bench_stale_trials", []))
+    return [
+        (t.state.name, t.params, t.values) for t in study.get_trials(deepcopy=False) if t.number not in stale
+    ]
+
+
+@pytest.fixture(scope="module")
+def four_trials(tiny_dataset, tmp_path_factory):
+    """An uninterrupted study of four trials (seed 5), the reference of the tests below."""
+    out = tmp_path_factory.mktemp("tune") / "ref"
+    tune(tiny_dataset, out, **PAIR, trials=4, seed=5, run_options=RUN, progress=False)
+    return out
+
+
+def test_a_study_is_seeded_and_a_rerun_adds_only_the_missing_trials(tiny_dataset, four_trials, tmp_path):
+    out = tmp_path / "b"
+    tune(tiny_dataset, out, **PAIR, trials=2, seed=5, run_options=RUN, progress=False)
+    reference = trials_of(four_trials)
+    assert [t[0] for t in reference] == ["COMPLETE"] * 4
+    assert trials_of(out) == reference[:2]
+    result = tune(tiny_dataset, out, **PAIR, trials=4, seed=5, run_options=RUN, progress=False)
+    assert trials_of(out) == reference  # the resumed study goes on where the first run stopped
+    assert result.n_complete == 4
+    other = tune(tiny_dataset, tmp_path / "c", **PAIR, trials=1, seed=6, run_options=RUN, progress=False)
+    assert trials_of(tmp_path / "c")[0][1] != reference[0][1]  # another seed, other parameters
+    assert other.n_complete == 1
+
+
+def test_the_params_file_holds_the_best_trial_and_runs_as_a_tuned_row(
+    tiny_dataset, four_trials, tmp_path, capsys
+):
+    params = json.loads((four_trials / "params.json").read_text())
+    reference = trials_of(four_trials)
+    best = max(range(4), key=lambda i: reference[i][2][0])
+    assert params["tuning"]["trial"] == best and params["tuning"]["n_trials"] == 4
+    assert params["tuning"]["split"] == "val" and params["val_scores"]["hota"] == pytest.approx(
+        reference[best][2][0]
+    )
+    assert params["detector"]["params"]["eps_px"] == reference[best][1]["detector.eps_px"]
+    # The tracker's output interval follows the detector's tuned window.
+    assert params["tracker"]["params"]["dt_s"] == params["detector"]["params"]["dt_s"]
+    results, board = tmp_path / "results", tmp_path / "board"
+    argv = ["run", str(tiny_dataset), "--out", str(results), "--split", "val", "--workers", "1"]
+    argv += ["--detectors", "dbscan", "--trackers", "kalman", "--pipelines", "none"]
+    assert main([*argv, "--params", str(four_trials / "params.json")]) == 0
+    assert "tuned on split 'val' of this data set: its scores there are optimistic" in capsys.readouterr().err
+    assert main(["leaderboard", str(results), "--out", str(board), "--split", "val", "--n-boot", "10"]) == 0
+    import pandas as pd
+
+    table = pd.read_csv(board / "leaderboard.csv", keep_default_na=False).set_index("detector")
+    assert table.loc["dbscan[tuned]", "tuning"] == "tuned (val, 4 trials)"
+    assert table.loc["dbscan", "tuning"] == ""
+    # Run on the tuning split itself, the tuned row scores what its trial scored.
+    assert table.loc["dbscan[tuned]", "hota"] == pytest.approx(reference[best][2][0])
+    assert (
+        "| dbscan[tuned] | kalman[tuned] | tuned (val, 4 trials) |" in (board / "leaderboard.md").read_text()
+    )
+
+
+def _tune_command(dataset, out, trials: int, *extra: str) -> list[str]:
+    pair = ["--detector", "dbscan", "--tracker", "kalman"]
+    counts = ["--trials", str(trials), "--seed", "5", "--workers", "1"]
+    return [
+        sys.executable,
+        "-m",
+        "stella_bench",
+        "tune",
+        str(dataset),
+        *pair,
+        *counts,
+        "--out",
+        str(out),
+        *extra,
+    ]
+
+
+def test_a_study_killed_with_sigkill_resumes_to_the_same_trials(tiny_dataset, four_trials, tmp_path):
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(
+        _tune_command(tiny_dataset, out, 4),
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 240
+    try:
+        while time.monotonic() < deadline:  # kill it while its second trial runs
+            time.sleep(0.2)
+            if (out / "study.db").is_file():
+                states = [t[0] for t in trials_of(out)] if _has_study(out) else []
+                if states[:2] == ["COMPLETE", "RUNNING"]:
+                    break
+        else:
+            pytest.fail("the tune process never reached its second trial")
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert [t[0] for t in trials_of(out)][:2] == ["COMPLETE", "RUNNING"]
+    tune(tiny_dataset, out, **PAIR, trials=4, seed=5, run_options=RUN, progress=False)
+    assert trials_of(out) == trials_of(four_trials)
+    study = optuna.load_study(study_name="dbscan+kalman", storage=f"sqlite:///{out / 'study.db'}")
+    assert study.user_attrs["stella_bench_stale_trials"] == [1]  # the killed trial, run again
+    assert (
+        json.loads((out / "params.json").read_text())["detector"]
+        == json.loads((four_trials / "params.json").read_text())["detector"]
+    )
+
+
+def _has_study(out: Path) -> bool:
+    try:
+        optuna.load_study(study_name="dbscan+kalman", storage=f"sqlite:///{out / 'study.db'}")
+        return True
+    except Exception:  # the first process is still creating it
+        return False
+
+
+def test_two_processes_on_one_storage_share_the_trials_without_duplicates(tiny_dataset, tmp_path):
+    out = tmp_path / "shared"
+    procs = [
+        subprocess.Popen(
+            _tune_command(tiny_dataset, out, 6), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+        )
+        for _ in range(2)
+    ]
+    errors = [p.communicate(timeout=300)[1].decode() for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [e[-2000:] for e in errors]
+    trials = trials_of(out)
+    assert [t[0] for t in trials] == ["COMPLETE"] * 6
+    assert len({json.dumps(t[1], sort_keys=True) for t in trials}) == 6  # no parameter set twice
+    study = optuna.load_study(study_name="dbscan+kalman", storage=f"sqlite:///{out / 'study.db'}")
+    slots = {t.user_attrs["owner"]["slot"] for t in study.get_trials(deepcopy=False)}
+    assert slots == {0, 1}  # both processes ran trials, each in its own results folder
+    assert (out / "results-0").is_dir() and (out / "results-1").is_dir()
+
+
+BROKEN = '''
+from dataclasses import dataclass
+
+from stella_bench import Detector, param
+from stella_bench.grid.plugins import Range
+
+
+@dataclass(frozen=True)
+class Params:
+    radius_px: float = param(3.0, "px", "a radius", search=Range(1.0, 5.0))
+
+
+class Breaks(Detector):
+    """Fails on every sequence."""
+
+    name = "breaks"
+    description = "always fails"
+    Params = Params
+
+    def _detect(self, events):
+        raise RuntimeError(f"cannot detect at radius {self.params.radius_px:.2f} px")
+'''
+
+
+def test_failing_trials_are_recorded_and_a_third_party_range_is_tuned(
+    tiny_dataset, tmp_path, monkeypatch, capsys
+):
+    (tmp_path / "mine.py").write_text(BROKEN)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    space = tmp_path / "space.json"
+    space.write_text(json.dumps({"tracker": {k: None for k in _kalman_ranges()}}))
+    argv = ["tune", str(tiny_dataset), "--detector", "mine:Breaks", "--tracker", "kalman", "--trials", "2"]
+    assert main([*argv, "--workers", "1", "--out", str(tmp_path / "t"), "--space", str(space)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("stella-bench: error: no trial of study 'mine:Breaks+kalman' scored")
+    study = optuna.load_study(
+        study_name="mine:Breaks+kalman", storage=f"sqlite:///{tmp_path / 't' / 'study.db'}"
+    )
+    trials = study.get_trials()
+    assert [t.state.name for t in trials] == ["FAIL", "FAIL"]
+    assert all("cannot detect at radius" in t.user_attrs["error"] for t in trials)
+    assert [set(t.params) for t in trials] == [{"detector.radius_px"}] * 2  # only the plugin's own range
+
+
+def _kalman_ranges() -> list[str]:
+    from stella_bench.grid.registry import TRACKERS
+    from stella_bench.grid.search_space import declared_space
+
+    return list(declared_space(TRACKERS.get("kalman").Params))
+
+
+def test_the_test_split_is_never_read(tiny_dataset, tmp_path):
+    data = tmp_path / "data"
+    shutil.copytree(tiny_dataset, data)
+    manifest = json.loads((data / "manifest.json").read_text())
+    for entry in manifest["sequences"]:
+        if entry["split"] == "test":
+            (data / entry["file"]).write_bytes(b"")  # no longer readable as a sequence
+            (data / entry["file"]).chmod(0)
+    objectives = "medae_xy,t_covered"  # several: a Pareto front
+    result = tune(
+        data, tmp_path / "t", **PAIR, trials=2, objectives=objectives, run_options=RUN, progress=False
+    )
+    assert result.n_complete == 2
+    front = json.loads((tmp_path / "t" / "pareto" / "front.json").read_text())
+    assert [o["metric"] for o in front["objectives"]] == ["medae_xy", "t_covered"]
+    assert all((tmp_path / "t" / "pareto" / f["file"]).is_file() for f in front["front"])
+    with pytest.raises(ValueError, match="split must be one of"):
+        tune(data, tmp_path / "u", **PAIR, trials=1, split="test", progress=False)
+
+
+@pytest.mark.parametrize(
+    ("extra", "space", "says"),
+    [
+        ([], {"detector": {"eps_px": {"low": 8, "high": 2}}}, "detector.eps_px: low must be below high"),
+        ([], {"detector": {"eps": {"low": 2, "high": 8}}}, "detector 'dbscan' has no parameter 'eps'"),
+        (["--objective", "hotta"], None, "--objective: 'hotta' is not a registered metric"),
+        (["--split", "test"], None, "invalid choice: 'test'"),
+        (["--set", "tracker.kalman-rts.beta=1"], None, "'kalman-rts' is not the tracker being tuned"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(tiny_dataset, tmp_path, capsys, extra, space, says):
+    argv = [
+        "tune",
+        str(tiny_dataset),
+        "--detector",
+        "dbscan",
+        "--tracker",
+        "kalman",
+        "--out",
+        str(tmp_path / "t"),
+    ]
+    if space is not None:
+        (tmp_path / "space.json").write_text(json.dumps(space))
+        extra = [*extra, "--space", str(tmp_path / "space.json")]
+    with pytest.raises(SystemExit) if "invalid choice" in says else _returns(2) as status:
+        status.value = main([*argv, *extra])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert says in err[-1]
+    if "invalid choice" not in says:
+        assert len(err) == 1 and err[0].startswith("stella-bench: error: ")
+        assert not (tmp_path / "t" / "study.db").exists()  # refused before any trial
+
+
+class _returns:
+    def __init__(self, code: int) -> None:
+        self.code, self.value = code, None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        assert self.value == self.code, f"exit status {self.value}, expected {self.code}"
+        return False
+
+
+def test_a_study_set_up_otherwise_is_refused(tiny_dataset, four_trials, tmp_path):
+    out = tmp_path / "again"
+    shutil.copytree(four_trials, out, ignore=shutil.ignore_patterns("results-*", ".slots"))
+    with pytest.raises(ValueError, match="was set up with another objectives"):
+        tune(tiny_dataset, out, **PAIR, trials=5, seed=5, objectives="medae_xy", progress=False)
