@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stella-bench-installed
 
-.PHONY: demo test ai ci-leaderboard abc-leaderboard weights lint bench clean
+.PHONY: demo test ai ci-leaderboard abc-leaderboard abc-tune abc-tuned-leaderboard weights lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -70,6 +70,30 @@ weights: $(ABC_DATA)/manifest.json ai
 abc-leaderboard: $(ABC_DATA)/manifest.json
 	$(BIN)/stella-bench run $(ABC_DATA) --out $(ABC_OUT)/results --split test --workers 2
 	$(BIN)/stella-bench leaderboard $(ABC_OUT)/results --out leaderboards/abc --split test
+
+# Tuning, on demand: each direct detector with kalman and kalman-rts, tuned (`stella-bench tune`,
+# TPE, seed 0, objective hota) on the first 4 val sequences of ABC_DATA (seq_033..seq_036, never its
+# test split); each study's params.json is copied to leaderboards/abc/tuned/params/PAIR.json.
+# About 5 to 10 min a pair on 2 cores at 20 trials.
+TUNE_PAIRS ?= pixelwise+kalman-rts pixelwise+kalman kdtree+kalman-rts kdtree+kalman dbscan+kalman-rts \
+	dbscan+kalman image+kalman-rts image+kalman
+TUNE_TRIALS ?= 20
+TUNED := leaderboards/abc/tuned
+abc-tune: $(ABC_DATA)/manifest.json
+	mkdir -p $(TUNED)/params
+	for pair in $(TUNE_PAIRS); do \
+	  $(BIN)/stella-bench tune $(ABC_DATA) --detector $${pair%%+*} --tracker $${pair#*+} \
+	    --trials $(TUNE_TRIALS) --sequences 4 --seed 0 --workers 2 --out $(ABC_OUT)/tune/$$pair \
+	  && cp $(ABC_OUT)/tune/$$pair/params.json $(TUNED)/params/$$pair.json || exit 1; \
+	done
+
+# The tuned pairs beside their default rows on the test split of ABC_DATA (the abc leaderboard's
+# sequences), written to leaderboards/abc/tuned/.
+abc-tuned-leaderboard: $(ABC_DATA)/manifest.json
+	$(BIN)/stella-bench run $(ABC_DATA) --out $(ABC_OUT)/tuned-results --split test --workers 2 \
+	  --detectors dbscan,kdtree,image,pixelwise --trackers kalman,kalman-rts --pipelines none \
+	  $(foreach f,$(sort $(wildcard $(TUNED)/params/*.json)),--params $(f))
+	$(BIN)/stella-bench leaderboard $(ABC_OUT)/tuned-results --out $(TUNED) --split test
 
 lint: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,dev]'

@@ -9,6 +9,8 @@ How it stays honest and resumable:
   to Optuna as failed, with the reason in its ``error`` attribute; the study goes on.
 - **The test split is never opened.** Only the tuning split's sequences are planned, and
   ``--split test`` (or ``all``) is refused.
+- **Defaults first.** A new study's first trial is the plugins' defaults, so the tuned pair is
+  never worse than its default row on the tuning split, and the study shows what search bought.
 - **Seeded per trial.** Before each ask the sampler is rebuilt with a seed drawn from the study
   seed and the count of trials before it, so one worker's study is the same whether it ran at once
   or was killed and resumed (Optuna's own sampler state lives only in memory).
@@ -112,8 +114,8 @@ def plan_space(
 ) -> tuple[dict[str, dict[str, Range]], bool]:
     """The ranges tuned, by kind, and whether the tracker's ``dt_s`` follows the detector's.
 
-    A tracker's ``dt_s`` is its output interval, "use the detector's window length": when the
-    detector's window is tuned and the tracker's interval is neither tuned nor set, it follows.
+    A tracker's ``dt_s`` is its output interval, "use the detector's window length": when both
+    have one and the tracker's is neither tuned nor set, it takes the detector's (tuned or set).
 
     Raises
     ------
@@ -126,9 +128,10 @@ def plan_space(
         params_cls = getattr(registry.get(name), "Params", None)
         fixed = tuple(sets.get((kind, name), {}))
         space[kind] = space_of(kind, name, params_cls, overrides.get(kind), fixed=fixed)
+    detector_fields = getattr(getattr(DETECTORS.get(detector), "Params", None), "__dataclass_fields__", {})
     tracker_fields = getattr(getattr(TRACKERS.get(tracker), "Params", None), "__dataclass_fields__", {})
     follows = (
-        "dt_s" in space["detector"]
+        "dt_s" in detector_fields
         and "dt_s" in tracker_fields
         and "dt_s" not in space["tracker"]
         and "dt_s" not in sets.get(("tracker", tracker), {})
@@ -144,6 +147,27 @@ def plan_space(
 def _field_types(name: str, registry) -> dict[str, str]:
     params_cls = getattr(registry.get(name), "Params", None)
     return field_types(params_cls) if params_cls is not None else {}
+
+
+def _defaults_in(space: dict[str, dict[str, Range]], detector: str, tracker: str) -> dict[str, Any]:
+    """The searched parameters' defaults that lie in their ranges, keyed as the distributions are
+    (a default outside a ``--space`` range is left to the sampler)."""
+    import dataclasses
+
+    out = {}
+    for kind, name, registry in (("detector", detector, DETECTORS), ("tracker", tracker, TRACKERS)):
+        params_cls = getattr(registry.get(name), "Params", None)
+        fields = {f.name: f.default for f in dataclasses.fields(params_cls)} if params_cls else {}
+        for param, r in space[kind].items():
+            value = fields.get(param)
+            inside = (
+                value in r.choices
+                if r.choices is not None
+                else isinstance(value, int | float) and r.low <= value <= r.high
+            )
+            if inside:
+                out[f"{kind}.{param}"] = value
+    return out
 
 
 def _distributions(space: dict[str, dict[str, Range]], types: dict[str, dict[str, str]]) -> dict[str, Any]:
@@ -242,7 +266,8 @@ def _setup(dataset, entries, split, objectives, space, follows, sets, detector, 
     }
 
 
-def _load_study(storage, name: str, objectives: list[Objective], setup: dict):
+def _load_study(storage, name: str, objectives: list[Objective], setup: dict, defaults: dict[str, Any]):
+    """The study ``name`` in ``storage``, made (its first trial: ``defaults``) where it is new."""
     import optuna
 
     study = optuna.create_study(
@@ -251,6 +276,9 @@ def _load_study(storage, name: str, objectives: list[Objective], setup: dict):
     held = study.user_attrs.get(_SETUP_KEY)
     if held is None:
         study.set_user_attr(_SETUP_KEY, json.loads(json.dumps(setup)))
+        # The plugins' own defaults first: a tuned pair is then never worse than its default row on
+        # the tuning split, and the study shows what the search bought.
+        study.enqueue_trial(defaults, user_attrs={"defaults": True})
     elif held != json.loads(json.dumps(setup)):
         differ = sorted(k for k in setup if held.get(k) != json.loads(json.dumps(setup[k])))
         raise ValueError(
@@ -311,7 +339,7 @@ def _trial_specs(params: dict[str, Any], detector: str, tracker: str, sets, foll
         overrides[kind][name] = int(value) if name in ints[kind] else value
     det = {**sets.get(("detector", detector), {}), **overrides["detector"]}
     trk = {**sets.get(("tracker", tracker), {}), **overrides["tracker"]}
-    if follows:
+    if follows and "dt_s" in det:  # tuned or set; else both keep their default
         trk["dt_s"] = det["dt_s"]
     return det, trk
 
@@ -393,6 +421,10 @@ def tune(
         raise ValueError(f"trials must be an integer >= 1; got {trials!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
+    if n_sequences is not None and (
+        isinstance(n_sequences, bool) or not isinstance(n_sequences, int) or n_sequences < 1
+    ):
+        raise ValueError(f"sequences must be an integer >= 1; got {n_sequences!r}")
     parsed = parse_objectives(objectives)
     sets = dict(sets or {})
     for kind, name in sets:
@@ -418,7 +450,9 @@ def tune(
     slot = _Slot(out)
     try:
         with _file_lock(ask_lock):
-            study = _load_study(_open_storage(url), name, parsed, setup)
+            study = _load_study(
+                _open_storage(url), name, parsed, setup, _defaults_in(space, detector, tracker)
+            )
             _retire_dead_trials(study, slot, locked=ask_lock is not None)
             done = len(_counted(study))
         results_dir = out / f"results-{slot.k}"

@@ -3,6 +3,7 @@ shared by two processes, failing trials recorded, the test split never read, bad
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import shutil
@@ -22,9 +23,20 @@ PAIR = {"detector": "dbscan", "tracker": "kalman"}
 RUN = {"workers": 1, "timeout_s": 300.0}
 
 
+def load(out: Path, name: str = "dbscan+kalman") -> optuna.Study:
+    """The study, read while a tune process may be writing it: under its ask lock, as tune opens
+    the storage (two processes creating a new SQLite file's tables at once collide)."""
+    with open(out / "study.db.lock", "a+") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        storage = optuna.storages.RDBStorage(
+            f"sqlite:///{out / 'study.db'}", engine_kwargs={"connect_args": {"timeout": 60}}
+        )
+        return optuna.load_study(study_name=name, storage=storage)
+
+
 def trials_of(out: Path, name: str = "dbscan+kalman") -> list[tuple]:
     """(state, params, values) of the study's trials that count (not the stale ones), in order."""
-    study = optuna.load_study(study_name=name, storage=f"sqlite:///{out / 'study.db'}")
+    study = load(out, name)
     stale = set(study.user_attrs.get("stella_bench_stale_trials", []))
     return [
         (t.state.name, t.params, t.values) for t in study.get_trials(deepcopy=False) if t.number not in stale
@@ -44,13 +56,17 @@ def test_a_study_is_seeded_and_a_rerun_adds_only_the_missing_trials(tiny_dataset
     tune(tiny_dataset, out, **PAIR, trials=2, seed=5, run_options=RUN, progress=False)
     reference = trials_of(four_trials)
     assert [t[0] for t in reference] == ["COMPLETE"] * 4
+    assert (
+        reference[0][1]["detector.eps_px"] == 4.0 and reference[0][1]["tracker.q_velocity"] == 1e3
+    )  # defaults
+    assert reference[1][1]["detector.eps_px"] != 4.0  # then the sampler's
     assert trials_of(out) == reference[:2]
     result = tune(tiny_dataset, out, **PAIR, trials=4, seed=5, run_options=RUN, progress=False)
     assert trials_of(out) == reference  # the resumed study goes on where the first run stopped
     assert result.n_complete == 4
-    other = tune(tiny_dataset, tmp_path / "c", **PAIR, trials=1, seed=6, run_options=RUN, progress=False)
-    assert trials_of(tmp_path / "c")[0][1] != reference[0][1]  # another seed, other parameters
-    assert other.n_complete == 1
+    other = tune(tiny_dataset, tmp_path / "c", **PAIR, trials=2, seed=6, run_options=RUN, progress=False)
+    assert trials_of(tmp_path / "c")[1][1] != reference[1][1]  # another seed, other parameters
+    assert other.n_complete == 2
 
 
 def test_the_params_file_holds_the_best_trial_and_runs_as_a_tuned_row(
@@ -111,22 +127,21 @@ def test_a_study_killed_with_sigkill_resumes_to_the_same_trials(tiny_dataset, fo
     )
     deadline = time.monotonic() + 240
     try:
-        while time.monotonic() < deadline:  # kill it while its second trial runs
+        while time.monotonic() < deadline:  # kill it while a trial after the first runs
             time.sleep(0.2)
-            if (out / "study.db").is_file():
-                states = [t[0] for t in trials_of(out)] if _has_study(out) else []
-                if states[:2] == ["COMPLETE", "RUNNING"]:
-                    break
+            states = [t[0] for t in trials_of(out)] if _has_study(out) else []
+            if states[:1] == ["COMPLETE"] and "RUNNING" in states[1:3]:
+                break
         else:
             pytest.fail("the tune process never reached its second trial")
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-    assert [t[0] for t in trials_of(out)][:2] == ["COMPLETE", "RUNNING"]
+    killed = [i for i, t in enumerate(trials_of(out)) if t[0] == "RUNNING"]
+    assert len(killed) == 1 and killed[0] in (1, 2)
     tune(tiny_dataset, out, **PAIR, trials=4, seed=5, run_options=RUN, progress=False)
     assert trials_of(out) == trials_of(four_trials)
-    study = optuna.load_study(study_name="dbscan+kalman", storage=f"sqlite:///{out / 'study.db'}")
-    assert study.user_attrs["stella_bench_stale_trials"] == [1]  # the killed trial, run again
+    assert load(out).user_attrs["stella_bench_stale_trials"] == killed  # the killed trial, run again
     assert (
         json.loads((out / "params.json").read_text())["detector"]
         == json.loads((four_trials / "params.json").read_text())["detector"]
@@ -134,10 +149,12 @@ def test_a_study_killed_with_sigkill_resumes_to_the_same_trials(tiny_dataset, fo
 
 
 def _has_study(out: Path) -> bool:
+    if not (out / "study.db").is_file():
+        return False
     try:
-        optuna.load_study(study_name="dbscan+kalman", storage=f"sqlite:///{out / 'study.db'}")
+        load(out)
         return True
-    except Exception:  # the first process is still creating it
+    except KeyError:  # the process is still creating it
         return False
 
 
@@ -154,7 +171,7 @@ def test_two_processes_on_one_storage_share_the_trials_without_duplicates(tiny_d
     trials = trials_of(out)
     assert [t[0] for t in trials] == ["COMPLETE"] * 6
     assert len({json.dumps(t[1], sort_keys=True) for t in trials}) == 6  # no parameter set twice
-    study = optuna.load_study(study_name="dbscan+kalman", storage=f"sqlite:///{out / 'study.db'}")
+    study = load(out)
     slots = {t.user_attrs["owner"]["slot"] for t in study.get_trials(deepcopy=False)}
     assert slots == {0, 1}  # both processes ran trials, each in its own results folder
     assert (out / "results-0").is_dir() and (out / "results-1").is_dir()
@@ -196,9 +213,7 @@ def test_failing_trials_are_recorded_and_a_third_party_range_is_tuned(
     assert main([*argv, "--workers", "1", "--out", str(tmp_path / "t"), "--space", str(space)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("stella-bench: error: no trial of study 'mine:Breaks+kalman' scored")
-    study = optuna.load_study(
-        study_name="mine:Breaks+kalman", storage=f"sqlite:///{tmp_path / 't' / 'study.db'}"
-    )
+    study = load(tmp_path / "t", "mine:Breaks+kalman")
     trials = study.get_trials()
     assert [t.state.name for t in trials] == ["FAIL", "FAIL"]
     assert all("cannot detect at radius" in t.user_attrs["error"] for t in trials)
