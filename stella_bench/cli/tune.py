@@ -42,6 +42,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         sets=parse_plugin_sets(args.set),
         n_sequences=args.sequences,
         run_options=run_options,
+        keep_results=args.keep_results,
         progress=True,
     )
     print(
@@ -102,6 +103,12 @@ def add_tune_command(sub) -> None:
         "--out",
         help="folder of the study, the trials' results and params.json (default: "
         "stella-tuning/<data set folder>/<DETECTOR>+<TRACKER>)",
+    )
+    p.add_argument(
+        "--keep-results",
+        action="store_true",
+        help="keep every trial's cells and detections in OUT/results-K (by default a scored trial's are "
+        "deleted: a full-size abc trial stores about 150 MB a sequence)",
     )
     add_execution_options(p, timeout_help="seconds a detection or a cell of a trial may run (0: no limit)")
     p.set_defaults(func=_cmd_tune)

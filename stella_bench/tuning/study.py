@@ -30,6 +30,7 @@ import contextlib
 import fcntl
 import json
 import os
+import shutil
 import socket
 import warnings
 from collections.abc import Iterator
@@ -345,9 +346,14 @@ def _trial_specs(params: dict[str, Any], detector: str, tracker: str, sets, foll
 
 
 def _evaluate(
-    dataset_dir, results_dir, det_over, trk_over, detector, tracker, split, n_sequences, run_options
+    dataset_dir, results_dir, det_over, trk_over, detector, tracker, split, n_sequences, run_options, keep
 ):
-    """Run one parameter set; (pooled metrics, None) or (None, the reason it failed)."""
+    """Run one parameter set; (pooled metrics, None) or (None, the reason it failed).
+
+    ``keep``: 'all' keeps the trial's results, 'detections' only its detections (reused by the
+    next trial where the detector's parameters are not searched), 'none' neither: a full-size
+    abc trial stores about 150 MB of clusters and 9 MB of tracks a sequence, so a study's
+    results would fill a disk, and a trial's scores are in the study."""
     from stella_bench.metrics import pool
 
     try:
@@ -360,12 +366,25 @@ def _evaluate(
     faults = data_faults(plan)
     if faults:  # the data, not the trial: no trial on it would mean anything
         raise ValueError("; ".join(faults))
-    for path in plan.cell_paths:
-        record = read_json(path / CELL_FILE)
-        if record["status"] != "ok":
-            error = (record.get("error") or {}).get("message", "")
-            return None, f"{record['sequence']}: {record['status']}: {error}"[:500]
-    return pool(load_scores(p) for p in plan.cell_paths), None
+    try:
+        for path in plan.cell_paths:
+            record = read_json(path / CELL_FILE)
+            if record["status"] != "ok":
+                error = (record.get("error") or {}).get("message", "")
+                return None, f"{record['sequence']}: {record['status']}: {error}"[:500]
+        return pool(load_scores(p) for p in plan.cell_paths), None
+    finally:
+        if keep != "all":
+            _remove_trial_results(plan, det, keep_detections=keep == "detections")
+
+
+def _remove_trial_results(plan, det, *, keep_detections: bool) -> None:
+    """Delete a scored trial's cells (and detections) from its results folder."""
+    folders = list(plan.cell_paths)
+    if not keep_detections:
+        folders += [plan.store.detection_path(seq, det) for seq in plan.sequences]
+    for folder in folders:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def tune(
@@ -384,6 +403,7 @@ def tune(
     sets: dict[tuple[str, str], dict[str, Any]] | None = None,
     n_sequences: int | None = None,
     run_options: dict[str, Any] | None = None,
+    keep_results: bool = False,
     progress: bool = True,
 ) -> TuneResult:
     """Tune ``detector`` x ``tracker`` on ``split`` of a data set; write the best parameters.
@@ -413,6 +433,10 @@ def tune(
         Only the first n sequences of the split.
     run_options : dict
         `run_grid`'s executor, workers, scheduler and timeout_s, for each trial.
+    keep_results : bool
+        Keep every trial's cells and detections in ``results-K`` (by default a scored trial's
+        are deleted, but for the detections of a detector whose parameters are all fixed: every
+        trial reuses them).
     """
     import optuna
 
@@ -447,6 +471,7 @@ def tune(
     local = _local_file(url)
     ask_lock = local.with_name(local.name + ".lock") if local is not None else None
     run_options = dict(run_options or {})
+    keep = "all" if keep_results else ("none" if space["detector"] else "detections")
     slot = _Slot(out)
     try:
         with _file_lock(ask_lock):
@@ -479,6 +504,7 @@ def tune(
                     split,
                     n_sequences,
                     run_options,
+                    keep,
                 )
                 values = None if metrics is None else objective_values(parsed, metrics)
                 if metrics is not None:

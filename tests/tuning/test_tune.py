@@ -64,9 +64,23 @@ def test_a_study_is_seeded_and_a_rerun_adds_only_the_missing_trials(tiny_dataset
     result = tune(tiny_dataset, out, **PAIR, trials=4, seed=5, run_options=RUN, progress=False)
     assert trials_of(out) == reference  # the resumed study goes on where the first run stopped
     assert result.n_complete == 4
-    other = tune(tiny_dataset, tmp_path / "c", **PAIR, trials=2, seed=6, run_options=RUN, progress=False)
+    # A scored trial's results are deleted (a full-size one stores ~150 MB a sequence) unless kept.
+    assert not list((out / "results-0").glob("cells/*/*")) and not list(
+        (out / "results-0").glob("detections/*/*")
+    )
+    other = tune(
+        tiny_dataset,
+        tmp_path / "c",
+        **PAIR,
+        trials=2,
+        seed=6,
+        run_options=RUN,
+        keep_results=True,
+        progress=False,
+    )
     assert trials_of(tmp_path / "c")[1][1] != reference[1][1]  # another seed, other parameters
     assert other.n_complete == 2
+    assert len(list((tmp_path / "c" / "results-0").glob("cells/*/*"))) == 2
 
 
 def test_the_params_file_holds_the_best_trial_and_runs_as_a_tuned_row(
