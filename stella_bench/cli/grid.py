@@ -29,10 +29,6 @@ __all__ = ["add_grid_commands"]
 DEMO_SEED = 0
 
 
-def _run_options(args: argparse.Namespace) -> dict[str, Any]:
-    return execution_options(args)
-
-
 def _tuned_pairs(files: list[str], sets) -> list:
     """The (detector, tracker) specs of each ``--params`` file, with ``--set`` on top."""
     from stella_bench.tuning.params_file import read_params_file, tuned_specs
@@ -67,7 +63,7 @@ def _print_statuses(statuses, out: Path) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    check_run_options(**_run_options(args))
+    check_run_options(**execution_options(args))
     sets = parse_plugin_sets(args.set)
     detectors = resolve_names("detector", args.detectors, sets)
     trackers = resolve_names("tracker", args.trackers, sets)
@@ -101,7 +97,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     _print_unfed(plan.unfed)
-    statuses = run_grid(plan, progress=True, **_run_options(args))
+    statuses = run_grid(plan, progress=True, **execution_options(args))
     _print_statuses(statuses, Path(args.out))
     faults = data_faults(plan)
     for fault in faults:  # the data, not a plugin: the run's numbers would not mean anything
@@ -174,7 +170,7 @@ def _cmd_score(args: argparse.Namespace) -> int:
         worse_metrics,
     )
 
-    check_run_options(**_run_options(args))
+    check_run_options(**execution_options(args))
     fail = check_fail_metrics([m.strip() for m in (args.fail_if_worse or "").split(",") if m.strip()])
     out = args.out or str(Path("stella-results") / Path(args.dataset).resolve().name)
     n = split_size(args.dataset, args.split, args.sequences)
@@ -209,7 +205,7 @@ def _cmd_score(args: argparse.Namespace) -> int:
         split=args.split,
         n_sequences=args.sequences,
         n_boot=args.n_boot,
-        run_options=_run_options(args),
+        run_options=execution_options(args),
         progress=True,
     )
     new_label, base_label = "/".join(comparison.new_pair), "/".join(comparison.baseline_pair)

@@ -114,6 +114,18 @@ def test_the_params_file_holds_the_best_trial_and_runs_as_a_tuned_row(
     )
 
 
+def test_score_takes_a_params_file(tiny_dataset, four_trials, tmp_path, capsys):
+    params = str(four_trials / "params.json")
+    argv = ["score", str(tiny_dataset), "--params", params, "--baseline", "dbscan/kalman", "--split", "all"]
+    argv += ["--out", str(tmp_path / "r"), "--workers", "1", "--n-boot", "10", "--json"]
+    assert main(argv) == 0
+    comparison = json.loads(capsys.readouterr().out)
+    assert comparison["new"]["pair"] == "dbscan[tuned]/kalman[tuned]"
+    assert comparison["baseline"]["pair"] == "dbscan/kalman"
+    assert main([*argv, "--detector", "dbscan"]) == 2
+    assert "give it without --detector and --tracker" in capsys.readouterr().err
+
+
 def _tune_command(dataset, out, trials: int, *extra: str) -> list[str]:
     pair = ["--detector", "dbscan", "--tracker", "kalman"]
     counts = ["--trials", str(trials), "--seed", "5", "--workers", "1"]
