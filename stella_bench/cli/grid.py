@@ -43,8 +43,8 @@ def _note_tuned_on(pairs, dataset: str, split: str) -> None:
     sha = (
         sha256_file(Path(dataset) / "manifest.json") if (Path(dataset) / "manifest.json").is_file() else None
     )
-    for det, _ in pairs:
-        tuning = det.tuning or {}
+    for det, trk in pairs:
+        tuning = det.tuning or trk.tuning or {}
         if sha and tuning.get("dataset_sha256") == sha and split in (tuning.get("split"), "all"):
             print(
                 f"stella-bench: note: {tuning.get('file')} was tuned on split {tuning.get('split')!r} of "

@@ -161,8 +161,11 @@ def tuned_specs(
         origin = {k: pair.tuning.get(k) for k in ("file", "study", "trial", "n_trials", "split")}
         origin["dataset_sha256"] = pair.dataset.get("manifest_sha256")
         origin["params"] = sorted(params)
+        # A plugin the study left at its defaults is the default plugin (a learned detector tuned
+        # only in its tracker shares the default row's detection).
+        tuning = origin if params else None
         try:
-            spec = resolve_plugin(kind, name, {**params, **sets.get((kind, name), {})}, tuning=origin)
+            spec = resolve_plugin(kind, name, {**params, **sets.get((kind, name), {})}, tuning=tuning)
         except ValueError as exc:
             raise ValueError(f"--params {pair.tuning.get('file')}: {exc}") from None
         specs.append(spec)

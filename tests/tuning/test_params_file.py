@@ -82,3 +82,11 @@ def test_a_bad_params_file_is_one_line_naming_it(tmp_path, content, says):
 def test_a_missing_params_file_is_named(tmp_path):
     with pytest.raises(FileNotFoundError, match="no such file"):
         read_params_file(tmp_path / "nope.json")
+
+
+def test_a_plugin_left_at_its_defaults_is_the_default_plugin(tmp_path):
+    pair = _pair()
+    untouched = TunedPair("dbscan", "kalman", {}, pair.tracker_params, pair.tuning, pair.dataset)
+    det, trk = tuned_specs(read_params_file(write_params_file(tmp_path / "p.json", untouched)))
+    assert det.label == "dbscan" and det.identity() == resolve_plugin("detector", "dbscan").identity()
+    assert trk.label == "kalman[tuned]"
