@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stella-bench-installed
 
-.PHONY: demo test ai ci-leaderboard abc-leaderboard abc-tune abc-tune-learned abc-tuned-leaderboard weights lint bench clean
+.PHONY: demo test ai ci-leaderboard abc-leaderboard abc-tune abc-tuned-leaderboard weights lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -87,25 +87,11 @@ abc-tune: $(ABC_DATA)/manifest.json
 	  && cp $(ABC_OUT)/tune/$$pair/params.json $(TUNED)/params/$$pair.json || exit 1; \
 	done
 
-# A learned detector is tuned in its tracker only (leaderboards/abc/tuned/learned-space.json holds
-# the detector at its defaults): its network then runs once per sequence, and every trial reuses
-# the detections. heatmap, not recurrent: recurrent's network costs 6 min a full sequence on one
-# core (heatmap's 1.8), about 45 min more on 2 cores for its val and test detections.
-TUNE_LEARNED ?= heatmap+kalman-rts
-abc-tune-learned: $(ABC_DATA)/manifest.json ai
-	mkdir -p $(TUNED)/params
-	for pair in $(TUNE_LEARNED); do \
-	  $(BIN)/stella-bench tune $(ABC_DATA) --detector $${pair%%+*} --tracker $${pair#*+} \
-	    --trials $(TUNE_TRIALS) --sequences 4 --seed 0 --workers 2 --out $(ABC_OUT)/tune/$$pair \
-	    --space $(TUNED)/learned-space.json \
-	  && cp $(ABC_OUT)/tune/$$pair/params.json $(TUNED)/params/$$pair.json || exit 1; \
-	done
-
 # The tuned pairs beside their default rows on the test split of ABC_DATA (the abc leaderboard's
 # sequences), written to leaderboards/abc/tuned/.
 abc-tuned-leaderboard: $(ABC_DATA)/manifest.json
 	$(BIN)/stella-bench run $(ABC_DATA) --out $(ABC_OUT)/tuned-results --split test --workers 2 \
-	  --detectors dbscan,kdtree,image,pixelwise,heatmap --trackers kalman,kalman-rts --pipelines none \
+	  --detectors dbscan,kdtree,image,pixelwise --trackers kalman,kalman-rts --pipelines none \
 	  $(foreach f,$(sort $(wildcard $(TUNED)/params/*.json)),--params $(f))
 	$(BIN)/stella-bench leaderboard $(ABC_OUT)/tuned-results --out $(TUNED) --split test
 
