@@ -36,6 +36,13 @@ def check_positive(name: str, value: Any) -> float:
     return number
 
 
+def check_count(name: str, value: Any, minimum: int = 1) -> int:
+    """Return ``value``; raise ``ValueError`` unless it is an integer (not a bool) >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}; got {value!r}")
+    return value
+
+
 def check_choice(name: str, value: Any, choices: Collection[Any]) -> Any:
     """Return ``value``; raise ``ValueError`` listing the valid ``choices`` when it is not one."""
     if value not in choices:

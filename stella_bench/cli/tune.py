@@ -20,12 +20,10 @@ def _default_out(dataset: str, detector: str, tracker: str) -> Path:
 def _cmd_tune(args: argparse.Namespace) -> int:
     from stella_bench.grid.plugin_spec import parse_plugin_sets
     from stella_bench.grid.runner import check_run_options
-    from stella_bench.tuning.objectives import parse_objectives
     from stella_bench.tuning.study import tune
 
     run_options = execution_options(args)
     check_run_options(**run_options)
-    objectives = parse_objectives(args.objective)  # before any folder is made
     out = Path(args.out) if args.out else _default_out(args.dataset, args.detector, args.tracker)
     result = tune(
         args.dataset,
@@ -50,7 +48,9 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         f"(storage {result.storage})"
     )
     for best in result.best:
-        values = ", ".join(f"{o.text} = {v:.6g}" for o, v in zip(objectives, best["values"], strict=True))
+        values = ", ".join(
+            f"{o.text} = {v:.6g}" for o, v in zip(result.objectives, best["values"], strict=True)
+        )
         print(f"trial {best['trial']}: {values}")
         for name, value in sorted(best["params"].items()):
             print(f"  {name} = {value!r}")

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from stella_bench._progress import progress_bar
-from stella_bench._validation import check_choice
+from stella_bench._validation import check_choice, check_count
 from stella_bench.data.dataset import open_dataset
 from stella_bench.data.schema import SPLITS
 from stella_bench.grid.executors import check_executor, run_dask, run_local
@@ -165,10 +165,8 @@ def plan_grid(
         (`ResultsStore.check_sequences`, `stored_record`).
     """
     check_choice("split", split, SPLIT_CHOICES)
-    if n_sequences is not None and (
-        isinstance(n_sequences, bool) or not isinstance(n_sequences, int) or n_sequences < 1
-    ):
-        raise ValueError(f"sequences must be an integer >= 1; got {n_sequences!r}")
+    if n_sequences is not None:
+        check_count("sequences", n_sequences)
     scoring = {**DEFAULT_SCORING, **(scoring or {})}
     dataset = open_dataset(dataset_dir)
     entries = split_entries(dataset, split)[:n_sequences]
@@ -329,8 +327,7 @@ def check_run_options(
     check_executor(executor, scheduler)
     if workers is None:
         workers = os.cpu_count() or 1
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1; got {workers!r}")
+    check_count("workers", workers)
     if timeout_s is not None and not timeout_s > 0:
         raise ValueError(f"timeout must be > 0 s; got {timeout_s!r}")
     return workers

@@ -153,6 +153,7 @@ def build_leaderboard(
         rows.append(row)
     columns = [
         *IDENTITY_COLUMNS,
+        "tuning",
         "input",
         "n_sequences",
         *(f"n_{s}" for s in STATUSES),
@@ -162,7 +163,7 @@ def build_leaderboard(
         *TIMING_COLUMNS,
         "error",
     ]
-    table = pd.DataFrame(rows, columns=[*columns[:4], "tuning", *columns[4:]])
+    table = pd.DataFrame(rows, columns=columns)
     if not table["tuning"].astype(bool).any():  # a board without tuned rows reads as it always has
         table = table.drop(columns=["tuning"])
     # Scores that need ground truth of a kind (the disc's rings) appear only where some row has them.

@@ -28,7 +28,7 @@ from stella_bench.data._atomic import atomic_write_text
 from stella_bench.errors import DataFileError
 from stella_bench.grid.plugin_spec import PluginSpec, resolve_plugin, tuning_text
 
-__all__ = ["FORMAT", "TunedPair", "read_params_file", "tuned_specs", "write_params_file"]
+__all__ = ["FORMAT", "TunedPair", "json_scalar", "read_params_file", "tuned_specs", "write_params_file"]
 
 FORMAT = "stella-bench tuned parameters"
 FORMAT_VERSION = 1
@@ -78,16 +78,18 @@ class TunedPair:
         }
 
 
-def _json_value(value: Any) -> Any:
+def json_scalar(value: Any) -> Any:
+    """A score for JSON: numpy scalars as Python numbers, NaN and infinities as None."""
+    value = value.item() if hasattr(value, "item") else value
     if isinstance(value, float) and not math.isfinite(value):
         return None
-    return value.item() if hasattr(value, "item") else value
+    return value
 
 
 def write_params_file(path: str | os.PathLike, pair: TunedPair) -> Path:
     """Write ``pair`` to ``path`` atomically (a reader never sees half a file); returns the path."""
     data = pair.to_dict()
-    data["val_scores"] = {k: _json_value(v) for k, v in pair.scores.items()}
+    data["val_scores"] = {k: json_scalar(v) for k, v in pair.scores.items()}
     atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False) + "\n")
     return Path(path)
 

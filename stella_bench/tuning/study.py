@@ -27,6 +27,7 @@ How it stays honest and resumable:
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fcntl
 import json
 import os
@@ -39,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from stella_bench._progress import progress_bar
-from stella_bench._validation import check_choice
+from stella_bench._validation import check_choice, check_count
 from stella_bench.data.dataset import open_dataset, sha256_file
 from stella_bench.grid.plugin_spec import resolve_plugin
 from stella_bench.grid.registry import DETECTORS, TRACKERS
@@ -48,7 +49,7 @@ from stella_bench.grid.runner import data_faults, plan_grid, run_grid, split_ent
 from stella_bench.grid.search_space import Range, field_types, load_space_file, space_of
 from stella_bench.grid.tasks import CELL_FILE, load_scores
 from stella_bench.tuning.objectives import Objective, objective_values, parse_objectives
-from stella_bench.tuning.params_file import TunedPair, write_params_file
+from stella_bench.tuning.params_file import TunedPair, json_scalar, write_params_file
 
 __all__ = ["TUNE_SPLITS", "TuneResult", "plan_space", "storage_url", "tune"]
 
@@ -67,6 +68,7 @@ class TuneResult:
 
     study_name: str
     storage: str
+    objectives: list[Objective]
     n_complete: int
     n_failed: int
     best: list[dict[str, Any]]
@@ -91,6 +93,9 @@ def _local_file(url: str) -> Path | None:
 def _open_storage(url: str):
     import optuna
 
+    local = _local_file(url)
+    if local is not None:
+        local.parent.mkdir(parents=True, exist_ok=True)
     if "://" not in url:  # a journal file: Optuna's advice for many processes on one machine
         if not url.endswith((".log", ".journal")):
             raise ValueError(
@@ -98,10 +103,8 @@ def _open_storage(url: str):
             )
         from optuna.storages.journal import JournalFileBackend, JournalStorage
 
-        Path(url).parent.mkdir(parents=True, exist_ok=True)
         return JournalStorage(JournalFileBackend(url))
-    if url.startswith("sqlite:///"):
-        Path(url[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
+    if local is not None:
         # Several processes on one SQLite file wait for each other's writes rather than fail.
         return optuna.storages.RDBStorage(url, engine_kwargs={"connect_args": {"timeout": 120}})
     return optuna.storages.RDBStorage(url)
@@ -125,15 +128,12 @@ def plan_space(
     """
     overrides = load_space_file(space_file) if space_file else {}
     space = {}
-    for kind, name, registry in (("detector", detector, DETECTORS), ("tracker", tracker, TRACKERS)):
-        params_cls = getattr(registry.get(name), "Params", None)
+    for kind, name in (("detector", detector), ("tracker", tracker)):
         fixed = tuple(sets.get((kind, name), {}))
-        space[kind] = space_of(kind, name, params_cls, overrides.get(kind), fixed=fixed)
-    detector_fields = getattr(getattr(DETECTORS.get(detector), "Params", None), "__dataclass_fields__", {})
-    tracker_fields = getattr(getattr(TRACKERS.get(tracker), "Params", None), "__dataclass_fields__", {})
+        space[kind] = space_of(kind, name, _params_cls(kind, name), overrides.get(kind), fixed=fixed)
     follows = (
-        "dt_s" in detector_fields
-        and "dt_s" in tracker_fields
+        "dt_s" in _defaults_of("detector", detector)
+        and "dt_s" in _defaults_of("tracker", tracker)
         and "dt_s" not in space["tracker"]
         and "dt_s" not in sets.get(("tracker", tracker), {})
     )
@@ -145,20 +145,24 @@ def plan_space(
     return space, follows
 
 
-def _field_types(name: str, registry) -> dict[str, str]:
-    params_cls = getattr(registry.get(name), "Params", None)
-    return field_types(params_cls) if params_cls is not None else {}
+def _params_cls(kind: str, name: str) -> type | None:
+    """The ``Params`` dataclass of a registered or ``module:Class`` plugin (None without one)."""
+    params_cls = getattr((DETECTORS if kind == "detector" else TRACKERS).get(name), "Params", None)
+    return params_cls if dataclasses.is_dataclass(params_cls) else None
+
+
+def _defaults_of(kind: str, name: str) -> dict[str, Any]:
+    """Each parameter's default, by name ({} for a plugin without a ``Params`` dataclass)."""
+    params_cls = _params_cls(kind, name)
+    return {f.name: f.default for f in dataclasses.fields(params_cls)} if params_cls else {}
 
 
 def _defaults_in(space: dict[str, dict[str, Range]], detector: str, tracker: str) -> dict[str, Any]:
     """The searched parameters' defaults that lie in their ranges, keyed as the distributions are
     (a default outside a ``--space`` range is left to the sampler)."""
-    import dataclasses
-
     out = {}
-    for kind, name, registry in (("detector", detector, DETECTORS), ("tracker", tracker, TRACKERS)):
-        params_cls = getattr(registry.get(name), "Params", None)
-        fields = {f.name: f.default for f in dataclasses.fields(params_cls)} if params_cls else {}
+    for kind, name in (("detector", detector), ("tracker", tracker)):
+        fields = _defaults_of(kind, name)
         for param, r in space[kind].items():
             value = fields.get(param)
             inside = (
@@ -274,14 +278,15 @@ def _load_study(storage, name: str, objectives: list[Objective], setup: dict, de
     study = optuna.create_study(
         storage=storage, study_name=name, directions=[o.direction for o in objectives], load_if_exists=True
     )
+    setup = json.loads(json.dumps(setup))  # as the storage holds it: tuples as lists
     held = study.user_attrs.get(_SETUP_KEY)
     if held is None:
-        study.set_user_attr(_SETUP_KEY, json.loads(json.dumps(setup)))
+        study.set_user_attr(_SETUP_KEY, setup)
         # The plugins' own defaults first: a tuned pair is then never worse than its default row on
         # the tuning split, and the study shows what the search bought.
         study.enqueue_trial(defaults, user_attrs={"defaults": True})
-    elif held != json.loads(json.dumps(setup)):
-        differ = sorted(k for k in setup if held.get(k) != json.loads(json.dumps(setup[k])))
+    elif held != setup:
+        differ = sorted(k for k in setup if held.get(k) != setup[k])
         raise ValueError(
             f"study {name!r} in the storage was set up with another {', '.join(differ)}; pass --study NAME "
             "for a new study, or --out another folder"
@@ -321,7 +326,7 @@ def _retire_dead_trials(study, slot: _Slot, *, locked: bool) -> int:
     return n
 
 
-def _sampler(seed: int, index: int, n_objectives: int):
+def _sampler(seed: int, index: int):
     import optuna
 
     with warnings.catch_warnings():
@@ -333,11 +338,13 @@ def _sampler(seed: int, index: int, n_objectives: int):
         )
 
 
-def _trial_specs(params: dict[str, Any], detector: str, tracker: str, sets, follows: bool, ints):
+def _trial_specs(params: dict[str, Any], detector: str, tracker: str, sets, follows: bool):
+    """A trial's parameters (``detector.NAME`` / ``tracker.NAME``; Optuna hands an int range's
+    values as int) as each plugin's overrides, on top of the fixed ``--set`` ones."""
     overrides: dict[str, dict[str, Any]] = {"detector": {}, "tracker": {}}
     for key, value in params.items():
         kind, _, name = key.partition(".")
-        overrides[kind][name] = int(value) if name in ints[kind] else value
+        overrides[kind][name] = value
     det = {**sets.get(("detector", detector), {}), **overrides["detector"]}
     trk = {**sets.get(("tracker", tracker), {}), **overrides["tracker"]}
     if follows and "dt_s" in det:  # tuned or set; else both keep their default
@@ -441,14 +448,10 @@ def tune(
     import optuna
 
     check_choice("split", split, TUNE_SPLITS)
-    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
-        raise ValueError(f"trials must be an integer >= 1; got {trials!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
-    if n_sequences is not None and (
-        isinstance(n_sequences, bool) or not isinstance(n_sequences, int) or n_sequences < 1
-    ):
-        raise ValueError(f"sequences must be an integer >= 1; got {n_sequences!r}")
+    check_count("trials", trials)
+    check_count("seed", seed, minimum=0)
+    if n_sequences is not None:
+        check_count("sequences", n_sequences)
     parsed = parse_objectives(objectives)
     sets = dict(sets or {})
     for kind, name in sets:
@@ -465,9 +468,11 @@ def tune(
     name = study_name or f"{detector}+{tracker}"
     setup = _setup(dataset, entries, split, parsed, space, follows, sets, detector, tracker, seed)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    types = {"detector": _field_types(detector, DETECTORS), "tracker": _field_types(tracker, TRACKERS)}
+    types = {}
+    for kind, plugin in (("detector", detector), ("tracker", tracker)):
+        params_cls = _params_cls(kind, plugin)
+        types[kind] = field_types(params_cls) if params_cls else {}
     distributions = _distributions(space, types)
-    ints = {kind: {n for n, t in held.items() if t == "int"} for kind, held in types.items()}
     local = _local_file(url)
     ask_lock = local.with_name(local.name + ".lock") if local is not None else None
     run_options = dict(run_options or {})
@@ -490,10 +495,10 @@ def tune(
                     counted = _counted(study)
                     if len(counted) >= trials:
                         break
-                    study.sampler = _sampler(seed, len(counted), len(parsed))
+                    study.sampler = _sampler(seed, len(counted))
                     trial = study.ask(distributions)
                     trial.set_user_attr("owner", slot.owner())
-                det_over, trk_over = _trial_specs(trial.params, detector, tracker, sets, follows, ints)
+                det_over, trk_over = _trial_specs(trial.params, detector, tracker, sets, follows)
                 metrics, error = _evaluate(
                     dataset_dir,
                     results_dir,
@@ -508,7 +513,7 @@ def tune(
                 )
                 values = None if metrics is None else objective_values(parsed, metrics)
                 if metrics is not None:
-                    trial.set_user_attr("scores", {m: _number(metrics.get(m)) for m in _reported(parsed)})
+                    trial.set_user_attr("scores", {m: json_scalar(metrics.get(m)) for m in _reported(parsed)})
                 if values is None:
                     trial.set_user_attr(
                         "error", error or "an objective is undefined (NaN): nothing was scored"
@@ -520,23 +525,15 @@ def tune(
                 bar.set_postfix_str(_best_text(study, parsed))
         finally:
             bar.close()
-        files = _write_best(out, study, parsed, detector, tracker, sets, follows, ints, setup, trials)
-        return _result(study, name, url, files)
+        best = _best_trials(study, parsed)
+        files = _write_best(out, study, best, parsed, detector, tracker, sets, follows, setup, trials)
+        return _result(study, name, url, parsed, best, files)
     finally:
         slot.close()
 
 
 def _reported(objectives: list[Objective]) -> list[str]:
     return list(dict.fromkeys([*REPORTED_METRICS, *(o.metric for o in objectives)]))
-
-
-def _number(value: Any) -> float | int | None:
-    if value is None:
-        return None
-    value = value.item() if hasattr(value, "item") else value
-    if isinstance(value, float) and value != value:
-        return None
-    return value
 
 
 def _best_text(study, objectives: list[Objective]) -> str:
@@ -565,8 +562,13 @@ def _tuning_record(setup: dict, study, trial, trials: int) -> dict[str, Any]:
     }
 
 
-def _write_best(out, study, objectives, detector, tracker, sets, follows, ints, setup, trials) -> list[Path]:
-    """params.json (one objective) or pareto/params-<trial>.json and pareto/front.json (several)."""
+def _best_trials(study, objectives: list[Objective]) -> list:
+    """The best trial (one objective) or the Pareto front in trial order (several).
+
+    Raises
+    ------
+    ValueError
+        When no trial scored."""
     from optuna.trial import TrialState
 
     if not study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
@@ -574,10 +576,14 @@ def _write_best(out, study, objectives, detector, tracker, sets, follows, ints, 
             f"no trial of study {study.study_name!r} scored: every one failed (see each trial's 'error' "
             f"attribute in the storage)"
         )
-    best = [study.best_trial] if len(objectives) == 1 else sorted(study.best_trials, key=lambda t: t.number)
+    return [study.best_trial] if len(objectives) == 1 else sorted(study.best_trials, key=lambda t: t.number)
+
+
+def _write_best(out, study, best, objectives, detector, tracker, sets, follows, setup, trials) -> list[Path]:
+    """params.json (one objective) or pareto/params-<trial>.json and pareto/front.json (several)."""
     files = []
     for trial in best:
-        det, trk = _trial_specs(trial.params, detector, tracker, sets, follows, ints)
+        det, trk = _trial_specs(trial.params, detector, tracker, sets, follows)
         pair = TunedPair(
             detector,
             tracker,
@@ -603,15 +609,17 @@ def _write_best(out, study, objectives, detector, tracker, sets, follows, ints, 
     return files
 
 
-def _result(study, name: str, url: str, files: list[Path]) -> TuneResult:
+def _result(
+    study, name: str, url: str, objectives: list[Objective], best: list, files: list[Path]
+) -> TuneResult:
     from optuna.trial import TrialState
 
     stale = set(study.user_attrs.get(_STALE_KEY, []))
     trials = [t for t in study.get_trials(deepcopy=False) if t.number not in stale]
-    best = [study.best_trial] if len(study.directions) == 1 else study.best_trials
     return TuneResult(
         name,
         url,
+        objectives,
         sum(t.state == TrialState.COMPLETE for t in trials),
         sum(t.state == TrialState.FAIL for t in trials),
         [{"trial": t.number, "values": list(t.values), "params": dict(t.params)} for t in best],
