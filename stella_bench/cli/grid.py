@@ -31,9 +31,9 @@ DEMO_SEED = 0
 
 def _tuned_pairs(files: list[str], sets) -> list:
     """The (detector, tracker) specs of each ``--params`` file, with ``--set`` on top."""
-    from stella_bench.tuning.params_file import read_params_file, tuned_specs
+    from stella_bench.tuning.params_file import tuned_pairs
 
-    return [tuned_specs(read_params_file(f), sets) for f in files]
+    return tuned_pairs(files, sets)
 
 
 def _note_tuned_on(pairs, dataset: str, split: str) -> None:

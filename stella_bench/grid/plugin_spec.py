@@ -134,14 +134,16 @@ class PluginSpec:
     @property
     def label(self) -> str:
         """The name, with the overridden parameters in brackets: ``dbscan[eps_px=5.0]``; a tuned
-        configuration's as ``dbscan[tuned]`` (its values are in the params file and the cell), with
-        any parameter set beyond it: ``dbscan[tuned,eps_px=5.0]``."""
+        configuration's as ``dbscan[tuned]`` (its values are in the params file and the cell), a Pareto
+        front member's with its trial, ``dbscan[tuned#12]``, and any parameter set beyond it:
+        ``dbscan[tuned,eps_px=5.0]``."""
         from_file = set(self.tuning.get("params", ())) if self.tuning else set()
         shown = [
             f"{k}={self.params.get(k, v)}" for k, v in sorted(self.overrides.items()) if k not in from_file
         ]
         if self.tuning:
-            shown.insert(0, "tuned")
+            member = self.tuning.get("pareto_trial")
+            shown.insert(0, "tuned" if member is None else f"tuned#{member}")
         return f"{self.name}[{','.join(shown)}]" if shown else self.name
 
     def identity(self) -> dict[str, Any]:

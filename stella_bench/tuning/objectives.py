@@ -13,7 +13,7 @@ from typing import Any
 
 from stella_bench.reports.columns import metric_specs
 
-__all__ = ["DEFAULT_OBJECTIVE", "Objective", "parse_objectives"]
+__all__ = ["DEFAULT_OBJECTIVE", "Objective", "nondominated", "parse_objectives"]
 
 #: The leaderboard's default order: one score of detection, association and localisation together.
 DEFAULT_OBJECTIVE = "hota"
@@ -85,3 +85,29 @@ def objective_values(objectives: list[Objective], metrics: dict[str, Any]) -> li
     """The objectives' values, or None when one is undefined (NaN: a trial that scored nothing)."""
     values = [o.value(metrics) for o in objectives]
     return None if any(math.isnan(v) for v in values) else values
+
+
+def nondominated(objectives: list[Objective], rows: list[dict[str, Any]]) -> list[bool]:
+    """Which rows lie on the Pareto front of `objectives` (no other row as good everywhere, better once).
+
+    Parameters
+    ----------
+    objectives : list of Objective
+    rows : list of dict
+        Pooled metrics per row (a leaderboard's rows, a study's trials).
+
+    Returns
+    -------
+    list of bool, one per row
+        A row with an undefined objective (NaN) is never on the front; rows with equal objective
+        values are both on it or both off.
+    """
+    signs = [1.0 if o.direction == "minimize" else -1.0 for o in objectives]
+    costs = [objective_values(objectives, row) for row in rows]
+    costs = [None if c is None else [s * v for s, v in zip(signs, c, strict=True)] for c in costs]
+
+    def beats(a: list[float], b: list[float]) -> bool:
+        pairs = list(zip(a, b, strict=True))
+        return all(x <= y for x, y in pairs) and any(x < y for x, y in pairs)
+
+    return [c is not None and not any(o is not None and beats(o, c) for o in costs) for c in costs]

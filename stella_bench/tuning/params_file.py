@@ -28,7 +28,15 @@ from stella_bench.data._atomic import atomic_write_text
 from stella_bench.errors import DataFileError
 from stella_bench.grid.plugin_spec import PluginSpec, resolve_plugin, tuning_text
 
-__all__ = ["FORMAT", "TunedPair", "json_scalar", "read_params_file", "tuned_specs", "write_params_file"]
+__all__ = [
+    "FORMAT",
+    "TunedPair",
+    "json_scalar",
+    "read_params_file",
+    "tuned_pairs",
+    "tuned_specs",
+    "write_params_file",
+]
 
 FORMAT = "stella-bench tuned parameters"
 FORMAT_VERSION = 1
@@ -163,6 +171,8 @@ def tuned_specs(
         origin = {k: pair.tuning.get(k) for k in ("file", "study", "trial", "n_trials", "split")}
         origin["dataset_sha256"] = pair.dataset.get("manifest_sha256")
         origin["params"] = sorted(params)
+        if len(pair.tuning.get("objectives") or ()) > 1:  # a Pareto front's member: labelled by trial
+            origin["pareto_trial"] = pair.tuning.get("trial")
         # A plugin the study left at its defaults is the default plugin (a learned detector tuned
         # only in its tracker shares the default row's detection).
         tuning = origin if params else None
@@ -172,3 +182,30 @@ def tuned_specs(
             raise ValueError(f"--params {pair.tuning.get('file')}: {exc}") from None
         specs.append(spec)
     return specs[0], specs[1]
+
+
+def tuned_pairs(
+    files: list[str | os.PathLike], sets: dict[tuple[str, str], dict[str, Any]] | None = None
+) -> list[tuple[PluginSpec, PluginSpec]]:
+    """The (detector, tracker) specs of each params file (`tuned_specs`), each pair once.
+
+    Raises
+    ------
+    ValueError
+        When two files' pairs differ but would share a leaderboard row's labels (rows and cells are
+        keyed by them): one line naming both files.
+    """
+    out: dict[tuple[str, str], tuple[str, tuple[PluginSpec, PluginSpec]]] = {}
+    for f in files:
+        det, trk = tuned_specs(read_params_file(f), sets)
+        key = (det.label, trk.label)
+        if key in out and (out[key][1][0].identity(), out[key][1][1].identity()) != (
+            det.identity(),
+            trk.identity(),
+        ):
+            raise ValueError(
+                f"--params {f}: its rows {key[0]} + {key[1]} are those of {out[key][0]}, with other "
+                "values; score them in separate results folders"
+            )
+        out.setdefault(key, (str(f), (det, trk)))
+    return [pair for _, pair in out.values()]

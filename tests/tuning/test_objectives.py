@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from stella_bench.tuning.objectives import objective_values, parse_objectives
+from stella_bench.tuning.objectives import nondominated, objective_values, parse_objectives
 
 
 def test_each_metric_is_optimised_in_its_own_direction():
@@ -34,3 +34,20 @@ def test_a_bad_objective_is_refused_in_one_line(text, says):
     with pytest.raises(ValueError, match=says) as info:
         parse_objectives(text)
     assert "\n" not in str(info.value)
+
+
+def test_the_pareto_front_keeps_exactly_the_rows_no_other_row_beats_everywhere():
+    objectives = parse_objectives("t_covered,medae_xy,n_tracks_over_n_gt")
+    rows = [
+        {"t_covered": 0.90, "medae_xy": 0.10, "n_tracks_over_n_gt": 1.3},  # front: best position
+        {"t_covered": 0.95, "medae_xy": 0.40, "n_tracks_over_n_gt": 1.3},  # front: best coverage
+        {"t_covered": 0.89, "medae_xy": 0.20, "n_tracks_over_n_gt": 1.4},  # beaten by row 0 everywhere
+        {"t_covered": 0.80, "medae_xy": 0.50, "n_tracks_over_n_gt": 0.95},  # front: |N - 1| smallest
+        {"t_covered": 0.80, "medae_xy": 0.50, "n_tracks_over_n_gt": 1.05},  # ties row 3 (|N - 1| = 0.05)
+        {"t_covered": math.nan, "medae_xy": 0.05, "n_tracks_over_n_gt": 1.0},  # scored nothing: never on it
+    ]
+    assert nondominated(objectives, rows) == [True, True, False, True, True, False]
+
+
+def test_an_empty_table_has_an_empty_front():
+    assert nondominated(parse_objectives("hota"), []) == []

@@ -9,16 +9,22 @@ import pytest
 
 from stella_bench.errors import DataFileError
 from stella_bench.grid.plugin_spec import resolve_plugin
-from stella_bench.tuning.params_file import TunedPair, read_params_file, tuned_specs, write_params_file
+from stella_bench.tuning.params_file import (
+    TunedPair,
+    read_params_file,
+    tuned_pairs,
+    tuned_specs,
+    write_params_file,
+)
 
 
-def _pair(**tracker_params) -> TunedPair:
+def _pair(tuning=None, **tracker_params) -> TunedPair:
     return TunedPair(
         "dbscan",
         "kalman",
         {"eps_px": 3.25, "min_samples": 5},
         {"q_velocity": 2500.0, **tracker_params},
-        {"study": "s", "trial": 7, "n_trials": 20, "split": "val"},
+        {"study": "s", "trial": 7, "n_trials": 20, "split": "val", **(tuning or {})},
         {"name": "abc", "manifest_sha256": "ab" * 32},
         {"hota": 0.7},
     )
@@ -90,3 +96,25 @@ def test_a_plugin_left_at_its_defaults_is_the_default_plugin(tmp_path):
     det, trk = tuned_specs(read_params_file(write_params_file(tmp_path / "p.json", untouched)))
     assert det.label == "dbscan" and det.identity() == resolve_plugin("detector", "dbscan").identity()
     assert trk.label == "kalman[tuned]"
+
+
+def _two_objectives(trial: int) -> dict:
+    return {"trial": trial, "objectives": [{"metric": "hota"}, {"metric": "medae_u_rel"}]}
+
+
+def test_each_member_of_a_pareto_front_is_its_own_row(tmp_path):
+    # Rows are keyed by label: two front members of one pair labelled alike would be one row.
+    files = [write_params_file(tmp_path / f"params-{t}.json", _pair(_two_objectives(t))) for t in (3, 11)]
+    (det3, trk3), (det11, _) = tuned_pairs(files)
+    assert (det3.label, trk3.label, det11.label) == ("dbscan[tuned#3]", "kalman[tuned#3]", "dbscan[tuned#11]")
+
+
+def test_two_files_whose_rows_would_share_a_label_are_refused(tmp_path):
+    a = write_params_file(tmp_path / "a.json", _pair())
+    b = write_params_file(tmp_path / "b.json", _pair(q_position=1e-3))
+    with pytest.raises(
+        ValueError, match=r"--params .*b\.json: its rows dbscan\[tuned\] \+ kalman\[tuned\] are .*a\.json"
+    ) as info:
+        tuned_pairs([a, b])
+    assert "\n" not in str(info.value)
+    assert len(tuned_pairs([a, a])) == 1  # the same file twice is one pair
