@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stella-bench-installed
 
-.PHONY: demo test ai ci-leaderboard abc-leaderboard abc-tune abc-tuned-leaderboard weights lint bench clean
+.PHONY: demo test ai ci-leaderboard abc-leaderboard abc-tune abc-tune-pareto abc-tuned-leaderboard weights lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -86,14 +86,31 @@ abc-tune: $(ABC_DATA)/manifest.json
 	    --trials $(TUNE_TRIALS) --sequences 4 --seed 0 --workers 2 --out $(ABC_OUT)/tune/$$pair \
 	  && cp $(ABC_OUT)/tune/$$pair/params.json $(TUNED)/params/$$pair.json || exit 1; \
 	done
+	# The best learned pair, its tracker alone (the network's detections computed once, about 20 min).
+	$(BIN)/stella-bench tune $(ABC_DATA) --detector recurrent --tracker kalman-rts --space $(TUNED)/spaces/learned-tracker-only.json \
+	  --trials $(TUNE_TRIALS) --sequences 4 --seed 0 --workers 2 --out $(ABC_OUT)/tune/recurrent+kalman-rts
+	cp $(ABC_OUT)/tune/recurrent+kalman-rts/params.json $(TUNED)/params/recurrent+kalman-rts.json
+
+# The Pareto front of the best direct pair over the four scores of the tuning issue's target (40
+# trials, about 45 min), its members in leaderboards/abc/tuned/pareto/params/ (labelled NAME[tuned#TRIAL]).
+abc-tune-pareto: $(ABC_DATA)/manifest.json
+	$(BIN)/stella-bench tune $(ABC_DATA) --detector pixelwise --tracker kalman-rts --trials 40 --sequences 4 --seed 0 \
+	  --workers 2 --objective medae_xy,medae_u_rel,t_covered,n_tracks_over_n_gt --out $(ABC_OUT)/tune-pareto/pixelwise+kalman-rts
+	rm -rf $(TUNED)/pareto/params && mkdir -p $(TUNED)/pareto/params
+	cp $(ABC_OUT)/tune-pareto/pixelwise+kalman-rts/pareto/*.json $(TUNED)/pareto/params/
 
 # The tuned pairs beside their default rows on the test split of ABC_DATA (the abc leaderboard's
 # sequences), written to leaderboards/abc/tuned/.
 abc-tuned-leaderboard: $(ABC_DATA)/manifest.json
 	$(BIN)/stella-bench run $(ABC_DATA) --out $(ABC_OUT)/tuned-results --split test --workers 2 \
-	  --detectors dbscan,kdtree,image,pixelwise --trackers kalman,kalman-rts --pipelines none \
+	  --detectors dbscan,kdtree,image,pixelwise,recurrent --trackers kalman,kalman-rts --pipelines none \
 	  $(foreach f,$(sort $(wildcard $(TUNED)/params/*.json)),--params $(f))
 	$(BIN)/stella-bench leaderboard $(ABC_OUT)/tuned-results --out $(TUNED) --split test
+	$(BIN)/stella-bench run $(ABC_DATA) --out $(ABC_OUT)/pareto-results --split test --workers 2 \
+	  --detectors pixelwise --trackers kalman-rts --pipelines none \
+	  $(foreach f,$(sort $(wildcard $(TUNED)/pareto/params/params-*.json)),--params $(f))
+	$(BIN)/stella-bench leaderboard $(ABC_OUT)/pareto-results --out $(TUNED)/pareto --split test
+	$(BIN)/python benchmarks/pareto_front.py $(TUNED)/leaderboard.csv $(TUNED)/pareto/leaderboard.csv
 
 lint: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,dev]'

@@ -7,7 +7,8 @@ the paper's printed lambda_z = 0.3 +- 56e-6 px, a stress case whose in-plane vel
 at 20-100 Hz. ``abc-analytic`` is ``abc`` through the exact sub-stepped route; ``abc-ci`` the same
 physics at a size that takes seconds; ``abc-camera`` the calibrated physics (0.5 s sequences) with
 the paper's high-speed camera recording the same scene (`generators/camera.py`), for event-based
-against frame-based PTV; ``disc`` and ``disc-ci`` the rotating disc (``generators/disc.py``).
+against frame-based PTV; ``disc`` and ``disc-ci`` the rotating disc (``generators/disc.py``), and
+``disc-val`` the disc at other rates, split val, to choose disc settings on.
 """
 
 from __future__ import annotations
@@ -31,6 +32,9 @@ class Preset:
     split_shares: tuple[float, float, float] = (0.7, 0.1, 0.2)  # train, val, test
     #: Per-sequence overrides on top of ``overrides`` (one per sequence), for presets that sweep.
     sequence_overrides: tuple[dict[str, Any], ...] = ()
+    #: Recommended baseline settings for its data sets (`stella_bench.grid.settings`): detector
+    #: and tracker parameters, or rules that derive them from each sequence's physics.
+    settings: dict[str, Any] = field(default_factory=dict)
 
     def sequence_params(self, index: int) -> dict[str, Any]:
         """The overrides of sequence ``index`` on top of the preset's own."""
@@ -72,11 +76,19 @@ _CI = {
 # rotation (and at least 0.1 s).
 _DISC = {"scene": "disc", "route": "analytic", "readout": "arbiter"}
 _DISC_RATES_HZ = (2.5, 5.0, 10.0, 20.0, 30.0, 49.5)
-_DISC_SWEEP = tuple(
-    {"disc_pattern": pattern, "disc_rate_hz": rate, "duration_s": max(0.1, 1.0 / rate)}
-    for pattern in ("PI1", "PI2", "PI3", "PI4")
-    for rate in _DISC_RATES_HZ
-)
+
+
+def _disc_sweep(rates_hz: tuple[float, ...]) -> tuple[dict[str, Any], ...]:
+    return tuple(
+        {"disc_pattern": pattern, "disc_rate_hz": rate, "duration_s": max(0.1, 1.0 / rate)}
+        for pattern in ("PI1", "PI2", "PI3", "PI4")
+        for rate in rates_hz
+    )
+
+
+_DISC_SWEEP = _disc_sweep(_DISC_RATES_HZ)
+#: disc-val: rates between disc's, to choose settings on without touching disc (all test).
+_DISC_VAL_SWEEP = _disc_sweep((7.5, 15.0, 25.0))
 
 PRESETS: dict[str, Preset] = {
     p.name: p
@@ -121,6 +133,15 @@ PRESETS: dict[str, Preset] = {
             _DISC,
             split_shares=(0.0, 0.0, 1.0),  # an evaluation benchmark: every sequence is test
             sequence_overrides=_DISC_SWEEP,
+        ),
+        Preset(
+            "disc-val",
+            "the disc's validation set: patterns PI1..PI4 at 7.5, 15 and 25 Hz (rates disc does not hold), "
+            "all val; generate it with another --seed than disc's",
+            len(_DISC_VAL_SWEEP),
+            _DISC,
+            split_shares=(0.0, 1.0, 0.0),
+            sequence_overrides=_DISC_VAL_SWEEP,
         ),
         Preset(
             "disc-ci",

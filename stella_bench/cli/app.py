@@ -185,6 +185,8 @@ def _print_dataset(d: dict[str, Any]) -> None:
         ("ground truth", f"{d['n_gt_tracks']:,} tracks"),
         ("size", _si(d["file_size_bytes"], "B")),
     ]
+    if d.get("settings"):
+        rows.append(("settings", f"{d['settings']} (run, score, tune and the leaderboard use them)"))
     for label, value in rows:
         print(f"{label:<18}{value}")
     print()

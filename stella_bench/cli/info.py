@@ -72,6 +72,9 @@ def dataset_summary(directory: str | os.PathLike) -> dict[str, Any]:
             sequences.append({"name": entry.name, **sequence_summary(seq), "split": entry.split})
     present = [s for s in sequences if not s.get("missing")]
     m = dataset.manifest
+    from stella_bench.grid import settings
+
+    recommended = settings.describe_settings(settings.preset_settings(m.preset))
     return {
         "path": str(dataset.path),
         "name": m.name,
@@ -79,6 +82,7 @@ def dataset_summary(directory: str | os.PathLike) -> dict[str, Any]:
         "generator": m.generator,
         "generator_version": m.generator_version,
         "seed": m.seed,
+        "settings": recommended or None,  # the baselines' recommended settings for this data set
         "n_sequences": len(sequences),
         "n_missing": len(sequences) - len(present),
         "splits": {split: sum(s["split"] == split for s in sequences) for split in SPLITS},

@@ -120,6 +120,9 @@ class PluginSpec:
         Where the parameters came from when a tuned configuration (`stella-bench tune`'s params
         file) set them: the split and trial count it was tuned on, the study, and ``params``, the
         names it set. Part of the identity, and the label reads ``name[tuned]``.
+    settings : dict or None
+        The data set's recommended values under the others (`stella_bench.grid.settings`):
+        ``origin`` (the preset) and ``params``. Part of the identity; not shown in the label.
     """
 
     kind: str
@@ -130,6 +133,7 @@ class PluginSpec:
     fingerprint: str | None = None
     inputs: tuple[str, ...] = ()
     tuning: dict[str, Any] | None = None
+    settings: dict[str, Any] | None = None
 
     @property
     def label(self) -> str:
@@ -138,6 +142,7 @@ class PluginSpec:
         front member's with its trial, ``dbscan[tuned#12]``, and any parameter set beyond it:
         ``dbscan[tuned,eps_px=5.0]``."""
         from_file = set(self.tuning.get("params", ())) if self.tuning else set()
+        from_file |= set(self.settings.get("params", ())) if self.settings else set()
         shown = [
             f"{k}={self.params.get(k, v)}" for k, v in sorted(self.overrides.items()) if k not in from_file
         ]
@@ -152,6 +157,8 @@ class PluginSpec:
             ident["fingerprint"] = self.fingerprint
         if self.tuning is not None:  # a tuned row is its own result, even where its values match a --set
             ident["tuning"] = self.tuning
+        if self.settings is not None:
+            ident["settings"] = self.settings
         return ident
 
     def instantiate(self) -> Any:
@@ -163,10 +170,16 @@ class PluginSpec:
 
 
 def resolve_plugin(
-    kind: str, name: str, overrides: dict[str, Any] | None = None, *, tuning: dict[str, Any] | None = None
+    kind: str,
+    name: str,
+    overrides: dict[str, Any] | None = None,
+    *,
+    tuning: dict[str, Any] | None = None,
+    settings: dict[str, Any] | None = None,
 ) -> PluginSpec:
     """Load ``name`` (registered, or ``module:Class``), build it once with ``overrides`` and record
-    its effective parameters (and ``tuning``, the origin of tuned ones: `PluginSpec.tuning`).
+    its effective parameters (and ``tuning`` and ``settings``, the origins of tuned values and of
+    the data set's: `PluginSpec.tuning`, `PluginSpec.settings`).
 
     Raises
     ------
@@ -210,4 +223,5 @@ def resolve_plugin(
         fingerprint() if callable(fingerprint) else None,
         inputs,
         _jsonable(tuning) if tuning is not None else None,
+        _jsonable(settings) if settings is not None else None,
     )

@@ -202,7 +202,7 @@ def plan_grid(
                     replace=force or cell_path.exists(),
                 )
             )
-        for det, det_trackers in combos:
+        for det, det_trackers in _with_dataset_settings(dataset, entry, combos):
             det_path = store.detection_path(entry.name, det)
             det_needed = False
             for trk in det_trackers:
@@ -243,6 +243,29 @@ def plan_grid(
                     )
                 )
     return plan
+
+
+def _with_dataset_settings(dataset, entry, combos):
+    """``combos`` with the data set's recommended settings for this sequence under each spec
+    (`stella_bench.grid.settings`); ``combos`` itself for a preset without settings."""
+    from .settings import preset_settings, sequence_values, with_settings
+
+    preset = dataset.manifest.preset
+    table = preset_settings(preset)
+    if not table:
+        return combos
+    with dataset.open(entry.name) as seq:
+        attrs, params = dict(seq.attrs), dict(seq.params)
+    origin = f"preset {preset}"
+
+    def apply(spec):
+        try:
+            values = sequence_values(table, spec.kind, spec.name, attrs, params)
+        except ValueError as exc:
+            raise ValueError(f"{entry.name}: {exc}") from None
+        return with_settings(spec, values, origin)
+
+    return [(apply(det), [apply(t) for t in trackers]) for det, trackers in combos]
 
 
 def _detector_trackers(detectors, trackers, pairs) -> list[tuple[PluginSpec, list[PluginSpec]]]:

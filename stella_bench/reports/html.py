@@ -246,6 +246,11 @@ def write_html(
     title = f"stella-bench leaderboard: {esc(str(meta['dataset']))}"
     generator = meta.get("generator")
     made_by = f"Data made by <b>{esc(str(generator))}</b>. " if generator else ""
+    if meta.get("settings"):
+        made_by += (
+            "Settings: the data set's recommended baseline settings, under any --set or tuned value "
+            f"(<b>{esc(str(meta['settings']))}</b>). "
+        )
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{title}</title><style>{_STYLE}</style></head>
 <body>

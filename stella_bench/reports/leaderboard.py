@@ -177,6 +177,9 @@ def build_leaderboard(
     )
     if made_by:
         table.attrs["generator"] = made_by
+    note = _settings_note(groups.values())
+    if note:
+        table.attrs["settings"] = note
     if rate_rows:
         table.attrs["disc_rates"] = pd.DataFrame(rate_rows)
     if ring_tables:
@@ -185,6 +188,27 @@ def build_leaderboard(
             ["detector", "tracker", "ring", "n_pairs", "speed_ratio", "speed_spread"]
         ]
     return table
+
+
+def _settings_note(groups) -> str:
+    """'preset disc: detector (every one): dt_s = 4 px / |U^|; ...' where cells ran with a data
+    set's recommended settings (`stella_bench.grid.settings`), else ''."""
+    from stella_bench.grid.settings import describe_settings, preset_settings
+
+    origins = sorted(
+        {
+            (cell.get(kind) or {}).get("settings", {}).get("origin", "")
+            for cells in groups
+            for cell in cells
+            for kind in ("detector", "tracker")
+            if (cell.get(kind) or {}).get("settings")
+        }
+    )
+    notes = []
+    for origin in origins:
+        table = preset_settings(origin.removeprefix("preset ")) if origin.startswith("preset ") else {}
+        notes.append(f"{origin}: {describe_settings(table)}" if table else origin)
+    return "; ".join(notes)
 
 
 def _tuning_text(cells: list[dict]) -> str:
@@ -369,6 +393,7 @@ def write_leaderboard(
         "sort": sort,
         "n_boot": n_boot,
         "seed": seed,
+        **({"settings": table.attrs["settings"]} if "settings" in table.attrs else {}),
     }
     records = json.loads(table.to_json(orient="records", double_precision=15))
     docs = {name: doc for name, doc in column_docs().items() if name in table.columns}
@@ -377,6 +402,11 @@ def write_leaderboard(
     title = (
         f"# stella-bench leaderboard: {_md(meta['dataset'])}{made_by}, split {split}, sorted by {sort}\n\n"
     )
+    if "settings" in table.attrs:
+        title += (
+            f"Settings: the data set's recommended baseline settings, under any `--set` or tuned value "
+            f"({_md(table.attrs['settings'])}); each cell.json holds its sequence's values.\n\n"
+        )
     atomic_write_text(paths["md"], title + markdown_table(table, sort) + _rates_markdown(table))
     figures = write_figures(table, out)
     write_html(table, paths["html"], meta, figures, column_docs())

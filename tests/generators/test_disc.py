@@ -116,6 +116,18 @@ def test_the_disc_preset_sweeps_patterns_and_rates_over_a_rotation_each():
     assert PRESETS["disc-ci"].overrides["readout"] == "arbiter"
 
 
+def test_disc_val_holds_the_same_patterns_at_rates_disc_does_not_all_of_them_val():
+    disc, val = PRESETS["disc"], PRESETS["disc-val"]
+    sweep = [val.sequence_params(i) for i in range(val.n_sequences)]
+    test_rates = {disc.sequence_params(i)["disc_rate_hz"] for i in range(disc.n_sequences)}
+    assert {s["disc_pattern"] for s in sweep} == set(DISC_PATTERNS)
+    assert {s["disc_rate_hz"] for s in sweep} == {7.5, 15.0, 25.0}
+    assert not {s["disc_rate_hz"] for s in sweep} & test_rates
+    assert all(s["duration_s"] * s["disc_rate_hz"] >= 1.0 - 1e-12 for s in sweep)
+    assert val.splits() == ["val"] * val.n_sequences
+    assert val.overrides == disc.overrides  # the same physics and readout
+
+
 def test_a_sweeping_preset_gives_each_sequence_its_parameters_and_resumes(tmp_path):
     from stella_bench.generators.dataset_gen import generate_dataset
 
