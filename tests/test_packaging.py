@@ -109,3 +109,13 @@ def test_license_and_citation_match_the_package():
     assert citation["version"] == __version__  # bumped with the package
     (paper,) = citation["references"]
     assert paper["title"].startswith("STELLA: a modular framework")
+
+
+def test_no_benchmark_script_shadows_a_module_its_libraries_import():
+    """A script runs with benchmarks/ first on sys.path, so a benchmarks/coverage.py was what numba's
+    optional `import coverage` loaded, and every benchmark using numba died on import."""
+    benchmarks = Path(__file__).resolve().parents[1] / "benchmarks"
+    libraries = "stella_bench, numba, numba.core.lowering, scipy.optimize, pandas, matplotlib.pyplot, h5py"
+    code = f"import sys; sys.path.insert(0, {str(benchmarks)!r}); import {libraries}"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr.strip().splitlines()[-1]
