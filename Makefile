@@ -91,6 +91,9 @@ abc-tune: $(ABC_DATA)/manifest.json
 	  --trials $(TUNE_TRIALS) --sequences 4 --seed 0 --workers 2 --out $(ABC_OUT)/tune/recurrent+kalman-rts
 	cp $(ABC_OUT)/tune/recurrent+kalman-rts/params.json $(TUNED)/params/recurrent+kalman-rts.json
 
+# The front's members scored on the test split: those that met the position and velocity targets on
+# val with the best coverage or fragmentation, and the best coverage (each stores ~1.5 GB of detections).
+PARETO_TRIALS ?= 11 24 25 28 34 39
 # The Pareto front of the best direct pair over the four scores of the tuning issue's target (40
 # trials, about 45 min), its members in leaderboards/abc/tuned/pareto/params/ (labelled NAME[tuned#TRIAL]).
 abc-tune-pareto: $(ABC_DATA)/manifest.json
@@ -108,7 +111,7 @@ abc-tuned-leaderboard: $(ABC_DATA)/manifest.json
 	$(BIN)/stella-bench leaderboard $(ABC_OUT)/tuned-results --out $(TUNED) --split test
 	$(BIN)/stella-bench run $(ABC_DATA) --out $(ABC_OUT)/pareto-results --split test --workers 2 \
 	  --detectors pixelwise --trackers kalman-rts --pipelines none \
-	  $(foreach f,$(sort $(wildcard $(TUNED)/pareto/params/params-*.json)),--params $(f))
+	  $(foreach t,$(PARETO_TRIALS),--params $(TUNED)/pareto/params/params-$(t).json)
 	$(BIN)/stella-bench leaderboard $(ABC_OUT)/pareto-results --out $(TUNED)/pareto --split test
 	$(BIN)/python benchmarks/pareto_front.py $(TUNED)/leaderboard.csv $(TUNED)/pareto/leaderboard.csv
 

@@ -7,7 +7,8 @@ light sheet), by the run's length, and by the particle's true peak irradiance th
 tracks are split into those never paired (no particle) and those paired, and the paired ones
 counted per true track (fragments).
 
-    python benchmarks/coverage_gaps.py DATASET RESULTS --pair 'pixelwise[tuned]+kalman-rts[tuned]' [--sequences N]
+    python benchmarks/coverage_gaps.py DATASET RESULTS --pair 'pixelwise[tuned]+kalman-rts[tuned]' \
+        [--sequences N]
 """
 
 from __future__ import annotations

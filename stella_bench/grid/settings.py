@@ -199,10 +199,13 @@ def with_settings(spec: PluginSpec, values: dict[str, Any], origin: str) -> Plug
     keep = {k: v for k, v in values.items() if k in spec.params and k not in spec.overrides}
     if not keep:
         return spec
-    return resolve_plugin(
-        spec.kind,
-        spec.name,
-        {**keep, **spec.overrides},
-        tuning=spec.tuning,
-        settings={"origin": origin, "params": keep},
-    )
+    try:
+        return resolve_plugin(
+            spec.kind,
+            spec.name,
+            {**keep, **spec.overrides},
+            tuning=spec.tuning,
+            settings={"origin": origin, "params": keep},
+        )
+    except ValueError as exc:  # a value the plugin refuses: say where it came from
+        raise ValueError(f"{origin}'s settings {keep}: {exc}") from None

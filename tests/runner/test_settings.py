@@ -76,6 +76,9 @@ def test_settings_sit_under_tuned_values_and_set_and_stay_out_of_the_label():
 
     kalman = resolve_plugin("tracker", "kalman")
     assert with_settings(kalman, {"eps_px": 6.0}, "preset disc") is kalman  # nothing applies
+    with pytest.raises(ValueError, match=r"^preset disc's settings \{'q_velocity': -1\.0\}: ") as info:
+        with_settings(kalman, {"q_velocity": -1.0}, "preset disc")  # a value the plugin refuses
+    assert "\n" not in str(info.value)
 
 
 @pytest.mark.parametrize(
