@@ -303,13 +303,16 @@ def _counted(study) -> list:
     return [t for t in study.get_trials(deepcopy=False) if t.state in live and t.number not in stale]
 
 
-def _retire_dead_trials(study, slot: _Slot, *, locked: bool) -> int:
+def _retire_dead_trials(study, slot: _Slot, *, locked: bool, n_params: int) -> int:
     """Mark the RUNNING trials of killed processes stale (failed, not counted) and enqueue their
     parameters, so they run again; returns how many.
 
     ``locked``: the caller holds the ask lock, inside which every process asks for a trial and
     records its owner; a RUNNING trial without an owner then comes from a process killed between
-    the two, and is dead too."""
+    the two, and is dead too. Such a trial may hold only some of its ``n_params`` parameters
+    (``ask`` writes them one by one): it is not enqueued, since the rest drawn anew would differ
+    from the study that was not killed; the next ask, at the same count and so with the same
+    seed, draws it again whole."""
     from optuna.trial import TrialState
 
     stale = list(study.user_attrs.get(_STALE_KEY, []))
@@ -321,7 +324,8 @@ def _retire_dead_trials(study, slot: _Slot, *, locked: bool) -> int:
         stale.append(t.number)
         study.set_user_attr(_STALE_KEY, stale)
         study.tell(t.number, state=TrialState.FAIL, skip_if_finished=True)
-        study.enqueue_trial(t.params, user_attrs={"retry_of": t.number})
+        if len(t.params) == n_params:
+            study.enqueue_trial(t.params, user_attrs={"retry_of": t.number})
         n += 1
     return n
 
@@ -483,7 +487,7 @@ def tune(
             study = _load_study(
                 _open_storage(url), name, parsed, setup, _defaults_in(space, detector, tracker)
             )
-            _retire_dead_trials(study, slot, locked=ask_lock is not None)
+            _retire_dead_trials(study, slot, locked=ask_lock is not None, n_params=len(distributions))
             done = len(_counted(study))
         results_dir = out / f"results-{slot.k}"
         bar = progress_bar(

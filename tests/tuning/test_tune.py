@@ -143,6 +143,20 @@ def _tune_command(dataset, out, trials: int, *extra: str) -> list[str]:
     ]
 
 
+def test_a_trial_killed_while_it_was_being_asked_is_drawn_again_whole(tiny_dataset, four_trials, tmp_path):
+    # SIGKILL can land while `ask` writes a new trial's parameters one by one: a RUNNING trial with
+    # no owner and only some of them. Running those again, the rest drawn anew, changed the study
+    # (seen under load in CI); the trial must be drawn again whole, at the same count.
+    out = tmp_path / "mid-ask"
+    tune(tiny_dataset, out, **PAIR, trials=1, seed=5, run_options=RUN, progress=False)
+    study = load(out)
+    half = study.ask()
+    half.suggest_float("detector.eps_px", 2.0, 8.0)  # one of its parameters, then the kill
+    tune(tiny_dataset, out, **PAIR, trials=4, seed=5, run_options=RUN, progress=False)
+    assert trials_of(out) == trials_of(four_trials)
+    assert load(out).user_attrs["stella_bench_stale_trials"] == [half.number]
+
+
 def test_a_study_killed_with_sigkill_resumes_to_the_same_trials(tiny_dataset, four_trials, tmp_path):
     out = tmp_path / "killed"
     proc = subprocess.Popen(
