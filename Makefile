@@ -95,7 +95,7 @@ abc-tune: $(ABC_DATA)/manifest.json
 # val with the best coverage or fragmentation, and the best coverage (each stores ~1.5 GB of detections).
 PARETO_TRIALS ?= 11 24 25 28 34 39
 # The Pareto front of the best direct pair over the four scores of the tuning issue's target (40
-# trials, about 45 min), its members in leaderboards/abc/tuned/pareto/params/ (labelled NAME[tuned#TRIAL]).
+# trials, 51 min on 2 cores beside other work), its members in leaderboards/abc/tuned/pareto/params/ (labelled NAME[tuned#TRIAL]).
 abc-tune-pareto: $(ABC_DATA)/manifest.json
 	$(BIN)/stella-bench tune $(ABC_DATA) --detector pixelwise --tracker kalman-rts --trials 40 --sequences 4 --seed 0 \
 	  --workers 2 --objective medae_xy,medae_u_rel,t_covered,n_tracks_over_n_gt --out $(ABC_OUT)/tune-pareto/pixelwise+kalman-rts
