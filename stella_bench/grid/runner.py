@@ -163,6 +163,9 @@ def plan_grid(
         Hash every sequence file against the manifest, and every stored result's files against
         their record, not only those whose size or modification time changed
         (`ResultsStore.check_sequences`, `stored_record`).
+
+    Where the data set's preset recommends settings (`stella_bench.grid.settings`), each
+    sequence's detector and tracker specs get them under their own values.
     """
     check_choice("split", split, SPLIT_CHOICES)
     if n_sequences is not None:

@@ -182,7 +182,7 @@ def settings_text(table: dict[str, Any], kind: str, plugin: str) -> str:
 
 
 def describe_settings(table: dict[str, Any]) -> str:
-    """A whole table as one line: 'detector (every one): dt_s = 4 px / |U^|; tracker kalman: ...'."""
+    """A whole table as one line: 'detector (every one): dt_s = 4 px / |U^|; tracker (kalman): ...'."""
     parts = []
     for kind in KINDS:
         for plugin in table.get(kind) or {}:
