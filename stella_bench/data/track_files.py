@@ -5,6 +5,9 @@ Formats:
 ``csv``, ``parquet``, ``h5``
     Our own columns (`TRACK_COLUMNS`: track_id, t s, x, y px, u, v px/s; extra columns kept).
     ``h5`` is a ``/tracks`` group with one dataset per column, as ground truth is stored.
+``npz``
+    Our own table as the grid stores it (a cell's ``tracks.npz``: `write_table_npz`, our columns
+    and units); told from the STELLA GUI's by its ``__columns__`` member.
 ``stella-npz``
     The STELLA GUI's ``<stem>_tracks.npz``: flat arrays ``t`` (us), ``x``, ``y`` (1-based px),
     ``u``, ``v`` (px/us) and ``trackid``; converted to s, 0-based px and px/s.
@@ -31,6 +34,7 @@ import pandas as pd
 from stella_bench._validation import check_choice, check_positive
 from stella_bench.data._atomic import atomic_path
 from stella_bench.data._hdf5 import check_table_columns, create_file, read_table, write_table
+from stella_bench.data._npz import is_table_npz, read_table_npz
 from stella_bench.data.schema import TRACK_COLUMNS, validate_tracks
 from stella_bench.errors import DataFileError
 
@@ -46,7 +50,7 @@ __all__ = [
     "write_tracks",
 ]
 
-TRACK_FORMATS: tuple[str, ...] = ("csv", "parquet", "h5", "stella-npz", "trackpy-csv")
+TRACK_FORMATS: tuple[str, ...] = ("csv", "parquet", "h5", "npz", "stella-npz", "trackpy-csv")
 _SUFFIX_FORMAT = {
     ".csv": "csv",
     ".parquet": "parquet",
@@ -89,6 +93,8 @@ def _detect_format(path: Path) -> str:
             raise DataFileError(path, f"cannot be read as CSV tracks ({_reason(exc)})") from None
         if {"frame", "particle", "x", "y"} <= header and "track_id" not in header:
             return "trackpy-csv"
+    if fmt == "stella-npz" and is_table_npz(path):
+        return "npz"
     return fmt
 
 
@@ -99,6 +105,8 @@ def _require(path: Path, columns, needed: list[str], fmt: str) -> None:
 
 
 def _read_own(path: Path, fmt: str) -> pd.DataFrame:
+    if fmt == "npz":
+        return read_table_npz(path)
     if fmt == "csv":
         return pd.read_csv(path)
     if fmt == "parquet":
@@ -194,8 +202,9 @@ def read_tracks(path: str | os.PathLike, format: str = "auto", *, fps: float | N
     ----------
     path : str or os.PathLike
         The file.
-    format : {'auto', 'csv', 'parquet', 'h5', 'stella-npz', 'trackpy-csv'}
-        'auto' decides by suffix, and for CSV by the header (trackpy's frame/particle columns).
+    format : {'auto', 'csv', 'parquet', 'h5', 'npz', 'stella-npz', 'trackpy-csv'}
+        'auto' decides by suffix, for CSV by the header (trackpy's frame/particle columns), and for
+        npz by whether it is our own table.
     fps : float, optional
         Frame rate in Hz, needed for trackpy CSV only.
 

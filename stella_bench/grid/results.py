@@ -37,13 +37,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from stella_bench._version import __version__
 from stella_bench.data._atomic import _fsync_path, atomic_write_text
-from stella_bench.data._npz import save_npz
+from stella_bench.data._npz import read_table_npz, write_table_npz
 from stella_bench.data.dataset import MANIFEST_NAME, sha256_file
-from stella_bench.data.schema import CLUSTER_KINDS
 from stella_bench.errors import DataFileError, write_failure
 
 __all__ = [
@@ -104,32 +102,6 @@ def read_json(path: Path) -> Any:
         return json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DataFileError(path, f"cannot be read as JSON ({exc})") from None
-
-
-def write_table_npz(path: Path, table: pd.DataFrame) -> None:
-    """A DataFrame of numeric, bool or ``kind`` (cluster kind) columns as ``.npz``, column order kept."""
-    arrays: dict[str, np.ndarray] = {}
-    for name in table.columns:
-        column = table[name]
-        if name == "kind":  # a cluster table's kind, as codes into CLUSTER_KINDS
-            arrays["kind"] = np.asarray(pd.Categorical(column, categories=CLUSTER_KINDS).codes, np.int8)
-        else:
-            arrays[name] = column.to_numpy()
-    arrays["__columns__"] = np.array(list(table.columns))
-    with open(path, "wb") as f:
-        save_npz(f, arrays)
-
-
-def read_table_npz(path: Path) -> pd.DataFrame:
-    with np.load(path, allow_pickle=False) as data:
-        columns = [str(c) for c in data["__columns__"]]
-        out = {}
-        for name in columns:
-            if name == "kind":
-                out[name] = pd.Categorical.from_codes(data["kind"], categories=CLUSTER_KINDS)
-            else:
-                out[name] = data[name]
-    return pd.DataFrame(out, columns=columns)
 
 
 def _stamp(path: Path) -> dict[str, int]:

@@ -20,6 +20,17 @@ def test_own_formats_round_trip_exactly(tmp_path, table, suffix):
     pd.testing.assert_frame_equal(loaded.tracks, table, check_exact=True)
 
 
+def test_a_cells_own_tracks_npz_is_read_as_it_was_written(tmp_path, table):
+    # A cell's tracks.npz (s, 0-based px, px/s) was read as the STELLA GUI's npz (us, 1-based,
+    # px/us): times 1e6 too small, positions 1 px off.
+    from stella_bench.data._npz import write_table_npz
+
+    write_table_npz(tmp_path / "tracks.npz", table)
+    loaded = read_tracks(tmp_path / "tracks.npz")
+    assert loaded.format == "npz"
+    pd.testing.assert_frame_equal(loaded.tracks, table, check_exact=True)
+
+
 def test_extra_columns_are_kept_after_the_declared_ones(tmp_path, table):
     path = write_tracks(tmp_path / "t.csv", table.assign(score=np.arange(len(table), dtype=float)))
     assert list(read_tracks(path).tracks.columns) == ["track_id", "t", "x", "y", "u", "v", "score"]
