@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from stella_bench.reports.columns import metric_specs
 
 __all__ = ["DEFAULT_OBJECTIVE", "Objective", "nondominated", "parse_objectives"]
@@ -102,12 +104,10 @@ def nondominated(objectives: list[Objective], rows: list[dict[str, Any]]) -> lis
         A row with an undefined objective (NaN) is never on the front; rows with equal objective
         values are both on it or both off.
     """
-    signs = [1.0 if o.direction == "minimize" else -1.0 for o in objectives]
-    costs = [objective_values(objectives, row) for row in rows]
-    costs = [None if c is None else [s * v for s, v in zip(signs, c, strict=True)] for c in costs]
+    from stella_bench.reports.html import pareto_front  # the leaderboard figures' own front rule
 
-    def beats(a: list[float], b: list[float]) -> bool:
-        pairs = list(zip(a, b, strict=True))
-        return all(x <= y for x, y in pairs) and any(x < y for x, y in pairs)
-
-    return [c is not None and not any(o is not None and beats(o, c) for o in costs) for c in costs]
+    if not rows:
+        return []
+    signs = np.array([1.0 if o.direction == "minimize" else -1.0 for o in objectives])
+    costs = np.array([[o.value(row) for o in objectives] for row in rows], float) * signs  # NaN stays NaN
+    return [bool(on) for on in pareto_front(costs)]
