@@ -94,8 +94,9 @@ def test_on_a_disc_rate_sweep_the_ratio_falls_and_losses_appear():
     from stella_bench.generators.sequence_gen import generate_sequence
 
     ratios, losses = [], []
+    slow = {"readout": True, "readout_rate_eps": 20e6}  # far below the EVK4's: saturates this small disc
     for rate_hz in (2.5, 10.0, 49.5):  # the same disc, faster: more events per row and us
-        params = resolve_params({**SMALL_DISC, "disc_rate_hz": rate_hz, "duration_s": 0.004, "readout": True})
+        params = resolve_params({**SMALL_DISC, "disc_rate_hz": rate_hz, "duration_s": 0.004, **slow})
         _, _, attrs, _, _ = generate_sequence(params, np.random.SeedSequence(2))
         ratios.append(attrs["row_timestamp_ratio"])
         losses.append(attrs["readout_lost_events"])

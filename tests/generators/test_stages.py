@@ -178,7 +178,7 @@ def test_only_the_chosen_components_parameters_exist():
     with pytest.raises(ValueError, match="unknown parameter 'speed'"):
         resolve_params({"speed": 1})
     disc = resolve_params({"scene": "disc", "route": "analytic", "readout": True})  # a bool: on
-    assert disc["readout"] == "arbiter" and disc["readout_rate_eps"] == 20e6 and "lambda_z_px" not in disc
+    assert disc["readout"] == "arbiter" and disc["readout_rate_eps"] == 400e6 and "lambda_z_px" not in disc
     assert resolve_params({"readout": "off"})["readout"] == "none"
 
 
