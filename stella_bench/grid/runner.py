@@ -132,6 +132,7 @@ def plan_grid(
     keep_failed: bool = False,
     verify: bool = False,
     progress: bool = False,
+    settings: dict[str, Any] | None = None,
 ) -> GridPlan:
     """The tasks that make the grid's missing results (all of them with ``force``).
 
@@ -164,8 +165,12 @@ def plan_grid(
         their record, not only those whose size or modification time changed
         (`ResultsStore.check_sequences`, `stored_record`).
 
-    Where the data set's preset recommends settings (`stella_bench.grid.settings`), each
-    sequence's detector and tracker specs get them under their own values.
+    settings : dict, optional
+        A settings table (`stella_bench.grid.settings`) used instead of the preset's: a sweep that
+        chooses them runs candidates this way. ``{}`` runs the plugins' defaults.
+
+    Where the data set's preset recommends settings, each sequence's detector and tracker specs
+    get them under their own values.
     """
     check_choice("split", split, SPLIT_CHOICES)
     if n_sequences is not None:
@@ -205,7 +210,7 @@ def plan_grid(
                     replace=force or cell_path.exists(),
                 )
             )
-        for det, det_trackers in _with_dataset_settings(dataset, entry, combos):
+        for det, det_trackers in _with_dataset_settings(dataset, entry, combos, settings):
             det_path = store.detection_path(entry.name, det)
             det_needed = False
             for trk in det_trackers:
@@ -248,24 +253,33 @@ def plan_grid(
     return plan
 
 
-def _with_dataset_settings(dataset, entry, combos):
+def _with_dataset_settings(dataset, entry, combos, given=None):
     """``combos`` with the data set's recommended settings for this sequence under each spec
-    (`stella_bench.grid.settings`); ``combos`` itself for a preset without settings."""
-    from .settings import preset_settings, sequence_values, with_settings
+    (`stella_bench.grid.settings`), or with the ``given`` table instead; ``combos`` itself where
+    there are none."""
+    from .settings import check_settings, preset_settings, sequence_values, settings_text, with_settings
 
-    preset = dataset.manifest.preset
-    table = preset_settings(preset)
+    if given is None:
+        table = preset_settings(dataset.manifest.preset)
+    else:
+        check_settings(given, "settings")
+        table = given
     if not table:
         return combos
     with dataset.open(entry.name) as seq:
         attrs, params = dict(seq.attrs), dict(seq.params)
-    origin = f"preset {preset}"
 
     def apply(spec):
         try:
             values = sequence_values(table, spec.kind, spec.name, attrs, params)
         except ValueError as exc:
             raise ValueError(f"{entry.name}: {exc}") from None
+        # The origin is part of the spec's identity: a given table names only this plugin's own
+        # entries, so that a candidate differing elsewhere (another plugin) reuses its results.
+        if given is None:
+            origin = f"preset {dataset.manifest.preset}"
+        else:
+            origin = f"given: {spec.kind} {spec.name}: {settings_text(table, spec.kind, spec.name)}"
         return with_settings(spec, values, origin)
 
     return [(apply(det), [apply(t) for t in trackers]) for det, trackers in combos]

@@ -147,3 +147,34 @@ def test_info_names_a_data_sets_settings(tiny_dataset, monkeypatch, capsys):
     assert dataset_summary(tiny_dataset)["settings"] == describe_settings(TABLE)
     assert main(["info", str(tiny_dataset)]) == 0
     assert "settings          detector (every one): dt_s = 4 px / |U^|" in capsys.readouterr().out
+
+
+def test_a_given_table_replaces_the_presets_and_says_so(tiny_dataset, tmp_path, monkeypatch):
+    # A sweep that chooses settings runs candidate tables on a data set whose preset has its own.
+    preset_table = {"detector": {"*": {"dt_s": 0.004}}}
+    monkeypatch.setattr(settings_mod, "preset_settings", lambda preset: preset_table)
+    given = {"detector": {"*": {"dt_s": {"rule": "displacement", "px": 2.0}}}}
+    det, trk = resolve_names("detector", ["dbscan"], {}), resolve_names("tracker", ["kalman"], {})
+    plan = plan_grid(tiny_dataset, tmp_path / "r", det, trk, split="all", n_sequences=1, settings=given)
+    run_grid(plan, workers=1, progress=False)
+    (path,) = plan.cell_paths
+    cell = read_json(path / "cell.json")
+    from stella_bench import open_dataset
+
+    with open_dataset(tiny_dataset).open(cell["sequence"]) as seq:
+        speed = seq.attrs["peak_velocity_px_s"]
+    assert cell["detector"]["params"]["dt_s"] == pytest.approx(2.0 / speed)
+    assert cell["detector"]["settings"]["origin"] == "given: detector dbscan: dt_s = 2 px / |U^|"
+    assert not cell["tracker"].get("settings")  # the table has none for trackers
+    board = write_leaderboard(tmp_path / "r", tmp_path / "board", split="all")
+    assert json.loads(board["json"].read_text())["settings"] == cell["detector"]["settings"]["origin"]
+    # A table that differs only in a tracker's entry leaves the detection's identity alone.
+    with_tracker = {**given, "tracker": {"kalman": {"q_acceleration": 1e9}}}
+    again = plan_grid(tiny_dataset, tmp_path / "r", det, trk, split="all", n_sequences=1, settings=with_tracker)
+    assert not again.detections and again.n_cached_detections == 1 and len(again.cells) == 1
+    # An empty table runs the plugins' defaults, whatever the preset recommends.
+    plan = plan_grid(tiny_dataset, tmp_path / "d", det, trk, split="all", n_sequences=1, settings={})
+    run_grid(plan, workers=1, progress=False)
+    (path,) = plan.cell_paths
+    cell = read_json(path / "cell.json")
+    assert cell["detector"]["params"]["dt_s"] == 0.002 and not cell["detector"].get("settings")
