@@ -1,7 +1,8 @@
 """The pixelwise-extension detector: connected regions of active pixels, continued by overlap.
 
 Per window of dt, extended backwards by ``overlap`` x dt: the mask of pixels with at least one
-event, 4-connected regions of at least ``min_pixels`` pixels. A region continues the clusters whose
+event, connected regions (4-connected by default, ``connectivity``) of at least ``min_pixels``
+pixels. A region continues the clusters whose
 active pixels of the previous window it overlaps; a region overlapping several is split among them
 pixel by pixel by the nearest previous centre; a region without overlap starts a new cluster. The
 window's own events (not the extension's) on a region's pixels belong to its cluster.
@@ -30,11 +31,17 @@ class PixelwiseParams(SchemeParams):
         0.4, "", "backward extension of each window, as a fraction of dt", search=Range(0.0, 0.9)
     )
     min_pixels: int = param(5, "px", "regions need at least this many active pixels", search=Range(1, 15))
+    # A spot that crosses a pixel faster than the refractory period leaves one event per pixel: a
+    # diagonal trail of pixels that touch only at their corners (the disc's outer rings at 25 Hz
+    # and more). 4 keeps the abc results; the disc's settings choose 8.
+    connectivity: int = param(4, "", "active pixels connect through sides (4) or sides and corners (8)")
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not 0 <= self.overlap < 1:
             raise ValueError(f"overlap must lie in [0, 1); got {self.overlap!r}")
+        if self.connectivity not in (4, 8):
+            raise ValueError(f"connectivity must be 4 or 8; got {self.connectivity!r}")
         check_fields(self, at_least_one=("min_pixels",))
 
 
@@ -55,7 +62,7 @@ class PixelwiseDetector(Detector):
         for k, t0, t1, window in steps:
             extended = stream.window(t0 - extend, t1)
             active = grid.distinct(grid.keys(extended.x, extended.y))
-            labels, n = grid.components(active, 4)
+            labels, n = grid.components(active, p.connectivity)
             big = np.bincount(labels, minlength=n) >= p.min_pixels
             pixels = active[big[labels]]
             if previous_window != k - 1:

@@ -311,3 +311,25 @@ def test_spline_smooths_to_the_stated_noise():
     wave = 20 * np.sin(2 * np.pi * t / 0.2) + rng.normal(0, 0.3, len(t))
     fine, coarse = (np.sqrt(np.mean((fit_axis(t, wave, s)(t) - wave) ** 2)) for s in (0.3, 3.0))
     assert fine == pytest.approx(0.3, rel=0.15) and 2 * fine < coarse <= 3.0
+
+
+def test_pixelwise_follows_a_one_event_per_pixel_diagonal_trail_only_through_corners():
+    # A spot faster than the refractory period leaves one ON event per pixel: here pixel (i, i) at
+    # t = 10 i us, for 200 us. Windows of 50 us extended back by 40 % hold 7 pixels of the
+    # diagonal, touching only at their corners: 4-connected, each is a region of 1 px (below
+    # min_pixels 5, nothing found); 8-connected, one region per window, continued by the pixels the
+    # extension shares with the window before: one cluster over the whole trail.
+    from stella_bench.grid.registry import DETECTORS
+
+    n = 20
+    trail = EventStream(
+        x=np.arange(n), y=np.arange(n), t=10 * np.arange(n), p=np.ones(n, int), width=32, height=32
+    )
+    pixelwise = DETECTORS.get("pixelwise")
+    common = {"dt_s": 50e-6, "min_windows": 1, "min_events": 1}
+    assert len(pixelwise(**common).run(trail)) == 0
+    clusters = pixelwise(**common, connectivity=8).run(trail)
+    assert clusters["cluster_id"].nunique() == 1
+    assert sorted(clusters["x"].astype(int)) == list(range(n))  # every event, each once
+    with pytest.raises(ValueError, match="connectivity must be 4 or 8; got 6"):
+        pixelwise(connectivity=6)
