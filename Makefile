@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stella-bench-installed
 
-.PHONY: demo test ai ci-leaderboard abc-leaderboard abc-tune abc-tune-pareto abc-tuned-leaderboard weights lint bench clean
+.PHONY: demo test ai ci-leaderboard abc-leaderboard abc-tune abc-tune-pareto abc-tuned-leaderboard disc-settings disc-leaderboard weights lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -115,6 +115,30 @@ abc-tuned-leaderboard: $(ABC_DATA)/manifest.json
 	$(BIN)/stella-bench leaderboard $(ABC_OUT)/pareto-results --out $(TUNED)/pareto --split test
 	$(BIN)/python benchmarks/pareto_front.py $(TUNED)/leaderboard.csv $(TUNED)/pareto/leaderboard.csv
 
+# The rotating disc, on demand. Its settings (generators/presets.py) are chosen on disc-val (seed 1:
+# rates disc does not hold) by a documented sweep, never on disc itself (all test); the disc
+# leaderboard runs every conventional pair on the whole disc preset (seed 0) at those settings.
+DISC_OUT := disc-output
+DISC_DATA := $(DISC_OUT)/disc
+DISC_VAL := $(DISC_OUT)/disc-val
+$(DISC_DATA)/manifest.json: | $(STAMP)
+	$(BIN)/stella-bench generate disc --out $(DISC_DATA) --seed 0 --workers 2
+$(DISC_VAL)/manifest.json: | $(STAMP)
+	$(BIN)/stella-bench generate disc-val --out $(DISC_VAL) --seed 1 --workers 2
+
+# The sweep that chose the disc's settings (about 45 min on one core): writes
+# benchmarks/results/disc_settings_*.csv and prints the chosen table.
+disc-settings: $(DISC_VAL)/manifest.json
+	$(BIN)/python benchmarks/choose_disc_settings.py --data $(DISC_VAL) --out $(DISC_OUT)/settings
+
+# The disc leaderboard (leaderboards/disc/): dbscan, kdtree, image and pixelwise with every tracker
+# on all 24 disc sequences. The learned detectors are left out: trained on abc's speeds, and
+# recurrent alone would take hours here (README, "Reproducing Fig. 9").
+disc-leaderboard: $(DISC_DATA)/manifest.json
+	$(BIN)/stella-bench run $(DISC_DATA) --out $(DISC_OUT)/results --split test --workers 2 \
+		--detectors dbscan,kdtree,image,pixelwise --trackers all
+	$(BIN)/stella-bench leaderboard $(DISC_OUT)/results --out leaderboards/disc --split test
+
 lint: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,dev]'
 	$(BIN)/ruff check .
@@ -128,4 +152,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_formats.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis demo-output $(CI_OUT) $(ABC_OUT)
+	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis demo-output $(CI_OUT) $(ABC_OUT) $(DISC_OUT)

@@ -87,6 +87,42 @@ def _disc_sweep(rates_hz: tuple[float, ...]) -> tuple[dict[str, Any], ...]:
 
 
 _DISC_SWEEP = _disc_sweep(_DISC_RATES_HZ)
+
+#: The disc's recommended baseline settings (`stella_bench.grid.settings`), chosen on disc-val by
+#: `benchmarks/choose_disc_settings.py` (README, "Settings per data set"): a window in which a
+#: particle at |U^| moves DISC_WINDOW_PX, the Kalman noise of circular motion, the direct
+#: detectors' continuation at the disc's speeds (kdtree's ball must reach as far as a particle
+#: moves in a window; pixelwise joins the corner-touching trail a spot faster than the refractory
+#: period leaves), and the ON-event correction's beta at the disc's speeds. Every disc preset
+#: shares them; abc's presets carry none.
+DISC_WINDOW_PX = 4.0
+DISC_JERK_C = 0.25
+DISC_BALL_EXTRA_PX = 8.0
+DISC_PIXELWISE_CONNECTIVITY = 8
+DISC_BETA = 0.0
+_CORR_TRACKERS = (
+    "kalman-corr",
+    "kalman-rts-corr",
+    "hybrid-xk-us-corr",
+    "hybrid-xk-uks-corr",
+    "hybrid-xks-uks-corr",
+    "spline-corr",
+)
+_WINDOW = {"rule": "displacement", "px": DISC_WINDOW_PX}
+_DISC_SETTINGS = {
+    "detector": {
+        "*": {"dt_s": _WINDOW},
+        "kdtree": {"ball_extra_px": DISC_BALL_EXTRA_PX},
+        "pixelwise": {"connectivity": DISC_PIXELWISE_CONNECTIVITY},
+    },
+    "tracker": {
+        "*": {
+            "dt_s": _WINDOW,
+            "q_acceleration": {"rule": "circular_jerk", "c": DISC_JERK_C, "rate_param": "disc_rate_hz"},
+        },
+        **{name: {"beta": DISC_BETA} for name in _CORR_TRACKERS},
+    },
+}
 #: disc-val: rates between disc's, to choose settings on without touching disc (all test).
 _DISC_VAL_SWEEP = _disc_sweep((7.5, 15.0, 25.0))
 
@@ -133,6 +169,7 @@ PRESETS: dict[str, Preset] = {
             _DISC,
             split_shares=(0.0, 0.0, 1.0),  # an evaluation benchmark: every sequence is test
             sequence_overrides=_DISC_SWEEP,
+            settings=_DISC_SETTINGS,
         ),
         Preset(
             "disc-val",
@@ -142,6 +179,7 @@ PRESETS: dict[str, Preset] = {
             _DISC,
             split_shares=(0.0, 1.0, 0.0),
             sequence_overrides=_DISC_VAL_SWEEP,
+            settings=_DISC_SETTINGS,
         ),
         Preset(
             "disc-ci",
@@ -149,6 +187,7 @@ PRESETS: dict[str, Preset] = {
             1,
             {**_DISC, "disc_pattern": "PI1", "disc_rate_hz": 10.0, "duration_s": 0.1},
             split_shares=(0.0, 0.0, 1.0),
+            settings=_DISC_SETTINGS,
         ),
     )
 }

@@ -170,7 +170,9 @@ def test_a_given_table_replaces_the_presets_and_says_so(tiny_dataset, tmp_path, 
     assert json.loads(board["json"].read_text())["settings"] == cell["detector"]["settings"]["origin"]
     # A table that differs only in a tracker's entry leaves the detection's identity alone.
     with_tracker = {**given, "tracker": {"kalman": {"q_acceleration": 1e9}}}
-    again = plan_grid(tiny_dataset, tmp_path / "r", det, trk, split="all", n_sequences=1, settings=with_tracker)
+    again = plan_grid(
+        tiny_dataset, tmp_path / "r", det, trk, split="all", n_sequences=1, settings=with_tracker
+    )
     assert not again.detections and again.n_cached_detections == 1 and len(again.cells) == 1
     # An empty table runs the plugins' defaults, whatever the preset recommends.
     plan = plan_grid(tiny_dataset, tmp_path / "d", det, trk, split="all", n_sequences=1, settings={})
@@ -178,3 +180,26 @@ def test_a_given_table_replaces_the_presets_and_says_so(tiny_dataset, tmp_path, 
     (path,) = plan.cell_paths
     cell = read_json(path / "cell.json")
     assert cell["detector"]["params"]["dt_s"] == 0.002 and not cell["detector"].get("settings")
+
+
+def test_the_disc_presets_share_their_settings_and_abcs_carry_none():
+    # abc's leaderboards run at the plugins' own (STELLA's) defaults; every disc data set, val,
+    # test and CI alike, at the settings chosen on disc-val.
+    tables = {name: PRESETS.get(name).settings for name in PRESETS.names()}
+    assert all(not table for name, table in tables.items() if name.startswith("abc"))
+    disc = tables["disc"]
+    assert disc and tables["disc-val"] == disc and tables["disc-ci"] == disc
+    # On PI1 at 10 Hz (|U^| = r_max w = 261.5 px x 2 pi 10 Hz = 16 430 px/s) every sequence of the
+    # disc gets a window of DISC_WINDOW_PX at |U^| and the noise of its own rotation.
+    from stella_bench.generators.presets import DISC_JERK_C, DISC_WINDOW_PX
+
+    speed = 261.5 * 2 * math.pi * 10.0
+    attrs, params = {"peak_velocity_px_s": speed}, {"disc_rate_hz": 10.0}
+    for name in ("dbscan", "kdtree", "image", "pixelwise"):
+        assert sequence_values(disc, "detector", name, attrs, params)["dt_s"] == pytest.approx(
+            DISC_WINDOW_PX / speed
+        )
+    kalman = sequence_values(disc, "tracker", "kalman", attrs, params)
+    assert kalman["q_acceleration"] == pytest.approx(DISC_JERK_C * (2 * math.pi * 10.0) ** 3 * speed**2)
+    assert "beta" not in kalman  # the correction's beta goes to the -corr trackers only
+    assert "beta" in sequence_values(disc, "tracker", "kalman-rts-corr", attrs, params)
