@@ -44,6 +44,7 @@ def _scores(data: Path, results: Path, dt: float, q: float) -> pd.DataFrame:
         resolve_names("detector", DETECTORS, sets),
         resolve_names("tracker", ["kalman"], sets),
         split="all",
+        settings={},  # the plugins' defaults under its own values, not the disc's chosen settings
     )
     run_grid(plan, workers=1, progress=False)
     board = build_leaderboard(results, split="all", n_boot=10)
