@@ -101,8 +101,10 @@ def test_the_pixel_kernel_filters_as_the_array_expression_does():
         state = {"log": pixels.log.copy(), "y": pixels.y.copy()}
         y1, l1 = _dense_feed(state, 50.0 * k, 50.0 * (k + 1), idx, irradiance, cfg)
         pixels.feed(50.0 * k, 50.0 * (k + 1), idx, irradiance)
-        assert np.array_equal(pixels.y[idx], y1)
-        assert np.array_equal(pixels.log[idx], l1)
+        # The same formula to within an ulp or two: numpy's SIMD exp and log (AVX-512 where the
+        # CPU has it) and the compiled kernel's libm differ in the last bit on some CPUs.
+        np.testing.assert_allclose(pixels.y[idx], y1, rtol=1e-15, atol=0)
+        np.testing.assert_allclose(pixels.log[idx], l1, rtol=1e-15, atol=0)
     assert len(pixels.events()[0]) > 1000
 
 
