@@ -131,12 +131,17 @@ $(DISC_VAL)/manifest.json: | $(STAMP)
 disc-settings: $(DISC_VAL)/manifest.json
 	$(BIN)/python benchmarks/choose_disc_settings.py --data $(DISC_VAL) --out $(DISC_OUT)/settings
 
-# The disc leaderboard (leaderboards/disc/): dbscan, kdtree, image and pixelwise with every tracker
-# on all 24 disc sequences. The learned detectors are left out: trained on abc's speeds, and
-# recurrent alone would take hours here (README, "Reproducing Fig. 9").
+# The disc leaderboard (leaderboards/disc/): dbscan, kdtree, image and pixelwise with the Kalman
+# trackers and the hybrids on the Kalman positions, on all 24 disc sequences (PI1-PI4 x 2.5-49.5
+# Hz): stage sums 31 min (about 20 min on 2 cores); its detection cache takes 21 GB. Left out
+# (README, "Reproducing Fig. 9"): the trackers that fit splines to every event (spline,
+# hybrid-xk-us and their -corr twins: 22-64 s a cell on PI1 at 30-49.5 Hz, over 5 min on
+# kdtree's clusters at 49.5 Hz; PI3 and PI4 hold 3-8 times their events), and the learned
+# detectors, trained on abc.
+DISC_TRACKERS := kalman,kalman-corr,kalman-rts,kalman-rts-corr,hybrid-xk-uks,hybrid-xk-uks-corr,hybrid-xks-uks,hybrid-xks-uks-corr
 disc-leaderboard: $(DISC_DATA)/manifest.json
 	$(BIN)/stella-bench run $(DISC_DATA) --out $(DISC_OUT)/results --split test --workers 2 \
-		--detectors dbscan,kdtree,image,pixelwise --trackers all
+		--detectors dbscan,kdtree,image,pixelwise --trackers $(DISC_TRACKERS)
 	$(BIN)/stella-bench leaderboard $(DISC_OUT)/results --out leaderboards/disc --split test
 
 lint: $(STAMP)
