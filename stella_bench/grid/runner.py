@@ -187,6 +187,13 @@ def plan_grid(
         raise ValueError(
             f"nothing to run: no sequence of split {split!r} holds what the pipelines need ({needs})"
         )
+    # The settings table once for every sequence: the given one (checked here, at the boundary) or
+    # the preset's (`stella_bench.grid.settings`, imported here, where tests may replace it).
+    from .settings import check_settings, preset_settings
+
+    if settings is not None:
+        check_settings(settings, "settings")
+    table = preset_settings(dataset.manifest.preset) if settings is None else settings
     store = ResultsStore(out, dataset_dir, force=force)
     store.check_sequences(dataset, entries, verify=verify, progress=progress)
     ds = {"name": store.dataset_name, "manifest_sha256": store.manifest_sha256}
@@ -210,7 +217,7 @@ def plan_grid(
                     replace=force or cell_path.exists(),
                 )
             )
-        for det, det_trackers in _with_dataset_settings(dataset, entry, combos, settings):
+        for det, det_trackers in _with_dataset_settings(dataset, entry, combos, table, settings is not None):
             det_path = store.detection_path(entry.name, det)
             det_needed = False
             for trk in det_trackers:
@@ -253,17 +260,12 @@ def plan_grid(
     return plan
 
 
-def _with_dataset_settings(dataset, entry, combos, given=None):
-    """``combos`` with the data set's recommended settings for this sequence under each spec
-    (`stella_bench.grid.settings`), or with the ``given`` table instead; ``combos`` itself where
-    there are none."""
-    from .settings import check_settings, preset_settings, sequence_values, settings_text, with_settings
+def _with_dataset_settings(dataset, entry, combos, table, given):
+    """``combos`` with the settings ``table`` for this sequence under each spec
+    (`stella_bench.grid.settings`); ``combos`` itself where there are none. ``given``: the table
+    came from the caller, not from the data set's preset (the origin says which)."""
+    from .settings import sequence_values, settings_text, with_settings
 
-    if given is None:
-        table = preset_settings(dataset.manifest.preset)
-    else:
-        check_settings(given, "settings")
-        table = given
     if not table:
         return combos
     with dataset.open(entry.name) as seq:
@@ -276,7 +278,7 @@ def _with_dataset_settings(dataset, entry, combos, given=None):
             raise ValueError(f"{entry.name}: {exc}") from None
         # The origin is part of the spec's identity: a given table names only this plugin's own
         # entries, so that a candidate differing elsewhere (another plugin) reuses its results.
-        if given is None:
+        if not given:
             origin = f"preset {dataset.manifest.preset}"
         else:
             origin = f"given: {spec.kind} {spec.name}: {settings_text(table, spec.kind, spec.name)}"
