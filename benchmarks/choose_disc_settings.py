@@ -40,6 +40,7 @@ import subprocess
 from pathlib import Path
 
 import pandas as pd
+from stella_bench.generators.presets import disc_settings
 
 from stella_bench import open_dataset
 from stella_bench.grid.runner import plan_grid, resolve_names, run_grid
@@ -62,19 +63,8 @@ CONTINUATION = {
     "kdtree": ("ball_extra_px", 4.0, lambda args: [float(v) for v in args.ball.split(",")]),
     "pixelwise": ("connectivity", 4, lambda args: [int(v) for v in args.connectivity.split(",")]),
 }
-RATE_PARAM = "disc_rate_hz"
 ABC_C = 0.77  # the circular-jerk factor that gives abc's own default noise (4e8 px^2/s^5)
 CORR = "kalman-corr"
-
-
-def table(px: float, c: float, extra: dict | None = None) -> dict:
-    """A settings table: the window and the Kalman noise by rule, plus named plugins' values."""
-    window = {"rule": "displacement", "px": px}
-    noise = {"rule": "circular_jerk", "c": c, "rate_param": RATE_PARAM}
-    out = {"detector": {"*": {"dt_s": window}}, "tracker": {"*": {"dt_s": window, "q_acceleration": noise}}}
-    for (kind, plugin), values in (extra or {}).items():
-        out[kind].setdefault(plugin, {}).update(values)
-    return out
 
 
 def scores(
@@ -141,12 +131,12 @@ def main() -> None:
 
     rows = []
     for px in floats(args.px):
-        board = scores(args.data, folder(f"px{px:g}-c0.77"), table(px, ABC_C), ["kalman"])
+        board = scores(args.data, folder(f"px{px:g}-c0.77"), disc_settings(px, ABC_C), ["kalman"])
         rows.append(board.assign(px=px, c=ABC_C, points=points(board)))
     (px,), _ = best(rows, ["px"])
     for c in floats(args.c):
         results = reuse(folder(f"px{px:g}-c0.77"), folder(f"px{px:g}-c{c:g}"))
-        board = scores(args.data, results, table(px, c), ["kalman"])
+        board = scores(args.data, results, disc_settings(px, c), ["kalman"])
         rows.append(board.assign(px=px, c=c, points=points(board)))
     (px, c), sweep = best(rows, ["px", "c"])
     chosen = folder(f"px{px:g}-c{c:g}")
@@ -160,7 +150,7 @@ def main() -> None:
         for value in values(args):
             given = {("detector", det): {name: value}}
             results = reuse(chosen, folder(f"px{px:g}-c{c:g}-{det}-{name}{value:g}"))
-            board = scores(args.data, results, table(px, c, given), ["kalman"], [det])
+            board = scores(args.data, results, disc_settings(px, c, given), ["kalman"], [det])
             rows.append(board.assign(param=name, value=value))
     continued = pd.concat(rows, ignore_index=True)[["detector", "tracker", *SCORES, "param", "value"]]
     continued["n_off"] = (continued["n_tracks_over_n_gt"] - 1).abs()
@@ -171,13 +161,13 @@ def main() -> None:
             extra[("detector", det)] = {name: type(default)(value)}
     if extra:  # every detector's results at the chosen continuation
         chosen = reuse(chosen, folder(f"px{px:g}-c{c:g}-continued"))
-        scores(args.data, chosen, table(px, c, extra), ["kalman"])
+        scores(args.data, chosen, disc_settings(px, c, extra), ["kalman"])
 
     rows = []
     for beta in floats(args.beta):
         with_beta = {**extra, ("tracker", CORR): {"beta": beta}}
         results = reuse(chosen, folder(f"{chosen.name}-beta{beta:g}"))
-        rows.append(scores(args.data, results, table(px, c, with_beta), [CORR]).assign(beta=beta))
+        rows.append(scores(args.data, results, disc_settings(px, c, with_beta), [CORR]).assign(beta=beta))
     betas = pd.concat(rows, ignore_index=True)
     beta = float(betas.groupby("beta")["medae_xy"].median().idxmin())
 
@@ -189,7 +179,7 @@ def main() -> None:
     named = ", ".join(f"{det} {k} = {v:g}" for (_, det), d in extra.items() for k, v in d.items())
     named = named or "continuation: defaults"
     print(f"chosen on {args.data} (val): px = {px:g}, c = {c:g}, {named}, beta = {beta:g}")
-    print(json.dumps(table(px, c, {**extra, ("tracker", CORR): {"beta": beta}}), indent=1))
+    print(json.dumps(disc_settings(px, c, {**extra, ("tracker", CORR): {"beta": beta}}), indent=1))
 
 
 if __name__ == "__main__":

@@ -108,21 +108,33 @@ _CORR_TRACKERS = (
     "hybrid-xks-uks-corr",
     "spline-corr",
 )
-_WINDOW = {"rule": "displacement", "px": DISC_WINDOW_PX}
-_DISC_SETTINGS = {
-    "detector": {
-        "*": {"dt_s": _WINDOW},
-        "kdtree": {"ball_extra_px": DISC_BALL_EXTRA_PX},
-        "pixelwise": {"connectivity": DISC_PIXELWISE_CONNECTIVITY},
+
+
+def disc_settings(window_px: float, jerk_c: float, plugins: dict | None = None) -> dict[str, Any]:
+    """A disc settings table: every detector's and tracker's window of ``window_px`` px at |U^|
+    (``displacement``), every tracker's Kalman noise by the ``circular_jerk`` rule with
+    ``jerk_c``, and named plugins' own values, ``{(kind, plugin): {param: value}}``. The presets
+    carry one; `benchmarks/choose_disc_settings.py` builds its candidates with it."""
+    window = {"rule": "displacement", "px": window_px}
+    noise = {"rule": "circular_jerk", "c": jerk_c, "rate_param": "disc_rate_hz"}
+    table: dict[str, Any] = {
+        "detector": {"*": {"dt_s": window}},
+        "tracker": {"*": {"dt_s": window, "q_acceleration": noise}},
+    }
+    for (kind, plugin), values in (plugins or {}).items():
+        table[kind].setdefault(plugin, {}).update(values)
+    return table
+
+
+_DISC_SETTINGS = disc_settings(
+    DISC_WINDOW_PX,
+    DISC_JERK_C,
+    {
+        ("detector", "kdtree"): {"ball_extra_px": DISC_BALL_EXTRA_PX},
+        ("detector", "pixelwise"): {"connectivity": DISC_PIXELWISE_CONNECTIVITY},
+        **{("tracker", name): {"beta": DISC_BETA} for name in _CORR_TRACKERS},
     },
-    "tracker": {
-        "*": {
-            "dt_s": _WINDOW,
-            "q_acceleration": {"rule": "circular_jerk", "c": DISC_JERK_C, "rate_param": "disc_rate_hz"},
-        },
-        **{name: {"beta": DISC_BETA} for name in _CORR_TRACKERS},
-    },
-}
+)
 #: disc-val: rates between disc's, to choose settings on without touching disc (all test).
 _DISC_VAL_SWEEP = _disc_sweep((7.5, 15.0, 25.0))
 
