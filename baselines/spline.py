@@ -51,12 +51,10 @@ class SplineParams(TrackerParams):
         super().__post_init__()
         check_fields(self, positive=("events_noise_scale",))
 
-    def sigma_px(self, rows: pd.DataFrame) -> float:
-        """The noise (std, px) the spline assumes for a cluster's rows (of one kind), or for a track
-        table's samples (no ``kind``: points)."""
-        if "kind" not in rows or not (rows["kind"] == "events").any():
-            return self.noise_points_px
-        return self.events_noise_scale * self.noise_events_px
+    def sigma_px(self, events: bool) -> float:
+        """The noise (std, px) the spline assumes for a cluster of events (``events``) or of points
+        (a track table's samples, which have no ``kind``, count as points)."""
+        return self.events_noise_scale * self.noise_events_px if events else self.noise_points_px
 
 
 def window_centres(t: np.ndarray, dt_s: float) -> np.ndarray:
@@ -65,19 +63,17 @@ def window_centres(t: np.ndarray, dt_s: float) -> np.ndarray:
     return (np.arange(first, last + 1) + 0.5) * dt_s
 
 
-def _collapse(t: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distinct times, sorted, with the median of the values sharing each."""
+def _collapse(t: np.ndarray, *values: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Distinct times, sorted, with the median of each of ``values`` over the samples sharing each."""
     unique, group = np.unique(t, return_inverse=True)
     if len(unique) == len(t):
         order = np.argsort(t, kind="stable")
-        return t[order], z[order]
-    return unique, group_median(group, z, len(unique))
+        return (t[order], *(z[order] for z in values))
+    return (unique, *(group_median(group, z, len(unique)) for z in values))
 
 
-def fit_axis(t: np.ndarray, z: np.ndarray, sigma_px: float):
-    """The smoothing spline of z(t) for samples of noise ``sigma_px`` (callable, with
-    ``.derivative()``), or a straight line (numpy polynomial) for fewer than 4 distinct times."""
-    t, z = _collapse(np.asarray(t, float), np.asarray(z, float))
+def _fit_distinct(t: np.ndarray, z: np.ndarray, sigma_px: float):
+    """`fit_axis` on samples already collapsed to distinct, sorted times."""
     if len(t) < 4:
         return (
             np.polynomial.Polynomial.fit(t, z, min(1, len(t) - 1))
@@ -89,40 +85,49 @@ def fit_axis(t: np.ndarray, z: np.ndarray, sigma_px: float):
         return UnivariateSpline(t, z, w=np.full(len(t), 1.0 / sigma_px), k=3, s=len(t))
 
 
+def fit_axis(t: np.ndarray, z: np.ndarray, sigma_px: float):
+    """The smoothing spline of z(t) for samples of noise ``sigma_px`` (callable, with
+    ``.derivative()``), or a straight line (numpy polynomial) for fewer than 4 distinct times."""
+    return _fit_distinct(*_collapse(np.asarray(t, float), np.asarray(z, float)), sigma_px)
+
+
 def _derivative(fit):
     return fit.derivative() if hasattr(fit, "derivative") else fit.deriv()
 
 
 def spline_samples(t: np.ndarray, x: np.ndarray, y: np.ndarray, out_t: np.ndarray, sigma_px: float):
     """(x, y, u, v) at ``out_t`` from smoothing splines fitted to (t, x) and (t, y)."""
-    fx, fy = fit_axis(t, x, sigma_px), fit_axis(t, y, sigma_px)
+    t, x, y = _collapse(np.asarray(t, float), np.asarray(x, float), np.asarray(y, float))
+    fx, fy = _fit_distinct(t, x, sigma_px), _fit_distinct(t, y, sigma_px)
     return fx(out_t), fy(out_t), _derivative(fx)(out_t), _derivative(fy)(out_t)
 
 
-def samples_per_cluster(table: pd.DataFrame, dt_s: float, fit) -> pd.DataFrame:
-    """Apply ``fit(rows, out_t) -> (x, y, u, v)`` to every cluster (or track) of ``table`` (column
-    ``cluster_id`` or ``track_id``) at its window centres; returns a track table."""
-    key = "cluster_id" if "cluster_id" in table else "track_id"
-    parts = []
-    for cid, rows in table.groupby(key, sort=True):
-        out_t = window_centres(rows["t"].to_numpy(float), dt_s)
-        x, y, u, v = fit(rows, out_t)
-        parts.append(
-            pd.DataFrame(
-                {"track_id": np.full(len(out_t), cid, np.int64), "t": out_t, "x": x, "y": y, "u": u, "v": v}
-            )
-        )
-    return pd.concat(parts, ignore_index=True) if parts else empty_table(TRACK_COLUMNS)
-
-
 def spline_tracks(table: pd.DataFrame, p: SplineParams) -> pd.DataFrame:
-    """Smoothing-spline track samples of every cluster (or track) of ``table``, at window centres."""
+    """Smoothing-spline track samples of every cluster (or track) of ``table`` (column
+    ``cluster_id`` or ``track_id``) at its window centres, in the order of the ids.
 
-    def fit(rows: pd.DataFrame, out_t: np.ndarray):
-        columns = (rows[c].to_numpy(float) for c in ("t", "x", "y"))
-        return spline_samples(*columns, out_t, p.sigma_px(rows))
-
-    return samples_per_cluster(table, p.dt_s, fit)
+    The table is split into numpy slices once (a stable sort by id keeps each cluster's rows in
+    their order): pandas' groupby and a DataFrame per cluster cost more than FITPACK's fits."""
+    key = "cluster_id" if "cluster_id" in table else "track_id"
+    if len(table) == 0:
+        return empty_table(TRACK_COLUMNS)
+    ids = table[key].to_numpy()
+    order = np.argsort(ids, kind="stable")
+    ids = ids[order]
+    t, x, y = (table[c].to_numpy(float)[order] for c in ("t", "x", "y"))
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+    ends = np.r_[starts[1:], len(ids)]
+    if "kind" in table:  # a cluster with events among its rows is smoothed as events
+        has_events = np.logical_or.reduceat((table["kind"].to_numpy() == "events")[order], starts)
+    else:
+        has_events = np.zeros(len(starts), bool)
+    parts: list[tuple[np.ndarray, ...]] = []
+    for s, e, events in zip(starts, ends, has_events):
+        out_t = window_centres(t[s:e], p.dt_s)
+        samples = spline_samples(t[s:e], x[s:e], y[s:e], out_t, p.sigma_px(bool(events)))
+        parts.append((np.full(len(out_t), ids[s], np.int64), out_t, *samples))
+    columns = (np.concatenate(c) for c in zip(*parts))
+    return pd.DataFrame(dict(zip(("track_id", "t", "x", "y", "u", "v"), columns)))
 
 
 class SplineTracker(Tracker):
