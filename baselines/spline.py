@@ -122,12 +122,12 @@ def spline_tracks(table: pd.DataFrame, p: SplineParams) -> pd.DataFrame:
     else:
         has_events = np.zeros(len(starts), bool)
     parts: list[tuple[np.ndarray, ...]] = []
-    for s, e, events in zip(starts, ends, has_events):
+    for s, e, events in zip(starts, ends, has_events, strict=True):
         out_t = window_centres(t[s:e], p.dt_s)
         samples = spline_samples(t[s:e], x[s:e], y[s:e], out_t, p.sigma_px(bool(events)))
         parts.append((np.full(len(out_t), ids[s], np.int64), out_t, *samples))
-    columns = (np.concatenate(c) for c in zip(*parts))
-    return pd.DataFrame(dict(zip(("track_id", "t", "x", "y", "u", "v"), columns)))
+    columns = (np.concatenate(c) for c in zip(*parts, strict=True))
+    return pd.DataFrame(dict(zip(("track_id", "t", "x", "y", "u", "v"), columns, strict=True)))
 
 
 class SplineTracker(Tracker):
