@@ -10,8 +10,10 @@ window's own events (not the extension's) on a region's pixels belong to its clu
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import pandas as pd
 
@@ -19,8 +21,8 @@ from stella_bench.data.events import EventStream
 from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
 from .dbscan import SchemeParams
-from .pixel_grid import PixelGrid
-from .scheme import ClusterBook, prune, scheme_windows
+from .pixel_grid import EIGHT, FOUR, _components, _distinct, _values_at
+from .scheme import ClusterBook, prune
 
 __all__ = ["PixelwiseDetector", "PixelwiseParams"]
 
@@ -52,84 +54,157 @@ class PixelwiseDetector(Detector):
 
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
-        stream, steps = scheme_windows(events, p)
-        grid = PixelGrid(stream.width, stream.height)
-        extend = round(p.overlap * p.dt_s * 1e6)
-        book = ClusterBook()
-        # The previous window's region pixels, their clusters, and the clusters' centres.
-        owned_keys, owners, centre = np.empty(0, np.int64), np.empty(0, np.int64), {}
-        previous_window = -2
-        for k, t0, t1, window in steps:
-            extended = stream.window(t0 - extend, t1)
-            active = grid.distinct(grid.keys(extended.x, extended.y))
-            labels, n = grid.components(active, p.connectivity)
-            big = np.bincount(labels, minlength=n) >= p.min_pixels
-            pixels = active[big[labels]]
-            if previous_window != k - 1:
-                owned_keys, owners = np.empty(0, np.int64), np.empty(0, np.int64)
-            previous_window = k
-            if not len(pixels):
-                owned_keys, owners = np.empty(0, np.int64), np.empty(0, np.int64)
-                continue
-            region = labels[big[labels]]
-            before = grid.values_at(owned_keys, owners, pixels)
-            cluster = self._continued(region, before, pixels, stream.width, n, centre)
-            # Regions without overlap: one new cluster each (local ids below the global ones).
-            local_keys = np.where(cluster >= 0, cluster, -1 - region)
-            keys, local = np.unique(local_keys, return_inverse=True)
-            continues = np.where(keys >= 0, keys, -1)
-            px, py = grid.xy(pixels)
-            centres = np.column_stack(
-                [np.bincount(local, px) / np.bincount(local), np.bincount(local, py) / np.bincount(local)]
-            )
-            # This window's own events on the regions' pixels.
-            row_local = grid.values_at(pixels, local, grid.keys(window.x, window.y))
-            rows = row_local >= 0
-            book.add_window(
-                k,
-                row_local[rows],
-                centres,
-                continues,
-                window.t[rows],
-                window.x[rows].astype(float),
-                window.y[rows].astype(float),
-                np.ones(int(rows.sum())),
-            )
-            owned_keys, owners = pixels, book.last_ids[local]
-            centre = dict(zip(book.last_ids.tolist(), centres.tolist(), strict=True))
-        return prune(book.columns(), "events", p)
+        stream = events.on() if p.on_only else events
+        if len(stream) == 0:
+            return prune(ClusterBook().columns(), "events", p)
+        dt_us, extend_us = round(p.dt_s * 1e6), round(p.overlap * p.dt_s * 1e6)
+        # The windows [k dt, (k + 1) dt) of `scheme.windows`, each extended back by extend_us.
+        k = np.arange(int(stream.t[0]) // dt_us, int(stream.t[-1]) // dt_us + 1, dtype=np.int64)
+        start, end, extended = (
+            np.searchsorted(stream.t, edge) for edge in (k * dt_us, (k + 1) * dt_us, k * dt_us - extend_us)
+        )
+        dxs, dys = {4: FOUR, 8: EIGHT}[p.connectivity]
+        event, cluster, window = _pixelwise_rows(
+            np.asarray(stream.y, np.int64) * stream.width + np.asarray(stream.x, np.int64),
+            start,
+            end,
+            extended,
+            p.min_pixels,
+            dxs,
+            dys,
+            stream.width,
+            stream.height,
+        )
+        columns = (
+            cluster,
+            stream.t[event].astype(np.float64),
+            stream.x[event].astype(float),
+            stream.y[event].astype(float),
+            np.ones(len(event)),
+            k[window],
+        )
+        return prune(columns, "events", p)
 
-    @staticmethod
-    def _continued(region, before, pixels, width, n_labels, centre) -> np.ndarray:
-        """Per pixel of this window's regions, the previous cluster it continues, or -1.
 
-        A region continues the previous clusters whose active pixels it overlaps. When several
-        regions overlap one previous cluster (it split), the one overlapping most continues it.
-        A region overlapping several is split among them, pixel by pixel, by nearest centre."""
-        cluster = np.full(len(pixels), -1, np.int64)
-        overlap = before >= 0
-        if not overlap.any():
-            return cluster
-        # Distinct (region, previous cluster) pairs, packed in one int64 (unique over rows is slow).
-        packed, count = np.unique((region[overlap] << 32) | before[overlap], return_counts=True)
-        pairs = np.column_stack([packed >> 32, packed & 0xFFFFFFFF])
-        # Each previous cluster goes to its largest overlapping region only.
-        order = np.lexsort((-count, pairs[:, 1]))
-        first = np.ones(len(order), bool)
-        first[1:] = pairs[order[1:], 1] != pairs[order[:-1], 1]
-        pairs = pairs[order[first]]
-        regions_with, n_parents = np.unique(pairs[:, 0], return_counts=True)
-        parent_of = np.full(n_labels, -1, np.int64)
-        singles = np.isin(pairs[:, 0], regions_with[n_parents == 1])
-        parent_of[pairs[singles, 0]] = pairs[singles, 1]
-        cluster = parent_of[region]
-        for r in regions_with[n_parents > 1]:  # rare: particles meeting
-            parents = pairs[pairs[:, 0] == r, 1]
-            at = np.flatnonzero(region == r)
-            px, py = pixels[at] % width, pixels[at] // width
-            centres = np.array([centre[c] for c in parents])
-            nearest = np.argmin(
-                np.hypot(px[:, None] - centres[None, :, 0], py[:, None] - centres[None, :, 1]), axis=1
-            )
-            cluster[at] = parents[nearest]
+# The detector's window loop, compiled: per window it handles a few thousand pixels, and as numpy
+# calls (distinct pixels, regions, overlaps, unique ids, centres) it cost 2-3 ms a window, 2.5 s of
+# a full abc sequence; here the same steps, in the same order, give the same rows.
+
+
+@numba.njit(cache=True)
+def _pixelwise_rows(keys, start, end, extended, min_pixels, dxs, dys, width, height):
+    """The rows of every window: (event index, cluster id, window offset), in window order and,
+    within a window, in event order.
+
+    ``keys`` are the events' pixels (y * width + x), sorted by time; window w holds the events
+    start[w] .. end[w] - 1 and its extension those from extended[w]."""
+    index = np.full(width * height, -1, np.int64)
+    row_event = np.empty(len(keys), np.int64)
+    row_cluster = np.empty(len(keys), np.int64)
+    row_window = np.empty(len(keys), np.int64)
+    m, next_id = 0, 0
+    # The previous window's region pixels and their clusters, and its clusters' ids and centres.
+    owned, owners = np.empty(0, np.int64), np.empty(0, np.int64)
+    ids, cx, cy = np.empty(0, np.int64), np.empty(0), np.empty(0)
+    for w in range(len(start)):
+        active = _distinct(keys[extended[w] : end[w]], index)
+        labels, n = _components(active, np.ones(len(active), np.bool_), dxs, dys, width, height, index)
+        size = np.zeros(n, np.int64)
+        for i in range(len(active)):
+            size[labels[i]] += 1
+        big = np.zeros(len(active), np.bool_)
+        for i in range(len(active)):
+            big[i] = size[labels[i]] >= min_pixels
+        pixels, region = active[big], labels[big]
+        if len(pixels) == 0:
+            owned, owners = np.empty(0, np.int64), np.empty(0, np.int64)
+            continue
+        before = _values_at(owned, owners, pixels, -1, index)
+        cluster = _continued(region, before, pixels, width, n, ids, cx, cy)
+        # Regions without overlap start one new cluster each; the window's clusters in the order of
+        # np.unique over (continued id, or -1 - region): new ones first, by region descending.
+        local_keys = np.where(cluster >= 0, cluster, -1 - region)
+        unique = np.unique(local_keys)
+        local = np.searchsorted(unique, local_keys)
+        ids = np.empty(len(unique), np.int64)
+        for j in range(len(unique)):
+            if unique[j] >= 0:
+                ids[j] = unique[j]
+            else:
+                ids[j] = next_id
+                next_id += 1
+        sx, sy = np.zeros(len(unique)), np.zeros(len(unique))
+        count = np.zeros(len(unique), np.int64)
+        for i in range(len(pixels)):
+            sx[local[i]] += pixels[i] % width
+            sy[local[i]] += pixels[i] // width
+            count[local[i]] += 1
+        cx, cy = sx / count, sy / count
+        # This window's own events on the regions' pixels.
+        row_local = _values_at(pixels, local, keys[start[w] : end[w]], -1, index)
+        for e in range(len(row_local)):
+            if row_local[e] >= 0:
+                row_event[m], row_cluster[m], row_window[m] = start[w] + e, ids[row_local[e]], w
+                m += 1
+        owned, owners = pixels, ids[local]
+    return row_event[:m], row_cluster[:m], row_window[:m]
+
+
+@numba.njit(cache=True)
+def _continued(region, before, pixels, width, n_labels, ids, cx, cy):
+    """Per pixel of this window's regions, the previous cluster it continues, or -1.
+
+    A region continues the previous clusters whose active pixels it overlaps (``before``: each
+    pixel's previous cluster, or -1). When several regions overlap one previous cluster (it
+    split), the one overlapping most continues it (ties to the lower region). A region overlapping
+    several is split among them, pixel by pixel, by the nearest of their centres (``ids``, ``cx``,
+    ``cy``: the previous window's clusters; ties to the lower id)."""
+    cluster = np.full(len(pixels), -1, np.int64)
+    overlap = np.flatnonzero(before >= 0)
+    if len(overlap) == 0:
         return cluster
+    # Distinct (region, previous cluster) pairs and their pixel counts, from one sort of packed keys.
+    packed = np.sort((region[overlap] << 32) | before[overlap])
+    first = np.ones(len(packed), np.bool_)
+    first[1:] = packed[1:] != packed[:-1]
+    pairs = packed[first]
+    count = np.diff(np.append(np.flatnonzero(first), len(packed)))
+    pair_region, pair_parent = pairs >> 32, pairs & 0xFFFFFFFF
+    # Each previous cluster goes to its largest overlapping region: by parent, then count
+    # descending, then region (a stable sort of pairs already in region order).
+    order = np.argsort((pair_parent << 32) | (0x7FFFFFFF - count), kind="mergesort")
+    win_region = np.empty(len(order), np.int64)
+    win_parent = np.empty(len(order), np.int64)
+    n_parents = np.zeros(n_labels, np.int64)
+    n_win, last = 0, -1
+    for o in order:
+        if pair_parent[o] != last:
+            last = pair_parent[o]
+            win_region[n_win], win_parent[n_win] = pair_region[o], last
+            n_parents[pair_region[o]] += 1
+            n_win += 1
+    parent_of = np.full(n_labels, -1, np.int64)
+    for v in range(n_win):
+        if n_parents[win_region[v]] == 1:
+            parent_of[win_region[v]] = win_parent[v]
+    for i in range(len(pixels)):
+        cluster[i] = parent_of[region[i]]
+    for v in range(n_win):  # rare: particles meeting
+        r = win_region[v]
+        if n_parents[r] < 2 or parent_of[r] == -2:
+            continue
+        parent_of[r] = -2  # done
+        parents = win_parent[:n_win][win_region[:n_win] == r]
+        px, py = np.empty(len(parents)), np.empty(len(parents))
+        for j in range(len(parents)):
+            at = np.flatnonzero(ids == parents[j])[0]
+            px[j], py[j] = cx[at], cy[at]
+        for i in range(len(pixels)):
+            if region[i] == r:
+                best, nearest = np.inf, -1
+                for j in range(len(parents)):
+                    d = math.hypot(pixels[i] % width - px[j], pixels[i] // width - py[j])
+                    if d < best:
+                        best, nearest = d, j
+                cluster[i] = parents[nearest]
+    return cluster

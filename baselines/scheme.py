@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
+import numba
 import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
@@ -94,9 +95,46 @@ def prune(columns: tuple[np.ndarray, ...], kinds: str | np.ndarray, params) -> p
         codes = np.asarray(kinds, np.int8)[keep]
     # Rows by cluster, each cluster's in their order (windows come in time order, so its rows in
     # time): what every tracker sorts its input into, done once here rather than once per tracker
-    # (0.85 s a Kalman cell on a full abc sequence).
-    order = np.argsort(new_ids, kind="stable")
-    return ClusterBook.frame((new_ids[order], *(c[keep][order] for c in columns[1:])), codes[order])
+    # (0.85 s a Kalman cell on a full abc sequence). The ids are 0 .. m-1: a counting sort, where
+    # numpy's stable argsort of 4 M int64 took 0.6 s; one gather per column from the kept rows.
+    order = _stable_order(new_ids, int(new_ids.max()) + 1 if len(new_ids) else 0)
+    rows = np.flatnonzero(keep)[order]
+    return ClusterBook.frame((new_ids[order], *(c[rows] for c in columns[1:])), codes[order])
+
+
+@numba.njit(cache=True)
+def _stable_order(ids, n):
+    """The permutation that sorts ``ids`` (ints 0 .. n-1) stably: np.argsort(ids, kind='stable')."""
+    start = np.zeros(n + 1, np.int64)
+    for i in range(len(ids)):
+        start[ids[i] + 1] += 1
+    for c in range(n):
+        start[c + 1] += start[c]
+    order = np.empty(len(ids), np.int64)
+    for i in range(len(ids)):
+        order[start[ids[i]]] = i
+        start[ids[i]] += 1
+    return order
+
+
+@numba.njit(cache=True)
+def _distinct_windows(cluster, window, n):
+    """Per cluster 0 .. n-1, the number of distinct windows among its rows (``window`` >= 0)."""
+    count = np.zeros(n, np.int64)
+    if np.all(window[1:] >= window[:-1]):  # rows window by window (a ClusterBook's): one pass
+        last_window = np.full(n, -1, np.int64)
+        for i in range(len(cluster)):
+            if last_window[cluster[i]] != window[i]:
+                last_window[cluster[i]] = window[i]
+                count[cluster[i]] += 1
+        return count
+    seen_by = np.full(window.max() + 1 if len(window) else 0, -1, np.int64)  # the last cluster to see it
+    for i in _stable_order(cluster, n):  # cluster by cluster
+        c, w = cluster[i], window[i]
+        if seen_by[w] != c:
+            seen_by[w] = c
+            count[c] += 1
+    return count
 
 
 def match_nearest(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray]:
@@ -342,13 +380,9 @@ def surviving_clusters(
             break
         root = nxt
     merged = root[cid]
-    # Windows per merged cluster: distinct (cluster, window) pairs.
-    w = window - window.min()
-    span = int(w.max()) + 1
-    pair = merged * span + w
-    distinct = np.ones(len(pair), bool)  # rows come window by window: drop repeats of the row before
-    distinct[1:] = pair[1:] != pair[:-1]
-    n_windows = np.bincount(np.unique(pair[distinct]) // span, minlength=n)
+    # Windows per merged cluster: distinct (cluster, window) pairs (np.unique of the pairs took a
+    # quarter of this function's time).
+    n_windows = _distinct_windows(merged, np.asarray(window - window.min(), np.int64), n)
     keep_cluster = (n_windows >= min_windows) & (np.bincount(merged, minlength=n) >= min_events)
     keep = keep_cluster[merged]
     kept = merged[keep]

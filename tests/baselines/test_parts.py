@@ -333,3 +333,61 @@ def test_pixelwise_follows_a_one_event_per_pixel_diagonal_trail_only_through_cor
     assert sorted(clusters["x"].astype(int)) == list(range(n))  # every event, each once
     with pytest.raises(ValueError, match="connectivity must be 4 or 8; got 6"):
         pixelwise(connectivity=6)
+
+
+def _pixel_rows(*windows_of_pixels, dt_us=100, y=2):
+    """One ON event per listed pixel column (row ``y``), window w's pixels at times in
+    [w dt, (w + 1) dt), in the order given: an EventStream of 32 x 8 px."""
+    x, t = [], []
+    for w, columns in enumerate(windows_of_pixels):
+        x += list(columns)
+        t += [w * dt_us + i for i in range(len(columns))]
+    n = len(x)
+    return EventStream(x=np.array(x), y=np.full(n, y), t=np.array(t), p=np.ones(n, int), width=32, height=8)
+
+
+def _pixelwise_clusters(stream):
+    from stella_bench.grid.registry import DETECTORS
+
+    common = {"dt_s": 100e-6, "overlap": 0.0, "min_windows": 1, "min_events": 1}
+    return DETECTORS.get("pixelwise")(**common).run(stream)
+
+
+def test_pixelwise_splits_a_region_that_overlaps_two_clusters_by_the_nearest_previous_centre():
+    # Window 0: A on x 0..4 (centre 2), B on x 11..15 (centre 13). Window 1: one region x 0..15
+    # overlapping both: x <= 7 is nearer A's centre, x >= 8 nearer B's.
+    clusters = _pixelwise_clusters(_pixel_rows([*range(5), *range(11, 16)], range(16)))
+    assert clusters["cluster_id"].nunique() == 2
+    id_of = {(w, int(x)): c for w, x, c in clusters[["window", "x", "cluster_id"]].itertuples(index=False)}
+    a, b = id_of[(0, 0)], id_of[(0, 11)]
+    assert a != b
+    assert [id_of[(1, x)] for x in range(16)] == [a] * 8 + [b] * 8
+
+
+def test_pixelwise_continues_a_cluster_that_splits_in_its_largest_part():
+    # Window 0: one region x 0..14. Window 1: x 0..5 (6 px of overlap) and x 8..14 (7 px): the
+    # larger part continues the cluster, the other starts a new one.
+    clusters = _pixelwise_clusters(_pixel_rows(range(15), [*range(6), *range(8, 15)]))
+    id_of = {(w, int(x)): c for w, x, c in clusters[["window", "x", "cluster_id"]].itertuples(index=False)}
+    first = id_of[(0, 0)]
+    assert {id_of[(1, x)] for x in range(8, 15)} == {first}
+    assert len({id_of[(1, x)] for x in range(6)} - {first}) == 1
+
+
+def test_pruning_counts_a_clusters_distinct_windows_whatever_the_row_order():
+    # min_windows 3. Window by window: cluster 0 in windows 0, 1 (twice), 2 is kept, cluster 1 in
+    # 1 and 2 dropped. Points first, then events (a DetectionBook's order, windows repeating):
+    # cluster 0 in windows 0, 1 and again 0, 1 has two distinct windows and is dropped, cluster
+    # 1 in 0, 1, 2 kept.
+    from stella_bench.baselines.scheme import surviving_clusters
+
+    cases = (
+        (np.array([0, 0, 1, 0, 0, 1]), np.array([0, 1, 1, 1, 2, 2]), 0),
+        (np.array([0, 0, 1, 1, 1, 0, 0]), np.array([0, 1, 0, 1, 2, 0, 1]), 1),
+    )
+    for cluster, window, kept in cases:
+        x = 10.0 * cluster  # far apart: nothing to stitch
+        keep, ids = surviving_clusters(
+            cluster, window, x, x.copy(), stitch_px=1.0, min_windows=3, min_events=1
+        )
+        assert keep.tolist() == (cluster == kept).tolist() and ids.tolist() == [0] * int(keep.sum())
