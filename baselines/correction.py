@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import pandas as pd
 
@@ -60,33 +61,64 @@ def perpendicular_spread(tracks: pd.DataFrame, clusters: pd.DataFrame, dt_s: flo
     two events or no motion.
 
     The trackers report at window centres, so +-dt/2 is the sample's own window [k dt, (k+1) dt):
-    events and samples are paired by (cluster, window) in one vectorised join."""
+    events and samples are paired by (cluster, window) through one integer key, each event's
+    sample found by a binary search over the samples' sorted keys. The sums run in numba, event
+    by event (the vectorised join held eight arrays as long as the cluster table: 250 MB of a
+    full abc sequence's 4.5 M rows)."""
     out = np.full(len(tracks), np.nan)
-    rows = clusters[clusters["kind"] == "events"]
+    is_event = (clusters["kind"] == "events").to_numpy()
+    rows = clusters if is_event.all() else clusters[is_event]  # no copy of an all-events table
     if len(rows) == 0 or len(tracks) == 0:
         return out
     u, v = tracks["u"].to_numpy(float), tracks["v"].to_numpy(float)
     speed = np.hypot(u, v)
     sample_window = np.floor(tracks["t"].to_numpy() / dt_s + 1e-9).astype(np.int64)
-    event_window = np.floor(rows["t"].to_numpy() / dt_s + 1e-9).astype(np.int64)
-    lo = min(sample_window.min(), event_window.min())
-    span = max(sample_window.max(), event_window.max()) - lo + 1
-    # One integer key per (cluster, window): a hash lookup on int64, not on tuples.
+    t = rows["t"].to_numpy(float)
+    event_window = np.floor(np.array([t.min(), t.max()]) / dt_s + 1e-9).astype(np.int64)  # floor is monotone
+    lo = min(sample_window.min(), event_window[0])
+    span = max(sample_window.max(), event_window[1]) - lo + 1
     sample_key = tracks["track_id"].to_numpy(np.int64) * span + (sample_window - lo)
-    event_key = rows["cluster_id"].to_numpy(np.int64) * span + (event_window - lo)
-    sample_of = pd.Index(sample_key).get_indexer(event_key)  # -1: no sample in that window
-    has = sample_of >= 0
-    s = sample_of[has]
-    moving = speed[s] > 0
-    s = s[moving]
-    nx, ny = -v[s] / speed[s], u[s] / speed[s]
-    proj = rows["x"].to_numpy(float)[has][moving] * nx + rows["y"].to_numpy(float)[has][moving] * ny
-    n = np.bincount(s, minlength=len(tracks)).astype(float)
-    mean = np.divide(np.bincount(s, proj, len(tracks)), n, out=np.zeros(len(tracks)), where=n > 0)
-    sq = np.divide(np.bincount(s, proj * proj, len(tracks)), n, out=np.zeros(len(tracks)), where=n > 0)
+    by_key = np.argsort(sample_key, kind="stable")
+    n, total, squares = _spread_sums(
+        sample_key[by_key],
+        by_key,
+        rows["cluster_id"].to_numpy(np.int64),
+        t,
+        rows["x"].to_numpy(float),
+        rows["y"].to_numpy(float),
+        dt_s,
+        lo,
+        span,
+        u,
+        v,
+        speed,
+    )
+    mean = np.divide(total, n, out=np.zeros(len(tracks)), where=n > 0)
+    sq = np.divide(squares, n, out=np.zeros(len(tracks)), where=n > 0)
     enough = n >= 2
     out[enough] = np.sqrt(np.maximum(sq[enough] - mean[enough] ** 2, 0.0))
     return out
+
+
+@numba.njit(cache=True)
+def _spread_sums(sorted_keys, sample_of_key, cluster, t, x, y, dt_s, lo, span, u, v, speed):
+    """Per sample: the number of its window's events, and the sum and the sum of squares of their
+    positions along the sample's unit normal (-v, u) / |u|, summed in event order."""
+    n = np.zeros(len(u))
+    total = np.zeros(len(u))
+    squares = np.zeros(len(u))
+    for e in range(len(t)):
+        key = cluster[e] * span + (np.int64(np.floor(t[e] / dt_s + 1e-9)) - lo)
+        j = np.searchsorted(sorted_keys, key)
+        if j == len(sorted_keys) or sorted_keys[j] != key:
+            continue  # no sample in that window
+        s = sample_of_key[j]
+        if speed[s] > 0:
+            proj = x[e] * (-v[s] / speed[s]) + y[e] * (u[s] / speed[s])
+            n[s] += 1.0
+            total[s] += proj
+            squares[s] += proj * proj
+    return n, total, squares
 
 
 def correct_positions(tracks: pd.DataFrame, clusters: pd.DataFrame, dt_s: float, beta: float) -> pd.DataFrame:

@@ -166,25 +166,31 @@ def _smooth(t, z, r, start, stop, out_t, out_start, init, q, per_update, p0):  #
     (or the first one), propagated to the output time.
 
     Backward step: x_s[i] = x_f[i] + P_f[i] F^T P_p[i+1]^-1 (x_s[i+1] - x_p[i+1]), computed as
-    P_f[i] (F^T w) with w from one Cholesky solve, in scalars like the forward pass."""
+    P_f[i] (F^T w) with w from one Cholesky solve, in scalars like the forward pass.
+
+    The pass keeps 18 numbers per measurement, for one cluster at a time (row k of buffers
+    as long as the longest cluster): for every row at once they took 650 MB on a full abc
+    sequence's 4.5 M rows."""
     pos = np.empty(len(out_t))
     vel = np.empty(len(out_t))
-    n = len(t)
-    filt = np.empty((n, 3))  # filtered state at each measurement
+    n = 0
+    for c in range(len(start)):
+        n = max(n, stop[c] - start[c])
+    filt = np.empty((n, 3))  # filtered state at each of the cluster's measurements
     cov = np.empty((n, 6))  # its covariance (p00, p01, p02, p11, p12, p22)
     pred = np.empty((n, 3))  # predicted state before each measurement's update
     pcov = np.empty((n, 6))
     for c in range(len(start)):
-        a, b = start[c], stop[c]
+        a, m = start[c], stop[c] - start[c]  # row k of the buffers is measurement a + k
         s0, s1, s2 = init[c, 0], init[c, 1], 0.0
         p00, p01, p02, p11, p12, p22 = init[c, 2], init[c, 3], 0.0, init[c, 4], 0.0, p0
         t_last = t[a]
-        for i in range(a, b):
+        for k in range(m):
             s0, s1, s2, p00, p01, p02, p11, p12, p22 = _predict(
-                s0, s1, s2, p00, p01, p02, p11, p12, p22, t[i] - t_last, q, per_update
+                s0, s1, s2, p00, p01, p02, p11, p12, p22, t[a + k] - t_last, q, per_update
             )
-            pred[i, 0], pred[i, 1], pred[i, 2] = s0, s1, s2
-            pcov[i, 0], pcov[i, 1], pcov[i, 2], pcov[i, 3], pcov[i, 4], pcov[i, 5] = (
+            pred[k, 0], pred[k, 1], pred[k, 2] = s0, s1, s2
+            pcov[k, 0], pcov[k, 1], pcov[k, 2], pcov[k, 3], pcov[k, 4], pcov[k, 5] = (
                 p00,
                 p01,
                 p02,
@@ -193,42 +199,42 @@ def _smooth(t, z, r, start, stop, out_t, out_start, init, q, per_update, p0):  #
                 p22,
             )
             s0, s1, s2, p00, p01, p02, p11, p12, p22 = _update(
-                s0, s1, s2, p00, p01, p02, p11, p12, p22, z[i], r[i]
+                s0, s1, s2, p00, p01, p02, p11, p12, p22, z[a + k], r[a + k]
             )
-            filt[i, 0], filt[i, 1], filt[i, 2] = s0, s1, s2
-            cov[i, 0], cov[i, 1], cov[i, 2], cov[i, 3], cov[i, 4], cov[i, 5] = p00, p01, p02, p11, p12, p22
-            t_last = t[i]
-        # Backward pass, in place: filt[i] becomes the smoothed state.
-        for i in range(b - 2, a - 1, -1):
-            h = t[i + 1] - t[i]
+            filt[k, 0], filt[k, 1], filt[k, 2] = s0, s1, s2
+            cov[k, 0], cov[k, 1], cov[k, 2], cov[k, 3], cov[k, 4], cov[k, 5] = p00, p01, p02, p11, p12, p22
+            t_last = t[a + k]
+        # Backward pass, in place: filt[k] becomes the smoothed state.
+        for k in range(m - 2, -1, -1):
+            h = t[a + k + 1] - t[a + k]
             d0, d1, d2 = (
-                filt[i + 1, 0] - pred[i + 1, 0],
-                filt[i + 1, 1] - pred[i + 1, 1],
-                filt[i + 1, 2] - pred[i + 1, 2],
+                filt[k + 1, 0] - pred[k + 1, 0],
+                filt[k + 1, 1] - pred[k + 1, 1],
+                filt[k + 1, 2] - pred[k + 1, 2],
             )
             w0, w1, w2 = _solve_spd(
-                pcov[i + 1, 0],
-                pcov[i + 1, 1],
-                pcov[i + 1, 2],
-                pcov[i + 1, 3],
-                pcov[i + 1, 4],
-                pcov[i + 1, 5],
+                pcov[k + 1, 0],
+                pcov[k + 1, 1],
+                pcov[k + 1, 2],
+                pcov[k + 1, 3],
+                pcov[k + 1, 4],
+                pcov[k + 1, 5],
                 d0,
                 d1,
                 d2,
             )
             f0, f1, f2 = w0, h * w0 + w1, 0.5 * h * h * w0 + h * w1 + w2  # F^T w
-            c00, c01, c02, c11, c12, c22 = cov[i, 0], cov[i, 1], cov[i, 2], cov[i, 3], cov[i, 4], cov[i, 5]
-            filt[i, 0] += c00 * f0 + c01 * f1 + c02 * f2
-            filt[i, 1] += c01 * f0 + c11 * f1 + c12 * f2
-            filt[i, 2] += c02 * f0 + c12 * f1 + c22 * f2
-        i = a
+            c00, c01, c02, c11, c12, c22 = cov[k, 0], cov[k, 1], cov[k, 2], cov[k, 3], cov[k, 4], cov[k, 5]
+            filt[k, 0] += c00 * f0 + c01 * f1 + c02 * f2
+            filt[k, 1] += c01 * f0 + c11 * f1 + c12 * f2
+            filt[k, 2] += c02 * f0 + c12 * f1 + c22 * f2
+        k = 0
         for j in range(out_start[c], out_start[c + 1]):
-            while i + 1 < b and t[i + 1] <= out_t[j]:
-                i += 1
-            h = out_t[j] - t[i]
-            pos[j] = filt[i, 0] + filt[i, 1] * h + 0.5 * filt[i, 2] * h * h
-            vel[j] = filt[i, 1] + filt[i, 2] * h
+            while k + 1 < m and t[a + k + 1] <= out_t[j]:
+                k += 1
+            h = out_t[j] - t[a + k]
+            pos[j] = filt[k, 0] + filt[k, 1] * h + 0.5 * filt[k, 2] * h * h
+            vel[j] = filt[k, 1] + filt[k, 2] * h
     return pos, vel
 
 

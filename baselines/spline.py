@@ -112,13 +112,14 @@ def spline_tracks(table: pd.DataFrame, p: SplineParams) -> pd.DataFrame:
     if len(table) == 0:
         return empty_table(TRACK_COLUMNS)
     ids = table[key].to_numpy()
-    order = np.argsort(ids, kind="stable")
+    # The detectors and the Kalman trackers hand their rows sorted by id already: no sort then.
+    order = slice(None) if np.all(ids[1:] >= ids[:-1]) else np.argsort(ids, kind="stable")
     ids = ids[order]
     t, x, y = (table[c].to_numpy(float)[order] for c in ("t", "x", "y"))
     starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
     ends = np.r_[starts[1:], len(ids)]
     if "kind" in table:  # a cluster with events among its rows is smoothed as events
-        has_events = np.logical_or.reduceat((table["kind"].to_numpy() == "events")[order], starts)
+        has_events = np.logical_or.reduceat((table["kind"] == "events").to_numpy()[order], starts)
     else:
         has_events = np.zeros(len(starts), bool)
     parts: list[tuple[np.ndarray, ...]] = []
