@@ -9,7 +9,8 @@ Run on demand, on a generated full-size data set (its first test sequence by def
 Each run is a fresh ``python -m stella_bench run`` into its own empty results folder (nothing
 cached), so the time is the one a user's first run takes. ``--against-rev REV`` checks REV out into a
 temporary worktree (`_revision`) and alternates its runs with this tree's on the same sequence; it
-reports both sides' medians, the ratios, and whether every cell's metrics are identical.
+reports both sides' medians, the ratios, and whether every cell's metrics are identical; then
+each pair's detect + track time.
 """
 
 from __future__ import annotations
@@ -51,7 +52,20 @@ def run_once(python: str, args: argparse.Namespace, out: Path) -> dict:
         sums[stage] = sum(c["timing"][stage]["wall_s"] for c in cells)
         rss[stage] = max(c["timing"][stage]["peak_rss_mb"] for c in cells)
     metrics = {f"{c['detector_label']}+{c['tracker_label']}": c["metrics"] for c in cells}
-    return {"wall_s": wall, "stage_s": sums, "rss_mb": rss, "metrics": metrics, "n_cells": len(cells)}
+    # Per pair, detect + track (s): what one pipeline costs a user on this sequence.
+    pipeline = {
+        f"{c['detector_label']}+{c['tracker_label']}": c["timing"]["detection"]["wall_s"]
+        + c["timing"]["tracking"]["wall_s"]
+        for c in cells
+    }
+    return {
+        "wall_s": wall,
+        "stage_s": sums,
+        "rss_mb": rss,
+        "metrics": metrics,
+        "pipeline_s": pipeline,
+        "n_cells": len(cells),
+    }
 
 
 def report(label: str, runs: list[dict]) -> dict:
@@ -91,6 +105,10 @@ def main() -> None:
         )
         same = all(r["metrics"] == runs[ref][0]["metrics"] for r in runs["this"])
         print(f"this / {ref}: {ratios}; every cell's metrics identical: {same}")
+    print("detect + track per pair (s, median):")
+    for pair in sorted(runs["this"][0]["pipeline_s"]):
+        row = {name: statistics.median(r["pipeline_s"][pair] for r in side) for name, side in runs.items()}
+        print(f"  {pair:40s} " + "  ".join(f"{name} {v:6.2f}" for name, v in row.items()))
 
 
 if __name__ == "__main__":

@@ -88,10 +88,13 @@ def resample(table: pd.DataFrame, dt_s: float, *, visible_only: bool = False) ->
     """
     tid = table["track_id"].to_numpy(np.int64)
     t = table["t"].to_numpy(np.float64)
-    order = np.lexsort((t, tid))
+    # A generated ground truth comes sorted by (track, t): then no sort and no sorted copies (for a
+    # full abc table, 1.5 s and 340 MB); otherwise a stable sort, which leaves such a table as is.
+    order = slice(None) if _sorted_by_track_time(tid, t) else np.lexsort((t, tid))
     tid, t = tid[order], t[order]
     values = [table[c].to_numpy(np.float64)[order] for c in ("x", "y", "u", "v")]
-    track_ids, start, count = np.unique(tid, return_index=True, return_counts=True)
+    start = np.flatnonzero(np.r_[True, tid[1:] != tid[:-1]]) if len(tid) else np.empty(0, np.int64)
+    track_ids, count = tid[start], np.diff(np.r_[start, len(tid)])
     last = start + count - 1
     n_tracks = len(track_ids)
     if len(t) == 0:
@@ -126,3 +129,9 @@ def resample(table: pd.DataFrame, dt_s: float, *, visible_only: bool = False) ->
         nearest = np.where(w <= 0.5, i, j)
         samples = samples.select(visible[nearest])
     return samples
+
+
+def _sorted_by_track_time(tid: np.ndarray, t: np.ndarray) -> bool:
+    """Whether rows are sorted by track, then time (ties allowed): what a stable sort leaves as is."""
+    same = tid[1:] == tid[:-1]
+    return bool(np.all(tid[1:] >= tid[:-1]) and np.all(t[1:][same] >= t[:-1][same]))

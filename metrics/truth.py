@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from stella_bench._validation import check_positive
-from stella_bench.data.schema import validate_ground_truth
+from stella_bench.data.schema import SCORED_GROUND_TRUTH_COLUMNS, validate_ground_truth
 
 from .sampling import GridSamples, resample
 
@@ -43,10 +43,10 @@ class TruthOnGrid:
 
 
 def truth_on_grid(gt: pd.DataFrame, eval_dt_s: float = 1e-3) -> TruthOnGrid:
-    """Validate a ground-truth table (`GROUND_TRUTH_COLUMNS`) and resample its visible instants on
-    the grid of step ``eval_dt_s`` (s)."""
+    """Validate a ground-truth table's scored columns (`SCORED_GROUND_TRUTH_COLUMNS`: it may hold
+    only those) and resample its visible instants on the grid of step ``eval_dt_s`` (s)."""
     eval_dt_s = check_positive("eval_dt_s", eval_dt_s)
-    validate_ground_truth(gt)
+    validate_ground_truth(gt, SCORED_GROUND_TRUTH_COLUMNS)
     samples = resample(gt, eval_dt_s, visible_only=True)
     return TruthOnGrid(samples, _ring_of(gt, samples), eval_dt_s)
 

@@ -18,6 +18,7 @@ __all__ = [
     "CLUSTER_COLUMNS",
     "CLUSTER_KINDS",
     "GROUND_TRUTH_COLUMNS",
+    "SCORED_GROUND_TRUTH_COLUMNS",
     "SPLITS",
     "TRACK_COLUMNS",
     "Column",
@@ -61,6 +62,10 @@ GROUND_TRUTH_COLUMNS: tuple[Column, ...] = (
         "particle (event evidence; the spot's ability to fire at all is the extra column can_fire)",
     ),
 )
+
+#: The ground-truth columns scoring reads, those of them a table has (``ring`` is a disc's): 7 of a
+#: generated table's 12 columns, 60 % of its bytes. The runner reads only these.
+SCORED_GROUND_TRUTH_COLUMNS: tuple[str, ...] = ("track_id", "t", "x", "y", "u", "v", "visible", "ring")
 
 CLUSTER_KINDS: tuple[str, ...] = ("events", "points")
 
@@ -152,9 +157,15 @@ def validate_tracks(df: pd.DataFrame) -> pd.DataFrame:
     return _validate(df, TRACK_COLUMNS, "tracks")
 
 
-def validate_ground_truth(df: pd.DataFrame) -> pd.DataFrame:
-    """Check a ground-truth table against `GROUND_TRUTH_COLUMNS`; see `validate_tracks`."""
-    return _validate(df, GROUND_TRUTH_COLUMNS, "ground_truth")
+def validate_ground_truth(df: pd.DataFrame, columns: tuple[str, ...] | None = None) -> pd.DataFrame:
+    """Check a ground-truth table against `GROUND_TRUTH_COLUMNS` (or only the named ones, for a
+    table read with just those: scoring's `SCORED_GROUND_TRUTH_COLUMNS`); see `validate_tracks`."""
+    wanted = (
+        GROUND_TRUTH_COLUMNS
+        if columns is None
+        else tuple(c for c in GROUND_TRUTH_COLUMNS if c.name in columns)
+    )
+    return _validate(df, wanted, "ground_truth")
 
 
 def validate_clusters(df: pd.DataFrame) -> pd.DataFrame:

@@ -49,6 +49,7 @@ from stella_bench.data._hdf5 import (
     check_table_columns,
     create_file,
     read_table,
+    table_columns,
     write_column,
     write_table,
 )
@@ -393,6 +394,11 @@ class SequenceFile:
     @property
     def has_ground_truth(self) -> bool:
         return "ground_truth" in self._file
+
+    @property
+    def ground_truth_columns(self) -> list[str]:
+        """The names of the ground-truth table's columns ([] when the file has none)."""
+        return table_columns(self._file["ground_truth"]) if self.has_ground_truth else []
 
     def ground_truth(self, columns: list[str] | None = None) -> pd.DataFrame | None:
         """The ground-truth table (all columns, or the named ones), or None when the file has none."""

@@ -24,7 +24,7 @@ import numpy as np
 from stella_bench._version import __version__
 from stella_bench.data._npz import save_npz
 from stella_bench.data.dataset import open_dataset
-from stella_bench.data.schema import validate_clusters, validate_tracks
+from stella_bench.data.schema import SCORED_GROUND_TRUTH_COLUMNS, validate_clusters, validate_tracks
 from stella_bench.data.sequence import flat_params
 from stella_bench.errors import DataFileError, InvalidOutputError
 from stella_bench.grid.plugin_spec import PluginSpec
@@ -303,9 +303,12 @@ def _kept_sequence(task: TrackTask, record: dict[str, Any]) -> _KeptSequence:
 
 
 def _ground_truth_of(task: TrackTask):
-    """The ground-truth table of the cell's sequence (None where the file has none)."""
+    """The scored columns of the cell's sequence's ground truth (None where the file has none):
+    scoring reads no others (a full abc table's 12 columns are 580 MB, these 340 MB)."""
     with open_dataset(task.dataset_dir).open(task.sequence) as seq:
-        return seq.ground_truth()
+        if not seq.has_ground_truth:
+            return None
+        return seq.ground_truth([c for c in seq.ground_truth_columns if c in SCORED_GROUND_TRUTH_COLUMNS])
 
 
 def _forget_inputs() -> None:

@@ -122,6 +122,15 @@ def test_ground_truth_needs_its_own_columns():
         validate_ground_truth(tracks())
 
 
+def test_a_ground_truth_read_for_scoring_is_checked_on_its_scored_columns():
+    from stella_bench.data.schema import SCORED_GROUND_TRUTH_COLUMNS
+
+    scored = SCORED_GROUND_TRUTH_COLUMNS
+    validate_ground_truth(tracks().assign(visible=True), scored)  # no z, w, sigma_px, peak: fine
+    with pytest.raises(ValueError, match=r"ground_truth is missing column\(s\) \['visible'\]"):
+        validate_ground_truth(tracks(), scored)
+
+
 def test_ground_truth_visible_must_be_bool(ground_truth):
     ground_truth["visible"] = ground_truth["visible"].astype(np.int64)
     with pytest.raises(ValueError, match=r"ground_truth\.visible must have dtype bool"):
