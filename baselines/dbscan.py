@@ -83,8 +83,8 @@ class DbscanDetector(Detector):
 
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
-        _, steps = scheme_windows(events, p)
-        book, grid = ClusterBook(), PixelGrid(events.width, events.height)
+        stream, steps = scheme_windows(events, p)
+        book, grid = ClusterBook(len(stream)), PixelGrid(events.width, events.height)
         for k, _, _, window in steps:
             if len(window) < p.min_samples:
                 continue
@@ -106,4 +106,4 @@ class DbscanDetector(Detector):
                 window.y[rows].astype(float),
                 np.ones(int(rows.sum())),
             )
-        return prune(book.columns(), "events", p)
+        return prune(book.take_columns(), "events", p)

@@ -49,9 +49,9 @@ class ImageDetector(Detector):
 
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
-        _, steps = scheme_windows(events, p)
+        stream, steps = scheme_windows(events, p)
         grid = PixelGrid(events.width, events.height)
-        book = DetectionBook(p.match_px)
+        book = DetectionBook(p.match_px, len(stream))
         for k, t0, t1, window in steps:
             if len(window) == 0:
                 continue

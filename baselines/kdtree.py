@@ -50,8 +50,8 @@ class KdtreeDetector(Detector):
 
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
-        _, steps = scheme_windows(events, p)
-        book, grid = ClusterBook(), PixelGrid(events.width, events.height)
+        stream, steps = scheme_windows(events, p)
+        book, grid = ClusterBook(len(stream)), PixelGrid(events.width, events.height)
         radius = p.eps_px + p.ball_extra_px
         for k, _, _, window in steps:
             live_ids, live_pos = book.live(k)
@@ -95,4 +95,4 @@ class KdtreeDetector(Detector):
                 window.y[rows].astype(float),
                 np.ones(int(rows.sum())),
             )
-        return prune(book.columns(), "events", p)
+        return prune(book.take_columns(), "events", p)

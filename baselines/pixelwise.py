@@ -75,14 +75,15 @@ class PixelwiseDetector(Detector):
             stream.width,
             stream.height,
         )
-        columns = (
+        columns = [
             cluster,
             stream.t[event].astype(np.float64),
             stream.x[event].astype(float),
             stream.y[event].astype(float),
             np.ones(len(event)),
             k[window],
-        )
+        ]
+        del stream, event, cluster, window  # prune consumes the list: the rows are held once
         return prune(columns, "events", p)
 
 

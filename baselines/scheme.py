@@ -78,13 +78,15 @@ def prune(columns: tuple[np.ndarray, ...], kinds: str | np.ndarray, params) -> p
     and ``min_events`` applied to `ClusterBook.columns` arrays, and only the kept rows made into
     a DataFrame (building the full table first cost a detector a fifth of its time).
 
-    ``kinds``: one kind for every row, or each row's index into `CLUSTER_KINDS`."""
-    ids, _, x, y, _, window = columns
+    ``kinds``: one kind for every row, or each row's index into `CLUSTER_KINDS`. A list of
+    ``columns`` is consumed: each array is released once its kept rows are gathered, so that the
+    rows are not held twice over (`ClusterBook.take_columns` hands them over so).
+    """
     keep, new_ids = surviving_clusters(
-        ids,
-        window,
-        x,
-        y,
+        columns[0],
+        columns[5],
+        columns[2],
+        columns[3],
         stitch_px=params.stitch_px,
         min_windows=params.min_windows,
         min_events=params.min_events,
@@ -99,7 +101,16 @@ def prune(columns: tuple[np.ndarray, ...], kinds: str | np.ndarray, params) -> p
     # numpy's stable argsort of 4 M int64 took 0.6 s; one gather per column from the kept rows.
     order = _stable_order(new_ids, int(new_ids.max()) + 1 if len(new_ids) else 0)
     rows = np.flatnonzero(keep)[order]
-    return ClusterBook.frame((new_ids[order], *(c[rows] for c in columns[1:])), codes[order])
+    del keep
+    gathered = [new_ids[order], codes[order]]
+    del new_ids, order, codes
+    for i in range(1, 6):
+        gathered.append(columns[i][rows])
+        if isinstance(columns, list):
+            columns[i] = None
+    del rows
+    ids, kind_codes, *rest = gathered
+    return ClusterBook.frame((ids, *rest), kind_codes)
 
 
 @numba.njit(cache=True)
@@ -135,6 +146,15 @@ def _distinct_windows(cluster, window, n):
             seen_by[w] = c
             count[c] += 1
     return count
+
+
+def _joined(per_column: list[list[np.ndarray]]) -> list[np.ndarray]:
+    """np.concatenate of each column's parts, each column's parts released once it is joined."""
+    out = []
+    for i in range(len(per_column)):
+        out.append(np.concatenate(per_column[i]))
+        per_column[i] = None
+    return out
 
 
 def match_nearest(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray]:
@@ -195,6 +215,57 @@ def match_hungarian(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.nd
 _NO_PAIR = 1e6  # cost of a pair outside the gate: far above any sum of gated distances
 
 
+class RowStore:
+    """Rows of fixed columns, added window by window, held once.
+
+    With a ``capacity`` (an upper bound on the rows) they go into columns allocated once, whose
+    untouched pages cost no memory; without one, or past it, into per-window parts joined at the
+    end. Parts alone grew the heap by the rows' size (about 250 MB on a full abc sequence, a heap
+    that does not shrink) before the joined columns took as much again.
+    """
+
+    def __init__(self, dtypes: tuple, capacity: int | None = None) -> None:
+        self._dtypes = dtypes
+        self._columns = None if capacity is None else [np.empty(int(capacity), d) for d in dtypes]
+        self._n = 0
+        self._parts: list[tuple[np.ndarray, ...]] = []
+
+    def append(self, *arrays: np.ndarray) -> None:
+        """Add rows: one array per column, of equal lengths (cast to the column's dtype)."""
+        m = len(arrays[0])
+        if self._columns is not None and self._n + m <= len(self._columns[0]):
+            for column, values in zip(self._columns, arrays, strict=True):
+                column[self._n : self._n + m] = values
+            self._n += m
+            return
+        if self._columns is not None:  # past the capacity: go on in parts
+            self._parts.append(tuple(c[: self._n] for c in self._columns))
+            self._columns = None
+        self._parts.append(tuple(np.asarray(a, d) for a, d in zip(arrays, self._dtypes, strict=True)))
+
+    def columns(self) -> tuple[np.ndarray, ...]:
+        """The rows, one array per column, in the order added."""
+        if self._columns is not None:
+            return tuple(c[: self._n] for c in self._columns)
+        if not self._parts:
+            return tuple(np.empty(0, d) for d in self._dtypes)
+        return tuple(np.concatenate(c) for c in zip(*self._parts, strict=True))
+
+    def take(self) -> list[np.ndarray]:
+        """`columns` as a list, emptying the store (each column's parts released once joined)."""
+        if self._columns is not None or not self._parts:
+            out = list(self.columns())
+            self._columns = None
+            return out
+        per_column = [list(c) for c in zip(*self._parts, strict=True)]
+        self._parts = []
+        return _joined(per_column)
+
+
+#: A ClusterBook's columns: cluster id, t (us), x, y (px), weight, window.
+_BOOK_DTYPES = (np.int64, np.float64, np.float64, np.float64, np.float64, np.int64)
+
+
 class ClusterBook:
     """The global clusters, built window by window.
 
@@ -203,8 +274,10 @@ class ClusterBook:
     us, x, y, weight, window) and turned into the cluster table at the end.
     """
 
-    def __init__(self) -> None:
-        self._parts: list[tuple[np.ndarray, ...]] = []
+    def __init__(self, capacity: int | None = None) -> None:
+        """``capacity``: an upper bound on the number of rows, where the caller knows one (a
+        detector whose rows are some of its events: their number); see `RowStore`."""
+        self._rows = RowStore(_BOOK_DTYPES, capacity)
         self._next_id = 0
         self._live_ids = np.empty(0, np.int64)
         self._live_pos = np.empty((0, 2))
@@ -244,16 +317,7 @@ class ClusterBook:
         new = ids < 0
         ids[new] = self._next_id + np.arange(int(new.sum()))
         self._next_id += int(new.sum())
-        self._parts.append(
-            (
-                ids[label],
-                np.asarray(t_us, np.float64),
-                np.asarray(x, float),
-                np.asarray(y, float),
-                np.asarray(weight, float),
-                np.full(len(label), window, np.int64),
-            )
-        )
+        self._rows.append(ids[label], t_us, x, y, weight, np.full(len(label), window, np.int64))
         self._live_ids, self._live_pos, self._live_window = (
             ids,
             np.asarray(centres, float).reshape(-1, 2),
@@ -267,9 +331,12 @@ class ClusterBook:
 
     def columns(self) -> tuple[np.ndarray, ...]:
         """The rows as arrays (cluster id, t in us, x, y, weight, window), in the order added."""
-        if not self._parts:
-            return (np.empty(0, np.int64),) + (np.empty(0),) * 4 + (np.empty(0, np.int64),)
-        return tuple(np.concatenate(c) for c in zip(*self._parts, strict=True))
+        return self._rows.columns()
+
+    def take_columns(self) -> list[np.ndarray]:
+        """`columns` as a list, emptying the book (`RowStore.take`): a detector's last call,
+        handing the list to `prune`, which consumes it."""
+        return self._rows.take()
 
     def table(self, kind: str) -> pd.DataFrame:
         """The cluster table (t in s) with an extra ``window`` column, rows in the order added."""
@@ -337,7 +404,7 @@ def surviving_clusters(
         return np.zeros(0, bool), np.empty(0, np.int64)
     cluster_id = np.asarray(cluster_id)
     if cluster_id.dtype.kind in "iu" and cluster_id.min() >= 0 and cluster_id.max() < 4 * len(cluster_id):
-        cid = cluster_id.astype(np.int64)  # a detector's ids, 0 .. n-1: no sort needed
+        cid = np.asarray(cluster_id, np.int64)  # a detector's ids, 0 .. n-1: no sort needed
         n = int(cid.max()) + 1
     else:
         _, cid = np.unique(cluster_id, return_inverse=True)
@@ -400,10 +467,13 @@ class DetectionBook:
     ``match_px``, and the events under each (kind 'events', for the position correction); the
     image and learned detectors' shared bookkeeping."""
 
-    def __init__(self, match_px: float) -> None:
+    def __init__(self, match_px: float, capacity: int | None = None) -> None:
+        """``capacity``: an upper bound on the events under detections (the detector's events:
+        each lies under one detection at most); see `RowStore`."""
         self.match_px = match_px
         self._points = ClusterBook()
-        self._support: list[tuple[np.ndarray, ...]] = []
+        # The events under the detections: cluster id, t (us), x, y (px), window.
+        self._support = RowStore((np.int64, np.float64, np.float64, np.float64, np.int64), capacity)
 
     def add(self, window_index: int, t_us: float, centres: np.ndarray, under: np.ndarray, window) -> None:
         """Add one window's detections.
@@ -438,7 +508,11 @@ class DetectionBook:
         )
         kept = under >= 0
         self._support.append(
-            (self._points.last_ids[under[kept]], window.t[kept], window.x[kept], window.y[kept], window_index)
+            self._points.last_ids[under[kept]],
+            window.t[kept],
+            window.x[kept],
+            window.y[kept],
+            np.full(int(kept.sum()), window_index, np.int64),
         )
 
     def table(self, params, *, keep_events: bool = True) -> pd.DataFrame:
@@ -446,13 +520,14 @@ class DetectionBook:
         ``keep_events`` false, only the points are handed on (pruned as if the events were there):
         positions that need no correction for the ON-event lead give the correction nothing to
         measure, so the ``-corr`` trackers leave them as they are."""
-        parts = [self._points.columns()]
-        if self._support:
-            ids, t, x, y = (np.concatenate([s[i] for s in self._support]) for i in range(4))
-            win = np.concatenate([np.full(len(s[1]), s[4], np.int64) for s in self._support])
-            parts.append((ids, t.astype(float), x.astype(float), y.astype(float), np.zeros(len(ids)), win))
+        parts = [self._points.take_columns()]
+        ids, t, x, y, win = self._support.take()
+        if len(ids):
+            parts.append([ids, t, x, y, np.zeros(len(ids)), win])
+        del ids, t, x, y, win
         codes = np.array([CLUSTER_KINDS.index("points"), CLUSTER_KINDS.index("events")], np.int8)
         kinds = np.repeat(codes[: len(parts)], [len(part[0]) for part in parts])
-        columns = tuple(np.concatenate(c) for c in zip(*parts, strict=True))
-        table = prune(columns, kinds, params)
+        per_column = [list(c) for c in zip(*parts, strict=True)]
+        del parts
+        table = prune(_joined(per_column), kinds, params)
         return table if keep_events else table[table["kind"] == "points"].reset_index(drop=True)

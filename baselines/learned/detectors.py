@@ -152,7 +152,7 @@ class PointsDetector(Detector):
         p, spec = self.params, self._input()
         stream, steps = scheme_windows(events, p)
         dt_us = round(p.dt_s * 1e6)
-        book = DetectionBook(p.match_px)
+        book = DetectionBook(p.match_px, len(stream))
         with self._threads():
             state = self._start()
             for k, t0, t1, window in steps:

@@ -391,3 +391,18 @@ def test_pruning_counts_a_clusters_distinct_windows_whatever_the_row_order():
             cluster, window, x, x.copy(), stitch_px=1.0, min_windows=3, min_events=1
         )
         assert keep.tolist() == (cluster == kept).tolist() and ids.tolist() == [0] * int(keep.sum())
+
+
+def test_a_row_store_gives_the_same_rows_within_past_or_without_its_capacity():
+    from stella_bench.baselines.scheme import RowStore
+
+    windows = [(np.arange(n, dtype=np.int64), np.arange(n) * 0.5) for n in (3, 0, 4, 2)]
+    expected = (np.r_[0, 1, 2, 0, 1, 2, 3, 0, 1], np.r_[0, 0.5, 1, 0, 0.5, 1, 1.5, 0, 0.5])
+    for capacity in (None, 20, 9, 5):  # without, ample, exact, overrun in the third window
+        store = RowStore((np.int64, np.float64), capacity)
+        for a, b in windows:
+            store.append(a, b)
+        for got in (store.columns(), store.take()):
+            assert [c.tolist() for c in got] == [c.tolist() for c in expected]
+            assert [c.dtype for c in got] == [np.dtype(np.int64), np.dtype(np.float64)]
+        assert [len(c) for c in store.columns()] == [0, 0]  # taken: the store is empty
