@@ -8,14 +8,24 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import pandas as pd
 
 from stella_bench.data.events import EventStream
 from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
-from .pixel_grid import PixelGrid
-from .scheme import ClusterBook, group_median, match_nearest, prune, scheme_windows
+from .pixel_grid import PixelGrid, _dbscan, disc_offsets
+from .scheme import (
+    ClusterBook,
+    event_rows,
+    group_median,
+    match_nearest_compiled,
+    median_by_group,
+    pixel_keys,
+    prune,
+    window_bounds,
+)
 
 __all__ = ["DbscanDetector", "DbscanParams", "SchemeParams"]
 
@@ -83,27 +93,80 @@ class DbscanDetector(Detector):
 
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
-        stream, steps = scheme_windows(events, p)
-        book, grid = ClusterBook(len(stream)), PixelGrid(events.width, events.height)
-        for k, _, _, window in steps:
-            if len(window) < p.min_samples:
-                continue
-            labels, centres = local_clusters(grid, window.x, window.y, p.eps_px, p.min_samples)
-            if not len(centres):
-                continue
-            live_ids, live_pos = book.live(k)
-            continues = np.full(len(centres), -1, np.int64)
-            i_local, i_live = match_nearest(centres, live_pos, p.match_px)
-            continues[i_local] = live_ids[i_live]
-            rows = labels >= 0
-            book.add_window(
-                k,
-                labels[rows],
-                centres,
-                continues,
-                window.t[rows],
-                window.x[rows].astype(float),
-                window.y[rows].astype(float),
-                np.ones(int(rows.sum())),
-            )
-        return prune(book.take_columns(), "events", p)
+        stream = events.on() if p.on_only else events
+        if len(stream) == 0:
+            return prune(ClusterBook().columns(), "events", p)
+        k, start, end, _ = window_bounds(stream, p.dt_s)
+        dxs, dys = disc_offsets(p.eps_px)
+        rows = _dbscan_rows(
+            pixel_keys(stream),
+            stream.x,
+            stream.y,
+            start,
+            end,
+            dxs,
+            dys,
+            p.min_samples,
+            p.match_px,
+            stream.width,
+            stream.height,
+        )
+        columns = event_rows(stream, *rows, k)
+        del stream, rows  # prune consumes the list: the rows are held once
+        return prune(columns, "events", p)
+
+
+# The window loop, compiled: per window `local_clusters` and `scheme.match_nearest` as numpy and
+# scipy calls cost about 3 ms, 3 s of a full abc sequence; here the same steps in the same order.
+
+
+@numba.njit(cache=True)
+def _dbscan_rows(keys, x, y, start, end, dxs, dys, min_samples, match_px, width, height):
+    """The rows of every window: (event index, cluster id, window offset), in window order and,
+    within a window, in event order. ``keys`` are the events' pixels, sorted by time; window w
+    holds the events start[w] .. end[w] - 1."""
+    index = np.full(width * height, -1, np.int64)
+    row_event = np.empty(len(keys), np.int64)
+    row_cluster = np.empty(len(keys), np.int64)
+    row_window = np.empty(len(keys), np.int64)
+    m, next_id = 0, 0
+    live_ids, live_x, live_y, live_window = np.empty(0, np.int64), np.empty(0), np.empty(0), -2
+    for w in range(len(start)):
+        a, b = start[w], end[w]
+        if b - a < min_samples:
+            continue
+        # The window's distinct pixels (sorted), each event's pixel, and the events per pixel.
+        window_keys = keys[a:b]
+        order = np.argsort(window_keys)
+        pixels = np.empty(b - a, np.int64)
+        events_at = np.zeros(b - a)
+        pixel_of = np.empty(b - a, np.int64)
+        n_pixels = 0
+        for e in order:
+            if n_pixels == 0 or window_keys[e] != pixels[n_pixels - 1]:
+                pixels[n_pixels] = window_keys[e]
+                n_pixels += 1
+            pixel_of[e] = n_pixels - 1
+            events_at[n_pixels - 1] += 1.0
+        pixel_labels, n = _dbscan(
+            pixels[:n_pixels], events_at[:n_pixels], float(min_samples), dxs, dys, width, height, index
+        )
+        if n == 0:
+            continue
+        labels = pixel_labels[pixel_of]
+        cx, cy = median_by_group(labels, x[a:b], n), median_by_group(labels, y[a:b], n)
+        if live_window != w - 1:
+            live_ids, live_x, live_y = np.empty(0, np.int64), np.empty(0), np.empty(0)
+        ids = np.full(n, -1, np.int64)
+        i_local, i_live = match_nearest_compiled(cx, cy, live_x, live_y, match_px)
+        ids[i_local] = live_ids[i_live]
+        for c in range(n):  # the rest start new clusters, in local order
+            if ids[c] < 0:
+                ids[c] = next_id
+                next_id += 1
+        for e in range(b - a):
+            if labels[e] >= 0:
+                row_event[m], row_cluster[m], row_window[m] = a + e, ids[labels[e]], w
+                m += 1
+        live_ids, live_x, live_y, live_window = ids, cx, cy, w
+    return row_event[:m], row_cluster[:m], row_window[:m]

@@ -22,7 +22,7 @@ from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
 from .dbscan import SchemeParams
 from .pixel_grid import EIGHT, FOUR, _components, _distinct, _values_at
-from .scheme import ClusterBook, prune
+from .scheme import ClusterBook, event_rows, pixel_keys, prune, window_bounds
 
 __all__ = ["PixelwiseDetector", "PixelwiseParams"]
 
@@ -57,33 +57,13 @@ class PixelwiseDetector(Detector):
         stream = events.on() if p.on_only else events
         if len(stream) == 0:
             return prune(ClusterBook().columns(), "events", p)
-        dt_us, extend_us = round(p.dt_s * 1e6), round(p.overlap * p.dt_s * 1e6)
-        # The windows [k dt, (k + 1) dt) of `scheme.windows`, each extended back by extend_us.
-        k = np.arange(int(stream.t[0]) // dt_us, int(stream.t[-1]) // dt_us + 1, dtype=np.int64)
-        start, end, extended = (
-            np.searchsorted(stream.t, edge) for edge in (k * dt_us, (k + 1) * dt_us, k * dt_us - extend_us)
-        )
+        k, start, end, extended = window_bounds(stream, p.dt_s, round(p.overlap * p.dt_s * 1e6))
         dxs, dys = {4: FOUR, 8: EIGHT}[p.connectivity]
-        event, cluster, window = _pixelwise_rows(
-            np.asarray(stream.y, np.int64) * stream.width + np.asarray(stream.x, np.int64),
-            start,
-            end,
-            extended,
-            p.min_pixels,
-            dxs,
-            dys,
-            stream.width,
-            stream.height,
+        rows = _pixelwise_rows(
+            pixel_keys(stream), start, end, extended, p.min_pixels, dxs, dys, stream.width, stream.height
         )
-        columns = [
-            cluster,
-            stream.t[event].astype(np.float64),
-            stream.x[event].astype(float),
-            stream.y[event].astype(float),
-            np.ones(len(event)),
-            k[window],
-        ]
-        del stream, event, cluster, window  # prune consumes the list: the rows are held once
+        columns = event_rows(stream, *rows, k)
+        del stream, rows  # prune consumes the list: the rows are held once
         return prune(columns, "events", p)
 
 

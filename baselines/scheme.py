@@ -18,14 +18,18 @@ from stella_bench.data.schema import CLUSTER_KINDS
 __all__ = [
     "ClusterBook",
     "DetectionBook",
+    "RowStore",
+    "event_rows",
     "group_median",
     "match_hungarian",
     "match_nearest",
     "pairs_within",
+    "pixel_keys",
     "prune",
     "scheme_windows",
     "stitch_and_prune",
     "surviving_clusters",
+    "window_bounds",
     "windows",
 ]
 
@@ -71,6 +75,94 @@ def scheme_windows(
     windows of ``params.dt_s``."""
     stream = events.on() if params.on_only else events
     return stream, windows(stream, round(params.dt_s * 1e6))
+
+
+@numba.njit(cache=True)
+def median_by_group(group, values, n):
+    """`group_median` compiled, for non-negative integer ``values`` (pixel coordinates) and rows
+    of ``group`` -1 left out: the median of each group 0 .. n-1 (NaN for an empty one)."""
+    keys = np.empty(len(group), np.int64)
+    m = 0
+    for i in range(len(group)):
+        if group[i] >= 0:
+            keys[m] = (np.int64(group[i]) << 32) | np.int64(values[i])
+            m += 1
+    keys = np.sort(keys[:m])
+    out = np.full(n, np.nan)
+    start = 0
+    while start < m:
+        g = keys[start] >> 32
+        stop = start
+        while stop < m and keys[stop] >> 32 == g:
+            stop += 1
+        lo, hi = start + (stop - start - 1) // 2, start + (stop - start) // 2
+        out[g] = 0.5 * (float(keys[lo] & 0xFFFFFFFF) + float(keys[hi] & 0xFFFFFFFF))
+        start = stop
+    return out
+
+
+@numba.njit(cache=True)
+def match_nearest_compiled(ax, ay, bx, by, gate_px):
+    """`match_nearest` compiled, on coordinate arrays: points a (ax, ay) against b (bx, by), the
+    candidates found through b sorted by x (within the gate in x), the same pairs and order."""
+    if len(ax) == 0 or len(bx) == 0:
+        return np.empty(0, np.int64), np.empty(0, np.int64)
+    by_x = np.argsort(bx)
+    sorted_x = bx[by_x]
+    pair_a, pair_b, pair_d = [], [], []
+    for i in range(len(ax)):
+        lo = np.searchsorted(sorted_x, ax[i] - gate_px)
+        hi = np.searchsorted(sorted_x, ax[i] + gate_px, side="right")
+        for j in by_x[lo:hi]:
+            d = np.hypot(ax[i] - bx[j], ay[i] - by[j])
+            if d < gate_px:
+                pair_a.append(i)
+                pair_b.append(j)
+                pair_d.append(d)
+    ia, ib, d = np.array(pair_a, np.int64), np.array(pair_b, np.int64), np.array(pair_d, np.float64)
+    # Closest first, ties to the lower a, then b: stable sorts by b, a, then d (np.lexsort's order).
+    order = np.argsort(ib, kind="mergesort")
+    order = order[np.argsort(ia[order], kind="mergesort")]
+    order = order[np.argsort(d[order], kind="mergesort")]
+    used_a, used_b = np.zeros(len(ax), np.bool_), np.zeros(len(bx), np.bool_)
+    keep = np.zeros(len(order), np.bool_)
+    for o in order:
+        if not used_a[ia[o]] and not used_b[ib[o]]:
+            used_a[ia[o]] = used_b[ib[o]] = True
+            keep[o] = True
+    return ia[keep], ib[keep]
+
+
+def window_bounds(stream: EventStream, dt_s: float, extend_us: int = 0):
+    """The windows [k dt, (k + 1) dt) of `windows` as index ranges, for a compiled window loop:
+    (k, start, end, extended), each (W,), window w holding the events start[w] .. end[w] - 1 and,
+    extended back by ``extend_us``, those from extended[w]. The stream must not be empty."""
+    dt_us = round(dt_s * 1e6)
+    k = np.arange(int(stream.t[0]) // dt_us, int(stream.t[-1]) // dt_us + 1, dtype=np.int64)
+    start, end, extended = (
+        np.searchsorted(stream.t, edge) for edge in (k * dt_us, (k + 1) * dt_us, k * dt_us - extend_us)
+    )
+    return k, start, end, extended
+
+
+def event_rows(
+    stream: EventStream, event: np.ndarray, cluster: np.ndarray, window: np.ndarray, k: np.ndarray
+):
+    """`prune`'s columns (a list, for it to consume) for rows that are the stream's events
+    ``event`` in clusters ``cluster`` and window offsets ``window`` (into ``k``), weight 1."""
+    return [
+        cluster,
+        stream.t[event].astype(np.float64),
+        stream.x[event].astype(float),
+        stream.y[event].astype(float),
+        np.ones(len(event)),
+        k[window],
+    ]
+
+
+def pixel_keys(stream: EventStream) -> np.ndarray:
+    """Flat pixel keys y * width + x (int64) of the stream's events."""
+    return np.asarray(stream.y, np.int64) * stream.width + np.asarray(stream.x, np.int64)
 
 
 def prune(columns: tuple[np.ndarray, ...], kinds: str | np.ndarray, params) -> pd.DataFrame:
