@@ -406,3 +406,28 @@ def test_a_row_store_gives_the_same_rows_within_past_or_without_its_capacity():
             assert [c.tolist() for c in got] == [c.tolist() for c in expected]
             assert [c.dtype for c in got] == [np.dtype(np.int64), np.dtype(np.float64)]
         assert [len(c) for c in store.columns()] == [0, 0]  # taken: the store is empty
+
+
+def test_the_compiled_nearest_matching_pairs_as_the_numpy_one_does_ties_included():
+    from stella_bench.baselines.scheme import match_nearest, match_nearest_compiled
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        # Half-pixel positions: many equal distances, which go to the lower index of a, then b.
+        a = rng.integers(0, 40, (30, 2)) / 2.0
+        b = rng.integers(0, 40, (25, 2)) / 2.0
+        want = sorted(zip(*match_nearest(a, b, 3.0), strict=True))
+        got = sorted(zip(*match_nearest_compiled(a[:, 0], a[:, 1], b[:, 0], b[:, 1], 3.0), strict=True))
+        assert got == want and len(want) > 5
+    empty = match_nearest_compiled(np.empty(0), np.empty(0), b[:, 0], b[:, 1], 3.0)
+    assert [len(i) for i in empty] == [0, 0]
+
+
+def test_the_compiled_group_median_is_numpys_median_per_group():
+    from stella_bench.baselines.scheme import median_by_group
+
+    group = np.array([0, 2, 0, 0, -1, 2, 0, 2, 2])  # group 1 empty, the -1 row left out
+    values = np.array([4, 7, 1, 9, 100, 3, 6, 5, 8], np.uint16)
+    out = median_by_group(group, values, 3)
+    assert out[0] == np.median([4, 1, 9, 6]) == 5.0 and out[2] == np.median([7, 3, 5, 8]) == 6.0
+    assert np.isnan(out[1])
