@@ -15,11 +15,10 @@ import pandas as pd
 from stella_bench.data.events import EventStream
 from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
-from .pixel_grid import PixelGrid, _dbscan, disc_offsets
+from .pixel_grid import _dbscan, disc_offsets
 from .scheme import (
     ClusterBook,
     event_rows,
-    group_median,
     match_nearest_compiled,
     median_by_group,
     pixel_keys,
@@ -63,26 +62,6 @@ class DbscanParams(SchemeParams):
         check_fields(self, positive=("eps_px",), at_least_one=("min_samples",))
 
 
-def local_clusters(
-    grid: PixelGrid, x: np.ndarray, y: np.ndarray, eps_px: float, min_samples: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """DBSCAN labels (-1 noise, else 0 .. L-1) of events at integer pixels (x, y), (N,) each, and
-    the median (x, y) of each cluster's events, (L, 2) px."""
-    if len(x) == 0:
-        return np.empty(0, np.int64), np.empty((0, 2))
-    keys, pixel_of, events_at = np.unique(grid.keys(x, y), return_inverse=True, return_counts=True)
-    pixel_labels, n = grid.dbscan(keys, events_at, eps_px, min_samples)
-    labels = pixel_labels[pixel_of]
-    keep = labels >= 0
-    centres = np.column_stack(
-        [
-            group_median(labels[keep], np.asarray(x)[keep], n),
-            group_median(labels[keep], np.asarray(y)[keep], n),
-        ]
-    )
-    return labels, centres
-
-
 class DbscanDetector(Detector):
     """DBSCAN per window; each local cluster continues the nearest live cluster within match_px
     (closest pairs first, one-to-one) or starts a new one. Output kind 'events'."""
@@ -116,8 +95,32 @@ class DbscanDetector(Detector):
         return prune(columns, "events", p)
 
 
-# The window loop, compiled: per window `local_clusters` and `scheme.match_nearest` as numpy and
-# scipy calls cost about 3 ms, 3 s of a full abc sequence; here the same steps in the same order.
+# The window loop, compiled: per window, DBSCAN's labels and medians and `scheme.match_nearest` as
+# numpy and scipy calls cost about 3 ms, 3 s of a full abc sequence; here the same steps in the
+# same order.
+
+
+@numba.njit(cache=True)
+def window_dbscan(keys, x, y, dxs, dys, min_samples, width, height, index):
+    """DBSCAN of one window's events at pixels ``keys`` (`pixel_grid.PixelGrid.dbscan`): labels per
+    event (-1 noise, else 0 .. n-1), n, and the median x and y of each cluster's events."""
+    # The distinct pixels (sorted), each event's pixel, and the events per pixel.
+    order = np.argsort(keys)
+    pixels = np.empty(len(keys), np.int64)
+    events_at = np.zeros(len(keys))
+    pixel_of = np.empty(len(keys), np.int64)
+    n_pixels = 0
+    for e in order:
+        if n_pixels == 0 or keys[e] != pixels[n_pixels - 1]:
+            pixels[n_pixels] = keys[e]
+            n_pixels += 1
+        pixel_of[e] = n_pixels - 1
+        events_at[n_pixels - 1] += 1.0
+    pixel_labels, n = _dbscan(
+        pixels[:n_pixels], events_at[:n_pixels], float(min_samples), dxs, dys, width, height, index
+    )
+    labels = pixel_labels[pixel_of]
+    return labels, n, median_by_group(labels, x, n), median_by_group(labels, y, n)
 
 
 @numba.njit(cache=True)
@@ -135,26 +138,11 @@ def _dbscan_rows(keys, x, y, start, end, dxs, dys, min_samples, match_px, width,
         a, b = start[w], end[w]
         if b - a < min_samples:
             continue
-        # The window's distinct pixels (sorted), each event's pixel, and the events per pixel.
-        window_keys = keys[a:b]
-        order = np.argsort(window_keys)
-        pixels = np.empty(b - a, np.int64)
-        events_at = np.zeros(b - a)
-        pixel_of = np.empty(b - a, np.int64)
-        n_pixels = 0
-        for e in order:
-            if n_pixels == 0 or window_keys[e] != pixels[n_pixels - 1]:
-                pixels[n_pixels] = window_keys[e]
-                n_pixels += 1
-            pixel_of[e] = n_pixels - 1
-            events_at[n_pixels - 1] += 1.0
-        pixel_labels, n = _dbscan(
-            pixels[:n_pixels], events_at[:n_pixels], float(min_samples), dxs, dys, width, height, index
+        labels, n, cx, cy = window_dbscan(
+            keys[a:b], x[a:b], y[a:b], dxs, dys, min_samples, width, height, index
         )
         if n == 0:
             continue
-        labels = pixel_labels[pixel_of]
-        cx, cy = median_by_group(labels, x[a:b], n), median_by_group(labels, y[a:b], n)
         if live_window != w - 1:
             live_ids, live_x, live_y = np.empty(0, np.int64), np.empty(0), np.empty(0)
         ids = np.full(n, -1, np.int64)

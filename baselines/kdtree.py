@@ -9,15 +9,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import pandas as pd
 
 from stella_bench.data.events import EventStream
 from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
-from .dbscan import DbscanParams, local_clusters
-from .pixel_grid import PixelGrid
-from .scheme import ClusterBook, group_median, prune, scheme_windows
+from .dbscan import DbscanParams, window_dbscan
+from .pixel_grid import _claim, disc_offsets
+from .scheme import ClusterBook, event_rows, median_by_group, pixel_keys, prune, window_bounds
 
 __all__ = ["KdtreeDetector", "KdtreeParams"]
 
@@ -34,15 +35,6 @@ class KdtreeParams(DbscanParams):
         check_fields(self, non_negative=("ball_extra_px",), at_least_one=("min_ball_events",))
 
 
-def claim(grid: PixelGrid, x: np.ndarray, y: np.ndarray, centres: np.ndarray, radius_px: float) -> np.ndarray:
-    """For each event at integer pixel (x, y), the index of the nearest centre (L, 2) within
-    ``radius_px`` (inclusive; ties to the lower index), or -1."""
-    if len(x) == 0 or len(centres) == 0:
-        return np.full(len(x), -1, np.int64)
-    keys, pixel_of = np.unique(grid.keys(x, y), return_inverse=True)
-    return grid.claim(keys, centres, radius_px)[pixel_of]
-
-
 class KdtreeDetector(Detector):
     name = "kdtree"
     description = "live clusters continue with the events in a ball around them; the rest go to DBSCAN"
@@ -50,49 +42,91 @@ class KdtreeDetector(Detector):
 
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
-        stream, steps = scheme_windows(events, p)
-        book, grid = ClusterBook(len(stream)), PixelGrid(events.width, events.height)
-        radius = p.eps_px + p.ball_extra_px
-        for k, _, _, window in steps:
-            live_ids, live_pos = book.live(k)
-            owner = claim(grid, window.x, window.y, live_pos, radius)
-            counts = np.bincount(owner[owner >= 0], minlength=len(live_ids))
-            kept = np.flatnonzero(counts > p.min_ball_events)
-            owner = np.where(
-                np.isin(owner, kept), owner, -1
-            )  # a cluster too thin to continue frees its events
-            local = np.full(len(window), -1, np.int64)
-            local[owner >= 0] = np.searchsorted(kept, owner[owner >= 0])
-            mine = owner >= 0
-            rank = np.searchsorted(kept, owner[mine])
-            centres = [
-                np.column_stack(
-                    [
-                        group_median(rank, window.x[mine], len(kept)),
-                        group_median(rank, window.y[mine], len(kept)),
-                    ]
-                )
-            ]
-            continues = [live_ids[kept]]
-            rest = np.flatnonzero(owner < 0)
-            if len(rest) >= p.min_samples:
-                labels, new_centres = local_clusters(
-                    grid, window.x[rest], window.y[rest], p.eps_px, p.min_samples
-                )
-                local[rest[labels >= 0]] = len(kept) + labels[labels >= 0]
-                centres.append(new_centres)
-                continues.append(np.full(len(new_centres), -1, np.int64))
-            rows = local >= 0
-            if not rows.any():
-                continue
-            book.add_window(
-                k,
-                local[rows],
-                np.vstack(centres),
-                np.concatenate(continues),
-                window.t[rows],
-                window.x[rows].astype(float),
-                window.y[rows].astype(float),
-                np.ones(int(rows.sum())),
+        stream = events.on() if p.on_only else events
+        if len(stream) == 0:
+            return prune(ClusterBook().columns(), "events", p)
+        k, start, end, _ = window_bounds(stream, p.dt_s)
+        dxs, dys = disc_offsets(p.eps_px)
+        rows = _kdtree_rows(
+            pixel_keys(stream),
+            stream.x,
+            stream.y,
+            start,
+            end,
+            dxs,
+            dys,
+            p.min_samples,
+            float(p.eps_px + p.ball_extra_px),
+            p.min_ball_events,
+            stream.width,
+            stream.height,
+        )
+        columns = event_rows(stream, *rows, k)
+        del stream, rows  # prune consumes the list: the rows are held once
+        return prune(columns, "events", p)
+
+
+# The window loop, compiled as the DBSCAN detector's is: the balls, the claim and DBSCAN on the
+# rest, in the same steps and order as the numpy version it replaced.
+
+
+@numba.njit(cache=True)
+def _kdtree_rows(keys, x, y, start, end, dxs, dys, min_samples, radius, min_ball_events, width, height):
+    """The rows of every window: (event index, cluster id, window offset), in window order and,
+    within a window, in event order. ``keys`` are the events' pixels, sorted by time; window w
+    holds the events start[w] .. end[w] - 1."""
+    index = np.full(width * height, -1, np.int64)
+    row_event = np.empty(len(keys), np.int64)
+    row_cluster = np.empty(len(keys), np.int64)
+    row_window = np.empty(len(keys), np.int64)
+    m, next_id = 0, 0
+    live_ids, live_x, live_y, live_window = np.empty(0, np.int64), np.empty(0), np.empty(0), -2
+    for w in range(len(start)):
+        a, b = start[w], end[w]
+        if live_window != w - 1:
+            live_ids, live_x, live_y = np.empty(0, np.int64), np.empty(0), np.empty(0)
+        # Each event goes to the nearest live cluster whose ball holds it.
+        owner = np.full(b - a, -1, np.int64)
+        if b > a and len(live_ids) > 0:
+            pixels = np.unique(keys[a:b])
+            pixel_owner = _claim(pixels, live_x, live_y, radius, width, height, index)
+            owner = pixel_owner[np.searchsorted(pixels, keys[a:b])]
+        # A cluster with more than min_ball_events events continues; a thinner one frees them.
+        count = np.zeros(len(live_ids), np.int64)
+        for e in range(b - a):
+            if owner[e] >= 0:
+                count[owner[e]] += 1
+        rank = np.full(len(live_ids), -1, np.int64)
+        kept = np.flatnonzero(count > min_ball_events)
+        rank[kept] = np.arange(len(kept))
+        local = np.full(b - a, -1, np.int64)
+        for e in range(b - a):
+            if owner[e] >= 0:
+                local[e] = rank[owner[e]]
+        kx, ky = median_by_group(local, x[a:b], len(kept)), median_by_group(local, y[a:b], len(kept))
+        # The events left over: DBSCAN, its clusters new ones.
+        rest = np.flatnonzero(local < 0)
+        n_new, nx, ny = 0, np.empty(0), np.empty(0)
+        if len(rest) >= min_samples:
+            rest_keys = keys[a:b][rest]
+            labels, n_new, nx, ny = window_dbscan(
+                rest_keys, x[a:b][rest], y[a:b][rest], dxs, dys, min_samples, width, height, index
             )
-        return prune(book.take_columns(), "events", p)
+            for j in range(len(rest)):
+                if labels[j] >= 0:
+                    local[rest[j]] = len(kept) + labels[j]
+        if not np.any(local >= 0):
+            continue
+        ids = np.empty(len(kept) + n_new, np.int64)
+        ids[: len(kept)] = live_ids[kept]
+        for c in range(n_new):
+            ids[len(kept) + c] = next_id
+            next_id += 1
+        for e in range(b - a):
+            if local[e] >= 0:
+                row_event[m], row_cluster[m], row_window[m] = a + e, ids[local[e]], w
+                m += 1
+        live_ids = ids
+        live_x, live_y = np.concatenate((kx, nx)), np.concatenate((ky, ny))
+        live_window = w
+    return row_event[:m], row_cluster[:m], row_window[:m]

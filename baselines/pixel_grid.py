@@ -10,8 +10,8 @@ OpenCV's full-frame filter2D, threshold and connectedComponentsWithStats about 3
 the detectors at 0.25-0.4 M events/s against the 1 M events/s target. The kernels below compute
 the same quantities on the few thousand active pixels only. ``tests/baselines/test_pixel_grid.py``
 checks them against scikit-learn and OpenCV. Its kernels (`_components`, `_distinct`,
-`_values_at`, `_dbscan`) are also called from the pixelwise and DBSCAN detectors' compiled window
-loops.
+`_values_at`, `_dbscan`, `_claim`) are also called from the pixelwise, DBSCAN and KD-tree
+detectors' compiled window loops.
 """
 
 from __future__ import annotations
