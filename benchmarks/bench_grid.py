@@ -3,14 +3,14 @@ time, the sums of its stages and their peak RSS, optionally beside another revis
 
 Run on demand, on a generated full-size data set (its first test sequence by default):
 
-    python benchmarks/bench_grid.py DATASET [--detectors pixelwise] [--workers 1] [--repeat 1]
-        [--against-rev REV]
+    python benchmarks/bench_grid.py DATASET [--detectors pixelwise] [--trackers all] [--workers 1]
+        [--repeat 1] [--against-rev REV]
 
 Each run is a fresh ``python -m stella_bench run`` into its own empty results folder (nothing
 cached), so the time is the one a user's first run takes. ``--against-rev REV`` checks REV out into a
 temporary worktree (`_revision`) and alternates its runs with this tree's on the same sequence; it
 reports both sides' medians, the ratios, and whether every cell's metrics are identical; then
-each pair's detect + track time.
+each detector's detection time and each pair's detect + track time (medians).
 """
 
 from __future__ import annotations
@@ -39,7 +39,16 @@ def run_once(python: str, args: argparse.Namespace, out: Path) -> dict:
     """One grid run in a fresh process: wall time (s), per-stage sums (s) and peak RSS (MB), and
     each cell's metrics by its folder name."""
     command = [python, "-m", "stella_bench", "run", str(Path(args.dataset).resolve()), "--out", str(out)]
-    command += ["--split", args.split, "--sequences", "1", "--detectors", args.detectors]
+    command += [
+        "--split",
+        args.split,
+        "--sequences",
+        "1",
+        "--detectors",
+        args.detectors,
+        "--trackers",
+        args.trackers,
+    ]
     command += ["--workers", str(args.workers), "--pipelines", "none"]
     start = time.perf_counter()
     subprocess.run(command, check=True, capture_output=True, text=True, cwd=tempfile.gettempdir())
@@ -58,8 +67,10 @@ def run_once(python: str, args: argparse.Namespace, out: Path) -> dict:
         + c["timing"]["tracking"]["wall_s"]
         for c in cells
     }
+    by_detector = {c["detector_label"]: c["timing"]["detection"]["wall_s"] for c in cells}
     return {
         "wall_s": wall,
+        "detection_s": by_detector,
         "stage_s": sums,
         "rss_mb": rss,
         "metrics": metrics,
@@ -82,6 +93,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("dataset", help="a generated data set (full-size abc, say)")
     parser.add_argument("--detectors", default="pixelwise", help="as for `run` (default: pixelwise)")
+    parser.add_argument("--trackers", default="all", help="as for `run` (default: all)")
     parser.add_argument("--split", default="test", help="its first sequence is run (default: test)")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--repeat", type=int, default=1, help="runs per side (median)")
@@ -105,6 +117,12 @@ def main() -> None:
         )
         same = all(r["metrics"] == runs[ref][0]["metrics"] for r in runs["this"])
         print(f"this / {ref}: {ratios}; every cell's metrics identical: {same}")
+    print("detection per detector (s, median):")
+    for detector in sorted(runs["this"][0]["detection_s"]):
+        row = {
+            name: statistics.median(r["detection_s"][detector] for r in side) for name, side in runs.items()
+        }
+        print(f"  {detector:40s} " + "  ".join(f"{name} {v:6.2f}" for name, v in row.items()))
     print("detect + track per pair (s, median):")
     for pair in sorted(runs["this"][0]["pipeline_s"]):
         row = {name: statistics.median(r["pipeline_s"][pair] for r in side) for name, side in runs.items()}
