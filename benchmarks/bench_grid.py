@@ -10,7 +10,8 @@ Each run is a fresh ``python -m stella_bench run`` into its own empty results fo
 cached), so the time is the one a user's first run takes. ``--against-rev REV`` checks REV out into a
 temporary worktree (`_revision`) and alternates its runs with this tree's on the same sequence; it
 reports both sides' medians, the ratios, and whether every cell's metrics are identical; then
-each detector's detection time and each pair's detect + track time (medians).
+each detector's detection time and each pair's detect + track time (medians). This tree's side
+imports the working tree afresh in every run: leave it unchanged until the benchmark ends.
 """
 
 from __future__ import annotations
