@@ -165,14 +165,17 @@ def pixel_keys(stream: EventStream) -> np.ndarray:
     return np.asarray(stream.y, np.int64) * stream.width + np.asarray(stream.x, np.int64)
 
 
-def prune(columns: tuple[np.ndarray, ...], kinds: str | np.ndarray, params) -> pd.DataFrame:
+def prune(
+    columns: tuple[np.ndarray, ...], kinds: str | np.ndarray, params, *, only: str | None = None
+) -> pd.DataFrame:
     """The detector's cluster table: `surviving_clusters` with its ``stitch_px``, ``min_windows``
     and ``min_events`` applied to `ClusterBook.columns` arrays, and only the kept rows made into
     a DataFrame (building the full table first cost a detector a fifth of its time).
 
     ``kinds``: one kind for every row, or each row's index into `CLUSTER_KINDS`. A list of
     ``columns`` is consumed: each array is released once its kept rows are gathered, so that the
-    rows are not held twice over (`ClusterBook.take_columns` hands them over so).
+    rows are not held twice over (`ClusterBook.take_columns` hands them over so). With ``only``
+    a kind, the table holds that kind's rows alone; the others still count and place the clusters.
     """
     keep, new_ids = surviving_clusters(
         columns[0],
@@ -191,9 +194,14 @@ def prune(columns: tuple[np.ndarray, ...], kinds: str | np.ndarray, params) -> p
     # time): what every tracker sorts its input into, done once here rather than once per tracker
     # (0.85 s a Kalman cell on a full abc sequence). The ids are 0 .. m-1: a counting sort, where
     # numpy's stable argsort of 4 M int64 took 0.6 s; one gather per column from the kept rows.
-    order = _stable_order(new_ids, int(new_ids.max()) + 1 if len(new_ids) else 0)
-    rows = np.flatnonzero(keep)[order]
+    kept_rows = np.flatnonzero(keep)
     del keep
+    if only is not None:
+        wanted = codes == CLUSTER_KINDS.index(only)
+        kept_rows, new_ids, codes = kept_rows[wanted], new_ids[wanted], codes[wanted]
+    order = _stable_order(new_ids, int(new_ids.max()) + 1 if len(new_ids) else 0)
+    rows = kept_rows[order]
+    del kept_rows
     gathered = [new_ids[order], codes[order]]
     del new_ids, order, codes
     for i in range(1, 6):
@@ -621,5 +629,4 @@ class DetectionBook:
         kinds = np.repeat(codes[: len(parts)], [len(part[0]) for part in parts])
         per_column = [list(c) for c in zip(*parts, strict=True)]
         del parts
-        table = prune(_joined(per_column), kinds, params)
-        return table if keep_events else table[table["kind"] == "points"].reset_index(drop=True)
+        return prune(_joined(per_column), kinds, params, only=None if keep_events else "points")
