@@ -104,7 +104,8 @@ def median_by_group(group, values, n):
 @numba.njit(cache=True)
 def match_nearest_compiled(ax, ay, bx, by, gate_px):
     """`match_nearest` compiled, on coordinate arrays: points a (ax, ay) against b (bx, by), the
-    candidates found through b sorted by x (within the gate in x), the same pairs and order."""
+    candidates found through b sorted by x (within the gate in x). The same pairs, chosen in the
+    same order (closest first); returned in index order."""
     if len(ax) == 0 or len(bx) == 0:
         return np.empty(0, np.int64), np.empty(0, np.int64)
     by_x = np.argsort(bx)

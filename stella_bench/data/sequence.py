@@ -398,7 +398,12 @@ class SequenceFile:
     @property
     def ground_truth_columns(self) -> list[str]:
         """The names of the ground-truth table's columns ([] when the file has none)."""
-        return table_columns(self._file["ground_truth"]) if self.has_ground_truth else []
+        if not self.has_ground_truth:
+            return []
+        try:
+            return table_columns(self._file["ground_truth"])
+        except (OSError, KeyError) as exc:
+            raise DataFileError(self.path, f"cannot read /ground_truth: {exc}") from None
 
     def ground_truth(self, columns: list[str] | None = None) -> pd.DataFrame | None:
         """The ground-truth table (all columns, or the named ones), or None when the file has none."""
