@@ -128,7 +128,7 @@ def _dbscan_rows(keys, x, y, start, end, dxs, dys, min_samples, match_px, width,
     """The rows of every window: (event index, cluster id, window offset), in window order and,
     within a window, in event order. ``keys`` are the events' pixels, sorted by time; window w
     holds the events start[w] .. end[w] - 1."""
-    index = np.full(width * height, -1, np.int64)
+    index = np.full(width * height, -1, np.int32)
     row_event = np.empty(len(keys), np.int64)
     row_cluster = np.empty(len(keys), np.int64)
     row_window = np.empty(len(keys), np.int64)

@@ -307,7 +307,7 @@ class PixelGrid:
 
     def __init__(self, width: int, height: int) -> None:
         self.width, self.height = int(width), int(height)
-        self._index = np.full(self.width * self.height, -1, np.int64)
+        self._index = np.full(self.width * self.height, -1, np.int32)
         self._count = np.zeros(self.width * self.height, np.int32)
 
     def keys(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -79,7 +79,7 @@ def _pixelwise_rows(keys, start, end, extended, min_pixels, dxs, dys, width, hei
 
     ``keys`` are the events' pixels (y * width + x), sorted by time; window w holds the events
     start[w] .. end[w] - 1 and its extension those from extended[w]."""
-    index = np.full(width * height, -1, np.int64)
+    index = np.full(width * height, -1, np.int32)
     row_event = np.empty(len(keys), np.int64)
     row_cluster = np.empty(len(keys), np.int64)
     row_window = np.empty(len(keys), np.int64)
