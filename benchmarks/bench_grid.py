@@ -109,7 +109,8 @@ def main() -> None:
         for i in range(args.repeat):  # alternate, so that drift in the machine hits both
             for name, python in sides.items():
                 runs[name].append(run_once(python, args, Path(tmp) / f"{name}-{i}"))
-    print(f"{args.dataset}: detectors {args.detectors}, every tracker, {args.workers} worker(s)")
+    trackers = "every tracker" if args.trackers == "all" else f"trackers {args.trackers}"
+    print(f"{args.dataset}: detectors {args.detectors}, {trackers}, {args.workers} worker(s)")
     medians = {name: report(name, r) for name, r in runs.items()}
     if args.against_rev:
         ref = next(name for name in sides if name != "this")
