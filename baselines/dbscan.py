@@ -16,15 +16,7 @@ from stella_bench.data.events import EventStream
 from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
 from .pixel_grid import _dbscan, disc_offsets
-from .scheme import (
-    ClusterBook,
-    event_rows,
-    match_nearest_compiled,
-    median_by_group,
-    pixel_keys,
-    prune,
-    window_bounds,
-)
+from .scheme import compiled_detection, match_nearest_compiled, median_by_group, pixel_keys
 
 __all__ = ["DbscanDetector", "DbscanParams", "SchemeParams"]
 
@@ -72,27 +64,14 @@ class DbscanDetector(Detector):
 
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
-        stream = events.on() if p.on_only else events
-        if len(stream) == 0:
-            return prune(ClusterBook().columns(), "events", p)
-        k, start, end, _ = window_bounds(stream, p.dt_s)
         dxs, dys = disc_offsets(p.eps_px)
-        rows = _dbscan_rows(
-            pixel_keys(stream),
-            stream.x,
-            stream.y,
-            start,
-            end,
-            dxs,
-            dys,
-            p.min_samples,
-            p.match_px,
-            stream.width,
-            stream.height,
-        )
-        columns = event_rows(stream, *rows, k)
-        del stream, rows  # prune consumes the list: the rows are held once
-        return prune(columns, "events", p)
+
+        def window_rows(stream, start, end, _):
+            keys = pixel_keys(stream)
+            args = (dxs, dys, p.min_samples, p.match_px, stream.width, stream.height)
+            return _dbscan_rows(keys, stream.x, stream.y, start, end, *args)
+
+        return compiled_detection(events, p, window_rows)
 
 
 # The window loop, compiled: per window, DBSCAN's labels and medians and `scheme.match_nearest` as

@@ -18,7 +18,7 @@ from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
 from .dbscan import DbscanParams, window_dbscan
 from .pixel_grid import _claim, disc_offsets
-from .scheme import ClusterBook, event_rows, median_by_group, pixel_keys, prune, window_bounds
+from .scheme import compiled_detection, median_by_group, pixel_keys
 
 __all__ = ["KdtreeDetector", "KdtreeParams"]
 
@@ -42,28 +42,15 @@ class KdtreeDetector(Detector):
 
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
-        stream = events.on() if p.on_only else events
-        if len(stream) == 0:
-            return prune(ClusterBook().columns(), "events", p)
-        k, start, end, _ = window_bounds(stream, p.dt_s)
         dxs, dys = disc_offsets(p.eps_px)
-        rows = _kdtree_rows(
-            pixel_keys(stream),
-            stream.x,
-            stream.y,
-            start,
-            end,
-            dxs,
-            dys,
-            p.min_samples,
-            float(p.eps_px + p.ball_extra_px),
-            p.min_ball_events,
-            stream.width,
-            stream.height,
-        )
-        columns = event_rows(stream, *rows, k)
-        del stream, rows  # prune consumes the list: the rows are held once
-        return prune(columns, "events", p)
+        radius = float(p.eps_px + p.ball_extra_px)
+
+        def window_rows(stream, start, end, _):
+            keys = pixel_keys(stream)
+            args = (dxs, dys, p.min_samples, radius, p.min_ball_events, stream.width, stream.height)
+            return _kdtree_rows(keys, stream.x, stream.y, start, end, *args)
+
+        return compiled_detection(events, p, window_rows)
 
 
 # The window loop, compiled as the DBSCAN detector's is: the balls, the claim and DBSCAN on the

@@ -22,7 +22,7 @@ from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
 from .dbscan import SchemeParams
 from .pixel_grid import EIGHT, FOUR, _components, _distinct, _values_at
-from .scheme import ClusterBook, event_rows, pixel_keys, prune, window_bounds
+from .scheme import compiled_detection, pixel_keys
 
 __all__ = ["PixelwiseDetector", "PixelwiseParams"]
 
@@ -54,17 +54,15 @@ class PixelwiseDetector(Detector):
 
     def _detect(self, events: EventStream) -> pd.DataFrame:
         p = self.params
-        stream = events.on() if p.on_only else events
-        if len(stream) == 0:
-            return prune(ClusterBook().columns(), "events", p)
-        k, start, end, extended = window_bounds(stream, p.dt_s, round(p.overlap * p.dt_s * 1e6))
         dxs, dys = {4: FOUR, 8: EIGHT}[p.connectivity]
-        rows = _pixelwise_rows(
-            pixel_keys(stream), start, end, extended, p.min_pixels, dxs, dys, stream.width, stream.height
-        )
-        columns = event_rows(stream, *rows, k)
-        del stream, rows  # prune consumes the list: the rows are held once
-        return prune(columns, "events", p)
+
+        def window_rows(stream, start, end, extended):
+            keys = pixel_keys(stream)
+            return _pixelwise_rows(
+                keys, start, end, extended, p.min_pixels, dxs, dys, stream.width, stream.height
+            )
+
+        return compiled_detection(events, p, window_rows, round(p.overlap * p.dt_s * 1e6))
 
 
 # The detector's window loop, compiled: per window it handles a few thousand pixels, and as numpy

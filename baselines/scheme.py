@@ -19,6 +19,7 @@ __all__ = [
     "ClusterBook",
     "DetectionBook",
     "RowStore",
+    "compiled_detection",
     "event_rows",
     "group_median",
     "match_hungarian",
@@ -26,6 +27,7 @@ __all__ = [
     "pairs_within",
     "pixel_keys",
     "prune",
+    "scheme_stream",
     "scheme_windows",
     "stitch_and_prune",
     "surviving_clusters",
@@ -73,8 +75,29 @@ def scheme_windows(
 ) -> tuple[EventStream, Iterator[tuple[int, int, int, EventStream]]]:
     """The stream a detector works on (ON events only unless ``params.on_only`` is false) and its
     windows of ``params.dt_s``."""
-    stream = events.on() if params.on_only else events
+    stream = scheme_stream(events, params)
     return stream, windows(stream, round(params.dt_s * 1e6))
+
+
+def scheme_stream(events: EventStream, params) -> EventStream:
+    """The stream a detector works on: ON events only unless ``params.on_only`` is false."""
+    return events.on() if params.on_only else events
+
+
+def compiled_detection(events: EventStream, params, window_rows, extend_us: int = 0) -> pd.DataFrame:
+    """The cluster table of a detector whose window loop is compiled (pixelwise, dbscan, kdtree).
+
+    ``window_rows(stream, start, end, extended)`` runs the loop over the windows of
+    `window_bounds` (extended back by ``extend_us``) and returns the rows (event index, cluster
+    id, window offset), each row one of the stream's events of weight 1; they are pruned (`prune`)
+    into the table."""
+    stream = scheme_stream(events, params)
+    if len(stream) == 0:
+        return prune(ClusterBook().columns(), "events", params)
+    k, start, end, extended = window_bounds(stream, params.dt_s, extend_us)
+    columns = event_rows(stream, *window_rows(stream, start, end, extended), k)
+    del stream  # prune consumes the list: the rows are held once
+    return prune(columns, "events", params)
 
 
 @numba.njit(cache=True)
