@@ -33,7 +33,7 @@ from ..dbscan import SchemeParams
 from ..scheme import DetectionBook, scheme_windows
 from ._torch import require, torch_threads, unavailable_reason
 from .decode import decode_heatmap
-from .inputs import planes
+from .inputs import FoldedPlanes, planes
 
 __all__ = [
     "ENGINES",
@@ -145,6 +145,15 @@ class PointsDetector(Detector):
     def _start(self) -> Any:
         return None
 
+    def _input_maker(self, spec: dict[str, Any], dt_us: int, width: int, height: int):
+        """A function (window, t0_us) -> the network's input for that window: `inputs.planes`."""
+
+        def make(window: EventStream, t0_us: int) -> np.ndarray:
+            n_bins, representation = spec["n_bins"], spec["representation"]
+            return planes(window.x, window.y, window.t, t0_us, dt_us, n_bins, width, height, representation)
+
+        return make
+
     def _step(self, x: np.ndarray, state: Any, width: int, height: int) -> tuple[np.ndarray, Any]:
         raise NotImplementedError
 
@@ -155,21 +164,11 @@ class PointsDetector(Detector):
         book = DetectionBook(p.match_px, len(stream))
         with self._threads():
             state = self._start()
+            make_input = self._input_maker(spec, dt_us, stream.width, stream.height)
             for k, t0, t1, window in steps:
                 if len(window) == 0 and not self.stateful:
                     continue
-                x = planes(
-                    window.x,
-                    window.y,
-                    window.t,
-                    t0,
-                    dt_us,
-                    spec["n_bins"],
-                    stream.width,
-                    stream.height,
-                    spec["representation"],
-                )
-                found, state = self._step(x, state, stream.width, stream.height)
+                found, state = self._step(make_input(window, t0), state, stream.width, stream.height)
                 if len(found):
                     book.add(k, (t0 + t1) / 2, found[:, :2], support_of(window, found, p.support_px), window)
         return book.table(p, keep_events=not self.corrects_lead)
@@ -177,7 +176,9 @@ class PointsDetector(Detector):
 
 class _ShippedNetwork(PointsDetector):
     """A network of `networks` with weights from a model file (`model_file`), run by the
-    ``engine`` the parameters name: the torch module itself, or an onnxruntime session of it."""
+    ``engine`` the parameters name: the torch module itself, or an onnxruntime session of it.
+    Either runs the network on input folded into cells (`networks.FoldedNet`, fed by
+    `inputs.FoldedPlanes`)."""
 
     Params = ShippedParams
     #: Names of the network's inputs and outputs in its ONNX export (the state last, if any).
@@ -188,7 +189,7 @@ class _ShippedNetwork(PointsDetector):
         import torch
 
         from .model_file import read_model, shipped_model
-        from .networks import build_network
+        from .networks import FoldedNet, build_network
 
         model = read_model(self.params.model or shipped_model(self.name))
         if model.architecture.get("kind") != self.name:
@@ -198,19 +199,33 @@ class _ShippedNetwork(PointsDetector):
         net = build_network(model.architecture)
         net.load_state_dict({k: torch.from_numpy(v) for k, v in model.weights.items()})
         self._net = net.eval()
+        self._folded = FoldedNet(self._net).eval()
         self._model = model
         self._session = None
         if self.params.engine == "onnxruntime":
             from ._onnx import export_onnx, session
 
-            onnx = export_onnx(self._net, self._examples(), self.onnx_inputs, self.onnx_outputs)
+            onnx = export_onnx(self._folded, self._examples(), self.onnx_inputs, self.onnx_outputs)
             self._session = session(onnx, self.params.threads)
 
+    def _input_maker(self, spec: dict[str, Any], dt_us: int, width: int, height: int):
+        folded = FoldedPlanes(
+            dt_us,
+            spec["n_bins"],
+            width,
+            height,
+            self._net.stride,
+            spec["representation"],
+            self._net.log_input,
+        )
+        return lambda window, t0_us: folded.fill(window.x, window.y, window.t, t0_us)
+
     def _examples(self) -> list:
-        """Inputs to trace the export with: any small size (the export's height and width are free)."""
+        """Folded inputs to trace the export with: any small size (the export's height and width
+        are free)."""
         import torch
 
-        return [torch.zeros(1, self._model.input["n_bins"], 8, 8)]
+        return [torch.zeros(1, self._model.input["n_bins"] * self._net.stride**2, 4, 4)]
 
     def _forward(self, *inputs: np.ndarray) -> list[np.ndarray]:
         """One pass of the network on numpy inputs (each with its batch axis): its outputs."""
@@ -219,7 +234,7 @@ class _ShippedNetwork(PointsDetector):
         import torch
 
         with torch.inference_mode():
-            out = self._net(*(torch.from_numpy(x) for x in inputs))
+            out = self._folded(*(torch.from_numpy(x) for x in inputs))
         return [o.numpy() for o in (out if isinstance(out, tuple) else (out,))]
 
     def _input(self) -> dict[str, Any]:
@@ -285,7 +300,6 @@ class RecurrentDetector(_ShippedNetwork):
 
     def _step(self, x, state, width, height):
         if state is None:  # a sequence starts from a zero state (what RecurrentNet makes of an empty one)
-            cells = [-(-n // self._net.stride) for n in x.shape[1:]]
-            state = np.zeros((1, self._net.cell.hidden, *cells), np.float32)
+            state = np.zeros((1, self._net.cell.hidden, *x.shape[1:]), np.float32)
         out, state = self._forward(x[None], state)
         return self._decode(out, width, height), state

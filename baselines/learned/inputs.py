@@ -6,13 +6,15 @@ Both are ``n_bins`` planes over the window [t0, t0 + dt), each plane one bin of 
 - ``event_tensor``: RVT's representation, the event count per pixel and bin.
 
 Pure numpy (no torch): the same arrays feed the shipped networks, a TorchScript or an ONNX model.
+`FoldedPlanes` builds the shipped networks' own input, the same planes already folded into cells
+(`networks.FoldedNet`), touching only the entries a window's events fill.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["REPRESENTATIONS", "bin_us", "planes"]
+__all__ = ["REPRESENTATIONS", "FoldedPlanes", "bin_us", "planes"]
 
 REPRESENTATIONS = ("pseudo_frames", "event_tensor")
 
@@ -45,8 +47,7 @@ def planes(
         Event times in us; only those in [t0_us, t0_us + dt_us) count.
     representation : {'pseudo_frames', 'event_tensor'}
     """
-    if representation not in REPRESENTATIONS:
-        raise ValueError(f"representation must be one of {REPRESENTATIONS}; got {representation!r}")
+    _check_representation(representation)
     width_us = bin_us(dt_us, n_bins)
     t = np.asarray(t_us, np.int64) - t0_us
     x, y = np.asarray(x, np.int64), np.asarray(y, np.int64)
@@ -56,3 +57,60 @@ def planes(
     if representation == "pseudo_frames":
         return (counts > 0).astype(np.float32)
     return counts.astype(np.float32)
+
+
+class FoldedPlanes:
+    """`planes` folded into cells, as a network's ``PixelUnshuffle(stride)`` of them (zero-padded
+    on the bottom and right to whole cells) would give, and with ``log_input`` log(1 + value).
+
+    The array is [n_bins * stride**2, ceil(height / stride), ceil(width / stride)], float32;
+    channel ``(b * stride + i) * stride + j`` of cell (r, c) is pixel (x = stride c + j,
+    y = stride r + i) of bin b. One array serves every window: `fill` clears the entries the
+    previous window set and writes only those its events fill, instead of building (and, at
+    1280 x 720 px with 5 bins, transposing and taking the logarithm of) 4.6 M mostly empty values
+    per window.
+    """
+
+    def __init__(
+        self,
+        dt_us: int,
+        n_bins: int,
+        width: int,
+        height: int,
+        stride: int,
+        representation: str,
+        log_input: bool = False,
+    ) -> None:
+        _check_representation(representation)
+        if stride < 1:
+            raise ValueError(f"stride must be >= 1; got {stride!r}")
+        self.dt_us, self.bin_us, self.n_bins = dt_us, bin_us(dt_us, n_bins), n_bins
+        self.width, self.height, self.stride = width, height, stride
+        self.counts = representation == "event_tensor"
+        self.log_input = log_input
+        cells = (-(-height // stride), -(-width // stride))
+        self.array = np.zeros((n_bins * stride * stride, *cells), np.float32)
+        self._filled = np.empty(0, np.int64)
+
+    def fill(self, x: np.ndarray, y: np.ndarray, t_us: np.ndarray, t0_us: int) -> np.ndarray:
+        """The window [t0_us, t0_us + dt_us)'s folded planes (the shared array, overwritten by the
+        next call). Arguments as `planes`'."""
+        flat = self.array.reshape(-1)
+        flat[self._filled] = 0.0
+        s = self.stride
+        t = np.asarray(t_us, np.int64) - t0_us
+        x, y = np.asarray(x, np.int64), np.asarray(y, np.int64)
+        inside = (t >= 0) & (t < self.dt_us) & (x >= 0) & (x < self.width) & (y >= 0) & (y < self.height)
+        x, y, t = x[inside], y[inside], t[inside]
+        channel = ((t // self.bin_us) * s + y % s) * s + x % s
+        _, rows, cols = self.array.shape
+        cells, n = np.unique((channel * rows + y // s) * cols + x // s, return_counts=True)
+        value = n.astype(np.float32) if self.counts else np.ones(len(cells), np.float32)
+        flat[cells] = np.log1p(value) if self.log_input else value
+        self._filled = cells
+        return self.array
+
+
+def _check_representation(representation: str) -> None:
+    if representation not in REPRESENTATIONS:
+        raise ValueError(f"representation must be one of {REPRESENTATIONS}; got {representation!r}")

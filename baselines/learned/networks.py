@@ -1,14 +1,21 @@
 """The shipped networks (torch): small, fully convolutional, any sensor size.
 
-Both read ``n_bins`` input planes at full resolution (`inputs.planes`), fold each 2 x 2 block of
-pixels into channels (``stride`` 2; no resolution is thrown away, unlike a strided convolution or
-pooling) and predict three maps on that grid: a particle-centre score and the (dx, dy) offset of
-the particle from each cell's centre, in px (CenterNet's head). `HeatmapNet` sees one window;
+Both read ``n_bins`` input planes at full resolution (`inputs.planes`), fold each ``stride`` x
+``stride`` block of pixels into channels (no resolution is thrown away, unlike a strided
+convolution or pooling) and predict three maps on that grid: a particle-centre score and the
+(dx, dy) offset of the particle from each cell's centre, in px (CenterNet's head). The first
+convolution on the folded grid is ``stem`` x ``stem`` (3 in the first shipped networks, 1 since:
+on the 4 x 4 fold a 1 x 1 stem mixes a cell's 16 pixels per bin at a ninth of the cost, and the
+3 x 3 layers after it see the neighbours). `HeatmapNet` sees one window;
 `RecurrentNet` carries a convolutional GRU state from window to window (RVT's idea: the state
 remembers where particles were and how they moved).
 
 ``forward`` follows the exported-model contract (`exported`): score in 0..1, offsets in px.
-Training uses ``logits`` (the raw score) for a numerically stable loss.
+Training uses ``logits`` (the raw score) for a numerically stable loss. Inference of the shipped
+networks skips the fold (and the recurrent network's log(1 + n)): `folded` runs the rest on
+input the detector builds already folded (`inputs.folded_planes`), because at 1280 x 720 px
+onnxruntime spent more time transposing and taking logarithms of the mostly empty full-resolution
+planes than in the convolutions of a stride-4 network.
 
 Every import of torch in the project is in this package, inside functions or in modules only the
 learned detectors load.
@@ -20,7 +27,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["ConvGRUCell", "HeatmapNet", "RecurrentNet", "build_network"]
+__all__ = ["ConvGRUCell", "FoldedNet", "HeatmapNet", "RecurrentNet", "build_network"]
 
 
 def _pad_to(x: torch.Tensor, stride: int) -> torch.Tensor:
@@ -35,20 +42,24 @@ def _contract(out: torch.Tensor) -> torch.Tensor:
 
 
 class HeatmapNet(nn.Module):
-    """Stacked pseudo-frames [B, n_bins, H, W] -> [B, 3, ceil(H / 2), ceil(W / 2)].
+    """Stacked pseudo-frames [B, n_bins, H, W] -> [B, 3, ceil(H / s), ceil(W / s)], s = ``stride``.
 
-    Four 3 x 3 convolutions on the 2 x 2-folded grid (the third dilated): a receptive field of
-    +-5 cells (+-10 px), wider than a particle image smeared over one window at the abc flow's
+    The stem and three 3 x 3 convolutions on the folded grid (the second of them dilated): a
+    receptive field of +-5 cells with a 3 x 3 stem, +-4 with a 1 x 1 one (+-10 px at stride 2,
+    +-16 px at stride 4), wider than a particle image smeared over one window at the abc flow's
     speeds."""
 
-    def __init__(self, n_bins: int, channels: int = 16, stride: int = 2, log_input: bool = False) -> None:
+    def __init__(
+        self, n_bins: int, channels: int = 16, stride: int = 2, log_input: bool = False, stem: int = 3
+    ) -> None:
         super().__init__()
         self.stride = stride
         self.log_input = log_input
         c = channels
+        self.fold = nn.PixelUnshuffle(stride)
         self.body = nn.Sequential(
-            nn.PixelUnshuffle(stride),
-            nn.Conv2d(n_bins * stride * stride, c, 3, padding=1),
+            nn.Identity(),  # where the fold was: keeps the model files' weight names (body.1, ...)
+            _stem(n_bins * stride * stride, c, stem),
             nn.ReLU(),
             nn.Conv2d(c, c, 3, padding=1),
             nn.ReLU(),
@@ -62,10 +73,14 @@ class HeatmapNet(nn.Module):
 
     def logits(self, x: torch.Tensor) -> torch.Tensor:
         x = torch.log1p(x) if self.log_input else x
-        return self.body(_pad_to(x, self.stride))
+        return self.body(self.fold(_pad_to(x, self.stride)))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return _contract(self.logits(x))
+
+    def folded_logits(self, f: torch.Tensor) -> torch.Tensor:
+        """`logits` from input already folded (and, with ``log_input``, already log(1 + n))."""
+        return self.body(f)
 
 
 class ConvGRUCell(nn.Module):
@@ -89,13 +104,18 @@ class RecurrentNet(nn.Module):
 
     The counts enter as log(1 + n). An empty state (``torch.zeros(0)``) starts a sequence."""
 
-    def __init__(self, n_bins: int, channels: int = 16, hidden: int = 16, stride: int = 2) -> None:
+    log_input = True
+
+    def __init__(
+        self, n_bins: int, channels: int = 16, hidden: int = 16, stride: int = 2, stem: int = 3
+    ) -> None:
         super().__init__()
         self.stride = stride
         c = channels
+        self.fold = nn.PixelUnshuffle(stride)
         self.encoder = nn.Sequential(
-            nn.PixelUnshuffle(stride),
-            nn.Conv2d(n_bins * stride * stride, c, 3, padding=1),
+            nn.Identity(),  # where the fold was: keeps the model files' weight names (encoder.1, ...)
+            _stem(n_bins * stride * stride, c, stem),
             nn.ReLU(),
             nn.Conv2d(c, c, 3, padding=1),
             nn.ReLU(),
@@ -105,7 +125,11 @@ class RecurrentNet(nn.Module):
         _sparse_prior(self.head[-1])
 
     def logits(self, x: torch.Tensor, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        f = self.encoder(_pad_to(torch.log1p(x), self.stride))
+        return self.folded_logits(self.fold(_pad_to(torch.log1p(x), self.stride)), h)
+
+    def folded_logits(self, f: torch.Tensor, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """`logits` from input already folded and log(1 + n)."""
+        f = self.encoder(f)
         if h.numel() == 0:
             h = torch.zeros(f.shape[0], self.cell.hidden, f.shape[2], f.shape[3], dtype=f.dtype)
         h = self.cell(f, h)
@@ -114,6 +138,27 @@ class RecurrentNet(nn.Module):
     def forward(self, x: torch.Tensor, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         out, h = self.logits(x, h)
         return _contract(out), h
+
+
+class FoldedNet(nn.Module):
+    """A shipped network's ``forward`` on folded input (the fold and any log(1 + n) done by the
+    caller, `inputs.folded_planes`): what the detectors export and run."""
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, f: torch.Tensor, *state: torch.Tensor):
+        out = self.net.folded_logits(f, *state)
+        if isinstance(out, tuple):
+            return _contract(out[0]), out[1]
+        return _contract(out)
+
+
+def _stem(n_in: int, n_out: int, kernel: int) -> nn.Conv2d:
+    if kernel not in (1, 3):
+        raise ValueError(f"stem must be 1 or 3; got {kernel!r}")
+    return nn.Conv2d(n_in, n_out, kernel, padding=kernel // 2)
 
 
 def _sparse_prior(head: nn.Conv2d) -> None:

@@ -59,13 +59,14 @@ class Recipe:
     offset_weight: float = param(1.0, "", "weight of the offsets' L1 loss")
     seed: int = param(0, "", "seed of the weights and of the samples")
     threads: int = param(1, "threads", "torch threads (the weights depend on the count)")
+    stride: int = param(2, "px", "side of the pixel blocks folded into one output cell")
+    stem: int = param(3, "px", "kernel side of the first convolution on the folded grid (1 or 3)")
 
     #: The network this recipe trains, and the input it reads.
     kind = "heatmap"
     representation = "pseudo_frames"
     clip_windows = 1  # windows per sample
     warmup_windows = 0  # of which the first ones are not scored (the state warms up)
-    stride = 2
 
     def __post_init__(self) -> None:
         check_fields(
@@ -74,7 +75,9 @@ class Recipe:
             non_negative=("patience", "max_sequences", "offset_weight"),
             at_least_one=("n_bins", "channels", "epochs", "steps_per_epoch", "batch", "clips_per_sequence"),
         )
-        check_fields(self, at_least_one=("val_clips", "threads"))
+        check_fields(self, at_least_one=("val_clips", "threads", "stride"))
+        if self.stem not in (1, 3):
+            raise ValueError(f"stem must be 1 or 3; got {self.stem!r}")
         if self.crop_px < 8 or self.crop_px % self.stride:
             raise ValueError(f"crop_px must be >= 8 and a multiple of {self.stride}; got {self.crop_px!r}")
         if round(self.dt_s * 1e6) % self.n_bins:
@@ -83,7 +86,13 @@ class Recipe:
             )
 
     def architecture(self) -> dict[str, Any]:
-        return {"kind": self.kind, "n_bins": self.n_bins, "channels": self.channels, "stride": self.stride}
+        return {
+            "kind": self.kind,
+            "n_bins": self.n_bins,
+            "channels": self.channels,
+            "stride": self.stride,
+            "stem": self.stem,
+        }
 
     def input(self) -> dict[str, Any]:
         return {
@@ -390,7 +399,6 @@ def train(
             **dataclasses.asdict(recipe),
             "clip_windows": recipe.clip_windows,
             "warmup_windows": recipe.warmup_windows,
-            "stride": recipe.stride,
         },
         "dataset": {**identity["dataset"], "train": train_names, "val": val_names},
         "history": meta["history"],
