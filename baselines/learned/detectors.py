@@ -296,10 +296,10 @@ class RecurrentDetector(_ShippedNetwork):
     def _examples(self) -> list:
         import torch
 
-        return [*super()._examples(), torch.zeros(1, self._net.cell.hidden, 4, 4)]
+        return [*super()._examples(), torch.zeros(1, self._net.cell.hidden, *self._net.state_cells(4, 4))]
 
     def _step(self, x, state, width, height):
         if state is None:  # a sequence starts from a zero state (what RecurrentNet makes of an empty one)
-            state = np.zeros((1, self._net.cell.hidden, *x.shape[1:]), np.float32)
+            state = np.zeros((1, self._net.cell.hidden, *self._net.state_cells(*x.shape[1:])), np.float32)
         out, state = self._forward(x[None], state)
         return self._decode(out, width, height), state

@@ -12,8 +12,8 @@ remembers where particles were and how they moved).
 
 ``forward`` follows the exported-model contract (`exported`): score in 0..1, offsets in px.
 Training uses ``logits`` (the raw score) for a numerically stable loss. Inference of the shipped
-networks skips the fold (and the recurrent network's log(1 + n)): `folded` runs the rest on
-input the detector builds already folded (`inputs.folded_planes`), because at 1280 x 720 px
+networks skips the fold (and the recurrent network's log(1 + n)): `FoldedNet` runs the rest on
+input the detector builds already folded (`inputs.FoldedPlanes`), because at 1280 x 720 px
 onnxruntime spent more time transposing and taking logarithms of the mostly empty full-resolution
 planes than in the convolutions of a stride-4 network.
 
@@ -22,6 +22,8 @@ learned detectors load.
 """
 
 from __future__ import annotations
+
+from typing import ClassVar
 
 import torch
 import torch.nn.functional as F
@@ -44,31 +46,38 @@ def _contract(out: torch.Tensor) -> torch.Tensor:
 class HeatmapNet(nn.Module):
     """Stacked pseudo-frames [B, n_bins, H, W] -> [B, 3, ceil(H / s), ceil(W / s)], s = ``stride``.
 
-    The stem and three 3 x 3 convolutions on the folded grid (the second of them dilated): a
-    receptive field of +-5 cells with a 3 x 3 stem, +-4 with a 1 x 1 one (+-10 px at stride 2,
-    +-16 px at stride 4), wider than a particle image smeared over one window at the abc flow's
+    The stem and ``depth`` 3 x 3 convolutions on the folded grid (`DILATIONS`). The shipped
+    network's three, the second dilated, give a receptive field of +-5 cells with a 3 x 3 stem
+    (+-10 px at stride 2), wider than a particle image smeared over one window at the abc flow's
     speeds."""
 
+    #: The dilation of each 3 x 3 layer after the stem, by ``depth``.
+    DILATIONS: ClassVar[dict[int, tuple[int, ...]]] = {1: (2,), 2: (1, 2), 3: (1, 2, 1)}
+
     def __init__(
-        self, n_bins: int, channels: int = 16, stride: int = 2, log_input: bool = False, stem: int = 3
+        self,
+        n_bins: int,
+        channels: int = 16,
+        stride: int = 2,
+        log_input: bool = False,
+        stem: int = 3,
+        depth: int = 3,
     ) -> None:
         super().__init__()
+        if depth not in self.DILATIONS:
+            raise ValueError(f"depth must be one of {sorted(self.DILATIONS)}; got {depth!r}")
         self.stride = stride
         self.log_input = log_input
         c = channels
         self.fold = nn.PixelUnshuffle(stride)
-        self.body = nn.Sequential(
+        layers: list[nn.Module] = [
             nn.Identity(),  # where the fold was: keeps the model files' weight names (body.1, ...)
             _stem(n_bins * stride * stride, c, stem),
             nn.ReLU(),
-            nn.Conv2d(c, c, 3, padding=1),
-            nn.ReLU(),
-            nn.Conv2d(c, c, 3, padding=2, dilation=2),
-            nn.ReLU(),
-            nn.Conv2d(c, c, 3, padding=1),
-            nn.ReLU(),
-            nn.Conv2d(c, 3, 1),
-        )
+        ]
+        for d in self.DILATIONS[depth]:
+            layers += [nn.Conv2d(c, c, 3, padding=d, dilation=d), nn.ReLU()]
+        self.body = nn.Sequential(*layers, nn.Conv2d(c, 3, 1))
         _sparse_prior(self.body[-1])
 
     def logits(self, x: torch.Tensor) -> torch.Tensor:
@@ -100,17 +109,36 @@ class ConvGRUCell(nn.Module):
 
 
 class RecurrentNet(nn.Module):
-    """Event tensors [B, n_bins, H, W] and a state -> ([B, 3, ceil(H / 2), ceil(W / 2)], state).
+    """Event tensors [B, n_bins, H, W] and a state -> ([B, 3, ceil(H / s), ceil(W / s)], state).
 
-    The counts enter as log(1 + n). An empty state (``torch.zeros(0)``) starts a sequence."""
+    The counts enter as log(1 + n). An empty state (``torch.zeros(0)``) starts a sequence. With
+    ``state_pool`` p > 1 the ConvGRU runs on a grid p times coarser (the features brought there
+    by a strided convolution, the state repeated back onto the cells for the head): the state
+    remembers where the particles were and how they moved, which a coarser grid holds as well,
+    and the gates were most of the first shipped network's cost. (onnxruntime runs a strided
+    convolution and a nearest-neighbour resize far faster than an average pool or
+    ``repeat_interleave``, exported as Tile.) ``head`` is the kernel side of the head's first
+    convolution (3 in the first shipped network)."""
 
     log_input = True
 
     def __init__(
-        self, n_bins: int, channels: int = 16, hidden: int = 16, stride: int = 2, stem: int = 3
+        self,
+        n_bins: int,
+        channels: int = 16,
+        hidden: int = 16,
+        stride: int = 2,
+        stem: int = 3,
+        state_pool: int = 1,
+        head: int = 3,
     ) -> None:
         super().__init__()
+        if state_pool < 1:
+            raise ValueError(f"state_pool must be >= 1; got {state_pool!r}")
+        if head not in (1, 3):
+            raise ValueError(f"head must be 1 or 3; got {head!r}")
         self.stride = stride
+        self.state_pool = state_pool
         c = channels
         self.fold = nn.PixelUnshuffle(stride)
         self.encoder = nn.Sequential(
@@ -120,9 +148,19 @@ class RecurrentNet(nn.Module):
             nn.Conv2d(c, c, 3, padding=1),
             nn.ReLU(),
         )
+        # ceil(n / p) cells from n for any n, without padding first: kernel 2p - 1, padding p - 1.
+        self.pool = nn.Conv2d(c, c, 2 * state_pool - 1, stride=state_pool, padding=state_pool - 1)
+        if state_pool == 1:
+            self.pool = nn.Identity()
         self.cell = ConvGRUCell(c, hidden)
-        self.head = nn.Sequential(nn.Conv2d(hidden + c, c, 3, padding=1), nn.ReLU(), nn.Conv2d(c, 3, 1))
+        self.head = nn.Sequential(
+            nn.Conv2d(hidden + c, c, head, padding=head // 2), nn.ReLU(), nn.Conv2d(c, 3, 1)
+        )
         _sparse_prior(self.head[-1])
+
+    def state_cells(self, rows: int, cols: int) -> tuple[int, int]:
+        """The state's grid for an output grid of ``rows`` x ``cols`` cells."""
+        return -(-rows // self.state_pool), -(-cols // self.state_pool)
 
     def logits(self, x: torch.Tensor, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.folded_logits(self.fold(_pad_to(torch.log1p(x), self.stride)), h)
@@ -130,10 +168,15 @@ class RecurrentNet(nn.Module):
     def folded_logits(self, f: torch.Tensor, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """`logits` from input already folded and log(1 + n)."""
         f = self.encoder(f)
+        g = self.pool(f)
         if h.numel() == 0:
-            h = torch.zeros(f.shape[0], self.cell.hidden, f.shape[2], f.shape[3], dtype=f.dtype)
-        h = self.cell(f, h)
-        return self.head(torch.cat([h, f], dim=1)), h
+            h = torch.zeros(g.shape[0], self.cell.hidden, g.shape[2], g.shape[3], dtype=g.dtype)
+        h = self.cell(g, h)
+        on_cells = h
+        if self.state_pool > 1:
+            on_cells = F.interpolate(h, scale_factor=float(self.state_pool), mode="nearest")
+            on_cells = on_cells[:, :, : f.shape[2], : f.shape[3]]
+        return self.head(torch.cat([on_cells, f], dim=1)), h
 
     def forward(self, x: torch.Tensor, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         out, h = self.logits(x, h)
@@ -142,7 +185,7 @@ class RecurrentNet(nn.Module):
 
 class FoldedNet(nn.Module):
     """A shipped network's ``forward`` on folded input (the fold and any log(1 + n) done by the
-    caller, `inputs.folded_planes`): what the detectors export and run."""
+    caller, `inputs.FoldedPlanes`): what the detectors export and run."""
 
     def __init__(self, net: nn.Module) -> None:
         super().__init__()

@@ -107,6 +107,11 @@ class Recipe:
 class HeatmapRecipe(Recipe):
     """`HeatmapNet` on ``n_bins`` stacked pseudo-frames, one window per sample."""
 
+    depth: int = param(3, "layers", "3 x 3 convolutions after the stem (1-3)")
+
+    def architecture(self) -> dict[str, Any]:
+        return {**super().architecture(), "depth": self.depth}
+
 
 @dataclass(frozen=True)
 class RecurrentRecipe(Recipe):
@@ -122,19 +127,33 @@ class RecurrentRecipe(Recipe):
     clip_windows: int = param(6, "windows", "windows per training clip (truncated backpropagation)")
     warmup_windows: int = param(2, "windows", "first windows of a clip that are not scored")
 
+    state_pool: int = param(
+        1, "cells", "the ConvGRU state's grid: this many output cells a side per state cell"
+    )
+    head: int = param(3, "cells", "kernel side of the head's first convolution (1 or 3)")
+
     kind = "recurrent"
     representation = "event_tensor"
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        check_fields(self, at_least_one=("hidden", "clip_windows"), non_negative=("warmup_windows",))
+        check_fields(
+            self, at_least_one=("hidden", "clip_windows", "state_pool"), non_negative=("warmup_windows",)
+        )
+        if self.head not in (1, 3):
+            raise ValueError(f"head must be 1 or 3; got {self.head!r}")
         if self.warmup_windows >= self.clip_windows:
             raise ValueError(
                 f"warmup_windows must be < clip_windows ({self.clip_windows}); got {self.warmup_windows!r}"
             )
 
     def architecture(self) -> dict[str, Any]:
-        return {**super().architecture(), "hidden": self.hidden}
+        return {
+            **super().architecture(),
+            "hidden": self.hidden,
+            "state_pool": self.state_pool,
+            "head": self.head,
+        }
 
 
 RECIPES: dict[str, type[Recipe]] = {"heatmap": HeatmapRecipe, "recurrent": RecurrentRecipe}
