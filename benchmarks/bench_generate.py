@@ -5,13 +5,15 @@ Run on demand (BLAS/OpenMP pinned to one thread; every run in a fresh process, a
 that fills numba's cache):
 
     python benchmarks/bench_generate.py [--preset abc] [--route rendered|analytic]
-        [--duration-s S] [--set key=value ...] [--repeat 3] [--against-rev REV]
+        [--duration-s S] [--set key=value ...] [--repeat 3] [--against-rev REV] [--frames]
 
 ``--against-rev REV`` (a commit, e.g. the one before a speed-up) checks REV out into a temporary git
 worktree, installs it into a throw-away virtual environment that shares this one's packages, and
 times it on the same sequence in the same run, alternating runs; it reports each side's medians,
 the ratio, and whether the two wrote the same events and ground truth (sha256 of every array).
 The disc figure of the issue: ``--preset disc-ci --set disc_pattern=PI4 --set disc_rate_hz=49.5``.
+``--frames`` times `generate --frames`'s own path instead (`generate_dataset` of one sequence with
+its rendered frames stored): the whole of it, its peak RSS, and a digest of the frames too.
 """
 
 from __future__ import annotations
@@ -80,6 +82,51 @@ def measure(preset: str, overrides: dict, seed: int) -> dict:
     }
 
 
+def measure_with_frames(preset: str, overrides: dict, seed: int) -> dict:
+    """`generate --frames` for one sequence (`generate_dataset`, which older revisions have too):
+    its time, its peak RSS (taken before anything is read back), and digests of what it stored."""
+    import resource
+    import time
+
+    import numpy as np
+    from stella_bench.generators.dataset_gen import generate_dataset
+
+    from stella_bench import open_sequence
+
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        out = Path(tmp) / "ds"
+        generate_dataset(
+            preset, out, seed=seed, n_sequences=1, overrides=overrides, frames=True, progress=False
+        )
+        total_s = time.perf_counter() - start
+        peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        path = out / "seq_000.h5"
+        digest = hashlib.sha256()
+        with open_sequence(path) as seq:
+            events, gt, n_frames = seq.events(), seq.ground_truth(), seq.n_frames
+            for k in range(n_frames):  # one at a time, as they were written
+                digest.update(seq.frames(k, k + 1).tobytes())
+            params, drawn = seq.params, seq.attrs["params"]["draws"]["n_particles"]
+        for name in "xytp":
+            digest.update(np.ascontiguousarray(getattr(events, name)).tobytes())
+        for column in gt.columns:
+            digest.update(column.encode() + np.ascontiguousarray(gt[column].to_numpy()).tobytes())
+        size_mb = path.stat().st_size / 1e6
+    return {
+        "simulate_s": total_s,
+        "write_s": 0.0,
+        "total_s": total_s,
+        "peak_rss_mb": peak_mb,
+        "size_mb": size_mb,
+        "n_events": len(events),
+        "n_particles": drawn,
+        "gt_rows": len(gt),
+        "sha256": digest.hexdigest(),
+        "label": f"{preset} with --frames: {n_frames} frames of {params['width_px']} x {params['height_px']}",
+    }
+
+
 def _child(python: str, args: argparse.Namespace) -> dict:
     command = [
         python,
@@ -92,6 +139,8 @@ def _child(python: str, args: argparse.Namespace) -> dict:
     ]
     for item in _override_items(args):
         command += ["--set", item]
+    if args.frames:
+        command.append("--frames")
     out = subprocess.run(command, check=True, capture_output=True, text=True, cwd=tempfile.gettempdir())
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -111,10 +160,14 @@ def _report(label: str, runs: list[dict]) -> dict:
     }
     first = runs[0]
     totals = ", ".join(f"{r['total_s']:.1f}" for r in runs)
+    stages = (
+        f"simulate {med['simulate_s']:6.2f} s + write and verify {med['write_s']:5.2f} s = "
+        if med["write_s"]
+        else "generate_dataset, the file written and hashed: "
+    )
     print(
-        f"{label:9s} simulate {med['simulate_s']:6.2f} s + write and verify {med['write_s']:5.2f} s = "
-        f"{med['total_s']:6.2f} s, peak RSS {med['peak_rss_mb']:5.0f} MB, file {first['size_mb']:.0f} MB "
-        f"(median of {len(runs)}; totals {totals} s)"
+        f"{label:9s} {stages}{med['total_s']:6.2f} s, peak RSS {med['peak_rss_mb']:5.0f} MB, "
+        f"file {first['size_mb']:.0f} MB (median of {len(runs)}; totals {totals} s)"
     )
     return med
 
@@ -130,12 +183,14 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="more overrides")
     parser.add_argument("--repeat", type=int, default=3, help="measured runs per side (median)")
     parser.add_argument("--against-rev", default=None, metavar="REV", help="also time this git revision")
+    parser.add_argument("--frames", action="store_true", help="time `generate --frames` (frames stored)")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         from stella_bench.generators.params import parse_set
 
-        print(json.dumps(measure(args.preset, dict(parse_set(s) for s in args.set), args.seed)))
+        run = measure_with_frames if args.frames else measure
+        print(json.dumps(run(args.preset, dict(parse_set(s) for s in args.set), args.seed)))
         return
 
     with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
@@ -158,13 +213,15 @@ def main() -> None:
     if args.against_rev:
         ref = next(name for name in sides if name != "this")
         same = {r["sha256"] for r in runs["this"] + runs[ref]}
-        print(
-            f"ratio this / {ref}: total {medians['this']['total_s'] / medians[ref]['total_s']:.2f}, "
-            f"simulate {medians['this']['simulate_s'] / medians[ref]['simulate_s']:.2f}, "
-            f"write {medians['this']['write_s'] / medians[ref]['write_s']:.2f}, "
-            f"peak RSS {medians['this']['peak_rss_mb'] / medians[ref]['peak_rss_mb']:.2f}"
+        ratios = ", ".join(
+            f"{label} {medians['this'][key] / medians[ref][key]:.2f}"
+            for label, key in (("total", "total_s"), ("simulate", "simulate_s"), ("write", "write_s"))
+            if medians[ref][key]
         )
-        print("events and ground truth: " + ("identical" if len(same) == 1 else "DIFFERENT"))
+        rss = medians["this"]["peak_rss_mb"] / medians[ref]["peak_rss_mb"]
+        print(f"ratio this / {ref}: {ratios}, peak RSS {rss:.2f}")
+        stored = "events, ground truth and frames" if args.frames else "events and ground truth"
+        print(f"{stored}: " + ("identical" if len(same) == 1 else "DIFFERENT"))
 
 
 if __name__ == "__main__":

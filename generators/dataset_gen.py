@@ -23,6 +23,7 @@ from stella_bench._version import __version__
 from stella_bench._workers import children_ignore_interrupts, init_worker, stop_processes
 from stella_bench.data._atomic import atomic_write_text
 from stella_bench.data.dataset import MANIFEST_NAME, Manifest, read_manifest, sequence_entry, write_manifest
+from stella_bench.data.frame_spool import FrameSpool
 from stella_bench.data.sequence import flat_params, open_sequence, write_sequence
 from stella_bench.grid.executors import check_executor, dask_client
 from stella_bench.grid.registry import PRESETS as PRESET_REGISTRY
@@ -110,11 +111,17 @@ def _is_complete(path: Path, params: dict, seed: int, index: int) -> bool:
 def _make_sequence(
     out: str, index: int, params: dict, seed: int, split: str, frames: bool, progress: bool
 ) -> int:
-    events, gt, attrs, rendered, camera = generate_sequence(
-        params, sequence_seed(seed, index), frames=frames, progress=progress
-    )
-    attrs = {**attrs, "seed": seed, "sequence_index": index, "split": split}
-    write_sequence(Path(out) / _file_name(index), events, gt, attrs, frames=rendered, camera=camera)
+    # The frames, when stored, are spooled to disk as they are rendered (1.8 GB for a full abc
+    # sequence) and copied into the sequence file one at a time.
+    with contextlib.ExitStack() as stack:
+        spool = False
+        if frames:
+            spool = stack.enter_context(FrameSpool(params["width_px"], params["height_px"], out))
+        events, gt, attrs, rendered, camera = generate_sequence(
+            params, sequence_seed(seed, index), frames=spool, progress=progress
+        )
+        attrs = {**attrs, "seed": seed, "sequence_index": index, "split": split}
+        write_sequence(Path(out) / _file_name(index), events, gt, attrs, frames=rendered, camera=camera)
     return len(events)
 
 

@@ -118,9 +118,24 @@ def _update_frame(frame, irradiance, touched):  # pragma: no cover - numba
     return out[:n].copy()
 
 
-def _rendered_events(scene: Scene, params: dict, config, rng, *, keep_frames: bool, progress: bool):
+class _FrameArray:
+    """Frames appended into one array allocated for all of them (no list to stack at the end,
+    which held them twice)."""
+
+    def __init__(self, n: int, height: int, width: int) -> None:
+        self.array = np.empty((n, height, width), np.uint8)
+        self._n = 0
+
+    def append(self, frame: np.ndarray) -> None:
+        self.array[self._n] = frame
+        self._n += 1
+
+
+def _rendered_events(scene: Scene, params: dict, config, rng, *, frames, progress: bool):
     """The rendered route's events (as `frames_to_events` of `rendered_frames` gives them) and,
-    when asked, its frames (n, height, width) uint8.
+    when asked, its frames: with ``frames`` True an array (n, height, width) uint8; given a sink
+    (anything with ``append(frame)``, such as `stella_bench.data.frame_spool.FrameSpool`), each
+    frame goes to it as it is rendered and the sink comes back in their place; else None.
 
     Each interval feeds exactly the pixels whose 8-bit value changed plus those still pending,
     found from the painted pixels instead of by comparing whole frames; the pixel model is fed
@@ -130,7 +145,9 @@ def _rendered_events(scene: Scene, params: dict, config, rng, *, keep_frames: bo
     n_frames = n_rendered_frames(params)
     changes = _rendered_changes(scene, params)
     frame, _ = next(changes)
-    kept = [frame.reshape(height, width).copy()] if keep_frames else None
+    sink = frames if hasattr(frames, "append") else (_FrameArray(n_frames, height, width) if frames else None)
+    if sink is not None:
+        sink.append(frame.reshape(height, width))
     pixels = config.start(frame.astype(np.float64), rng)
     pending = np.empty(0, np.int64)
     marked = np.zeros(width * height, bool)
@@ -139,12 +156,12 @@ def _rendered_events(scene: Scene, params: dict, config, rng, *, keep_frames: bo
         idx = _union(changed, pending, marked)
         pixels.feed((k - 1) * frame_us, k * frame_us, idx, frame[idx].astype(np.float64))
         pending = idx[pixels.pending[idx]]
-        if keep_frames:
-            kept.append(frame.reshape(height, width).copy())
+        if sink is not None:
+            sink.append(frame.reshape(height, width))  # copied out: ``frame`` is painted in place
         bar.update()
     bar.close()
     stream = pixels.finish((n_frames - 1) * frame_us, rng)
-    return stream, (np.stack(kept) if keep_frames else None)
+    return stream, (sink.array if isinstance(sink, _FrameArray) else sink)
 
 
 @njit(cache=True)
@@ -206,7 +223,7 @@ class RenderedRoute(RouteStage):
     keeps_frames = True
 
     def events(self, scene, params, sensor, rng, *, frames=False, progress=False):
-        return _rendered_events(scene, params, sensor, rng, keep_frames=frames, progress=progress)
+        return _rendered_events(scene, params, sensor, rng, frames=frames, progress=progress)
 
 
 class AnalyticRoute(RouteStage):

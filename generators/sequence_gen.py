@@ -38,7 +38,7 @@ def generator_name(params: dict) -> str:
 
 
 def generate_sequence(
-    params: dict, seed: np.random.SeedSequence, *, frames: bool = False, progress: bool = False
+    params: dict, seed: np.random.SeedSequence, *, frames: Any = False, progress: bool = False
 ) -> GeneratedSequence:
     """Simulate one sequence: the scene, then its events by the route through the sensor, then the
     readout (each the component ``params`` selects; `stella_bench.generators.stages`).
@@ -49,8 +49,10 @@ def generate_sequence(
         Resolved parameters (`resolve_params`).
     seed : numpy.random.SeedSequence
         The sequence's own seed (spawned from the data set seed); the only source of randomness.
-    frames : bool
-        Also return the rendered frames (routes that keep them; held in memory).
+    frames : bool or sink
+        Also return the rendered frames (routes that keep them): True holds them in memory; a
+        sink (``append(frame)``, such as `stella_bench.data.frame_spool.FrameSpool`) receives
+        each frame as it is rendered and is returned in their place.
 
     Returns
     -------

@@ -328,7 +328,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--frames",
         action="store_true",
-        help="store the rendered frames in the sequence files (held in memory: ~1 MB per 1280 x 720 frame)",
+        help=(
+            "store the rendered frames in the sequence files (spooled to a temporary file as they "
+            "are rendered, not held in memory)"
+        ),
     )
     p.add_argument(
         "--force", action="store_true", help="remake every sequence, even in a folder made otherwise"

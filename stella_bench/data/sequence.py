@@ -54,6 +54,7 @@ from stella_bench.data._hdf5 import (
     write_table,
 )
 from stella_bench.data.events import EventStream, validate_event_arrays
+from stella_bench.data.frame_spool import FrameSpool
 from stella_bench.data.schema import SPLITS, validate_ground_truth
 from stella_bench.errors import DataFileError
 
@@ -133,10 +134,11 @@ def _check_attrs(attrs: Mapping[str, Any], events: EventStream) -> dict[str, Any
     return clean
 
 
-def _check_frames(frames, width: int, height: int) -> np.ndarray | None:
+def _check_frames(frames, width: int, height: int) -> np.ndarray | FrameSpool | None:
     if frames is None:
         return None
-    frames = np.asarray(frames)
+    if not isinstance(frames, FrameSpool):
+        frames = np.asarray(frames)
     if frames.dtype != np.uint8 or frames.ndim != 3 or frames.shape[1:] != (height, width):
         raise ValueError(
             f"frames must be uint8 of shape (n, height={height}, width={width}); "
@@ -189,8 +191,8 @@ def write_sequence(
         ``generator``, ``generator_version``, ``params`` (a JSON-serialisable dict), ``seed``,
         ``split`` (train/val/test), and any further scalar attributes. ``width`` and ``height``
         are taken from ``events``.
-    frames : (n, height, width) ndarray of uint8, optional
-        Rendered frames.
+    frames : (n, height, width) ndarray of uint8, or FrameSpool, optional
+        Rendered frames (a `FrameSpool` is copied into the file one frame at a time).
     camera : optional
         A frame camera's recording of the same scene (``frames`` (n, height, width) uint16,
         ``t_us`` (n,) mid-exposure times in us, ``attrs`` a dict of scalars such as rate_hz,
@@ -242,7 +244,17 @@ def write_sequence(
         f["t_offset"] = np.int64(0)
         if ground_truth is not None:
             write_table(f, "ground_truth", ground_truth, SEQUENCE_COMPRESSION)
-        if frames is not None:
+        if isinstance(frames, FrameSpool):  # one frame at a time: the frames never all in memory
+            ds = f.create_dataset(
+                "frames",
+                shape=frames.shape,
+                dtype=frames.dtype,
+                chunks=(1, *frames.shape[1:]),
+                **SEQUENCE_COMPRESSION,
+            )
+            for k in range(len(frames)):
+                ds[k] = frames[k]
+        elif frames is not None:
             f.create_dataset("frames", data=frames, chunks=(1, *frames.shape[1:]), **SEQUENCE_COMPRESSION)
         if camera is not None:
             camera_frames, camera_t_us, camera_attrs = camera
