@@ -31,6 +31,7 @@ from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
 from ..dbscan import SchemeParams
 from ..scheme import DetectionBook, scheme_windows
+from ._onnx import NAMES
 from ._torch import require, torch_threads, unavailable_reason
 from .decode import decode_heatmap
 from .inputs import FoldedPlanes, planes
@@ -176,56 +177,52 @@ class PointsDetector(Detector):
 
 class _ShippedNetwork(PointsDetector):
     """A network of `networks` with weights from a model file (`model_file`), run by the
-    ``engine`` the parameters name: the torch module itself, or an onnxruntime session of it.
-    Either runs the network on input folded into cells (`networks.FoldedNet`, fed by
+    ``engine`` the parameters name: the torch module itself, or an onnxruntime session of it
+    (the export stored beside the model file where it is this model's, else one made in memory;
+    `_onnx`). Either runs the network on input folded into cells (`networks.FoldedNet`, fed by
     `inputs.FoldedPlanes`)."""
 
     Params = ShippedParams
-    #: Names of the network's inputs and outputs in its ONNX export (the state last, if any).
-    onnx_inputs: ClassVar[tuple[str, ...]] = ("planes",)
-    onnx_outputs: ClassVar[tuple[str, ...]] = ("heatmap",)
+
+    @property
+    def onnx_inputs(self) -> tuple[str, ...]:
+        return NAMES[self.name][0]
 
     def _load(self) -> None:
-        import torch
-
         from .model_file import read_model, shipped_model
-        from .networks import FoldedNet, build_network
 
         model = read_model(self.params.model or shipped_model(self.name))
         if model.architecture.get("kind") != self.name:
             raise ValueError(
                 f"detector {self.name!r}: {model.path} holds a {model.architecture.get('kind')!r} network"
             )
-        net = build_network(model.architecture)
-        net.load_state_dict({k: torch.from_numpy(v) for k, v in model.weights.items()})
-        self._net = net.eval()
-        self._folded = FoldedNet(self._net).eval()
         self._model = model
-        self._session = None
+        self._session = self._folded = None
         if self.params.engine == "onnxruntime":
-            from ._onnx import export_onnx, session
+            from ._onnx import export_model, session, stored_session
 
-            onnx = export_onnx(self._folded, self._examples(), self.onnx_inputs, self.onnx_outputs)
-            self._session = session(onnx, self.params.threads)
+            self._session = stored_session(model, self.params.threads)
+            if self._session is None:
+                self._session = session(export_model(model), self.params.threads)
+        else:
+            import torch
+
+            from .networks import FoldedNet, build_network
+
+            net = build_network(model.architecture)
+            net.load_state_dict({k: torch.from_numpy(v) for k, v in model.weights.items()})
+            self._folded = FoldedNet(net.eval()).eval()
+
+    def _threads(self) -> contextlib.AbstractContextManager:
+        """torch's thread count for the torch engine; an onnxruntime session has its own."""
+        return contextlib.nullcontext() if self._session is not None else super()._threads()
 
     def _input_maker(self, spec: dict[str, Any], dt_us: int, width: int, height: int):
+        m = self._model
         folded = FoldedPlanes(
-            dt_us,
-            spec["n_bins"],
-            width,
-            height,
-            self._net.stride,
-            spec["representation"],
-            self._net.log_input,
+            dt_us, spec["n_bins"], width, height, m.stride, spec["representation"], m.log_input
         )
         return lambda window, t0_us: folded.fill(window.x, window.y, window.t, t0_us)
-
-    def _examples(self) -> list:
-        """Folded inputs to trace the export with: any small size (the export's height and width
-        are free)."""
-        import torch
-
-        return [torch.zeros(1, self._model.input["n_bins"] * self._net.stride**2, 4, 4)]
 
     def _forward(self, *inputs: np.ndarray) -> list[np.ndarray]:
         """One pass of the network on numpy inputs (each with its batch axis): its outputs."""
@@ -270,7 +267,7 @@ class _ShippedNetwork(PointsDetector):
 
     def _decode(self, out: np.ndarray, width: int, height: int) -> np.ndarray:
         out = out[0]
-        return decode_heatmap(out[0], out[1:], self._net.stride, self.params.threshold, width, height)
+        return decode_heatmap(out[0], out[1:], self._model.stride, self.params.threshold, width, height)
 
 
 class HeatmapDetector(_ShippedNetwork):
@@ -290,16 +287,9 @@ class RecurrentDetector(_ShippedNetwork):
         "learned (RVT role): ConvGRU on event tensors, state carried across windows, heatmap + offsets"
     )
     stateful = True
-    onnx_inputs = ("planes", "state")
-    onnx_outputs = ("heatmap", "next_state")
-
-    def _examples(self) -> list:
-        import torch
-
-        return [*super()._examples(), torch.zeros(1, self._net.cell.hidden, *self._net.state_cells(4, 4))]
 
     def _step(self, x, state, width, height):
         if state is None:  # a sequence starts from a zero state (what RecurrentNet makes of an empty one)
-            state = np.zeros((1, self._net.cell.hidden, *self._net.state_cells(*x.shape[1:])), np.float32)
+            state = np.zeros((1, self._model.hidden, *self._model.state_cells(*x.shape[1:])), np.float32)
         out, state = self._forward(x[None], state)
         return self._decode(out, width, height), state

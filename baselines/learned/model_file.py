@@ -4,6 +4,10 @@ Members: ``recipe`` (a JSON string: the network's architecture, its input, the t
 the data set and the validation history) and one float32 array per weight, named as in the
 network's ``state_dict``. No pickle (DESIGN.md 2): ``torch.save`` would pickle, so it is not used.
 The same weights give the same bytes (`stella_bench.data._npz.save_npz`).
+
+Beside ``MODEL.npz`` may lie ``MODEL.onnx`` (`export_path`): the network exported for
+onnxruntime, naming the sha256 of the weights it was exported from (`_onnx.stored_export`), so
+that the detectors run it without importing torch (`stella-bench train` writes it).
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from stella_bench.data._atomic import atomic_path
 from stella_bench.data._npz import save_npz
 from stella_bench.errors import DataFileError
 
-__all__ = ["ModelFile", "read_model", "shipped_model", "write_model"]
+__all__ = ["ModelFile", "export_path", "read_model", "shipped_model", "write_model"]
 
 _WEIGHTS = Path(__file__).with_name("weights")
 
@@ -29,6 +33,11 @@ _WEIGHTS = Path(__file__).with_name("weights")
 def shipped_model(detector: str) -> Path:
     """The weights stella-bench ships for ``detector`` (trained on the abc preset)."""
     return _WEIGHTS / f"{detector}-abc.npz"
+
+
+def export_path(model_path: str | os.PathLike) -> Path:
+    """Where a model file's ONNX export lies: beside it, ``.onnx`` for ``.npz``."""
+    return Path(model_path).with_suffix(".onnx")
 
 
 @dataclass(frozen=True)
@@ -48,6 +57,33 @@ class ModelFile:
     def input(self) -> dict[str, Any]:
         """``representation``, ``n_bins``, ``dt_s`` and ``on_only``: what the network was trained on."""
         return self.recipe["input"]
+
+    # What inference needs to know of the network, from its architecture record alone (no torch);
+    # the defaults are those of `networks`' constructors.
+    @property
+    def stride(self) -> int:
+        """Pixels per output cell, a side."""
+        return int(self.architecture.get("stride", 2))
+
+    @property
+    def log_input(self) -> bool:
+        """Whether the network takes log(1 + n) of its input (the recurrent one always does)."""
+        return self.architecture["kind"] == "recurrent" or bool(self.architecture.get("log_input", False))
+
+    @property
+    def folded_channels(self) -> int:
+        """Channels of the input folded into cells (`inputs.FoldedPlanes`)."""
+        return int(self.input["n_bins"]) * self.stride**2
+
+    @property
+    def hidden(self) -> int:
+        """Channels of the recurrent state."""
+        return int(self.architecture.get("hidden", 16))
+
+    def state_cells(self, rows: int, cols: int) -> tuple[int, int]:
+        """The recurrent state's grid for an output grid of ``rows`` x ``cols`` cells."""
+        pool = int(self.architecture.get("state_pool", 1))
+        return -(-rows // pool), -(-cols // pool)
 
 
 def write_model(path: str | os.PathLike, recipe: dict[str, Any], weights: dict[str, np.ndarray]) -> Path:

@@ -259,6 +259,20 @@ def _load_checkpoint(torch, path: Path, net, opt) -> tuple[dict, dict[str, np.nd
     return meta, best
 
 
+def _write_export(model) -> None:
+    """The model's ONNX export beside it (the detectors then run it without importing torch); an
+    earlier model's export there goes first, whether or not the onnx package is here to write one."""
+    from ._onnx import write_export
+    from .model_file import export_path
+
+    export_path(model.path).unlink(missing_ok=True)
+    try:
+        import onnx  # noqa: F401 - what writes the export's metadata
+    except ImportError:
+        return
+    write_export(model)
+
+
 def train(
     detector: str,
     dataset_dir: str | os.PathLike,
@@ -426,7 +440,8 @@ def train(
         "versions": {"stella_bench": __version__, "torch": torch.__version__.split("+")[0]},
     }
     write_model(out, model_recipe, best)
-    read_model(out)  # what was written reads back
+    model = read_model(out)  # what was written reads back
+    _write_export(model)
     ckpt.unlink(missing_ok=True)
     return TrainResult(
         out,

@@ -56,6 +56,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
         f"wrote {result.path}: the weights of epoch {result.best_epoch} of {result.epochs_run} "
         f"(val loss {result.best_val_loss:.4f}{resumed}; {result.wall_s:.0f} s)"
     )
+    export = result.path.with_suffix(".onnx")
+    if export.is_file():
+        print(f"wrote {export}: its ONNX export (the detector runs it without importing torch)")
     print(
         f"use it with: stella-bench run DATASET --detectors {args.detector} "
         f"--set detector.{args.detector}.model={out}"

@@ -1,6 +1,8 @@
 """The learned detectors: training, accuracy on an analytic case, determinism, no detection cap,
 the model-file and exported-model contracts."""
 
+import shutil
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -370,7 +372,8 @@ def test_train_on_the_command_line(tiny_dataset, tmp_path, capsys):
     args = ["train", "heatmap", "--dataset", str(tiny_dataset), "--out", str(out), "--epochs", "1"]
     sets = ["--set", "steps_per_epoch=3", "--set", "clips_per_sequence=5", "--set", "val_clips=4"]
     assert main(args + sets) == 0
-    assert out.is_file() and "weights of epoch 1 of 1" in capsys.readouterr().out
+    said = capsys.readouterr().out
+    assert out.is_file() and "weights of epoch 1 of 1" in said and "its ONNX export" in said
     assert main(args + sets) == 2
     assert "exists; pass --force" in capsys.readouterr().err
     assert main([*args, "--set", "stepz=3"]) == 2
@@ -379,3 +382,58 @@ def test_train_on_the_command_line(tiny_dataset, tmp_path, capsys):
     assert "cannot be trained; trainable: heatmap, recurrent" in capsys.readouterr().err
     assert main(["train", "recurrent", "--help-settings"]) == 0
     assert "clip_windows = 6 windows" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_the_shipped_exports_are_the_shipped_weights_and_give_their_detections(
+    name, one_spot_events, tmp_path
+):
+    from stella_bench.baselines.learned._onnx import stored_session
+
+    assert stored_session(read_model(shipped_model(name)), 1) is not None  # names these weights
+    alone = tmp_path / f"{name}.npz"  # the same weights with no export beside: exported in memory
+    shutil.copyfile(shipped_model(name), alone)
+    in_memory = DETECTORS.get(name)(model=str(alone))
+    assert in_memory._session is not None and stored_session(read_model(alone), 1) is None
+    assert in_memory.run(one_spot_events).equals(DETECTORS.get(name)().run(one_spot_events))
+
+
+def test_an_export_of_other_weights_is_not_used(tmp_path):
+    from stella_bench.baselines.learned._onnx import stored_session
+    from stella_bench.baselines.learned.model_file import export_path
+
+    model = tmp_path / "recurrent.npz"
+    shutil.copyfile(shipped_model("recurrent"), model)
+    shutil.copyfile(export_path(shipped_model("heatmap")), export_path(model))  # another model's
+    assert stored_session(read_model(model), 1) is None
+    export_path(model).write_bytes(b"not an onnx file")
+    assert stored_session(read_model(model), 1) is None
+
+
+def test_a_trained_models_export_names_its_weights(tiny_dataset, tmp_path):
+    from stella_bench.baselines.learned._onnx import stored_session
+
+    result = train(
+        "heatmap", tiny_dataset, tmp_path / "m.npz", recipe=recipe_for("heatmap", QUICK), progress=False
+    )
+    assert stored_session(read_model(result.path), 1) is not None
+
+
+@pytest.mark.slow
+def test_the_shipped_detectors_run_on_onnxruntime_without_importing_torch(one_spot_events):
+    import subprocess
+    import sys
+
+    code = """
+import sys
+from stella_bench.grid.registry import DETECTORS
+from stella_bench.data.events import EventStream
+import numpy as np
+one = np.array([5], np.int16)
+ev = EventStream(one, one, np.array([10]), np.array([1], np.int8), 32, 32)
+for name in ("heatmap", "recurrent"):
+    DETECTORS.get(name)().run(ev)
+print("torch" in sys.modules)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "False"
