@@ -57,7 +57,7 @@ ABC_DATA := $(ABC_OUT)/abc48
 $(ABC_DATA)/manifest.json: | $(STAMP)
 	$(BIN)/stella-bench generate abc --out $(ABC_DATA) --seed 0 --sequences 48 --workers 2
 
-# The shipped weights of the learned detectors (default recipe, the train split of ABC_DATA; the
+# The shipped weights of the learned detectors and their ONNX exports (default recipe, the train split of ABC_DATA; the
 # two trainings side by side, one core each).
 weights: $(ABC_DATA)/manifest.json ai
 	$(BIN)/stella-bench train heatmap --dataset $(ABC_DATA) --out baselines/learned/weights/heatmap-abc.npz --force & \
