@@ -2,18 +2,19 @@
 `RecurrentDetector` ('recurrent', the RVT role), and the scheme they share with the exported
 models of `exported`.
 
-Per window of dt: the input planes (`inputs.planes`) of the whole sensor, one pass of the
-network, the score map's peaks (`decode.decode_heatmap`, no cap on their number), then the image
-detector's gated Hungarian matching to the live clusters (`scheme.DetectionBook`). The events
-within ``support_px`` of a detection count for the scheme's ``min_events`` pruning. The networks
-are trained on the ground truth, so their positions already sit on the particle, not ahead of it
+Per window of dt: the input planes of the whole sensor (`inputs.planes`; for the shipped networks
+already folded into the network's cells, `inputs.FoldedPlanes`), one pass of the network, the
+score map's peaks (`decode.decode_heatmap`, no cap on their number), then the image detector's
+gated Hungarian matching to the live clusters (`scheme.DetectionBook`). The events within
+``support_px`` of a detection count for the scheme's ``min_events`` pruning. The networks are
+trained on the ground truth, so their positions already sit on the particle, not ahead of it
 with the ON events: those events are not handed to the trackers, so the paper's position
 correction (the ``-corr`` trackers) has nothing to measure and leaves the positions as they are.
 
 Inference runs on one thread (``threads``): the runner's workers are the parallelism, and a fixed
 thread count keeps the results bit for bit the same. The shipped networks run on onnxruntime by
-default (``engine``; exported from torch in memory when the detector loads, `_onnx` says why),
-or on eager torch with ``engine=torch``.
+default (``engine``: the ONNX export stored beside the model file, or one made in memory with
+torch where there is none; `_onnx` says why), or on eager torch with ``engine=torch``.
 """
 
 from __future__ import annotations
