@@ -4,9 +4,9 @@ Both read ``n_bins`` input planes at full resolution (`inputs.planes`), fold eac
 ``stride`` block of pixels into channels (no resolution is thrown away, unlike a strided
 convolution or pooling) and predict three maps on that grid: a particle-centre score and the
 (dx, dy) offset of the particle from each cell's centre, in px (CenterNet's head). The first
-convolution on the folded grid is ``stem`` x ``stem`` (3 in the first shipped networks, 1 since:
-on the 4 x 4 fold a 1 x 1 stem mixes a cell's 16 pixels per bin at a ninth of the cost, and the
-3 x 3 layers after it see the neighbours). `HeatmapNet` sees one window;
+convolution on the folded grid is ``stem`` x ``stem`` (3 in the shipped networks; 1 costs a
+ninth, at some cost in accuracy: `benchmarks/README.md`, "Learned detectors: the folded input").
+`HeatmapNet` sees one window;
 `RecurrentNet` carries a convolutional GRU state from window to window (RVT's idea: the state
 remembers where particles were and how they moved).
 
@@ -14,8 +14,8 @@ remembers where particles were and how they moved).
 Training uses ``logits`` (the raw score) for a numerically stable loss. Inference of the shipped
 networks skips the fold (and the recurrent network's log(1 + n)): `FoldedNet` runs the rest on
 input the detector builds already folded (`inputs.FoldedPlanes`), because at 1280 x 720 px
-onnxruntime spent more time transposing and taking logarithms of the mostly empty full-resolution
-planes than in the convolutions of a stride-4 network.
+onnxruntime spent 19 ms of a recurrent window transposing the mostly empty full-resolution planes
+into cells and 14 ms taking their logarithms.
 
 Every import of torch in the project is in this package, inside functions or in modules only the
 learned detectors load.
@@ -114,8 +114,8 @@ class RecurrentNet(nn.Module):
     The counts enter as log(1 + n). An empty state (``torch.zeros(0)``) starts a sequence. With
     ``state_pool`` p > 1 the ConvGRU runs on a grid p times coarser (the features brought there
     by a strided convolution, the state repeated back onto the cells for the head): the state
-    remembers where the particles were and how they moved, which a coarser grid holds as well,
-    and the gates were most of the first shipped network's cost. (onnxruntime runs a strided
+    remembers where the particles were and how they moved, which a coarser grid may hold as
+    well, and the gates are most of the shipped network's cost. (onnxruntime runs a strided
     convolution and a nearest-neighbour resize far faster than an average pool or
     ``repeat_interleave``, exported as Tile.) ``head`` is the kernel side of the head's first
     convolution (3 in the first shipped network)."""
@@ -149,9 +149,13 @@ class RecurrentNet(nn.Module):
             nn.ReLU(),
         )
         # ceil(n / p) cells from n for any n, without padding first: kernel 2p - 1, padding p - 1.
-        self.pool = nn.Conv2d(c, c, 2 * state_pool - 1, stride=state_pool, padding=state_pool - 1)
-        if state_pool == 1:
-            self.pool = nn.Identity()
+        # Built only when used: an unused layer would draw from torch's generator and change the
+        # initial weights of the layers after it.
+        self.pool = (
+            nn.Conv2d(c, c, 2 * state_pool - 1, stride=state_pool, padding=state_pool - 1)
+            if state_pool > 1
+            else nn.Identity()
+        )
         self.cell = ConvGRUCell(c, hidden)
         self.head = nn.Sequential(
             nn.Conv2d(hidden + c, c, head, padding=head // 2), nn.ReLU(), nn.Conv2d(c, 3, 1)
