@@ -6,7 +6,7 @@ network's ``state_dict``. No pickle (DESIGN.md 2): ``torch.save`` would pickle, 
 The same weights give the same bytes (`stella_bench.data._npz.save_npz`).
 
 Beside ``MODEL.npz`` may lie ``MODEL.onnx`` (`export_path`): the network exported for
-onnxruntime, naming the sha256 of the weights it was exported from (`_onnx.stored_export`), so
+onnxruntime, naming the sha256 of the weights it was exported from (`_onnx.stored_session`), so
 that the detectors run it without importing torch (`stella-bench train` writes it).
 """
 
