@@ -16,7 +16,14 @@ from stella_bench.data.events import EventStream
 from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
 from .pixel_grid import _dbscan, disc_offsets
-from .scheme import compiled_detection, match_nearest_compiled, median_by_group, pixel_keys
+from .scheme import (
+    compiled_detection,
+    emit_rows,
+    match_nearest_compiled,
+    median_by_group,
+    pixel_keys,
+    row_buffers,
+)
 
 __all__ = ["DbscanDetector", "DbscanParams", "SchemeParams"]
 
@@ -108,9 +115,7 @@ def _dbscan_rows(keys, x, y, start, end, dxs, dys, min_samples, match_px, width,
     within a window, in event order. ``keys`` are the events' pixels, sorted by time; window w
     holds the events start[w] .. end[w] - 1."""
     index = np.full(width * height, -1, np.int32)
-    row_event = np.empty(len(keys), np.int64)
-    row_cluster = np.empty(len(keys), np.int64)
-    row_window = np.empty(len(keys), np.int64)
+    rows = row_buffers(len(keys))
     m, next_id = 0, 0
     live_ids, live_x, live_y, live_window = np.empty(0, np.int64), np.empty(0), np.empty(0), -2
     for w in range(len(start)):
@@ -131,9 +136,6 @@ def _dbscan_rows(keys, x, y, start, end, dxs, dys, min_samples, match_px, width,
             if ids[c] < 0:
                 ids[c] = next_id
                 next_id += 1
-        for e in range(b - a):
-            if labels[e] >= 0:
-                row_event[m], row_cluster[m], row_window[m] = a + e, ids[labels[e]], w
-                m += 1
+        m = emit_rows(rows, m, a, labels, ids, w)
         live_ids, live_x, live_y, live_window = ids, cx, cy, w
-    return row_event[:m], row_cluster[:m], row_window[:m]
+    return rows[0][:m], rows[1][:m], rows[2][:m]

@@ -18,7 +18,7 @@ from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
 from .dbscan import DbscanParams, window_dbscan
 from .pixel_grid import _claim, disc_offsets
-from .scheme import compiled_detection, median_by_group, pixel_keys
+from .scheme import compiled_detection, emit_rows, median_by_group, pixel_keys, row_buffers
 
 __all__ = ["KdtreeDetector", "KdtreeParams"]
 
@@ -63,9 +63,7 @@ def _kdtree_rows(keys, x, y, start, end, dxs, dys, min_samples, radius, min_ball
     within a window, in event order. ``keys`` are the events' pixels, sorted by time; window w
     holds the events start[w] .. end[w] - 1."""
     index = np.full(width * height, -1, np.int32)
-    row_event = np.empty(len(keys), np.int64)
-    row_cluster = np.empty(len(keys), np.int64)
-    row_window = np.empty(len(keys), np.int64)
+    rows = row_buffers(len(keys))
     m, next_id = 0, 0
     live_ids, live_x, live_y, live_window = np.empty(0, np.int64), np.empty(0), np.empty(0), -2
     for w in range(len(start)):
@@ -109,11 +107,8 @@ def _kdtree_rows(keys, x, y, start, end, dxs, dys, min_samples, radius, min_ball
         for c in range(n_new):
             ids[len(kept) + c] = next_id
             next_id += 1
-        for e in range(b - a):
-            if local[e] >= 0:
-                row_event[m], row_cluster[m], row_window[m] = a + e, ids[local[e]], w
-                m += 1
+        m = emit_rows(rows, m, a, local, ids, w)
         live_ids = ids
         live_x, live_y = np.concatenate((kx, nx)), np.concatenate((ky, ny))
         live_window = w
-    return row_event[:m], row_cluster[:m], row_window[:m]
+    return rows[0][:m], rows[1][:m], rows[2][:m]

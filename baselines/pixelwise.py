@@ -22,7 +22,7 @@ from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
 from .dbscan import SchemeParams
 from .pixel_grid import EIGHT, FOUR, _components, _distinct, _values_at
-from .scheme import compiled_detection, pixel_keys
+from .scheme import compiled_detection, emit_rows, pixel_keys, row_buffers
 
 __all__ = ["PixelwiseDetector", "PixelwiseParams"]
 
@@ -78,9 +78,7 @@ def _pixelwise_rows(keys, start, end, extended, min_pixels, dxs, dys, width, hei
     ``keys`` are the events' pixels (y * width + x), sorted by time; window w holds the events
     start[w] .. end[w] - 1 and its extension those from extended[w]."""
     index = np.full(width * height, -1, np.int32)
-    row_event = np.empty(len(keys), np.int64)
-    row_cluster = np.empty(len(keys), np.int64)
-    row_window = np.empty(len(keys), np.int64)
+    rows = row_buffers(len(keys))
     m, next_id = 0, 0
     # The previous window's region pixels and their clusters, and its clusters' ids and centres.
     owned, owners = np.empty(0, np.int64), np.empty(0, np.int64)
@@ -121,12 +119,9 @@ def _pixelwise_rows(keys, start, end, extended, min_pixels, dxs, dys, width, hei
         cx, cy = sx / count, sy / count
         # This window's own events on the regions' pixels.
         row_local = _values_at(pixels, local, keys[start[w] : end[w]], -1, index)
-        for e in range(len(row_local)):
-            if row_local[e] >= 0:
-                row_event[m], row_cluster[m], row_window[m] = start[w] + e, ids[row_local[e]], w
-                m += 1
+        m = emit_rows(rows, m, start[w], row_local, ids, w)
         owned, owners = pixels, ids[local]
-    return row_event[:m], row_cluster[:m], row_window[:m]
+    return rows[0][:m], rows[1][:m], rows[2][:m]
 
 
 @numba.njit(cache=True)

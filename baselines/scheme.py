@@ -20,6 +20,7 @@ __all__ = [
     "DetectionBook",
     "RowStore",
     "compiled_detection",
+    "emit_rows",
     "event_rows",
     "group_median",
     "match_hungarian",
@@ -27,6 +28,7 @@ __all__ = [
     "pairs_within",
     "pixel_keys",
     "prune",
+    "row_buffers",
     "scheme_stream",
     "scheme_windows",
     "stitch_and_prune",
@@ -122,6 +124,26 @@ def median_by_group(group, values, n):
         out[g] = 0.5 * (float(keys[lo] & 0xFFFFFFFF) + float(keys[hi] & 0xFFFFFFFF))
         start = stop
     return out
+
+
+@numba.njit(cache=True)
+def row_buffers(n):
+    """Room for a compiled window loop's rows (event index, cluster id, window offset), int64:
+    ``n`` rows, one per event at most."""
+    return np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
+
+
+@numba.njit(cache=True)
+def emit_rows(rows, m, first_event, local, ids, w):
+    """Append a window's rows to ``rows`` (`row_buffers`) after its first ``m``: event
+    ``first_event + e`` in cluster ``ids[local[e]]`` for each ``local[e] >= 0``, in event order.
+    Returns the new row count."""
+    row_event, row_cluster, row_window = rows
+    for e in range(len(local)):
+        if local[e] >= 0:
+            row_event[m], row_cluster[m], row_window[m] = first_event + e, ids[local[e]], w
+            m += 1
+    return m
 
 
 @numba.njit(cache=True)
