@@ -90,16 +90,16 @@ def export_model(model) -> bytes:
     import onnx
     import torch
 
-    from .networks import FoldedNet, build_network
+    from .networks import FoldedNet, load_network
 
     kind = model.architecture["kind"]
-    net = build_network(model.architecture)
-    net.load_state_dict({k: torch.from_numpy(v) for k, v in model.weights.items()})
     examples = [torch.zeros(1, model.folded_channels, 4, 4)]
     if kind == "recurrent":
         examples.append(torch.zeros(1, model.hidden, *model.state_cells(4, 4)))
     inputs, outputs = NAMES[kind]
-    proto = onnx.load_from_string(export_onnx(FoldedNet(net.eval()).eval(), examples, inputs, outputs))
+    proto = onnx.load_from_string(
+        export_onnx(FoldedNet(load_network(model)).eval(), examples, inputs, outputs)
+    )
     entry = proto.metadata_props.add()
     entry.key, entry.value = MODEL_SHA256_KEY, model.sha256
     return proto.SerializeToString()

@@ -206,13 +206,9 @@ class _ShippedNetwork(PointsDetector):
             if self._session is None:
                 self._session = session(export_model(model), self.params.threads)
         else:
-            import torch
+            from .networks import FoldedNet, load_network
 
-            from .networks import FoldedNet, build_network
-
-            net = build_network(model.architecture)
-            net.load_state_dict({k: torch.from_numpy(v) for k, v in model.weights.items()})
-            self._folded = FoldedNet(net.eval()).eval()
+            self._folded = FoldedNet(load_network(model)).eval()
 
     def _threads(self) -> contextlib.AbstractContextManager:
         """torch's thread count for the torch engine; an onnxruntime session has its own."""

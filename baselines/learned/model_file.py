@@ -25,7 +25,7 @@ from stella_bench.data._atomic import atomic_path
 from stella_bench.data._npz import save_npz
 from stella_bench.errors import DataFileError
 
-__all__ = ["ModelFile", "export_path", "read_model", "shipped_model", "write_model"]
+__all__ = ["ModelFile", "export_path", "pooled_cells", "read_model", "shipped_model", "write_model"]
 
 _WEIGHTS = Path(__file__).with_name("weights")
 
@@ -33,6 +33,12 @@ _WEIGHTS = Path(__file__).with_name("weights")
 def shipped_model(detector: str) -> Path:
     """The weights stella-bench ships for ``detector`` (trained on the abc preset)."""
     return _WEIGHTS / f"{detector}-abc.npz"
+
+
+def pooled_cells(rows: int, cols: int, pool: int) -> tuple[int, int]:
+    """The grid of ``pool`` x ``pool`` blocks of a ``rows`` x ``cols`` grid (partial blocks count):
+    the recurrent state's, for the network (`networks.RecurrentNet`) and for inference alike."""
+    return -(-rows // pool), -(-cols // pool)
 
 
 def export_path(model_path: str | os.PathLike) -> Path:
@@ -82,8 +88,7 @@ class ModelFile:
 
     def state_cells(self, rows: int, cols: int) -> tuple[int, int]:
         """The recurrent state's grid for an output grid of ``rows`` x ``cols`` cells."""
-        pool = int(self.architecture.get("state_pool", 1))
-        return -(-rows // pool), -(-cols // pool)
+        return pooled_cells(rows, cols, int(self.architecture.get("state_pool", 1)))
 
 
 def write_model(path: str | os.PathLike, recipe: dict[str, Any], weights: dict[str, np.ndarray]) -> Path:

@@ -29,7 +29,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["ConvGRUCell", "FoldedNet", "HeatmapNet", "RecurrentNet", "build_network"]
+from .model_file import pooled_cells
+
+__all__ = ["ConvGRUCell", "FoldedNet", "HeatmapNet", "RecurrentNet", "build_network", "load_network"]
 
 
 def _pad_to(x: torch.Tensor, stride: int) -> torch.Tensor:
@@ -164,7 +166,7 @@ class RecurrentNet(nn.Module):
 
     def state_cells(self, rows: int, cols: int) -> tuple[int, int]:
         """The state's grid for an output grid of ``rows`` x ``cols`` cells."""
-        return -(-rows // self.state_pool), -(-cols // self.state_pool)
+        return pooled_cells(rows, cols, self.state_pool)
 
     def logits(self, x: torch.Tensor, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.folded_logits(self.fold(_pad_to(torch.log1p(x), self.stride)), h)
@@ -224,3 +226,10 @@ def build_network(architecture: dict) -> nn.Module:
     if kind == "recurrent":
         return RecurrentNet(**arch)
     raise ValueError(f"unknown network kind {kind!r}; expected 'heatmap' or 'recurrent'")
+
+
+def load_network(model) -> nn.Module:
+    """A model file's network (`model_file.ModelFile`) with its weights, in eval mode."""
+    net = build_network(model.architecture)
+    net.load_state_dict({k: torch.from_numpy(v) for k, v in model.weights.items()})
+    return net.eval()

@@ -254,13 +254,10 @@ def save_script(module, path):
 
 
 def _shipped_network(name):
-    import torch
-    from stella_bench.baselines.learned.networks import build_network
+    from stella_bench.baselines.learned.networks import load_network
 
     model = read_model(shipped_model(name))
-    net = build_network(model.architecture)
-    net.load_state_dict({k: torch.from_numpy(v) for k, v in model.weights.items()})
-    return net.eval(), model.input
+    return load_network(model), model.input
 
 
 @pytest.mark.parametrize("name", LEARNED)
