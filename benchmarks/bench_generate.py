@@ -42,7 +42,6 @@ def measure(preset: str, overrides: dict, seed: int) -> dict:
     import resource
     import time
 
-    import numpy as np
     from stella_bench.generators import resolve_params
     from stella_bench.generators.dataset_gen import sequence_seed
     from stella_bench.generators.presets import PRESETS
@@ -63,10 +62,7 @@ def measure(preset: str, overrides: dict, seed: int) -> dict:
         write_s = time.perf_counter() - write_start
         size_mb = path.stat().st_size / 1e6
     digest = hashlib.sha256()
-    for name in "xytp":
-        digest.update(np.ascontiguousarray(getattr(events, name)).tobytes())
-    for column in gt.columns:
-        digest.update(column.encode() + np.ascontiguousarray(gt[column].to_numpy()).tobytes())
+    _hash_events_and_truth(digest, events, gt)
     return {
         "simulate_s": simulate_s,
         "write_s": write_s,
@@ -82,13 +78,22 @@ def measure(preset: str, overrides: dict, seed: int) -> dict:
     }
 
 
+def _hash_events_and_truth(digest, events, gt) -> None:
+    """Feed every event column and ground-truth column (with its name) into ``digest``."""
+    import numpy as np
+
+    for name in "xytp":
+        digest.update(np.ascontiguousarray(getattr(events, name)).tobytes())
+    for column in gt.columns:
+        digest.update(column.encode() + np.ascontiguousarray(gt[column].to_numpy()).tobytes())
+
+
 def measure_with_frames(preset: str, overrides: dict, seed: int) -> dict:
     """`generate --frames` for one sequence (`generate_dataset`, which older revisions have too):
     its time, its peak RSS (taken before anything is read back), and digests of what it stored."""
     import resource
     import time
 
-    import numpy as np
     from stella_bench.generators.dataset_gen import generate_dataset
 
     from stella_bench import open_sequence
@@ -108,10 +113,7 @@ def measure_with_frames(preset: str, overrides: dict, seed: int) -> dict:
             for k in range(n_frames):  # one at a time, as they were written
                 digest.update(seq.frames(k, k + 1).tobytes())
             params, drawn = seq.params, seq.attrs["params"]["draws"]["n_particles"]
-        for name in "xytp":
-            digest.update(np.ascontiguousarray(getattr(events, name)).tobytes())
-        for column in gt.columns:
-            digest.update(column.encode() + np.ascontiguousarray(gt[column].to_numpy()).tobytes())
+        _hash_events_and_truth(digest, events, gt)
         size_mb = path.stat().st_size / 1e6
     return {
         "simulate_s": total_s,
