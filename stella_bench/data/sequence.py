@@ -244,18 +244,11 @@ def write_sequence(
         f["t_offset"] = np.int64(0)
         if ground_truth is not None:
             write_table(f, "ground_truth", ground_truth, SEQUENCE_COMPRESSION)
-        if isinstance(frames, FrameSpool):  # one frame at a time: the frames never all in memory
-            ds = f.create_dataset(
-                "frames",
-                shape=frames.shape,
-                dtype=frames.dtype,
-                chunks=(1, *frames.shape[1:]),
-                **SEQUENCE_COMPRESSION,
-            )
+        if frames is not None:  # one frame at a time: a spool's frames are never all in memory
+            chunks = (1, *frames.shape[1:])
+            ds = f.create_dataset("frames", frames.shape, frames.dtype, chunks=chunks, **SEQUENCE_COMPRESSION)
             for k in range(len(frames)):
                 ds[k] = frames[k]
-        elif frames is not None:
-            f.create_dataset("frames", data=frames, chunks=(1, *frames.shape[1:]), **SEQUENCE_COMPRESSION)
         if camera is not None:
             camera_frames, camera_t_us, camera_attrs = camera
             group = f.create_group("camera")
