@@ -14,6 +14,7 @@ from stella_bench.cli.options import add_execution_options, add_track_format_opt
 from stella_bench.errors import DataFileError
 from stella_bench.grid.plugin_spec import parse_plugin_sets
 from stella_bench.grid.runner import (
+    KEEP_CHOICES,
     SPLIT_CHOICES,
     check_run_options,
     data_faults,
@@ -84,6 +85,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         keep_failed=args.keep_failed,
         verify=args.verify,
         progress=True,
+        keep=args.keep,
     )
     ran = [f"{_count(len(detectors), 'detector')} x {_count(len(trackers), 'tracker')}"]
     if pipelines:
@@ -356,6 +358,14 @@ def add_grid_commands(sub) -> None:
         "--verify",
         action="store_true",
         help="hash every sequence file and stored result (by default only those whose size or time changed)",
+    )
+    p.add_argument(
+        "--keep",
+        default="all",
+        choices=KEEP_CHOICES,
+        help="what to store: all (each cell's tracks, for `show`, and each detection, for more trackers "
+        "later) or scores (only what `leaderboard` reads, each detection deleted once its cells are "
+        "stored: a full abc cell takes about 6 MB instead of 18 plus a 263 MB detection)",
     )
     p.add_argument(
         "--params",

@@ -26,6 +26,7 @@ def stored_tracks(results: str, sequence: str, pair: str) -> pd.DataFrame:
         Naming the pairs the folder holds for that sequence when ``pair`` is not among them.
     """
     from stella_bench.grid.results import iter_cells, read_table_npz
+    from stella_bench.grid.tasks import TRACKS_FILE
     from stella_bench.reports.compare import parse_pair
 
     detector, tracker = parse_pair(pair)
@@ -34,7 +35,13 @@ def stored_tracks(results: str, sequence: str, pair: str) -> pd.DataFrame:
         if (cell["detector_label"], cell["tracker_label"]) == (detector, tracker):
             if cell["status"] != "ok":
                 raise ValueError(f"{results}: {pair} on {sequence} is {cell['status']}, it has no tracks")
-            return read_table_npz(Path(cell["path"]) / "tracks.npz")
+            path = Path(cell["path"]) / TRACKS_FILE
+            if not path.is_file():
+                raise ValueError(
+                    f"{results}: {pair} on {sequence} was run with --keep scores, so its tracks were not "
+                    "kept; run it again with --keep all"
+                )
+            return read_table_npz(path)
     held = sorted({f"{c['detector_label']}/{c['tracker_label']}" for c in cells})
     raise ValueError(
         f"{results} holds no {pair} for sequence {sequence!r}; it holds "

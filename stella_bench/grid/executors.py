@@ -1,10 +1,10 @@
 """Executors: run a grid's tasks on local worker processes or on a Dask cluster.
 
-Both take the detection tasks and the cell tasks (a tracking task names the detection it needs; a
-pipeline's task needs none) and call ``on_done(task, status)`` as tasks finish. Detections run
-first; a tracking task starts once its detection is stored. Results go to the results store by
-the task itself, so the order in which tasks finish never changes what is written: same data,
-same results, whatever the executor or the number of workers.
+Both take the detection tasks and the cell tasks (a tracking task names the detection it needs;
+a pipeline's task needs none) and call ``on_done(task, status)`` as tasks finish. A tracking task
+starts once its detection is stored, and ready cells go before the next detection. Results go to
+the results store by the task itself, so the order in which tasks finish never changes what is
+written: same data, same results, whatever the executor or the number of workers.
 
 ``local``: worker processes of our own rather than ``concurrent.futures``, because a task that
 hangs must be stopped: the worker running it is killed at the timeout, the task recorded as
@@ -151,21 +151,32 @@ class _Worker:
 
 
 class _Schedule:
-    """Detections first; a tracking task becomes ready when its detection is stored."""
+    """A tracking task becomes ready when its detection is stored, and ready cells go before the
+    next detection: each detection's cells run soon after it, so only a few detection caches are
+    waiting at any time (all of them, were every detection run first: 30 GB for the full abc
+    test split, which ``run --keep scores`` then deletes one by one as their cells are stored)."""
 
     def __init__(self, detections: Sequence[DetectTask], cells: Sequence[TrackTask | PipelineTask]) -> None:
         pending = {d.path for d in detections}
-        self.ready: deque = deque(detections)
+        self.detections: deque = deque(detections)
+        self.cells: deque = deque()
         self.waiting: dict[str, list[TrackTask]] = {}
         for cell in cells:
             if getattr(cell, "detection_path", None) in pending:  # a PipelineTask needs none
                 self.waiting.setdefault(cell.detection_path, []).append(cell)
             else:
-                self.ready.append(cell)
+                self.cells.append(cell)
+
+    def __bool__(self) -> bool:
+        return bool(self.cells or self.detections)
+
+    def next(self):
+        """The task to start now (call only while the schedule is true)."""
+        return self.cells.popleft() if self.cells else self.detections.popleft()
 
     def finished(self, task) -> None:
         if isinstance(task, DetectTask):
-            self.ready.extend(self.waiting.pop(task.path, []))
+            self.cells.extend(self.waiting.pop(task.path, []))
 
 
 def run_local(
@@ -187,8 +198,8 @@ def run_local(
     try:
         while True:
             for worker in pool:
-                if worker.task is None and schedule.ready:
-                    worker.give(schedule.ready.popleft())
+                if worker.task is None and schedule:
+                    worker.give(schedule.next())
             busy = [w for w in pool if w.task is not None]
             if not busy:
                 break
@@ -308,7 +319,11 @@ def run_dask(
         for task in cells:
             needs = getattr(task, "detection_path", None)  # a PipelineTask needs no detection
             deps = [by_detection[needs]] if needs in by_detection else []
-            future = client.submit(_execute_with_deadline, task, timeout_s, *deps, key=f"cell-{_key(task)}")
+            # Priority over the detections not yet started (Dask's default order is submission
+            # order): a detection's cells run soon after it, as on the local pool.
+            future = client.submit(
+                _execute_with_deadline, task, timeout_s, *deps, key=f"cell-{_key(task)}", priority=1
+            )
             submitted[future] = task
         for future in as_completed(list(submitted)):
             status = future.result()

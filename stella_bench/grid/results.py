@@ -8,6 +8,9 @@ Layout of a results folder::
     cells/<sequence>/<pipeline>+pipeline-<key>/       the same, of a pipeline (no detection)
     cells/<sequence>/<name>+external-<key>/           the same, of a submitted tracks file
 
+Under ``run --keep scores`` a cell has no ``tracks.npz`` and a detection's folder is deleted once
+every cell that reads it is stored: a leaderboard reads only the scores.
+
 A key is the first 16 hex digits of the sha256 of the canonical JSON of everything that produced
 the result: the data set's manifest sha256, the sequence, the detector's name and effective
 parameters (and, for a plugin from outside stella-bench, its source file's sha256), the tracker's
@@ -54,6 +57,7 @@ __all__ = [
     "json_safe",
     "read_json",
     "read_table_npz",
+    "remove_folder",
     "stored_record",
     "write_json",
     "write_table_npz",
@@ -194,6 +198,19 @@ def commit_folder(final: Path, write: Callable[[Path], None], *, replace: bool =
         raise
     _fsync_path(final.parent, directory=True)
     return True
+
+
+def remove_folder(folder: Path) -> None:
+    """Delete a stored result: renamed to a temporary name first, so that a run killed while
+    deleting leaves a ``.part`` folder (`ResultsStore.remove_partial` clears it), never a
+    half-deleted result that looks whole. A folder already gone is no error."""
+    folder = Path(folder)
+    doomed = folder.parent / f".{folder.name}.{secrets.token_hex(4)}.part"
+    try:
+        os.rename(folder, doomed)
+    except FileNotFoundError:
+        return
+    shutil.rmtree(doomed, ignore_errors=True)
 
 
 class ResultsStore:

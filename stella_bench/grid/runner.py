@@ -26,11 +26,12 @@ from stella_bench.grid.executors import check_executor, run_dask, run_local
 from stella_bench.grid.plugin_spec import PluginSpec, resolve_plugin
 from stella_bench.grid.plugins import INPUTS, missing_inputs
 from stella_bench.grid.registry import DETECTORS, PIPELINES, TRACKERS
-from stella_bench.grid.results import ResultsStore, read_json, stored_record
+from stella_bench.grid.results import ResultsStore, read_json, remove_folder, stored_record
 from stella_bench.grid.tasks import (
     CELL_FILE,
     DATA_STAGE,
     DETECTION_FILE,
+    TRACKS_FILE,
     DetectTask,
     PipelineTask,
     TrackTask,
@@ -38,6 +39,7 @@ from stella_bench.grid.tasks import (
 
 __all__ = [
     "DEFAULT_SCORING",
+    "KEEP_CHOICES",
     "GridPlan",
     "StoredResultWarning",
     "available_names",
@@ -52,6 +54,8 @@ __all__ = [
 #: The evaluation parameters every cell is scored with (`stella_bench.metrics.evaluate`'s defaults).
 DEFAULT_SCORING: dict[str, Any] = {"gate_px": 5.0, "eval_dt_s": 1e-3, "outlier_factor": 2.5}
 SPLIT_CHOICES = (*SPLITS, "all")
+#: What a run stores (`plan_grid`'s ``keep``): everything, or only what a leaderboard reads.
+KEEP_CHOICES = ("all", "scores")
 
 
 def resolve_names(kind: str, names: str | list[str], sets: dict[tuple[str, str], dict]) -> list[PluginSpec]:
@@ -94,6 +98,8 @@ class GridPlan:
     sequences: list[str] = field(default_factory=list)
     #: (sequence, pipeline label, the inputs it lacks): pipelines left out where the data cannot feed them.
     unfed: list[tuple[str, str, list[str]]] = field(default_factory=list)
+    #: `KEEP_CHOICES`: with 'scores', `run_grid` deletes each detection once its cells are stored.
+    keep: str = "all"
 
 
 def split_entries(dataset, split: str) -> list:
@@ -133,6 +139,7 @@ def plan_grid(
     verify: bool = False,
     progress: bool = False,
     settings: dict[str, Any] | None = None,
+    keep: str = "all",
 ) -> GridPlan:
     """The tasks that make the grid's missing results (all of them with ``force``).
 
@@ -168,11 +175,19 @@ def plan_grid(
     settings : dict, optional
         A settings table (`stella_bench.grid.settings`) used instead of the preset's: a sweep that
         chooses them runs candidates this way. ``{}`` runs the plugins' defaults.
+    keep : {'all', 'scores'}
+        'all': every cell stores its tracks (for ``show``) and every detection its clusters (for
+        more trackers later). 'scores': a cell stores only its scores and metrics, all that a
+        leaderboard reads, and `run_grid` deletes each detection once every cell of the run that
+        reads it is stored. A full abc cell then takes about 6 MB instead of 18, and no 263 MB
+        detection cache stays: the 28-sequence test split's 2016 cells take about 11 GB, not 66.
+        A stored cell without tracks is reused under 'scores' and run again under 'all'.
 
     Where the data set's preset recommends settings, each sequence's detector and tracker specs
     get them under their own values.
     """
     check_choice("split", split, SPLIT_CHOICES)
+    check_choice("keep", keep, KEEP_CHOICES)
     if n_sequences is not None:
         check_count("sequences", n_sequences)
     scoring = {**DEFAULT_SCORING, **(scoring or {})}
@@ -197,12 +212,13 @@ def plan_grid(
     store = ResultsStore(out, dataset_dir, force=force)
     store.check_sequences(dataset, entries, verify=verify, progress=progress)
     ds = {"name": store.dataset_name, "manifest_sha256": store.manifest_sha256}
-    plan = GridPlan(store, [], [], [], sequences=[e.name for e in entries], unfed=unfed)
+    plan = GridPlan(store, [], [], [], sequences=[e.name for e in entries], unfed=unfed, keep=keep)
+    keep_tracks = keep == "all"
     for entry in entries:
         for spec in fed[entry.name]:
             cell_path = store.pipeline_cell_path(entry.name, spec, scoring)
             plan.cell_paths.append(cell_path)
-            if not force and _reusable(cell_path, CELL_FILE, keep_failed, verify):
+            if not force and _reusable(cell_path, CELL_FILE, keep_failed, verify, keep_tracks):
                 plan.n_cached_cells += 1
                 continue
             plan.cells.append(
@@ -215,6 +231,7 @@ def plan_grid(
                     str(cell_path),
                     scoring,
                     replace=force or cell_path.exists(),
+                    keep_tracks=keep_tracks,
                 )
             )
         for det, det_trackers in _with_dataset_settings(dataset, entry, combos, table, settings is not None):
@@ -223,7 +240,7 @@ def plan_grid(
             for trk in det_trackers:
                 cell_path = store.cell_path(entry.name, det, trk, scoring)
                 plan.cell_paths.append(cell_path)
-                if not force and _reusable(cell_path, CELL_FILE, keep_failed, verify):
+                if not force and _reusable(cell_path, CELL_FILE, keep_failed, verify, keep_tracks):
                     plan.n_cached_cells += 1
                     continue
                 det_needed = True
@@ -239,6 +256,7 @@ def plan_grid(
                         str(cell_path),
                         scoring,
                         replace=force or cell_path.exists(),  # a failed or damaged result goes
+                        keep_tracks=keep_tracks,
                     )
                 )
             if not det_needed:
@@ -333,14 +351,19 @@ class StoredResultWarning(UserWarning):
     """A stored result was damaged (a file changed or unreadable) and is made again."""
 
 
-def _reusable(folder: Path, record_name: str, keep_failed: bool, verify: bool) -> bool:
+def _reusable(
+    folder: Path, record_name: str, keep_failed: bool, verify: bool, need_tracks: bool = False
+) -> bool:
     """Whether the result stored in ``folder`` stands: intact, and ok (or any status with
-    ``keep_failed``). A damaged one is reported with a `StoredResultWarning`."""
+    ``keep_failed``), with its tracks where ``need_tracks`` (a cell of ``--keep scores`` has
+    none). A damaged one is reported with a `StoredResultWarning`."""
     if not (folder / record_name).is_file():
         return False
     record, problem = stored_record(folder, record_name, verify=verify)
     if problem is not None:
         warnings.warn(f"{folder}: {problem}; running it again", StoredResultWarning, stacklevel=3)
+        return False
+    if record["status"] == "ok" and need_tracks and not (folder / TRACKS_FILE).is_file():
         return False
     return keep_failed or record["status"] == "ok"
 
@@ -408,13 +431,23 @@ def run_grid(
         progress=progress,
     )
     detections_left = [len(plan.detections)]
+    # The cells of this run still to read each detection: under --keep scores the detection is
+    # deleted when the last of them is stored (whatever its status: a failed cell runs again
+    # next time, and detects again).
+    readers = Counter(getattr(c, "detection_path", None) for c in plan.cells) if plan.keep == "scores" else {}
+    readers.pop(None, None)
 
     def on_done(task, status: str) -> None:
         if isinstance(task, DetectTask):
             detections_left[0] -= 1
             bar.set_postfix_str(f"detections left {detections_left[0]}")
-        else:
-            bar.update()
+            return
+        bar.update()
+        path = getattr(task, "detection_path", None)
+        if path in readers:
+            readers[path] -= 1
+            if readers[path] == 0:
+                remove_folder(Path(path))
 
     with plan.store.lock():
         plan.store.remove_partial()

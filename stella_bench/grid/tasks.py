@@ -51,6 +51,9 @@ __all__ = [
 
 DETECTION_FILE = "detection.json"
 CELL_FILE = "cell.json"
+#: A cell's tracks (left out under ``run --keep scores``) and a detection's clusters.
+TRACKS_FILE = "tracks.npz"
+CLUSTERS_FILE = "clusters.npz"
 #: The stage of an error raised while reading the data set (not a plugin's fault): `run` reports
 #: such a failure and exits non-zero, naming the file.
 DATA_STAGE = "data"
@@ -89,6 +92,8 @@ class TrackTask:
     path: str
     scoring: dict[str, Any] = field(default_factory=dict)
     replace: bool = False
+    #: Store the tracks (``run --keep all``); scores and metrics are always stored.
+    keep_tracks: bool = True
 
     @property
     def label(self) -> str:
@@ -107,6 +112,8 @@ class PipelineTask:
     path: str
     scoring: dict[str, Any] = field(default_factory=dict)
     replace: bool = False
+    #: Store the tracks (``run --keep all``); scores and metrics are always stored.
+    keep_tracks: bool = True
 
     @property
     def label(self) -> str:
@@ -225,7 +232,7 @@ def _run_detection(task: DetectTask) -> dict[str, Any]:
 
     def write(folder: Path) -> None:
         if clusters is not None:
-            write_table_npz(folder / "clusters.npz", clusters)
+            write_table_npz(folder / CLUSTERS_FILE, clusters)
         record["files"] = file_digests(folder)
         write_json(folder / DETECTION_FILE, record)
 
@@ -335,7 +342,7 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
     else:
         stage = "loading"
         try:
-            clusters = read_table_npz(Path(task.detection_path) / "clusters.npz")
+            clusters = read_table_npz(Path(task.detection_path) / CLUSTERS_FILE)
             stage = DATA_STAGE
             kept = _kept_sequence(task, record)
             events = kept.events
@@ -439,8 +446,8 @@ def _write_cell(task, record: dict[str, Any], tracks, scores) -> None:
     """Store a cell: its tracks and scores where it has them, and its record with their digests."""
 
     def write(folder: Path) -> None:
-        if tracks is not None:
-            write_table_npz(folder / "tracks.npz", tracks)
+        if tracks is not None and task.keep_tracks:
+            write_table_npz(folder / TRACKS_FILE, tracks)
         if scores is not None:
             save_scores(folder / "scores.npz", scores)
             write_json(folder / "metrics.json", scores.metrics)

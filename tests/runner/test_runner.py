@@ -179,3 +179,68 @@ def test_an_empty_split_names_the_splits_there_are(tmp_path):
     pattern = r"has no sequence in split 'train'; it has test \(1\): pass --split test or --split all"
     with pytest.raises(ValueError, match=pattern):
         plan_grid(tmp_path / "one", tmp_path / "r", specs("detector", ["dbscan"]), [], split="train")
+
+
+def _cell_files(out):
+    """{(sequence, tracker): (file names, metrics, scores' bytes)} of a results folder."""
+    found = {}
+    for path in sorted(out.glob("cells/*/*/cell.json")):
+        cell = read_json(path)
+        found[cell["sequence"], cell["tracker_label"]] = (
+            {p.name for p in path.parent.iterdir()},
+            read_json(path.parent / "metrics.json"),
+            (path.parent / "scores.npz").read_bytes(),
+        )
+    return found
+
+
+def test_keep_scores_stores_no_tracks_and_deletes_each_detection_with_the_same_scores(tiny_dataset, tmp_path):
+    from stella_bench.cli.show import stored_tracks
+
+    det, trk = specs("detector", ["dbscan"]), specs("tracker", ["kalman", "spline"])
+    everything, scores_only = tmp_path / "all", tmp_path / "scores"
+    run_grid(plan_grid(tiny_dataset, everything, det, trk, split="all"), workers=2, progress=False)
+    plan = plan_grid(tiny_dataset, scores_only, det, trk, split="all", keep="scores")
+    assert run_grid(plan, workers=2, progress=False) == {"ok": 6}
+    kept, lean = _cell_files(everything), _cell_files(scores_only)
+    assert set(kept) == set(lean) and len(lean) == 6
+    for slot, (names, metrics, score_bytes) in lean.items():
+        assert names == {"cell.json", "metrics.json", "scores.npz"}
+        assert kept[slot][0] == names | {"tracks.npz"}
+        assert (metrics, score_bytes) == kept[slot][1:]  # the same scores, byte for byte
+    assert len(list(everything.glob("detections/*/*/clusters.npz"))) == 3
+    assert list(scores_only.glob("detections/*/*")) == []  # deleted, no .part left either
+    # Reused as they are under --keep scores; under --keep all they run again for their tracks.
+    again = plan_grid(tiny_dataset, scores_only, det, trk, split="all", keep="scores")
+    assert (len(again.cells), len(again.detections), again.n_cached_cells) == (0, 0, 6)
+    full = plan_grid(tiny_dataset, scores_only, det, trk, split="all")
+    assert (len(full.cells), len(full.detections), full.n_cached_cells) == (6, 3, 0)
+    with pytest.raises(ValueError, match=r"--keep scores, so its tracks were not kept"):
+        stored_tracks(str(scores_only), "seq_000", "dbscan/kalman")
+    with pytest.raises(ValueError, match=r"keep.*'everything'"):
+        plan_grid(tiny_dataset, tmp_path / "x", det, trk, keep="everything")
+
+
+def _task(kind, name, detection=None):
+    from stella_bench.grid.tasks import DetectTask, TrackTask
+
+    if kind == "detect":
+        return DetectTask("d", {}, "s", "test", None, name)
+    return TrackTask("d", {}, "s", "test", None, None, detection, name)
+
+
+def test_a_detections_cells_run_before_the_next_detection():
+    """So that only a few detection caches wait at a time (30 GB for a full abc board otherwise)."""
+    from stella_bench.grid.executors import _Schedule
+
+    d1, d2, d3 = (_task("detect", f"det{i}") for i in (1, 2, 3))
+    cells = [_task("cell", f"c{d}{t}", f"det{d}") for d in (1, 2, 3) for t in "ab"]
+    schedule = _Schedule([d1, d2, d3], cells)
+    order = [schedule.next(), schedule.next()]  # two workers start the first two detections
+    schedule.finished(order[0])
+    order.append(schedule.next())  # det1's first cell, not det3
+    schedule.finished(order[1])
+    while schedule:
+        order.append(task := schedule.next())
+        schedule.finished(task)
+    assert [t.path for t in order] == ["det1", "det2", "c1a", "c1b", "c2a", "c2b", "det3", "c3a", "c3b"]
