@@ -163,10 +163,16 @@ def test_the_dask_executor_gives_the_local_pools_results(tiny_dataset, tmp_path)
     pytest.importorskip("distributed", reason="the dask extra is not installed")
     local, dask = tmp_path / "local", tmp_path / "dask"
     assert cli("run", str(tiny_dataset), "--out", str(local), "--workers", "2", *GRID).returncode == 0
-    result = cli("run", str(tiny_dataset), "--out", str(dask), "--executor", "dask", "--workers", "2", *GRID)
+    # With --keep scores: the same metrics, and the client deletes each detection after its cells.
+    result = cli(
+        "run", str(tiny_dataset), "--out", str(dask), "--executor", "dask", "--workers", "2",
+        "--keep", "scores", *GRID,
+    )  # fmt: skip
     assert result.returncode == 0, result.stderr[-2000:]
     assert "cells: 12 ok" in result.stdout
     assert metrics_by_cell(local) == metrics_by_cell(dask) and len(metrics_by_cell(local)) == 12
+    assert list(dask.glob("detections/*/*")) == [] and list(dask.glob("cells/*/*/tracks.npz")) == []
+    assert len(list(local.glob("cells/*/*/tracks.npz"))) == 12
 
 
 def test_a_scheduler_that_does_not_answer_is_named_within_the_timeout(tiny_dataset, tmp_path):
@@ -216,3 +222,8 @@ def test_show_draws_a_results_folders_tracks_and_names_the_pairs_it_holds(tiny_d
         main(["show", sequence, "--results", str(results), "--pair", "kdtree/kalman", "--out", str(out)]) == 2
     )
     assert "holds no kdtree/kalman for sequence 'seq_002'; it holds dbscan/kalman" in capsys.readouterr().err
+    lean = tmp_path / "lean"
+    assert main([*run[:2], "--out", str(lean), *run[4:], "--workers", "1", "--keep", "scores"]) == 0
+    capsys.readouterr()
+    assert main(["show", sequence, "--results", str(lean), "--pair", "dbscan/kalman", "--out", str(out)]) == 2
+    assert "was run with --keep scores, so its tracks were not kept" in capsys.readouterr().err
