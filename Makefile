@@ -65,11 +65,21 @@ weights: $(ABC_DATA)/manifest.json ai
 	$(BIN)/stella-bench train recurrent --dataset $(ABC_DATA) --out baselines/learned/weights/recurrent-abc.npz --force \
 	&& wait $$pid
 
-# The abc leaderboard, on demand (not part of CI; about 2 hours on 2 cores): every registered
-# pair on the test split of ABC_DATA (10 full-size sequences), written to leaderboards/abc/.
-abc-leaderboard: $(ABC_DATA)/manifest.json
-	$(BIN)/stella-bench run $(ABC_DATA) --out $(ABC_OUT)/results --split test --workers 2
-	$(BIN)/stella-bench leaderboard $(ABC_OUT)/results --out leaderboards/abc --split test
+# The abc leaderboard, on demand (not part of CI): every registered pair on the test split of the
+# whole abc preset (seed 0; 142 sequences, 100 train / 14 val / 28 test: seq_114..seq_141, none of
+# them in the weights' training data), written to leaderboards/abc/ and checked against the
+# committed leaderboard.csv as in ci-leaderboard. The preset takes 10-25 min to generate on 2 cores
+# and 40 GB; the run 1 h 19 min on 2 cores (2026-12-20), its results 8.5 GB (--keep scores: each cell's
+# scores, no tracks, each detection deleted once its cells are stored). A rerun reuses every stored
+# cell.
+ABC_FULL := $(ABC_OUT)/abc
+$(ABC_FULL)/manifest.json: | $(STAMP)
+	$(BIN)/stella-bench generate abc --out $(ABC_FULL) --seed 0 --workers 2
+abc-leaderboard: $(ABC_FULL)/manifest.json ai
+	mkdir -p $(ABC_OUT)
+	cp leaderboards/abc/leaderboard.csv $(ABC_OUT)/committed.csv
+	$(BIN)/stella-bench run $(ABC_FULL) --out $(ABC_OUT)/results --split test --workers 2 --keep scores
+	$(BIN)/stella-bench leaderboard $(ABC_OUT)/results --out leaderboards/abc --split test --check $(ABC_OUT)/committed.csv
 
 # Tuning, on demand: each direct detector with kalman and kalman-rts, tuned (`stella-bench tune`,
 # TPE, seed 0, objective hota) on the first 4 val sequences of ABC_DATA (seq_033..seq_036, never its
@@ -133,7 +143,8 @@ disc-settings: $(DISC_VAL)/manifest.json
 
 # The disc leaderboard (leaderboards/disc/): dbscan, kdtree, image and pixelwise with the Kalman
 # trackers and the hybrids on the Kalman positions, on all 24 disc sequences (PI1-PI4 x 2.5-49.5
-# Hz): stage sums 31 min (about 20 min on 2 cores); its detection cache takes 21 GB. Left out
+# Hz): stage sums 31 min (about 20 min on 2 cores); it keeps only the scores (a full detection
+# cache took 21 GB). Left out
 # (README, "Reproducing Fig. 9"): the trackers that fit splines to every event (spline,
 # hybrid-xk-us and their -corr twins: 22-64 s a cell on PI1 at 30-49.5 Hz, over 5 min on
 # kdtree's clusters at 49.5 Hz; PI3 and PI4 hold 3-8 times their events), and the learned
@@ -141,7 +152,7 @@ disc-settings: $(DISC_VAL)/manifest.json
 DISC_TRACKERS := kalman,kalman-corr,kalman-rts,kalman-rts-corr,hybrid-xk-uks,hybrid-xk-uks-corr,hybrid-xks-uks,hybrid-xks-uks-corr
 disc-leaderboard: $(DISC_DATA)/manifest.json
 	$(BIN)/stella-bench run $(DISC_DATA) --out $(DISC_OUT)/results --split test --workers 2 \
-		--detectors dbscan,kdtree,image,pixelwise --trackers $(DISC_TRACKERS)
+		--detectors dbscan,kdtree,image,pixelwise --trackers $(DISC_TRACKERS) --keep scores
 	$(BIN)/stella-bench leaderboard $(DISC_OUT)/results --out leaderboards/disc --split test
 
 lint: $(STAMP)
