@@ -66,15 +66,17 @@ def perpendicular_spread(tracks: pd.DataFrame, clusters: pd.DataFrame, dt_s: flo
     by event (the vectorised join held eight arrays as long as the cluster table: 250 MB of a
     full abc sequence's 4.5 M rows)."""
     out = np.full(len(tracks), np.nan)
+    # The loop skips the rows that are not events itself: selecting them first copied every
+    # column of the table (300 MB of image's 6.8 M rows on the largest abc test sequence).
     is_event = (clusters["kind"] == "events").to_numpy()
-    rows = clusters if is_event.all() else clusters[is_event]  # no copy of an all-events table
-    if len(rows) == 0 or len(tracks) == 0:
+    if not is_event.any() or len(tracks) == 0:
         return out
     u, v = tracks["u"].to_numpy(float), tracks["v"].to_numpy(float)
     speed = np.hypot(u, v)
     sample_window = np.floor(tracks["t"].to_numpy() / dt_s + 1e-9).astype(np.int64)
-    t = rows["t"].to_numpy(float)
-    event_window = np.floor(np.array([t.min(), t.max()]) / dt_s + 1e-9).astype(np.int64)  # floor is monotone
+    t = clusters["t"].to_numpy(float)
+    first, last = np.min(t, where=is_event, initial=np.inf), np.max(t, where=is_event, initial=-np.inf)
+    event_window = np.floor(np.array([first, last]) / dt_s + 1e-9).astype(np.int64)  # floor is monotone
     lo = min(sample_window.min(), event_window[0])
     span = max(sample_window.max(), event_window[1]) - lo + 1
     sample_key = tracks["track_id"].to_numpy(np.int64) * span + (sample_window - lo)
@@ -82,10 +84,11 @@ def perpendicular_spread(tracks: pd.DataFrame, clusters: pd.DataFrame, dt_s: flo
     n, total, squares = _spread_sums(
         sample_key[by_key],
         by_key,
-        rows["cluster_id"].to_numpy(np.int64),
+        is_event,
+        clusters["cluster_id"].to_numpy(np.int64),
         t,
-        rows["x"].to_numpy(float),
-        rows["y"].to_numpy(float),
+        clusters["x"].to_numpy(float),
+        clusters["y"].to_numpy(float),
         dt_s,
         lo,
         span,
@@ -101,13 +104,16 @@ def perpendicular_spread(tracks: pd.DataFrame, clusters: pd.DataFrame, dt_s: flo
 
 
 @numba.njit(cache=True)
-def _spread_sums(sorted_keys, sample_of_key, cluster, t, x, y, dt_s, lo, span, u, v, speed):
-    """Per sample: the number of its window's events, and the sum and the sum of squares of their
-    positions along the sample's unit normal (-v, u) / |u|, summed in event order."""
+def _spread_sums(sorted_keys, sample_of_key, is_event, cluster, t, x, y, dt_s, lo, span, u, v, speed):
+    """Per sample: the number of its window's events (the rows where ``is_event``), and the sum and
+    the sum of squares of their positions along the sample's unit normal (-v, u) / |u|, summed in
+    event order."""
     n = np.zeros(len(u))
     total = np.zeros(len(u))
     squares = np.zeros(len(u))
     for e in range(len(t)):
+        if not is_event[e]:
+            continue
         key = cluster[e] * span + (np.int64(np.floor(t[e] / dt_s + 1e-9)) - lo)
         j = np.searchsorted(sorted_keys, key)
         if j == len(sorted_keys) or sorted_keys[j] != key:

@@ -140,6 +140,39 @@ def test_correction_moves_against_the_motion_by_beta_sigma_perp():
     assert out["x"].iloc[0] == pytest.approx(10.0 - 0.8 * 1.0) and out["y"].iloc[0] == 10.0
 
 
+def test_sigma_perp_reads_only_event_rows_of_a_mixed_table_and_only_its_own_window():
+    """An image-style table: each cluster's events and its detection (kind 'points'). The point,
+    the other window's events and the other cluster's must not enter a sample's spread."""
+    from stella_bench.baselines.correction import perpendicular_spread
+
+    rows = pd.DataFrame(
+        {
+            "cluster_id": np.array([0, 0, 0, 0, 0, 0, 0, 1, 1], np.int64),
+            # window [0, 2) ms: four events and the point; [2, 4) ms: two events 6 px apart
+            "t": [0.0005, 0.0006, 0.0007, 0.0008, 0.001, 0.0025, 0.0026, 0.0005, 0.0006],
+            "x": [10.0, 10.5, 11.0, 11.5, 10.0, 12.0, 12.0, 3.0, 3.0],
+            "y": [9.0, 11.0, 9.0, 11.0, 50.0, 7.0, 13.0, 0.0, 40.0],
+            "weight": 1.0,
+            "kind": ["events"] * 4 + ["points"] + ["events"] * 4,
+        }
+    )
+    tracks = pd.DataFrame(
+        {
+            "track_id": np.array([0, 0, 1, 2], np.int64),
+            "t": [0.001, 0.003, 0.001, 0.001],
+            "u": [200.0, 200.0, 0.0, 100.0],
+            "v": [0.0, 0.0, 0.0, 0.0],
+        }
+    )
+    spread = perpendicular_spread(tracks, rows, 2e-3)
+    # Along y (the normal of +x motion): +-1 px, then +-3 px; track 1 never moves (NaN); track 2
+    # has no events at all (NaN).
+    assert spread[0] == pytest.approx(1.0) and spread[1] == pytest.approx(3.0)
+    assert np.isnan(spread[2]) and np.isnan(spread[3])
+    points_only = rows.assign(kind="points")
+    assert np.isnan(perpendicular_spread(tracks, points_only, 2e-3)).all()
+
+
 def test_correction_reduces_the_error_on_the_moving_spot(one_spot):
     from stella_bench.baselines.dbscan import DbscanDetector
 
