@@ -20,7 +20,10 @@ def stored_tracks(results: Path, sequence: str, pair: str) -> pd.DataFrame:
     wanted = (sequence, detector, tracker, "ok")
     for cell in iter_cells(results):
         if (cell["sequence"], cell["detector_label"], cell["tracker_label"], cell.get("status")) == wanted:
-            return read_table_npz(Path(cell["path"]) / "tracks.npz")
+            path = Path(cell["path"]) / "tracks.npz"
+            if not path.is_file():
+                raise SystemExit(f"{path.parent}: no tracks kept (--keep scores); rerun with --keep all")
+            return read_table_npz(path)
     raise SystemExit(f"{results}: no ok cell of {pair} for {sequence}")
 
 
@@ -39,7 +42,10 @@ def stored_clusters(results: Path, sequence: str, detector: str) -> pd.DataFrame
         ):
             found.append((record_path.stat().st_mtime_ns, record_path.parent))
     if not found:
-        raise SystemExit(f"{results}: no ok detection of {detector} for {sequence}")
+        raise SystemExit(
+            f"{results}: no ok detection of {detector} for {sequence} (`run --keep scores` deletes them; "
+            "run with --keep all)"
+        )
     return read_table_npz(max(found)[1] / "clusters.npz")
 
 
