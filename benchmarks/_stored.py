@@ -12,6 +12,7 @@ from stella_bench.metrics.evaluate import InstantPairs, pair_instants
 from stella_bench import __version__
 from stella_bench.grid.results import ResultsStore, iter_cells, read_json, read_table_npz
 from stella_bench.grid.runner import DEFAULT_SCORING
+from stella_bench.grid.tasks import CLUSTERS_FILE, TRACKS_FILE
 
 
 def stored_tracks(results: Path, sequence: str, pair: str) -> pd.DataFrame:
@@ -20,7 +21,7 @@ def stored_tracks(results: Path, sequence: str, pair: str) -> pd.DataFrame:
     wanted = (sequence, detector, tracker, "ok")
     for cell in iter_cells(results):
         if (cell["sequence"], cell["detector_label"], cell["tracker_label"], cell.get("status")) == wanted:
-            path = Path(cell["path"]) / "tracks.npz"
+            path = Path(cell["path"]) / TRACKS_FILE
             if not path.is_file():
                 raise SystemExit(f"{path.parent}: no tracks kept (--keep scores); rerun with --keep all")
             return read_table_npz(path)
@@ -46,7 +47,7 @@ def stored_clusters(results: Path, sequence: str, detector: str) -> pd.DataFrame
             f"{results}: no ok detection of {detector} for {sequence} (`run --keep scores` deletes them; "
             "run with --keep all)"
         )
-    return read_table_npz(max(found)[1] / "clusters.npz")
+    return read_table_npz(max(found)[1] / CLUSTERS_FILE)
 
 
 def scored_pairs(pred: pd.DataFrame, gt: pd.DataFrame) -> InstantPairs:

@@ -14,6 +14,7 @@ scoring, so submitting a changed file makes a new cell, and the leaderboard read
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 from typing import Any
@@ -22,9 +23,9 @@ from stella_bench._progress import progress_bar
 from stella_bench._version import __version__
 from stella_bench.data.dataset import MANIFEST_NAME, open_dataset, sha256_file
 from stella_bench.data.track_files import TRACK_SUFFIXES, read_tracks
-from stella_bench.grid.results import ResultsStore, commit_folder, file_digests, write_json, write_table_npz
+from stella_bench.grid.results import ResultsStore, commit_folder
 from stella_bench.grid.runner import DEFAULT_SCORING, split_entries
-from stella_bench.grid.tasks import CELL_FILE, save_scores
+from stella_bench.grid.tasks import write_cell_files
 
 __all__ = ["EXTERNAL", "find_track_files", "submit_tracks"]
 
@@ -136,14 +137,7 @@ def submit_tracks(
     written = []
     for identity, record, tracks, scores in scored:
         folder = store.external_cell_path(record["sequence"], name, identity)
-
-        def write(target: Path, record=record, tracks=tracks, scores=scores) -> None:
-            write_table_npz(target / "tracks.npz", tracks)
-            save_scores(target / "scores.npz", scores)
-            write_json(target / "metrics.json", scores.metrics)
-            record["files"] = file_digests(target)
-            write_json(target / CELL_FILE, record)
-
+        write = functools.partial(write_cell_files, record=record, tracks=tracks, scores=scores)
         commit_folder(folder, write, replace=True)
         written.append(folder)
     return written

@@ -47,13 +47,15 @@ __all__ = [
     "execute",
     "input_label",
     "record_timeout",
+    "write_cell_files",
 ]
 
 DETECTION_FILE = "detection.json"
 CELL_FILE = "cell.json"
-#: A cell's tracks (left out under ``run --keep scores``) and a detection's clusters.
+#: A cell's tracks (left out under ``run --keep scores``), a detection's clusters, a cell's scores.
 TRACKS_FILE = "tracks.npz"
 CLUSTERS_FILE = "clusters.npz"
+SCORES_FILE = "scores.npz"
 #: The stage of an error raised while reading the data set (not a plugin's fault): `run` reports
 #: such a failure and exits non-zero, naming the file.
 DATA_STAGE = "data"
@@ -443,18 +445,24 @@ def _run_pipeline(task: PipelineTask) -> dict[str, Any]:
 
 
 def _write_cell(task, record: dict[str, Any], tracks, scores) -> None:
-    """Store a cell: its tracks and scores where it has them, and its record with their digests."""
+    """Store a cell: its tracks (where kept) and scores where it has them, and its record."""
+    tracks = tracks if task.keep_tracks else None
+    commit_folder(
+        Path(task.path), lambda folder: write_cell_files(folder, record, tracks, scores), replace=task.replace
+    )
 
-    def write(folder: Path) -> None:
-        if tracks is not None and task.keep_tracks:
-            write_table_npz(folder / TRACKS_FILE, tracks)
-        if scores is not None:
-            save_scores(folder / "scores.npz", scores)
-            write_json(folder / "metrics.json", scores.metrics)
-        record["files"] = file_digests(folder)
-        write_json(folder / CELL_FILE, record)
 
-    commit_folder(Path(task.path), write, replace=task.replace)
+def write_cell_files(folder: Path, record: dict[str, Any], tracks, scores) -> None:
+    """A cell's files in ``folder`` (being committed, `commit_folder`): its tracks and its scores
+    and metrics where it has them (None: not stored), then its record, listing their digests. The
+    grid's cells and submitted results (`stella_bench.grid.external`) are stored alike."""
+    if tracks is not None:
+        write_table_npz(folder / TRACKS_FILE, tracks)
+    if scores is not None:
+        save_scores(folder / SCORES_FILE, scores)
+        write_json(folder / "metrics.json", scores.metrics)
+    record["files"] = file_digests(folder)
+    write_json(folder / CELL_FILE, record)
 
 
 def save_scores(path: Path, scores) -> None:
@@ -470,7 +478,7 @@ def load_scores(folder: str | os.PathLike):
     from stella_bench.metrics import SequenceScores
 
     folder = Path(folder)
-    with np.load(folder / "scores.npz", allow_pickle=False) as data:
+    with np.load(folder / SCORES_FILE, allow_pickle=False) as data:
         stats = {
             k[6:]: (data[k] if data[k].ndim else float(data[k])) for k in data.files if k.startswith("stats/")
         }
