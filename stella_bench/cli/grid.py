@@ -365,7 +365,7 @@ def add_grid_commands(sub) -> None:
         choices=KEEP_CHOICES,
         help="what to store: all (each cell's tracks, for `show`, and each detection, for more trackers "
         "later) or scores (only what `leaderboard` reads, each detection deleted once its cells are "
-        "stored: a full abc cell takes about 6 MB instead of 18 plus a 263 MB detection)",
+        "stored: a full abc cell takes 4-6 MB instead of 17-19 plus a 263 MB detection)",
     )
     p.add_argument(
         "--params",

@@ -179,8 +179,9 @@ def plan_grid(
         'all': every cell stores its tracks (for ``show``) and every detection its clusters (for
         more trackers later). 'scores': a cell stores only its scores and metrics, all that a
         leaderboard reads, and `run_grid` deletes each detection once every cell of the run that
-        reads it is stored. A full abc cell then takes about 6 MB instead of 18, and no 263 MB
-        detection cache stays: the 28-sequence test split's 2016 cells take about 11 GB, not 66.
+        reads it is stored. A full abc cell then takes 4-6 MB instead of 17-19, and no 263 MB
+        detection cache stays: the 28-sequence test split's 2016 cells took 8.5 GB, not an
+        estimated 66.
         A stored cell without tracks is reused under 'scores' and run again under 'all'.
 
     Where the data set's preset recommends settings, each sequence's detector and tracker specs
