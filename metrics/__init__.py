@@ -6,7 +6,7 @@ Scoring only: imports the core, never ``stella_bench.baselines``.
 
 from .evaluate import SequenceScores, evaluate, pool
 from .specs import METRIC_SPECS, METRICS, MetricSpec
-from .truth import TruthOnGrid, truth_on_grid
+from .truth import TruthOnGrid, truth_on_grid, truth_on_grid_parts
 
 __all__ = [
     "METRICS",
@@ -17,4 +17,5 @@ __all__ = [
     "evaluate",
     "pool",
     "truth_on_grid",
+    "truth_on_grid_parts",
 ]

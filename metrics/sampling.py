@@ -9,14 +9,16 @@ on a tie).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
 
-__all__ = ["GridSamples", "resample"]
+__all__ = ["GridSamples", "resample", "resample_parts"]
 
 _EDGE_TOLERANCE = 1e-9  # in grid steps
+_EMPTY = pd.DataFrame({c: np.empty(0) for c in ("track_id", "t", "x", "y", "u", "v")})
 
 
 @dataclass(frozen=True)
@@ -86,6 +88,39 @@ def resample(table: pd.DataFrame, dt_s: float, *, visible_only: bool = False) ->
     -------
     GridSamples
     """
+    return _resample(table, dt_s, visible_only, None)
+
+
+def resample_parts(
+    parts: Iterable[pd.DataFrame], dt_s: float, t_range_s: tuple[float, float], *, visible_only: bool = False
+) -> GridSamples:
+    """`resample` of a table read in parts, without ever holding the whole table.
+
+    Each part holds whole tracks, and the parts come in increasing track id (a ground truth of
+    10 M rows read a million rows at a time: its scored columns are 470 MB). The result equals
+    `resample` of the concatenated table bit for bit: each part's bracketing search is shifted as
+    the whole table's would be (``t_range_s``, the (min, max) of the whole table's ``t`` in s, and
+    the tracks before the part), so float round-off resolves every near tie the same way.
+    """
+    t_min = float(t_range_s[0])
+    span = float(t_range_s[1] - t_min) + 1.0
+    pieces: list[GridSamples] = []
+    n_tracks = 0
+    for part in parts:
+        piece = _resample(part, dt_s, visible_only, (t_min, span, n_tracks))
+        pieces.append(replace(piece, track=piece.track + n_tracks))
+        n_tracks += piece.n_tracks
+    if not pieces:
+        return _resample(_EMPTY, dt_s, False, None)
+    return GridSamples(
+        *(np.concatenate([getattr(p, name) for p in pieces]) for name in ("track", "k", "x", "y", "u", "v")),
+        np.concatenate([p.track_ids for p in pieces]),
+    )
+
+
+def _resample(table: pd.DataFrame, dt_s: float, visible_only: bool, frame: tuple | None) -> GridSamples:
+    """`resample`; ``frame`` (t_min s, span s, the number of tracks before this table) places the
+    bracketing search as in a larger table of which this is a part (`resample_parts`)."""
     tid = table["track_id"].to_numpy(np.int64)
     t = table["t"].to_numpy(np.float64)
     # A generated ground truth comes sorted by (track, t): then no sort and no sorted copies (for a
@@ -112,11 +147,15 @@ def resample(table: pd.DataFrame, dt_s: float, *, visible_only: bool = False) ->
     # Bracketing samples by one searchsorted over all tracks at once: shifting each track's times
     # by track_index * span keeps the concatenated key sorted, and equal shifts of equal times
     # stay equal, so an instant on a sample finds that sample.
-    sample_track = np.repeat(np.arange(n_tracks), count)
-    t_min = t.min()
-    span = float(t.max() - t_min) + 1.0
+    base = 0
+    if frame is None:
+        t_min = t.min()
+        span = float(t.max() - t_min) + 1.0
+    else:
+        t_min, span, base = frame
+    sample_track = np.repeat(np.arange(base, base + n_tracks), count)
     key = (t - t_min) + sample_track * span
-    i = np.searchsorted(key, (tk - t_min) + track * span, side="right") - 1
+    i = np.searchsorted(key, (tk - t_min) + (track + base) * span, side="right") - 1
     i = np.clip(i, start[track], last[track])
     j = np.minimum(i + 1, last[track])
     gap = t[j] - t[i]

@@ -84,8 +84,11 @@ def table_columns(group: h5py.Group) -> list[str]:
     return json.loads(group.attrs["columns"])
 
 
-def read_table(group: h5py.Group, columns: list[str] | None = None) -> pd.DataFrame:
-    """Read a table written by `write_table` (all columns, or the named ones)."""
+def read_table(
+    group: h5py.Group, columns: list[str] | None = None, rows: slice | None = None
+) -> pd.DataFrame:
+    """Read a table written by `write_table` (all columns, or the named ones; all rows, or the
+    ``rows`` slice, with a RangeIndex from 0)."""
     stored = table_columns(group)
     wanted = stored if columns is None else columns
     unknown = [c for c in wanted if c not in stored]
@@ -94,4 +97,5 @@ def read_table(group: h5py.Group, columns: list[str] | None = None) -> pd.DataFr
     # copy=False: one block per column, as read. pandas would otherwise stack the columns of a
     # dtype into one 2-D block, a copy that took 1.0 of the 2.0 s a full abc ground truth
     # (7 M rows) costs to read, and doubled the memory while it ran.
-    return pd.DataFrame({c: group[c][()] for c in wanted}, copy=False)
+    where = () if rows is None else rows
+    return pd.DataFrame({c: group[c][where] for c in wanted}, copy=False)

@@ -410,12 +410,15 @@ class SequenceFile:
         except (OSError, KeyError) as exc:
             raise DataFileError(self.path, f"cannot read /ground_truth: {exc}") from None
 
-    def ground_truth(self, columns: list[str] | None = None) -> pd.DataFrame | None:
-        """The ground-truth table (all columns, or the named ones), or None when the file has none."""
+    def ground_truth(
+        self, columns: list[str] | None = None, rows: slice | None = None
+    ) -> pd.DataFrame | None:
+        """The ground-truth table (all columns, or the named ones; all rows, or the ``rows`` slice),
+        or None when the file has none."""
         if not self.has_ground_truth:
             return None
         try:
-            return read_table(self._file["ground_truth"], columns)
+            return read_table(self._file["ground_truth"], columns, rows)
         except (OSError, KeyError) as exc:
             raise DataFileError(self.path, f"cannot read /ground_truth: {exc}") from None
 

@@ -11,6 +11,7 @@ executor) a timeout becomes the result's status; nothing a plugin does stops the
 from __future__ import annotations
 
 import inspect
+import itertools
 import os
 import resource
 import time
@@ -144,13 +145,21 @@ def _peak_rss_reset() -> bool:
         return False
 
 
-def _peak_rss_mb() -> float:
+def _status_mb(field: str) -> float | None:
+    """A memory figure of this process from /proc/self/status (Linux), in MiB; None elsewhere."""
     try:
         for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("VmHWM:"):
+            if line.startswith(field + ":"):
                 return int(line.split()[1]) / 1024
     except OSError:
         pass
+    return None
+
+
+def _peak_rss_mb() -> float:
+    peak = _status_mb("VmHWM")
+    if peak is not None:
+        return peak
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # since the process started
 
 
@@ -159,6 +168,7 @@ class _Stage:
 
     def __enter__(self) -> _Stage:
         self.rss_is_stage = _peak_rss_reset()
+        self.start_rss_mb = _status_mb("VmRSS")  # what the worker held as the stage began
         self.wall0, self.cpu0 = time.perf_counter(), time.process_time()
         return self
 
@@ -176,6 +186,7 @@ class _Stage:
             f"{what}_per_s": n_in / self.wall_s if self.wall_s > 0 else None,
             "peak_rss_mb": self.peak_rss_mb,
             "peak_rss_scope": "stage" if self.rss_is_stage else "process",
+            "start_rss_mb": self.start_rss_mb,
         }
 
 
@@ -311,13 +322,57 @@ def _kept_sequence(task: TrackTask, record: dict[str, Any]) -> _KeptSequence:
     return _kept[0]
 
 
-def _ground_truth_of(task: TrackTask):
-    """The scored columns of the cell's sequence's ground truth (None where the file has none):
-    scoring reads no others (a full abc table's 12 columns are 580 MB, these 340 MB)."""
+#: Rows of a ground truth read at a time to put it on the evaluation grid (`_truth_on_grid_of`).
+GROUND_TRUTH_PART_ROWS = 1_000_000
+
+
+def _truth_on_grid_of(task: TrackTask, eval_dt_s: float):
+    """The cell's sequence's ground truth on the evaluation grid (None where the file has none).
+
+    Only the scored columns are read (a full abc table's 12 columns are 580-750 MB, these 370-470
+    MB), and a table sorted by track id is read `GROUND_TRUTH_PART_ROWS` rows at a time, whole
+    tracks to a part (`metrics.truth_on_grid_parts`, the same bit for bit): the first cell of a
+    sequence then peaks at the worker's base plus about 130 MB for the table's (track_id, t)
+    keys, instead of plus the whole table and its resampling's temporaries (600 MB on a 13 M-event
+    sequence), with the cell's events and tracks already held."""
+    from stella_bench.metrics import truth_on_grid, truth_on_grid_parts
+
     with open_dataset(task.dataset_dir).open(task.sequence) as seq:
         if not seq.has_ground_truth:
             return None
-        return seq.ground_truth([c for c in seq.ground_truth_columns if c in SCORED_GROUND_TRUTH_COLUMNS])
+        columns = [c for c in seq.ground_truth_columns if c in SCORED_GROUND_TRUTH_COLUMNS]
+        keys = seq.ground_truth(["track_id", "t"])
+        track_id, t = keys["track_id"].to_numpy(), keys["t"].to_numpy()
+        del keys
+        if not _parts_apply(track_id, t):  # small, unsorted or invalid: as one table (errors named)
+            del track_id, t
+            return truth_on_grid(seq.ground_truth(columns), eval_dt_s)
+        bounds = _part_bounds(track_id, GROUND_TRUTH_PART_ROWS)
+        t_range_s = (t.min(), t.max())
+        del track_id, t
+        parts = (seq.ground_truth(columns, slice(a, b)) for a, b in itertools.pairwise(bounds))
+        return truth_on_grid_parts(parts, t_range_s, eval_dt_s)
+
+
+def _parts_apply(track_id: np.ndarray, t: np.ndarray) -> bool:
+    """Whether a ground truth can be read in parts of whole tracks: larger than one part, track
+    ids of an integer dtype and non-decreasing, times finite."""
+    return (
+        len(track_id) > GROUND_TRUTH_PART_ROWS
+        and track_id.dtype.kind in "iu"
+        and t.dtype.kind == "f"
+        and bool(np.all(track_id[1:] >= track_id[:-1]))
+        and bool(np.isfinite(t).all())
+    )
+
+
+def _part_bounds(track_id: np.ndarray, part_rows: int) -> np.ndarray:
+    """Row bounds of parts of about ``part_rows`` rows that split ``track_id`` (sorted) only where
+    a track starts: [0, ..., n]."""
+    starts = np.flatnonzero(track_id[1:] != track_id[:-1]) + 1
+    wanted = np.arange(part_rows, len(track_id), part_rows)
+    cut = starts[np.minimum(np.searchsorted(starts, wanted), len(starts) - 1)] if len(starts) else starts
+    return np.unique(np.r_[0, cut[cut < len(track_id)], len(track_id)])
 
 
 def _forget_inputs() -> None:
@@ -360,19 +415,15 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
             del clusters  # not needed to score: out of the scoring stage's memory
             stage = DATA_STAGE
             dt = _eval_dt_s(task)
-            fits = kept.truth is not None and kept.truth.eval_dt_s == dt
-            gt = None if fits else _ground_truth_of(task)
             stage = "scoring"
             with _Stage() as timing:
-                if not fits:  # the first cell of the sequence (or of another grid step)
-                    from stella_bench.metrics import truth_on_grid
-
-                    kept.truth = None if gt is None else truth_on_grid(gt, dt)
-                    del gt
+                if kept.truth is None or kept.truth.eval_dt_s != dt:  # the sequence's first cell
+                    kept.truth = _truth_on_grid_of(task, dt)
                 scores = _score(task, tracks, kept.truth, kept.peak)
             record["timing"]["scoring"] = timing.summary(len(tracks), "track_rows")
             record.update(status="ok", metrics=scores.metrics, n_track_rows=len(tracks))
         except Exception as exc:
+            stage = DATA_STAGE if isinstance(exc, DataFileError) else stage  # the ground truth's read
             record.update(status=_status_of(exc), error=_error(exc, stage))
             scores = None
     _write_cell(task, record, tracks, scores)

@@ -7,9 +7,12 @@ import os
 import shutil
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
+from stella_bench.metrics import truth_on_grid
 
 from stella_bench.data.dataset import open_dataset
+from stella_bench.data.schema import SCORED_GROUND_TRUTH_COLUMNS
 from stella_bench.grid import tasks
 
 
@@ -77,3 +80,23 @@ def test_cells_scored_from_kept_inputs_give_the_scores_of_the_table(tiny_dataset
         alone = evaluate(tracks, gt, peak_velocity_px_s=peak, **record["scoring"])
         expected = {k: None if v != v else v for k, v in alone.metrics.items()}  # JSON stores NaN as null
         assert record["metrics"] == expected
+
+
+def test_part_bounds_cut_only_where_a_track_starts():
+    track_id = np.array([0, 0, 0, 1, 1, 2, 2, 2, 2, 3])
+    # parts of about 3 rows: track 0 (rows 0-2), tracks 1 and 2 (3-8: track 2 is not cut), track 3
+    np.testing.assert_array_equal(tasks._part_bounds(track_id, 3), [0, 3, 9, 10])
+    np.testing.assert_array_equal(tasks._part_bounds(track_id, 100), [0, 10])
+    np.testing.assert_array_equal(tasks._part_bounds(np.zeros(5, np.int64), 2), [0, 5])  # one track
+
+
+def test_the_truth_read_in_parts_is_the_truth_of_the_whole_table(dataset, monkeypatch):
+    name = open_dataset(dataset).sequences()[0].name
+    with open_dataset(dataset).open(name) as seq:
+        gt = seq.ground_truth([c for c in seq.ground_truth_columns if c in SCORED_GROUND_TRUTH_COLUMNS])
+    whole = truth_on_grid(gt, 1e-3)
+    monkeypatch.setattr(tasks, "GROUND_TRUTH_PART_ROWS", len(gt) // 7)  # several parts
+    parts = tasks._truth_on_grid_of(cell(dataset, name), 1e-3)
+    for name in ("track", "k", "x", "y", "u", "v", "track_ids"):
+        np.testing.assert_array_equal(getattr(parts.samples, name), getattr(whole.samples, name))
+    np.testing.assert_array_equal(parts.ring, whole.ring)
