@@ -58,4 +58,5 @@ class ImageDetector(Detector):
             centres, under = grid.disc_regions(grid.keys(window.x, window.y), p.disc_radius_px, p.min_area_px)
             if len(centres):
                 book.add(k, (t0 + t1) / 2, centres, under, window)
+        stream = steps = window = None  # the ON events' copy (85 MB on a 13 M-event sequence): not pruned
         return book.table(p)

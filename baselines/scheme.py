@@ -97,7 +97,7 @@ def compiled_detection(events: EventStream, params, window_rows, extend_us: int 
     if len(stream) == 0:
         return prune(ClusterBook().columns(), "events", params)
     k, start, end, extended = window_bounds(stream, params.dt_s, extend_us)
-    columns = event_rows(stream, *window_rows(stream, start, end, extended), k)
+    columns = event_rows(stream, list(window_rows(stream, start, end, extended)), k)
     del stream  # prune consumes the list: the rows are held once
     return prune(columns, "events", params)
 
@@ -191,19 +191,28 @@ def window_bounds(stream: EventStream, dt_s: float, extend_us: int = 0):
     return k, start, end, extended
 
 
-def event_rows(
-    stream: EventStream, event: np.ndarray, cluster: np.ndarray, window: np.ndarray, k: np.ndarray
-):
-    """`prune`'s columns (a list, for it to consume) for rows that are the stream's events
-    ``event`` in clusters ``cluster`` and window offsets ``window`` (into ``k``), weight 1."""
-    return [
-        cluster,
-        stream.t[event].astype(np.float64),
-        stream.x[event].astype(float),
-        stream.y[event].astype(float),
-        np.ones(len(event)),
-        k[window],
-    ]
+def event_rows(stream: EventStream, rows: list[np.ndarray], k: np.ndarray) -> list[np.ndarray]:
+    """`prune`'s columns (a list, for it to consume) for rows that are the stream's events, weight
+    1: ``rows`` = [event index, cluster id, window offset into ``k``] (a list, consumed: each
+    index array is released once its columns are gathered, 100 MB at the peak of a 13 M-event
+    sequence's detection)."""
+    event, cluster, window = rows
+    rows.clear()
+    t = _gathered_float(stream.t, event)  # not stream.t[event].astype(): one array, not two
+    x, y = stream.x[event].astype(float), stream.y[event].astype(float)
+    del event
+    weight = np.ones(len(cluster))
+    window = k[window]
+    return [cluster, t, x, y, weight, window]
+
+
+@numba.njit(cache=True)
+def _gathered_float(values, index):
+    """values[index] as float64."""
+    out = np.empty(len(index), np.float64)
+    for i in range(len(index)):
+        out[i] = values[index[i]]
+    return out
 
 
 def pixel_keys(stream: EventStream) -> np.ndarray:
@@ -212,7 +221,12 @@ def pixel_keys(stream: EventStream) -> np.ndarray:
 
 
 def prune(
-    columns: tuple[np.ndarray, ...], kinds: str | np.ndarray, params, *, only: str | None = None
+    columns: tuple[np.ndarray, ...],
+    kinds: str | np.ndarray,
+    params,
+    *,
+    only: str | None = None,
+    unlisted_rows: np.ndarray | None = None,
 ) -> pd.DataFrame:
     """The detector's cluster table: `surviving_clusters` with its ``stitch_px``, ``min_windows``
     and ``min_events`` applied to `ClusterBook.columns` arrays, and only the kept rows made into
@@ -222,6 +236,7 @@ def prune(
     ``columns`` is consumed: each array is released once its kept rows are gathered, so that the
     rows are not held twice over (`ClusterBook.take_columns` hands them over so). With ``only``
     a kind, the table holds that kind's rows alone; the others still count and place the clusters.
+    ``unlisted_rows``: see `surviving_clusters`.
     """
     keep, new_ids = surviving_clusters(
         columns[0],
@@ -231,32 +246,62 @@ def prune(
         stitch_px=params.stitch_px,
         min_windows=params.min_windows,
         min_events=params.min_events,
+        unlisted_rows=unlisted_rows,
     )
-    if isinstance(kinds, str):
-        codes = np.full(int(keep.sum()), CLUSTER_KINDS.index(kinds), np.int8)
-    else:
-        codes = np.asarray(kinds, np.int8)[keep]
     # Rows by cluster, each cluster's in their order (windows come in time order, so its rows in
     # time): what every tracker sorts its input into, done once here rather than once per tracker
-    # (0.85 s a Kalman cell on a full abc sequence). The ids are 0 .. m-1: a counting sort, where
-    # numpy's stable argsort of 4 M int64 took 0.6 s; one gather per column from the kept rows.
-    kept_rows = np.flatnonzero(keep)
-    del keep
-    if only is not None:
-        wanted = codes == CLUSTER_KINDS.index(only)
-        kept_rows, new_ids, codes = kept_rows[wanted], new_ids[wanted], codes[wanted]
-    order = _stable_order(new_ids, int(new_ids.max()) + 1 if len(new_ids) else 0)
-    rows = kept_rows[order]
-    del kept_rows
-    gathered = [new_ids[order], codes[order]]
-    del new_ids, order, codes
+    # (0.85 s a Kalman cell on a full abc sequence). The ids are 0 .. m-1: one counting pass gives
+    # the kept rows in that order and the ids sorted, where numpy's stable argsort of 4 M int64
+    # took 0.6 s and the index arrays on the way (kept rows, their order, the gathered rows) were
+    # 150 MB at once on a 13 M-event sequence.
+    select = np.ones(0, bool)
+    if only is not None and not isinstance(kinds, str):
+        select = np.asarray(kinds, np.int8) == CLUSTER_KINDS.index(only)
+    elif only is not None and kinds != only:
+        keep = np.zeros_like(keep)
+    rows, counts = _rows_by_cluster(keep, new_ids, select, int(new_ids.max()) + 1 if len(new_ids) else 0)
+    del keep, new_ids, select
+    ids = np.repeat(np.arange(len(counts), dtype=np.int64), counts)
+    if isinstance(kinds, str):
+        codes = np.full(len(rows), CLUSTER_KINDS.index(kinds), np.int8)
+    else:
+        codes = np.asarray(kinds, np.int8)[rows]
+    gathered = []
     for i in range(1, 6):
         gathered.append(columns[i][rows])
         if isinstance(columns, list):
             columns[i] = None
     del rows
-    ids, kind_codes, *rest = gathered
-    return ClusterBook.frame((ids, *rest), kind_codes)
+    return ClusterBook.frame((ids, *gathered), codes, fresh=True)
+
+
+@numba.njit(cache=True)
+def _rows_by_cluster(keep, new_ids, select, n):
+    """The kept rows (``keep``, (N,) bool; ``new_ids``, the id 0 .. n-1 of each kept row in row
+    order), restricted to ``select`` where it is not empty, sorted stably by id: their row
+    indices, and the count of rows of each id. The same as np.flatnonzero(keep)[order] with order
+    = np.argsort(new_ids, kind='stable') (on the selected rows)."""
+    counts = np.zeros(n, np.int64)
+    filtered = len(select) > 0
+    j = 0
+    for i in range(len(keep)):
+        if keep[i]:
+            if not filtered or select[i]:
+                counts[new_ids[j]] += 1
+            j += 1
+    start = np.zeros(n + 1, np.int64)
+    for c in range(n):
+        start[c + 1] = start[c] + counts[c]
+    rows = np.empty(start[n], np.int64)
+    j = 0
+    for i in range(len(keep)):
+        if keep[i]:
+            if not filtered or select[i]:
+                c = new_ids[j]
+                rows[start[c]] = i
+                start[c] += 1
+            j += 1
+    return rows, counts
 
 
 @numba.njit(cache=True)
@@ -301,6 +346,30 @@ def _joined(per_column: list[list[np.ndarray]]) -> list[np.ndarray]:
         out.append(np.concatenate(per_column[i]))
         per_column[i] = None
     return out
+
+
+@numba.njit(cache=True)
+def _edge_rows(point_ids, point_windows, ids, windows):
+    """Of rows (cluster ``ids``, ``windows``) that lie in windows of their cluster's points: the
+    mask of those in the first or the last window of the cluster, and per cluster id (0 .. the
+    points' largest) the number of the others."""
+    n = 0
+    for c in point_ids:
+        n = max(n, c + 1)
+    first = np.full(n, np.iinfo(np.int64).max)
+    last = np.full(n, np.iinfo(np.int64).min)
+    for i in range(len(point_ids)):
+        c, w = point_ids[i], point_windows[i]
+        first[c] = min(first[c], w)
+        last[c] = max(last[c], w)
+    edge = np.empty(len(ids), np.bool_)
+    unlisted = np.zeros(n, np.int64)
+    for i in range(len(ids)):
+        c, w = ids[i], windows[i]
+        edge[i] = w == first[c] or w == last[c]
+        if not edge[i]:
+            unlisted[c] += 1
+    return edge, unlisted
 
 
 def match_nearest(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray]:
@@ -490,15 +559,16 @@ class ClusterBook:
         return self.frame(columns, np.full(len(columns[0]), CLUSTER_KINDS.index(kind), np.int8))
 
     @staticmethod
-    def frame(columns, kind_codes: np.ndarray) -> pd.DataFrame:
+    def frame(columns, kind_codes: np.ndarray, *, fresh: bool = False) -> pd.DataFrame:
         """A cluster table from arrays (cluster id, t in us, x, y, weight, window) and the index of
         each row's kind in `CLUSTER_KINDS` (a categorical column: a million strings cost pandas a
-        tenth of a second, a categorical nothing)."""
+        tenth of a second, a categorical nothing). ``fresh``: the arrays are the caller's own to
+        give away, so the times are turned into s in place (no second time column)."""
         ids, t_us, x, y, weight, window = columns
         return pd.DataFrame(
             {
                 "cluster_id": ids,
-                "t": t_us * 1e-6,
+                "t": np.multiply(t_us, 1e-6, out=t_us) if fresh else t_us * 1e-6,
                 "x": x,
                 "y": y,
                 "weight": weight,
@@ -543,15 +613,23 @@ def surviving_clusters(
     stitch_px: float,
     min_windows: int,
     min_events: int,
+    unlisted_rows: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """`stitch_and_prune` on the rows' arrays (N,): the mask of rows kept and their new cluster
-    ids (0 .. n-1 in order of appearance)."""
+    ids (0 .. n-1 in order of appearance).
+
+    ``unlisted_rows``: for cluster ids 0 .. len - 1, rows of each that the arrays leave out and
+    ``min_events`` counts (rows in neither the first nor the last window of their cluster, which
+    nothing else reads: `DetectionBook.table`); the ids must then be those integers."""
     if len(cluster_id) == 0:
         return np.zeros(0, bool), np.empty(0, np.int64)
     cluster_id = np.asarray(cluster_id)
-    if cluster_id.dtype.kind in "iu" and cluster_id.min() >= 0 and cluster_id.max() < 4 * len(cluster_id):
+    direct = cluster_id.dtype.kind in "iu" and cluster_id.min() >= 0
+    if direct and (unlisted_rows is not None or cluster_id.max() < 4 * len(cluster_id)):
         cid = np.asarray(cluster_id, np.int64)  # a detector's ids, 0 .. n-1: no sort needed
-        n = int(cid.max()) + 1
+        n = max(int(cid.max()) + 1, 0 if unlisted_rows is None else len(unlisted_rows))
+    elif unlisted_rows is not None:
+        raise ValueError("surviving_clusters: unlisted_rows needs cluster ids 0 .. n-1")
     else:
         _, cid = np.unique(cluster_id, return_inverse=True)
         n = int(cid.max()) + 1
@@ -596,7 +674,12 @@ def surviving_clusters(
     # Windows per merged cluster: distinct (cluster, window) pairs (np.unique of the pairs took a
     # quarter of this function's time).
     n_windows = _distinct_windows(merged, np.asarray(window - window.min(), np.int64), n)
-    keep_cluster = (n_windows >= min_windows) & (np.bincount(merged, minlength=n) >= min_events)
+    n_rows = np.bincount(merged, minlength=n)
+    if unlisted_rows is not None:
+        n_rows = n_rows + np.bincount(
+            root, weights=np.pad(unlisted_rows, (0, n - len(unlisted_rows))), minlength=n
+        )
+    keep_cluster = (n_windows >= min_windows) & (n_rows >= min_events)
     keep = keep_cluster[merged]
     kept = merged[keep]
     # New ids 0 .. m-1 in order of each kept cluster's first row.
@@ -613,13 +696,21 @@ class DetectionBook:
     ``match_px``, and the events under each (kind 'events', for the position correction); the
     image and learned detectors' shared bookkeeping."""
 
-    def __init__(self, match_px: float, capacity: int | None = None) -> None:
+    def __init__(self, match_px: float, capacity: int | None = None, *, keep_events: bool = True) -> None:
         """``capacity``: an upper bound on the events under detections (the detector's events:
-        each lies under one detection at most); see `RowStore`."""
+        each lies under one detection at most); see `RowStore`. With ``keep_events`` false, the
+        table holds only the points (see `table`)."""
         self.match_px = match_px
+        self.keep_events = keep_events
         self._points = ClusterBook()
-        # The events under the detections: cluster id, t (us), x, y (px), window.
-        self._support = RowStore((np.int64, np.float64, np.float64, np.float64, np.int64), capacity)
+        # The events under the detections: cluster id, t (us), x, y (px), window. A book that
+        # hands on only its points keeps just what pruning reads of them (cluster id, x, y,
+        # window), x and y as the events' uint16: 16 bytes a row instead of 40 (6 M rows, 140 MB
+        # less, for a learned detector on a 13 M-event sequence).
+        dtypes = (np.int64, np.float64, np.float64, np.float64, np.int64)
+        self._support = RowStore(
+            dtypes if keep_events else (np.int64, np.uint16, np.uint16, np.int32), capacity
+        )
 
     def add(self, window_index: int, t_us: float, centres: np.ndarray, under: np.ndarray, window) -> None:
         """Add one window's detections.
@@ -653,26 +744,40 @@ class DetectionBook:
             np.ones(n),
         )
         kept = under >= 0
-        self._support.append(
-            self._points.last_ids[under[kept]],
-            window.t[kept],
-            window.x[kept],
-            window.y[kept],
-            np.full(int(kept.sum()), window_index, np.int64),
-        )
+        ids, windows = self._points.last_ids[under[kept]], np.full(int(kept.sum()), window_index, np.int64)
+        if self.keep_events:
+            self._support.append(ids, window.t[kept], window.x[kept], window.y[kept], windows)
+        else:
+            self._support.append(ids, window.x[kept], window.y[kept], windows)
 
-    def table(self, params, *, keep_events: bool = True) -> pd.DataFrame:
+    def table(self, params) -> pd.DataFrame:
         """The cluster table, pruned by `prune` (which counts a cluster's points and events); with
         ``keep_events`` false, only the points are handed on (pruned as if the events were there):
         positions that need no correction for the ON-event lead give the correction nothing to
         measure, so the ``-corr`` trackers leave them as they are."""
-        parts = [self._points.take_columns()]
-        ids, t, x, y, win = self._support.take()
-        if len(ids):
-            parts.append([ids, t, x, y, np.zeros(len(ids)), win])
-        del ids, t, x, y, win
+        points = self._points.take_columns()  # cluster id, t (us), x, y, weight, window
+        support = self._support.take()
+        n_points, n = len(points[0]), len(points[0]) + len(support[0])
+        if self.keep_events:
+            ids, t, x, y, win = support
+            support = [ids, t, x, y, np.zeros(len(ids)), win]
+            del ids, t, x, y, win
+            per_column = [[a, b] for a, b in zip(points, support, strict=True)]
+            unlisted = None
+        else:
+            # Only the points go on, and pruning reads of the events only their count and, for the
+            # stitching, their positions in the first and last windows of each cluster: the rest
+            # are counted and left out (on a 13 M-event sequence, 6 M rows become about 0.5 M).
+            # The events' time and weight are read by nothing (zeros).
+            ids, x, y, win = support
+            edge, unlisted = _edge_rows(points[0], points[5], ids, win)
+            ids, x, y, win = ids[edge], x[edge], y[edge], win[edge]
+            n = n_points + len(ids)
+            none = np.zeros(len(ids))
+            per_column = [[a, b] for a, b in zip(points, [ids, none, x, y, none, win], strict=True)]
+            del ids, x, y, win, edge, none
+        del points, support
         codes = np.array([CLUSTER_KINDS.index("points"), CLUSTER_KINDS.index("events")], np.int8)
-        kinds = np.repeat(codes[: len(parts)], [len(part[0]) for part in parts])
-        per_column = [list(c) for c in zip(*parts, strict=True)]
-        del parts
-        return prune(_joined(per_column), kinds, params, only=None if keep_events else "points")
+        kinds = np.repeat(codes, [n_points, n - n_points])
+        only = None if self.keep_events else "points"
+        return prune(_joined(per_column), kinds, params, only=only, unlisted_rows=unlisted)

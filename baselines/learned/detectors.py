@@ -163,7 +163,7 @@ class PointsDetector(Detector):
         p, spec = self.params, self._input()
         stream, steps = scheme_windows(events, p)
         dt_us = round(p.dt_s * 1e6)
-        book = DetectionBook(p.match_px, len(stream))
+        book = DetectionBook(p.match_px, len(stream), keep_events=not self.corrects_lead)
         with self._threads():
             state = self._start()
             make_input = self._input_maker(spec, dt_us, stream.width, stream.height)
@@ -173,7 +173,8 @@ class PointsDetector(Detector):
                 found, state = self._step(make_input(window, t0), state, stream.width, stream.height)
                 if len(found):
                     book.add(k, (t0 + t1) / 2, found[:, :2], support_of(window, found, p.support_px), window)
-        return book.table(p, keep_events=not self.corrects_lead)
+        stream = steps = window = state = None  # the ON events' copy and the last state: not pruned
+        return book.table(p)
 
 
 class _ShippedNetwork(PointsDetector):

@@ -464,3 +464,120 @@ def test_the_compiled_group_median_is_numpys_median_per_group():
     out = median_by_group(group, values, 3)
     assert out[0] == np.median([4, 1, 9, 6]) == 5.0 and out[2] == np.median([7, 3, 5, 8]) == 6.0
     assert np.isnan(out[1])
+
+
+def test_rows_by_cluster_is_the_stable_order_of_the_kept_rows():
+    from stella_bench.baselines.scheme import _rows_by_cluster
+
+    rng = np.random.default_rng(4)
+    keep = rng.random(500) < 0.6
+    new_ids = rng.integers(0, 40, int(keep.sum()))
+    for select in (np.ones(0, bool), rng.random(500) < 0.5):
+        kept_rows = np.flatnonzero(keep)
+        ids = new_ids
+        if len(select):
+            wanted = select[kept_rows]
+            kept_rows, ids = kept_rows[wanted], ids[wanted]
+        order = np.argsort(ids, kind="stable")
+        rows, counts = _rows_by_cluster(keep, new_ids, select, 40)
+        assert rows.tolist() == kept_rows[order].tolist()
+        assert counts.tolist() == np.bincount(ids, minlength=40).tolist()
+
+
+def test_unlisted_rows_count_towards_min_events_and_nothing_else():
+    from stella_bench.baselines.scheme import surviving_clusters
+
+    # Two clusters far apart, 3 windows each, one row a window: 3 rows each. Cluster 0 has 2 more
+    # rows that are not listed, cluster 1 none: with min_events 5 only cluster 0 stays.
+    cluster, window = np.array([0, 0, 0, 1, 1, 1]), np.array([0, 1, 2, 0, 1, 2])
+    x = 50.0 * cluster
+    args = dict(stitch_px=1.0, min_windows=3, min_events=5)
+    keep, ids = surviving_clusters(cluster, window, x, x.copy(), **args)
+    assert not keep.any()
+    keep, ids = surviving_clusters(cluster, window, x, x.copy(), unlisted_rows=np.array([2, 0]), **args)
+    assert keep.tolist() == [True] * 3 + [False] * 3 and ids.tolist() == [0, 0, 0]
+    with pytest.raises(ValueError, match=r"unlisted_rows needs cluster ids 0 \.\. n-1"):
+        surviving_clusters(cluster - 1, window, x, x.copy(), unlisted_rows=np.array([2, 0]), **args)
+
+
+def _booked(keep_events, params):
+    """A DetectionBook over 12 windows of random detections with events under them."""
+    from stella_bench.baselines.scheme import DetectionBook
+
+    rng = np.random.default_rng(5)
+    book = DetectionBook(1.0, keep_events=keep_events)  # a small gate: many clusters to stitch
+    centres = rng.uniform(10, 90, (6, 2))
+    for k in range(12):
+        centres = centres + rng.normal(0, 1.5, centres.shape)  # some continue, some jump
+        shown = centres[rng.random(len(centres)) < 0.85]
+        n = rng.integers(0, 25)
+        if len(shown) == 0:
+            continue
+        under = rng.integers(-1, len(shown), n)
+        near = shown[np.maximum(under, 0)] + rng.normal(0, 1, (n, 2))
+        xy = np.clip(np.round(near), 0, 99).astype(np.int64)
+        t = np.sort(rng.integers(k * 2000, (k + 1) * 2000, n))
+        window = EventStream(x=xy[:, 0], y=xy[:, 1], t=t, p=np.ones(n, np.int64), width=100, height=100)
+        book.add(k, (k + 0.5) * 2000, shown, under, window)
+    return book.table(params)
+
+
+def test_a_book_of_points_only_gives_the_point_rows_of_the_full_table():
+    """keep_events false: the points alone, pruned as if the events were there (the events of the
+    middle windows only counted): the points of the table that keeps them, row for row."""
+    from types import SimpleNamespace
+
+    for min_events in (1, 10, 14):
+        params = SimpleNamespace(stitch_px=4.0, min_windows=3, min_events=min_events)
+        full, points = _booked(True, params), _booked(False, params)
+        expected = full[full["kind"] == "points"].reset_index(drop=True)
+        assert len(expected) > 0 and (full["kind"] == "events").any()
+        pd.testing.assert_frame_equal(points, expected)
+    assert full["cluster_id"].nunique() < 6 * 12  # stitching and pruning had work to do
+
+
+def test_a_book_of_points_only_stitches_by_the_events_of_first_and_last_windows_and_counts_the_rest():
+    """Cluster A: a point at x = 10 in windows 0-3; cluster B: x = 18 in windows 4-6 (y = 50; too
+    far for the 1 px match, so B starts anew). A's last window holds 3 events at x = 12 (median of
+    the window's rows 12), B's first 3 at x = 15 (median 15): 3 px apart, stitched within 4 px;
+    from the points alone (8 px), or either window's events alone (5 or 6 px), they would not be.
+    A's windows 1, 2 and B's window 5 hold one more event each: A + B have 7 points and 9 events,
+    16 rows, so min_events 16 keeps them only if the middle windows' events are counted."""
+    from types import SimpleNamespace
+
+    from stella_bench.baselines.scheme import DetectionBook
+
+    events_at = {1: [10], 2: [10], 3: [12, 12, 12], 4: [15, 15, 15], 5: [18]}
+    for keep_events in (False, True):
+        book = DetectionBook(1.0, keep_events=keep_events)
+        for k in range(7):
+            xs = events_at.get(k, [])
+            window = EventStream(
+                x=xs,
+                y=[50] * len(xs),
+                t=k * 2000 + np.arange(len(xs)),
+                p=[1] * len(xs),
+                width=100,
+                height=100,
+            )
+            centre = np.array([[10.0 if k < 4 else 18.0, 50.0]])
+            book.add(k, (k + 0.5) * 2000, centre, np.zeros(len(xs), np.int64), window)
+        table = book.table(SimpleNamespace(stitch_px=4.0, min_windows=3, min_events=16))
+        points = table[table["kind"] == "points"]
+        assert points["cluster_id"].tolist() == [0] * 7
+        assert points["x"].tolist() == [10.0] * 4 + [18.0] * 3
+        np.testing.assert_allclose(points["t"], (np.arange(7) + 0.5) * 2e-3)
+        assert len(table) == (16 if keep_events else 7)
+    book = DetectionBook(1.0, keep_events=False)
+    for k in range(7):
+        book.add(
+            k,
+            (k + 0.5) * 2000,
+            np.array([[10.0 if k < 4 else 18.0, 50.0]]),
+            np.zeros(0, np.int64),
+            EventStream.empty(100, 100),
+        )
+    assert (
+        len(book.table(SimpleNamespace(stitch_px=4.0, min_windows=3, min_events=1))["cluster_id"].unique())
+        == 2
+    )
