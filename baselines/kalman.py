@@ -261,6 +261,24 @@ def _initial_state(
     return np.column_stack([intercept, slope, var_z0, cov, var_v])
 
 
+@numba.njit(cache=True)
+def _windows(t, start, stop, dt_s, init_windows):  # pragma: no cover - compiled
+    """Of clusters of rows start[c] .. stop[c] - 1, sorted by time ``t`` (s): the first and last
+    window k = floor(t / dt + 1e-9) of each, and the mask of rows in a cluster's first
+    ``init_windows`` windows."""
+    n = len(start)
+    first_w, last_w = np.empty(n, np.int64), np.empty(n, np.int64)
+    init = np.zeros(len(t), np.bool_)
+    for c in range(n):
+        first_w[c] = np.int64(np.floor(t[start[c]] / dt_s + 1e-9))
+        last_w[c] = np.int64(np.floor(t[stop[c] - 1] / dt_s + 1e-9))
+        for i in range(start[c], stop[c]):
+            if np.int64(np.floor(t[i] / dt_s + 1e-9)) >= first_w[c] + init_windows:
+                break
+            init[i] = True
+    return first_w, last_w, init
+
+
 def _in_cluster_time_order(cid: np.ndarray, t: np.ndarray) -> bool:
     """Whether rows are sorted by cluster, then time (a stable sort would leave them as they are)."""
     return bool(np.all((cid[1:] > cid[:-1]) | ((cid[1:] == cid[:-1]) & (t[1:] >= t[:-1]))))
@@ -286,20 +304,22 @@ class KalmanTracker(Tracker):
             c = c.sort_values(["cluster_id", "t"], kind="stable")
         cid, t = c["cluster_id"].to_numpy(), c["t"].to_numpy(np.float64)
         x, y = c["x"].to_numpy(np.float64), c["y"].to_numpy(np.float64)
-        # Windows [k dt, (k + 1) dt) on the grid from t = 0 (the detectors' scheme).
-        window = np.floor(t / p.dt_s + 1e-9).astype(np.int64)
-        ids, start, count = np.unique(cid, return_index=True, return_counts=True)
+        # Windows [k dt, (k + 1) dt) on the grid from t = 0 (the detectors' scheme). The clusters'
+        # runs are found in the sorted ids and their windows in one compiled pass, not by np.unique
+        # and row-long window arrays (their sorts and copies were 150 MB of a 6 M-row table's 200
+        # MB peak).
+        start = np.flatnonzero(np.r_[True, cid[1:] != cid[:-1]]) if len(cid) else np.empty(0, np.int64)
+        ids, count = cid[start], np.diff(np.r_[start, len(cid)])
         stop = start + count
-        first_w = np.minimum.reduceat(window, start)
-        last_w = np.maximum.reduceat(window, start)
+        first_w, last_w, init = _windows(t, start, stop, p.dt_s, p.init_windows)
         n_out = last_w - first_w + 1
         out_start = np.concatenate([[0], np.cumsum(n_out)]).astype(np.int64)
         out_track = np.repeat(np.arange(len(ids)), n_out)
         out_t = (first_w[out_track] + np.arange(out_start[-1]) - out_start[out_track] + 0.5) * p.dt_s
 
-        r = p.noise_px(c) ** 2
-        init = window < np.repeat(first_w, count) + p.init_windows
-        member = np.repeat(np.arange(len(ids)), count)[init]
+        r = p.noise_px(c)
+        r = np.square(r, out=r)  # the same numbers as r ** 2, without a second array
+        member = np.searchsorted(start, np.flatnonzero(init), side="right") - 1  # each init row's cluster
         start_x = _initial_state(member, t[init], x[init], r[init], t[start], len(ids), p.p0)
         start_y = _initial_state(member, t[init], y[init], r[init], t[start], len(ids), p.p0)
         q = np.array([p.q_position, p.q_velocity, p.q_acceleration])
