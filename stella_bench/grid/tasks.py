@@ -10,10 +10,13 @@ executor) a timeout becomes the result's status; nothing a plugin does stops the
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import inspect
 import itertools
 import os
 import resource
+import sys
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -135,6 +138,31 @@ def input_label(inputs, camera_attrs: dict[str, Any]) -> str:
     return " + ".join(parts)
 
 
+def _release_free_memory() -> None:
+    """Hand the heap's free pages back to the system (glibc's malloc_trim; nothing elsewhere).
+
+    glibc keeps the memory of freed arrays that it served from the heap rather than from mmap
+    (its mmap threshold rises to the largest array freed, up to 32 MB), and a worker that has
+    freed a cell's clusters and tracks went on holding 100-200 MB of them into the next stage
+    (a detection on a 13 M-event sequence started at 582 MB after another detector's cells, 400
+    MB in a fresh process). Trimming before each stage keeps the worker's memory to what it holds."""
+    libc = _libc()
+    if libc is not None:
+        libc.malloc_trim(0)
+
+
+@functools.cache
+def _libc():
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.malloc_trim  # noqa: B018 - glibc only (musl has none)
+    except (OSError, AttributeError):
+        return None
+    return libc
+
+
 def _peak_rss_reset() -> bool:
     """Reset the kernel's peak-RSS mark for this process (Linux), so each stage reports its own."""
     try:
@@ -167,6 +195,7 @@ class _Stage:
     """Wall and CPU seconds and peak RSS of one stage."""
 
     def __enter__(self) -> _Stage:
+        _release_free_memory()
         self.rss_is_stage = _peak_rss_reset()
         self.start_rss_mb = _status_mb("VmRSS")  # what the worker held as the stage began
         self.wall0, self.cpu0 = time.perf_counter(), time.process_time()
