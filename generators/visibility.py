@@ -110,27 +110,59 @@ def event_evidence(
         return np.ones(n, bool)
     if n == 0 or len(events) == 0:
         return np.zeros(n, bool)
-    n_cx = -(-events.width // _CELL_PX)
-    n_cy = -(-events.height // _CELL_PX)
-    cell = (events.y.astype(np.int64) // _CELL_PX) * n_cx + events.x.astype(np.int64) // _CELL_PX
-    # Events are in time order: a stable sort keeps it per cell.
-    order, cell_start = counting_argsort(cell, n_cx * n_cy, return_starts=True)
+    cells = _EventCells(events)
     radius = np.broadcast_to(np.asarray(radius_px, np.float64), (n,))
-    return _count_near(
-        cell_start,
+    out = np.empty(n, bool)
+    for a in range(0, n, _SAMPLES_PER_PART):
+        part = slice(a, a + _SAMPLES_PER_PART)
+        out[part] = cells.count_near(t_s[part], x_px[part], y_px[part], radius[part], window_us, min_events)
+    return out
+
+
+#: Samples searched at a time: their float64 copies stay a few MB, not a full abc ground truth's
+#: 7 M rows at once (the search itself is per sample, so the parts change nothing).
+_SAMPLES_PER_PART = 1 << 20
+
+
+class _EventCells:
+    """Events grouped by cell of the spatial hash, each cell's in time order."""
+
+    def __init__(self, events: EventStream) -> None:
+        self.n_cx = -(-events.width // _CELL_PX)
+        self.n_cy = -(-events.height // _CELL_PX)
+        # Events are in time order: a stable sort keeps it per cell. The cell index in one compiled
+        # pass: numpy's casts and divisions held four event-long int64 arrays at once (300 MB for
+        # a full abc sequence's 9.4 M events).
+        cell = _cell_of(events.x, events.y, self.n_cx)
+        order, self.cell_start = counting_argsort(cell, self.n_cx * self.n_cy, return_starts=True)
+        del cell
         # Integer pixels and times as stored: the kernel's arithmetic converts them exactly.
-        events.x[order],
-        events.y[order],
-        events.t[order],
-        n_cx,
-        n_cy,
-        np.ascontiguousarray(x_px, np.float64),
-        np.ascontiguousarray(y_px, np.float64),
-        np.ascontiguousarray(np.asarray(t_s, np.float64) * 1e6),
-        np.ascontiguousarray(radius),
-        float(window_us),
-        int(min_events),
-    )
+        self.x, self.y, self.t = events.x[order], events.y[order], events.t[order]
+
+    def count_near(self, t_s, x_px, y_px, radius_px, window_us: float, min_events: int) -> np.ndarray:
+        return _count_near(
+            self.cell_start,
+            self.x,
+            self.y,
+            self.t,
+            self.n_cx,
+            self.n_cy,
+            np.ascontiguousarray(x_px, np.float64),
+            np.ascontiguousarray(y_px, np.float64),
+            np.ascontiguousarray(np.asarray(t_s, np.float64) * 1e6),
+            np.ascontiguousarray(radius_px, np.float64),
+            float(window_us),
+            int(min_events),
+        )
+
+
+@numba.njit(cache=True)
+def _cell_of(x, y, n_cx):  # pragma: no cover - compiled
+    """The spatial hash's cell (y // _CELL_PX) * n_cx + x // _CELL_PX of each event (int64)."""
+    out = np.empty(len(x), np.int64)
+    for i in range(len(x)):
+        out[i] = (np.int64(y[i]) // _CELL_PX) * n_cx + np.int64(x[i]) // _CELL_PX
+    return out
 
 
 def visible_by_events(gt, events: EventStream, params: dict) -> np.ndarray:
@@ -149,18 +181,17 @@ def visible_by_events(gt, events: EventStream, params: dict) -> np.ndarray:
     """
     can_fire = gt["can_fire"].to_numpy(bool)
     visible = np.zeros(len(gt), bool)
+    if params["visible_min_events"] <= 0:
+        return can_fire.copy()
     counted = events.on() if params["visible_polarity"] == "on" else events
-    idx = np.flatnonzero(can_fire)  # a sample that cannot fire is never visible: skip its search
-    radius = (
-        params["visible_radius_sigma"] * gt["sigma_px"].to_numpy(float)[idx] + params["visible_radius_px"]
-    )
-    visible[idx] = event_evidence(
-        counted,
-        gt["t"].to_numpy(float)[idx],
-        gt["x"].to_numpy(float)[idx],
-        gt["y"].to_numpy(float)[idx],
-        radius,
-        window_us=params["visible_window_us"],
-        min_events=params["visible_min_events"],
-    )
+    if len(counted) == 0:
+        return visible
+    cells = _EventCells(counted)
+    t, x, y, sigma = (gt[c].to_numpy(float) for c in ("t", "x", "y", "sigma_px"))
+    for a in range(0, len(gt), _SAMPLES_PER_PART):  # a part at a time: the gathers stay small
+        idx = a + np.flatnonzero(can_fire[a : a + _SAMPLES_PER_PART])  # no search where it cannot fire
+        radius = params["visible_radius_sigma"] * sigma[idx] + params["visible_radius_px"]
+        visible[idx] = cells.count_near(
+            t[idx], x[idx], y[idx], radius, params["visible_window_us"], params["visible_min_events"]
+        )
     return visible

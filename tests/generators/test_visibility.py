@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from scenes import ideal_events, line_scene
-from stella_bench.generators import resolve_params
+from stella_bench.generators import resolve_params, visibility
 from stella_bench.generators.visibility import event_evidence, visible_by_events
 from stella_bench.metrics import evaluate
 
@@ -42,8 +42,10 @@ def test_no_events_near_the_particle_is_not_visible():
     assert event_evidence(ev, [9.0], [50.0], [40.0], 1.0, window_us=1, min_events=0).tolist() == [True]
 
 
-def test_counts_match_the_definition_across_cell_borders():
+@pytest.mark.parametrize("part", [1 << 20, 37])  # the samples searched at once, or 37 at a time
+def test_counts_match_the_definition_across_cell_borders(part, monkeypatch):
     # Random events and samples, many of them near the spatial hash's 8 px cell corners.
+    monkeypatch.setattr(visibility, "_SAMPLES_PER_PART", part)
     rng = np.random.default_rng(0)
     n = 4000
     t = np.sort(rng.integers(0, 20_000, n))
@@ -98,3 +100,27 @@ def test_generated_ground_truth_scores_perfectly_against_itself():
     assert scores["medae_xy"] == pytest.approx(0.0, abs=1e-9) and scores["medae_u"] == pytest.approx(
         0.0, abs=1e-6
     )
+
+
+def test_the_visible_column_searched_in_parts_is_can_fire_and_the_evidence(monkeypatch):
+    # Random events and samples, a third of them unable to fire; 37 samples at a time, so that
+    # parts start anywhere among the skipped rows.
+    monkeypatch.setattr(visibility, "_SAMPLES_PER_PART", 37)
+    rng = np.random.default_rng(1)
+    n, m = 3000, 400
+    ev = stream(rng.integers(0, 64, n), rng.integers(0, 48, n), np.sort(rng.integers(0, 20_000, n)))
+    gt = pd.DataFrame(
+        {
+            "t": rng.uniform(0, 0.02, m),
+            "x": rng.uniform(0, 63, m),
+            "y": rng.uniform(0, 47, m),
+            "sigma_px": rng.uniform(0.5, 1.5, m),
+            "can_fire": rng.random(m) < 2 / 3,
+        }
+    )
+    params = resolve_params({})
+    radius = params["visible_radius_sigma"] * gt["sigma_px"] + params["visible_radius_px"]
+    evidence = brute_force(ev, gt["t"], gt["x"], gt["y"], radius, params["visible_window_us"], 1)
+    visible = visible_by_events(gt, ev, params)
+    assert visible.tolist() == (gt["can_fire"].to_numpy() & evidence).tolist()
+    assert 0 < visible.sum() < gt["can_fire"].sum() < m  # the case is not trivial
