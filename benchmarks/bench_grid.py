@@ -10,7 +10,9 @@ Each run is a fresh ``python -m stella_bench run`` into its own empty results fo
 cached), so the time is the one a user's first run takes. ``--against-rev REV`` checks REV out into a
 temporary worktree (`_revision`) and alternates its runs with this tree's on the same sequence; it
 reports both sides' medians, the ratios, and whether every cell's metrics are identical; then
-each detector's detection time and each pair's detect + track time (medians). This tree's side
+each detector's detection time and each pair's detect + track time (medians). Each side first
+runs the same grid once, unmeasured, on a one-sequence `abc-ci` data set, so that neither side's
+figures include compiling its numba loops. This tree's side
 imports the working tree afresh in every run: leave it unchanged until the benchmark ends.
 """
 
@@ -36,13 +38,37 @@ from _revision import revision_python  # noqa: E402
 STAGES = ("detection", "tracking", "scoring")
 
 
-def run_once(python: str, args: argparse.Namespace, out: Path) -> dict:
+def warm_up_data(out: Path) -> Path:
+    """A small data set (one `abc-ci` sequence) to run each side's grid on once before timing.
+
+    A revision's worktree starts with an empty numba cache, so its first run compiles every
+    compiled loop it reaches: about 5 s a detector (dbscan 9.9 s against 4.2 s warm on a 13 M-event
+    sequence, in a median of two runs), which a run without this warm-up counted as its time."""
+    command = [
+        sys.executable,
+        "-m",
+        "stella_bench",
+        "generate",
+        "abc-ci",
+        "--out",
+        str(out),
+        "--sequences",
+        "1",
+    ]
+    subprocess.run(command, check=True, capture_output=True, text=True, cwd=tempfile.gettempdir())
+    return out
+
+
+def run_once(
+    python: str, args: argparse.Namespace, out: Path, dataset: Path | None = None, split: str | None = None
+) -> dict:
     """One grid run in a fresh process: wall time (s), per-stage sums (s) and peak RSS (MB), and
-    each cell's metrics by its folder name."""
-    command = [python, "-m", "stella_bench", "run", str(Path(args.dataset).resolve()), "--out", str(out)]
+    each cell's metrics by its folder name (on ``dataset`` and ``split``, default the arguments')."""
+    dataset = Path(args.dataset) if dataset is None else dataset
+    command = [python, "-m", "stella_bench", "run", str(dataset.resolve()), "--out", str(out)]
     command += [
         "--split",
-        args.split,
+        split or args.split,
         "--sequences",
         "1",
         "--detectors",
@@ -105,6 +131,9 @@ def main() -> None:
         if args.against_rev:
             reference = stack.enter_context(revision_python(args.against_rev, Path(tmp) / "rev"))
             sides = {args.against_rev[:9]: reference, **sides}
+        warm = warm_up_data(Path(tmp) / "warm-data")
+        for name, python in sides.items():  # unmeasured: fills each side's numba cache
+            run_once(python, args, Path(tmp) / f"{name}-warm", dataset=warm, split="all")
         runs: dict[str, list[dict]] = {name: [] for name in sides}
         for i in range(args.repeat):  # alternate, so that drift in the machine hits both
             for name, python in sides.items():
