@@ -201,7 +201,7 @@ def event_rows(stream: EventStream, rows: list[np.ndarray], k: np.ndarray) -> li
     t = _gathered_float(stream.t, event)  # not stream.t[event].astype(): one array, not two
     x, y = stream.x[event].astype(float), stream.y[event].astype(float)
     del event
-    weight = np.ones(len(cluster))
+    weight = np.broadcast_to(np.float64(1.0), (len(cluster),))  # read only at the kept rows: not made
     window = k[window]
     return [cluster, t, x, y, weight, window]
 
@@ -236,7 +236,8 @@ def prune(
     ``columns`` is consumed: each array is released once its kept rows are gathered, so that the
     rows are not held twice over (`ClusterBook.take_columns` hands them over so). With ``only``
     a kind, the table holds that kind's rows alone; the others still count and place the clusters.
-    ``unlisted_rows``: see `surviving_clusters`.
+    ``unlisted_rows``: see `surviving_clusters`. Columns 1-5 (t, x, y, weight, window) may each
+    be a (head, tail) pair read as its concatenation.
     """
     keep, new_ids = surviving_clusters(
         columns[0],
@@ -248,6 +249,8 @@ def prune(
         min_events=params.min_events,
         unlisted_rows=unlisted_rows,
     )
+    if isinstance(columns, list):  # the old ids: read by nothing more
+        columns[0] = None
     # Rows by cluster, each cluster's in their order (windows come in time order, so its rows in
     # time): what every tracker sorts its input into, done once here rather than once per tracker
     # (0.85 s a Kalman cell on a full abc sequence). The ids are 0 .. m-1: one counting pass gives
@@ -268,11 +271,31 @@ def prune(
         codes = np.asarray(kinds, np.int8)[rows]
     gathered = []
     for i in range(1, 6):
-        gathered.append(columns[i][rows])
+        gathered.append(_take(columns[i], rows))
         if isinstance(columns, list):
             columns[i] = None
     del rows
     return ClusterBook.frame((ids, *gathered), codes, fresh=True)
+
+
+def _take(column, rows: np.ndarray) -> np.ndarray:
+    """column[rows]; a column given as (head, tail) is read as their concatenation (never made:
+    a table's time and weight columns, which pruning reads only at the kept rows). The values
+    are cast as np.concatenate would cast them."""
+    if not isinstance(column, tuple):
+        return column[rows]
+    head, tail = column
+    out = np.empty(len(rows), np.result_type(head, tail))
+    _take_two(head, tail, rows, out)
+    return out
+
+
+@numba.njit(cache=True)
+def _take_two(head, tail, rows, out):
+    n = len(head)
+    for i in range(len(rows)):
+        r = rows[i]
+        out[i] = head[r] if r < n else tail[r - n]
 
 
 @numba.njit(cache=True)
@@ -703,14 +726,14 @@ class DetectionBook:
         self.match_px = match_px
         self.keep_events = keep_events
         self._points = ClusterBook()
-        # The events under the detections: cluster id, t (us), x, y (px), window. A book that
-        # hands on only its points keeps just what pruning reads of them (cluster id, x, y,
-        # window), x and y as the events' uint16: 16 bytes a row instead of 40 (6 M rows, 140 MB
-        # less, for a learned detector on a 13 M-event sequence).
-        dtypes = (np.int64, np.float64, np.float64, np.float64, np.int64)
-        self._support = RowStore(
-            dtypes if keep_events else (np.int64, np.uint16, np.uint16, np.int32), capacity
-        )
+        # The events under the detections: cluster id, t (us), x, y (px), window, in the events'
+        # own dtypes (the table's float64 columns are made once, at the end): 24 bytes a row
+        # instead of 40. A book that hands on only its points keeps just what pruning reads of
+        # them (cluster id, x, y, window): 16 bytes. On a 13 M-event sequence (6-7 M such rows)
+        # that is 110 MB less for `image` and 140 MB for a learned detector.
+        full = (np.int64, np.int64, np.uint16, np.uint16, np.int32)
+        lean = (np.int64, np.uint16, np.uint16, np.int32)
+        self._support = RowStore(full if keep_events else lean, capacity)
 
     def add(self, window_index: int, t_us: float, centres: np.ndarray, under: np.ndarray, window) -> None:
         """Add one window's detections.
@@ -757,27 +780,30 @@ class DetectionBook:
         measure, so the ``-corr`` trackers leave them as they are."""
         points = self._points.take_columns()  # cluster id, t (us), x, y, weight, window
         support = self._support.take()
-        n_points, n = len(points[0]), len(points[0]) + len(support[0])
+        n_points = len(points[0])
         if self.keep_events:
             ids, t, x, y, win = support
-            support = [ids, t, x, y, np.zeros(len(ids)), win]
-            del ids, t, x, y, win
-            per_column = [[a, b] for a, b in zip(points, support, strict=True)]
             unlisted = None
         else:
             # Only the points go on, and pruning reads of the events only their count and, for the
             # stitching, their positions in the first and last windows of each cluster: the rest
             # are counted and left out (on a 13 M-event sequence, 6 M rows become about 0.5 M).
-            # The events' time and weight are read by nothing (zeros).
+            # The events' time and weight are read by nothing.
             ids, x, y, win = support
             edge, unlisted = _edge_rows(points[0], points[5], ids, win)
             ids, x, y, win = ids[edge], x[edge], y[edge], win[edge]
-            n = n_points + len(ids)
-            none = np.zeros(len(ids))
-            per_column = [[a, b] for a, b in zip(points, [ids, none, x, y, none, win], strict=True)]
-            del ids, x, y, win, edge, none
-        del points, support
+            t = np.broadcast_to(np.float64(0.0), (len(ids),))
+            del edge
+        n = n_points + len(ids)
+        # Pruning reads the ids, windows and positions of every row, but the time and weight only
+        # of the rows it keeps: those two stay in their parts, not made into columns of the whole
+        # table (100 MB of `image`'s peak on a 13 M-event sequence). The events weigh nothing.
+        columns = _joined([[points[0], ids], [points[2], x], [points[3], y], [points[5], win]])
+        ids, x, y, win = columns
+        nothing = np.broadcast_to(np.float64(0.0), (n - n_points,))
+        columns = [ids, (points[1], t), x, y, (points[4], nothing), win]
+        del ids, t, x, y, win, points, support
         codes = np.array([CLUSTER_KINDS.index("points"), CLUSTER_KINDS.index("events")], np.int8)
         kinds = np.repeat(codes, [n_points, n - n_points])
         only = None if self.keep_events else "points"
-        return prune(_joined(per_column), kinds, params, only=only, unlisted_rows=unlisted)
+        return prune(columns, kinds, params, only=only, unlisted_rows=unlisted)
