@@ -128,9 +128,9 @@ def median_by_group(group, values, n):
 
 @numba.njit(cache=True)
 def row_buffers(n):
-    """Room for a compiled window loop's rows (event index, cluster id, window offset), int64:
-    ``n`` rows, one per event at most."""
-    return np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
+    """Room for a compiled window loop's rows (event index and cluster id int64, window offset
+    int32: a sequence has far fewer than 2**31 windows): ``n`` rows, one per event at most."""
+    return np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int32)
 
 
 @numba.njit(cache=True)

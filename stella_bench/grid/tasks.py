@@ -145,8 +145,10 @@ def _release_free_memory() -> None:
     (its mmap threshold rises to the largest array freed, up to 32 MB), and a worker that has
     freed a cell's clusters and tracks went on holding 100-200 MB of them into the next stage
     (a detection on a 13 M-event sequence started at 582 MB after another detector's cells, 400
-    MB in a fresh process). Trimming before a cell's stages keeps the worker's memory to what it
-    holds (tracking on seq_130: 911 against 949 MB)."""
+    MB in a fresh process). Trimming before each stage keeps the worker's memory to what it holds
+    (on seq_130: tracking 911 against 949 MB; pixelwise's detection 965 against 983 MB). The pages
+    the stage then takes cost it page faults (0.2-0.3 s a detection, about a minute of the full
+    board's 79)."""
     libc = _libc()
     if libc is not None:
         libc.malloc_trim(0)
@@ -193,15 +195,11 @@ def _peak_rss_mb() -> float:
 
 
 class _Stage:
-    """Wall and CPU seconds and peak RSS of one stage; ``trim``: hand the heap's free pages back
-    first (`_release_free_memory`)."""
-
-    def __init__(self, *, trim: bool = True) -> None:
-        self.trim = trim
+    """Wall and CPU seconds and peak RSS of one stage, which starts by handing the heap's free
+    pages back (`_release_free_memory`)."""
 
     def __enter__(self) -> _Stage:
-        if self.trim:
-            _release_free_memory()
+        _release_free_memory()
         self.rss_is_stage = _peak_rss_reset()
         self.start_rss_mb = _status_mb("VmRSS")  # what the worker held as the stage began
         self.wall0, self.cpu0 = time.perf_counter(), time.process_time()
@@ -266,10 +264,7 @@ def _run_detection(task: DetectTask) -> dict[str, Any]:
         stage = "loading"
         detector = task.detector.instantiate()
         stage = "detection"
-        # No trim before a detection: it starts from a worker that has just dropped the last
-        # sequence, and its own reading reuses those pages; trimmed, the same peak (1030 against
-        # 1025 MB on seq_130) took 0.2-0.3 s longer to fault them back in.
-        with _Stage(trim=False) as timing:
+        with _Stage() as timing:
             clusters = detector.run(events)
             if not isinstance(detector, Detector):  # our base class's run() validated already
                 clusters = checked_output("detector", task.detector.label, validate_clusters, clusters)
