@@ -264,7 +264,6 @@ def prune(
         keep = np.zeros_like(keep)
     rows, counts = _rows_by_cluster(keep, new_ids, select, int(new_ids.max()) + 1 if len(new_ids) else 0)
     del keep, new_ids, select
-    ids = np.repeat(np.arange(len(counts), dtype=np.int64), counts)
     if isinstance(kinds, str):
         codes = np.full(len(rows), CLUSTER_KINDS.index(kinds), np.int8)
     else:
@@ -275,6 +274,7 @@ def prune(
         if isinstance(columns, list):
             columns[i] = None
     del rows
+    ids = np.repeat(np.arange(len(counts), dtype=np.int64), counts)  # made once the rows are gone
     return ClusterBook.frame((ids, *gathered), codes, fresh=True)
 
 
@@ -343,23 +343,47 @@ def _stable_order(ids, n):
 
 
 @numba.njit(cache=True)
-def _distinct_windows(cluster, window, n):
-    """Per cluster 0 .. n-1, the number of distinct windows among its rows (``window`` >= 0)."""
+def _distinct_windows(cluster, window, lo, n):
+    """Per cluster 0 .. n-1, the number of distinct windows among its rows (``window`` >= ``lo``)."""
     count = np.zeros(n, np.int64)
     if np.all(window[1:] >= window[:-1]):  # rows window by window (a ClusterBook's): one pass
         last_window = np.full(n, -1, np.int64)
         for i in range(len(cluster)):
-            if last_window[cluster[i]] != window[i]:
-                last_window[cluster[i]] = window[i]
+            if last_window[cluster[i]] != window[i] - lo:
+                last_window[cluster[i]] = window[i] - lo
                 count[cluster[i]] += 1
         return count
-    seen_by = np.full(window.max() + 1 if len(window) else 0, -1, np.int64)  # the last cluster to see it
+    seen_by = np.full(window.max() - lo + 1 if len(window) else 0, -1, np.int64)  # the last cluster to see it
     for i in _stable_order(cluster, n):  # cluster by cluster
-        c, w = cluster[i], window[i]
+        c, w = cluster[i], window[i] - lo
         if seen_by[w] != c:
             seen_by[w] = c
             count[c] += 1
     return count
+
+
+@numba.njit(cache=True)
+def _renumbered(cluster, keep_cluster):
+    """The rows whose cluster is kept, and for those rows the new id of their cluster: 0 .. m-1
+    in order of each kept cluster's first row."""
+    rank = np.full(len(keep_cluster), -1, np.int64)
+    keep = np.empty(len(cluster), np.bool_)
+    m, n_kept = 0, 0
+    for i in range(len(cluster)):
+        c = cluster[i]
+        keep[i] = keep_cluster[c]
+        if keep[i]:
+            n_kept += 1
+            if rank[c] < 0:
+                rank[c] = m
+                m += 1
+    new_ids = np.empty(n_kept, np.int64)
+    j = 0
+    for i in range(len(cluster)):
+        if keep[i]:
+            new_ids[j] = rank[cluster[i]]
+            j += 1
+    return keep, new_ids
 
 
 def _joined(per_column: list[list[np.ndarray]]) -> list[np.ndarray]:
@@ -696,22 +720,17 @@ def surviving_clusters(
     merged = root[cid]
     # Windows per merged cluster: distinct (cluster, window) pairs (np.unique of the pairs took a
     # quarter of this function's time).
-    n_windows = _distinct_windows(merged, np.asarray(window - window.min(), np.int64), n)
+    n_windows = _distinct_windows(merged, window, np.int64(window.min()), n)
     n_rows = np.bincount(merged, minlength=n)
     if unlisted_rows is not None:
         n_rows = n_rows + np.bincount(
             root, weights=np.pad(unlisted_rows, (0, n - len(unlisted_rows))), minlength=n
         )
     keep_cluster = (n_windows >= min_windows) & (n_rows >= min_events)
-    keep = keep_cluster[merged]
-    kept = merged[keep]
-    # New ids 0 .. m-1 in order of each kept cluster's first row.
-    first_row = np.full(n, len(kept))
-    np.minimum.at(first_row, kept, np.arange(len(kept)))
-    survivors = np.flatnonzero(first_row < len(kept))
-    rank = np.empty(n, np.int64)
-    rank[survivors[np.argsort(first_row[survivors], kind="stable")]] = np.arange(len(survivors))
-    return keep, rank[kept]
+    # The kept rows and their new ids 0 .. m-1, in order of each kept cluster's first row, in one
+    # compiled pass (the kept rows' clusters, a row count and the ids were 160 MB on a 13 M-event
+    # sequence).
+    return _renumbered(merged, keep_cluster)
 
 
 class DetectionBook:
@@ -798,11 +817,12 @@ class DetectionBook:
         # Pruning reads the ids, windows and positions of every row, but the time and weight only
         # of the rows it keeps: those two stay in their parts, not made into columns of the whole
         # table (100 MB of `image`'s peak on a 13 M-event sequence). The events weigh nothing.
-        columns = _joined([[points[0], ids], [points[2], x], [points[3], y], [points[5], win]])
-        ids, x, y, win = columns
-        nothing = np.broadcast_to(np.float64(0.0), (n - n_points,))
-        columns = [ids, (points[1], t), x, y, (points[4], nothing), win]
-        del ids, t, x, y, win, points, support
+        per_column = [[points[0], ids], [points[2], x], [points[3], y], [points[5], win]]
+        times, weights = (points[1], t), (points[4], np.broadcast_to(np.float64(0.0), (n - n_points,)))
+        del ids, t, x, y, win, support, points  # each part released as soon as its column is joined
+        ids, x, y, win = _joined(per_column)
+        columns = [ids, times, x, y, weights, win]
+        del ids, x, y, win, times, weights
         codes = np.array([CLUSTER_KINDS.index("points"), CLUSTER_KINDS.index("events")], np.int8)
         kinds = np.repeat(codes, [n_points, n - n_points])
         only = None if self.keep_events else "points"
