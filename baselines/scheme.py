@@ -236,8 +236,8 @@ def prune(
     ``columns`` is consumed: each array is released once its kept rows are gathered, so that the
     rows are not held twice over (`ClusterBook.take_columns` hands them over so). With ``only``
     a kind, the table holds that kind's rows alone; the others still count and place the clusters.
-    ``unlisted_rows``: see `surviving_clusters`. Columns 1-5 (t, x, y, weight, window) may each
-    be a (head, tail) pair read as its concatenation.
+    ``unlisted_rows``: see `surviving_clusters`. The time and weight columns (1 and 4), which
+    only the kept rows are read of, may each be a (head, tail) pair read as its concatenation.
     """
     keep, new_ids = surviving_clusters(
         columns[0],
