@@ -55,6 +55,7 @@ def test_metrics_names_are_frozen():
             "evaluate",
             "pool",
             "truth_on_grid",
+            "truth_on_grid_parts",  # 0.3.0: a ground truth put on the grid part by part (the runner)
         ]
     )
 
