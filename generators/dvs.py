@@ -151,7 +151,9 @@ class PixelArray:
         else:
             self.theta_on[:] = config.threshold_on
             self.theta_off[:] = config.threshold_off
-        self._events: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        # The fired events per interval, one list per column (pixel, time, polarity), so that
+        # `finish_events` can join a column and release its parts before the next.
+        self._events: tuple[list, list, list] = ([], [], [])
 
     def feed(self, t0_us: float, t1_us: float, idx: np.ndarray, irradiance1: np.ndarray) -> None:
         """Advance pixels ``idx`` (unique, any order) over [t0_us, t1_us], their irradiance going
@@ -176,13 +178,23 @@ class PixelArray:
             bool(cfg.lowpass),
         )
         if len(fired[0]):
-            self._events.append(fired)
+            for parts, column in zip(self._events, fired, strict=True):
+                parts.append(column)
 
     def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """All events so far: pixel index, time in us (float), polarity (1 ON, 0 OFF)."""
-        if not self._events:
-            return np.empty(0, np.int64), np.empty(0), np.empty(0, np.int8)
-        return tuple(np.concatenate(parts) for parts in zip(*self._events, strict=True))
+        return tuple(
+            _joined(parts, [], dtype) for parts, dtype in zip(self._events, _EVENT_DTYPES, strict=True)
+        )
+
+    def _take_events(self, extra: tuple[np.ndarray, np.ndarray, np.ndarray]):
+        """`events` followed by ``extra``'s, each column's parts released once it is joined (the
+        parts and the joined columns are never all held at once); the store is empty after."""
+        out = []
+        for parts, more, dtype in zip(self._events, extra, _EVENT_DTYPES, strict=True):
+            out.append(_joined(parts, [more], dtype))
+            parts.clear()
+        return tuple(out)
 
     def finish(self, duration_us: float, rng: np.random.Generator) -> EventStream:
         """The sequence's events over [0, duration_us): `finish_events` as a stream."""
@@ -371,22 +383,60 @@ def finish_events(pixels: PixelArray, duration_us: float, rng: np.random.Generat
     """Signal plus noise events, quantised to 1 us (floor), inside [0, duration_us), sorted by
     (t, y, x, p). Returns x, y (uint16), t (int64 us), p (int8)."""
     cfg = pixels.config
-    pix_s, t_s, p_s = pixels.events()
-    pixels._events.clear()  # the parts are concatenated now: half the memory of this step
-    n_signal = len(pix_s)
-    pix_n, t_n, p_n = _noise(cfg, duration_us, rng)
-    pix = np.concatenate([pix_s, pix_n])
-    t_us = np.floor(np.concatenate([t_s, t_n])).astype(np.int64)
-    p = np.concatenate([p_s, p_n])
-    del pix_s, t_s, p_s
+    n_pixels = cfg.width * cfg.height
+    n_signal = sum(len(part) for part in pixels._events[0])
+    noise = _noise(cfg, duration_us, rng)
+    pix, t_us, p = pixels._take_events(noise)
+    np.floor(t_us, out=t_us)
+    t_us = t_us.astype(np.int64)
     keep = (t_us >= 0) & (t_us < duration_us)
-    if cfg.refractory and cfg.refractory_us > 0 and len(pix_n):
+    if cfg.refractory and cfg.refractory_us > 0 and len(noise[0]):
         is_noise = np.arange(len(pix)) >= n_signal
-        keep &= _respect_refractory(pix, t_us, is_noise, cfg.refractory_us, cfg.width * cfg.height)
-    pix, t_us, p = pix[keep], t_us[keep], p[keep]
-    # One sort key: time, then pixel (row-major: y, then x), then polarity. The signal events come
-    # interval by interval, so the keys are nearly sorted: numpy's timsort is fast on that.
-    order = np.argsort(t_us * (2 * cfg.width * cfg.height) + pix * 2 + p, kind="stable")
-    pix, t_us, p = pix[order], t_us[order], p[order]
-    del order
-    return (pix % cfg.width).astype(np.uint16), (pix // cfg.width).astype(np.uint16), t_us, p
+        keep &= _respect_refractory(pix, t_us, is_noise, cfg.refractory_us, n_pixels)
+    del noise
+    # One sort key: time, then pixel (row-major: y, then x), then polarity. The key holds the whole
+    # event, so sorting the keys themselves and decoding them gives what sorting the events by key
+    # gives (equal keys are equal events), without an order array and the gathers through it:
+    # 210 MB less at the peak of a full abc sequence. The signal events come interval by interval,
+    # so the keys are nearly sorted: numpy's timsort is fast on that.
+    key = _sort_keys(t_us, pix, p, keep, n_pixels)
+    del pix, t_us, p, keep
+    key.sort(kind="stable")
+    return _decoded(key, cfg.width, n_pixels)
+
+
+_EVENT_DTYPES = (np.int64, np.float64, np.int8)  # an event's pixel index, time (us), polarity
+
+
+def _joined(parts: list, more: list, dtype) -> np.ndarray:
+    every = [*parts, *(m for m in more if len(m))]
+    return np.concatenate(every).astype(dtype, copy=False) if every else np.empty(0, dtype)
+
+
+@njit(cache=True)
+def _sort_keys(t_us, pix, p, keep, n_pixels):  # pragma: no cover - numba
+    """t * 2 n_pixels + pixel * 2 + p of the kept events, in one pass (numpy's expression held
+    three event-long temporaries)."""
+    out = np.empty(np.count_nonzero(keep), np.int64)
+    n = 0
+    for i in range(len(keep)):
+        if keep[i]:
+            out[n] = t_us[i] * (2 * n_pixels) + pix[i] * 2 + p[i]
+            n += 1
+    return out
+
+
+@njit(cache=True)
+def _decoded(key, width, n_pixels):  # pragma: no cover - numba
+    """x, y (uint16), t (int64 us), p (int8) from `_sort_keys`' keys."""
+    n = len(key)
+    x, y = np.empty(n, np.uint16), np.empty(n, np.uint16)
+    t, p = np.empty(n, np.int64), np.empty(n, np.int8)
+    for i in range(n):
+        k = key[i]
+        t[i] = k // (2 * n_pixels)
+        pixel = (k % (2 * n_pixels)) // 2
+        p[i] = k % 2
+        x[i] = pixel % width
+        y[i] = pixel // width
+    return x, y, t, p

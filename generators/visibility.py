@@ -25,14 +25,15 @@ scan that stops at the ``min_events``-th event. Deterministic, and independent o
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numba
 import numpy as np
+import pandas as pd
 
 from stella_bench.data.events import EventStream
 
-from ._sort import counting_argsort
-
-__all__ = ["event_evidence", "visible_by_events"]
+__all__ = ["event_evidence", "visibility_rule", "visible_by_events"]
 
 #: Side of the spatial hash's cells, px: larger than any radius in use, so a disc touches at most
 #: 2 x 2 cells, and small enough that a cell holds few events of a 2 ms window.
@@ -130,14 +131,12 @@ class _EventCells:
     def __init__(self, events: EventStream) -> None:
         self.n_cx = -(-events.width // _CELL_PX)
         self.n_cy = -(-events.height // _CELL_PX)
-        # Events are in time order: a stable sort keeps it per cell. The cell index in one compiled
-        # pass: numpy's casts and divisions held four event-long int64 arrays at once (300 MB for
-        # a full abc sequence's 9.4 M events).
-        cell = _cell_of(events.x, events.y, self.n_cx)
-        order, self.cell_start = counting_argsort(cell, self.n_cx * self.n_cy, return_starts=True)
-        del cell
-        # Integer pixels and times as stored: the kernel's arithmetic converts them exactly.
-        self.x, self.y, self.t = events.x[order], events.y[order], events.t[order]
+        # Events are in time order: a stable counting sort by cell keeps it per cell. One compiled
+        # scatter: the cell indices and an order array (event-long int64 each, 150 MB for a full
+        # abc sequence's 9.4 M events) were held besides the sorted copies.
+        self.cell_start, self.x, self.y, self.t = _sorted_by_cell(
+            events.x, events.y, events.t, self.n_cx, self.n_cy
+        )
 
     def count_near(self, t_s, x_px, y_px, radius_px, window_us: float, min_events: int) -> np.ndarray:
         return _count_near(
@@ -157,12 +156,23 @@ class _EventCells:
 
 
 @numba.njit(cache=True)
-def _cell_of(x, y, n_cx):  # pragma: no cover - compiled
-    """The spatial hash's cell (y // _CELL_PX) * n_cx + x // _CELL_PX of each event (int64)."""
-    out = np.empty(len(x), np.int64)
+def _sorted_by_cell(x, y, t, n_cx, n_cy):  # pragma: no cover - compiled
+    """x, y, t grouped by cell of the spatial hash, (y // _CELL_PX) * n_cx + x // _CELL_PX, in
+    input order within a cell (a stable counting sort), and each cell's start ((n_cx n_cy + 1,))."""
+    n_cells = n_cx * n_cy
+    start = np.zeros(n_cells + 1, np.int64)
     for i in range(len(x)):
-        out[i] = (np.int64(y[i]) // _CELL_PX) * n_cx + np.int64(x[i]) // _CELL_PX
-    return out
+        start[(np.int64(y[i]) // _CELL_PX) * n_cx + np.int64(x[i]) // _CELL_PX + 1] += 1
+    for c in range(n_cells):
+        start[c + 1] += start[c]
+    at = start[:-1].copy()
+    xs, ys, ts = np.empty_like(x), np.empty_like(y), np.empty_like(t)
+    for i in range(len(x)):
+        c = (np.int64(y[i]) // _CELL_PX) * n_cx + np.int64(x[i]) // _CELL_PX
+        j = at[c]
+        xs[j], ys[j], ts[j] = x[i], y[i], t[i]
+        at[c] = j + 1
+    return start, xs, ys, ts
 
 
 def visible_by_events(gt, events: EventStream, params: dict) -> np.ndarray:
@@ -179,19 +189,31 @@ def visible_by_events(gt, events: EventStream, params: dict) -> np.ndarray:
         ``visible_window_us`` and ``visible_polarity`` ('both', or 'on': ON events only, as every
         baseline and the paper's pipelines see them).
     """
-    can_fire = gt["can_fire"].to_numpy(bool)
-    visible = np.zeros(len(gt), bool)
-    if params["visible_min_events"] <= 0:
-        return can_fire.copy()
+    return visibility_rule(events, params)(gt)
+
+
+def visibility_rule(events: EventStream, params: dict) -> Callable[[pd.DataFrame], np.ndarray]:
+    """`visible_by_events` for ground truth that comes in parts: the events' spatial hash is built
+    once, and the returned function gives each part's ``visible`` column (each sample is judged on
+    its own, so the parts' columns joined are the whole table's)."""
+    min_events = params["visible_min_events"]
     counted = events.on() if params["visible_polarity"] == "on" else events
-    if len(counted) == 0:
-        return visible
-    cells = _EventCells(counted)
-    t, x, y, sigma = (gt[c].to_numpy(float) for c in ("t", "x", "y", "sigma_px"))
-    for a in range(0, len(gt), _SAMPLES_PER_PART):  # a part at a time: the gathers stay small
-        idx = a + np.flatnonzero(can_fire[a : a + _SAMPLES_PER_PART])  # no search where it cannot fire
-        radius = params["visible_radius_sigma"] * sigma[idx] + params["visible_radius_px"]
-        visible[idx] = cells.count_near(
-            t[idx], x[idx], y[idx], radius, params["visible_window_us"], params["visible_min_events"]
-        )
+    cells = _EventCells(counted) if min_events > 0 and len(counted) else None
+
+    def visible(gt: pd.DataFrame) -> np.ndarray:
+        can_fire = gt["can_fire"].to_numpy(bool)
+        if min_events <= 0:
+            return can_fire.copy()
+        out = np.zeros(len(gt), bool)
+        if cells is None:
+            return out
+        t, x, y, sigma = (gt[c].to_numpy(float) for c in ("t", "x", "y", "sigma_px"))
+        for a in range(0, len(gt), _SAMPLES_PER_PART):  # a part at a time: the gathers stay small
+            idx = a + np.flatnonzero(can_fire[a : a + _SAMPLES_PER_PART])  # no search where it cannot fire
+            radius = params["visible_radius_sigma"] * sigma[idx] + params["visible_radius_px"]
+            out[idx] = cells.count_near(
+                t[idx], x[idx], y[idx], radius, params["visible_window_us"], min_events
+            )
+        return out
+
     return visible

@@ -11,10 +11,11 @@ from scenes import line_scene
 from scipy.special import erf
 from stella_bench.generators import PixelArray, SensorConfig, frames_to_events, resolve_params
 from stella_bench.generators._sort import counting_argsort, stable_argsort_pair
-from stella_bench.generators.dvs import _respect_refractory
+from stella_bench.generators.dvs import _respect_refractory, finish_events
 from stella_bench.generators.flow import AbcFlow
 from stella_bench.generators.render import SparseCanvas
 from stella_bench.generators.routes import AnalyticRoute, RenderedRoute, rendered_frames
+from stella_bench.generators.visibility import _sorted_by_cell
 
 from stella_bench.data.diagnostics import RowTimestampCounter
 
@@ -249,3 +250,54 @@ def test_the_analytic_route_feeds_the_lit_and_pending_pixels_as_a_dense_mask_doe
     assert len(dense) > 300
     for name in "xytp":
         assert np.array_equal(getattr(sparse, name), getattr(dense, name))
+
+
+def _finish_reference(pix, t_us_float, p, duration_us, width, height):
+    """The final sort by its definition (the numpy path it replaced): floor to 1 us, keep
+    [0, duration_us), a stable argsort by (t, pixel, polarity), then gathers."""
+    t_us = np.floor(t_us_float).astype(np.int64)
+    keep = (t_us >= 0) & (t_us < duration_us)
+    pix, t_us, p = pix[keep], t_us[keep], p[keep]
+    order = np.argsort(t_us * (2 * width * height) + pix * 2 + p, kind="stable")
+    pix, t_us, p = pix[order], t_us[order], p[order]
+    return (pix % width).astype(np.uint16), (pix // width).astype(np.uint16), t_us, p
+
+
+def test_finishing_sorts_the_events_as_a_stable_argsort_by_time_pixel_polarity():
+    # Signal events fed in several parts, times that floor onto the same microsecond (repeated
+    # (t, pixel, polarity) keys), some outside [0, duration); no noise, so nothing else is drawn.
+    params = resolve_params({"noise": False, "refractory": False, "hot_pixel_fraction": 0.0})
+    cfg = SensorConfig.from_params(params, 30, 20)
+    pixels = PixelArray(cfg, np.full(600, 20.0), np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    parts = []
+    for _ in range(3):
+        n = 4000
+        part = (
+            rng.integers(0, 600, n),
+            rng.uniform(-5, 1005, n) // 0.5 * 0.5,
+            rng.integers(0, 2, n).astype(np.int8),
+        )
+        parts.append(part)
+        for store, column in zip(pixels._events, part, strict=True):
+            store.append(column)
+    expected = _finish_reference(*(np.concatenate(c) for c in zip(*parts, strict=True)), 1000.0, 30, 20)
+    got = finish_events(pixels, 1000.0, np.random.default_rng(2))
+    for g, e in zip(got, expected, strict=True):
+        assert g.dtype == e.dtype and np.array_equal(g, e)
+    assert len(got[2]) < 12_000 and np.any(np.diff(got[2]) == 0)  # the case has cuts and ties
+    assert all(len(store) == 0 for store in pixels._events)  # the parts are released
+
+
+@pytest.mark.parametrize("n", [0, 1, 5000])
+def test_events_grouped_by_cell_equal_a_stable_argsort_by_cell(n):
+    rng = np.random.default_rng(n)
+    x, y = rng.integers(0, 70, n).astype(np.uint16), rng.integers(0, 45, n).astype(np.uint16)
+    t = np.sort(rng.integers(0, 10_000, n))
+    n_cx, n_cy = 9, 6  # 8 px cells over 70 x 45 px
+    cell = (y.astype(np.int64) // 8) * n_cx + x // 8
+    order = np.argsort(cell, kind="stable")
+    start, xs, ys, ts = _sorted_by_cell(x, y, t, n_cx, n_cy)
+    assert np.array_equal(start, np.searchsorted(cell[order], np.arange(n_cx * n_cy + 1)))
+    for got, column in zip((xs, ys, ts), (x, y, t), strict=True):
+        assert got.dtype == column.dtype and np.array_equal(got, column[order])
