@@ -19,6 +19,7 @@ Two codecs, each with HDF5's byte shuffle in front:
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from typing import Any
 
 import h5py
@@ -35,6 +36,7 @@ __all__ = [
     "table_columns",
     "write_column",
     "write_table",
+    "write_table_parts",
 ]
 
 COMPRESSION: dict[str, Any] = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
@@ -77,6 +79,43 @@ def write_table(parent: h5py.Group, name: str, table: pd.DataFrame, compression:
     group.attrs["columns"] = json.dumps(list(table.columns))
     for column in table.columns:
         write_column(group, column, table[column].to_numpy(), TABLE_CHUNK, compression)
+
+
+def write_table_parts(
+    parent: h5py.Group, name: str, parts: Iterable[pd.DataFrame], compression: dict = COMPRESSION
+) -> int:
+    """Store tables that come one part after another as one table ``parent[name]``, as
+    `write_table` stores their concatenation, without ever holding it whole.
+
+    Every part must have the first part's columns, in order, with the same dtypes (checked with
+    `check_table_columns`); each is appended to resizable columns of `TABLE_CHUNK`-row chunks, as
+    `write_table`'s are for a table of at least that many rows, so the stored chunks are the same
+    bytes. Returns the number of rows; a ``ValueError`` names the part that differs (no part at
+    all is one too).
+    """
+    group, n = None, 0
+    for k, part in enumerate(parts):
+        label = f"{name} part {k}"
+        check_table_columns(part, label)
+        if group is None:
+            columns, group = list(part.columns), parent.create_group(name)
+            group.attrs["columns"] = json.dumps(columns)
+            for c in columns:
+                group.create_dataset(
+                    c, (0,), part[c].dtype, chunks=(TABLE_CHUNK,), maxshape=(None,), **compression
+                )
+        elif list(part.columns) != columns:
+            raise ValueError(f"{label} has columns {list(part.columns)}; part 0 had {columns}")
+        for c in columns:
+            dataset = group[c]
+            if part[c].dtype != dataset.dtype:
+                raise ValueError(f"{label}.{c} has dtype {part[c].dtype}; part 0 had {dataset.dtype}")
+            dataset.resize((n + len(part),))
+            dataset[n:] = part[c].to_numpy()
+        n += len(part)
+    if group is None:
+        raise ValueError(f"{name}: no parts given; a table needs at least one (it may be empty)")
+    return n
 
 
 def table_columns(group: h5py.Group) -> list[str]:

@@ -34,7 +34,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +52,7 @@ from stella_bench.data._hdf5 import (
     table_columns,
     write_column,
     write_table,
+    write_table_parts,
 )
 from stella_bench.data.events import EventStream, validate_event_arrays
 from stella_bench.data.frame_spool import FrameSpool
@@ -166,10 +167,37 @@ def _check_camera(camera, width: int, height: int, duration_us: float):
     return frames, t_us, attrs
 
 
+def _checked_parts(parts: Iterable[pd.DataFrame]) -> Iterator[pd.DataFrame]:
+    """Each part validated as it comes (`validate_ground_truth`), and its tracks after the
+    previous part's, so that no (track_id, t) pair repeats across parts."""
+    if not isinstance(parts, Iterable):
+        raise ValueError(
+            f"ground_truth must be a DataFrame, parts of one, or None; got {type(parts).__name__}"
+        )
+    last_id = None
+    for k, part in enumerate(parts):
+        if not isinstance(part, pd.DataFrame):
+            raise ValueError(f"ground_truth part {k} must be a pandas DataFrame; got {type(part).__name__}")
+        try:
+            validate_ground_truth(part)
+        except ValueError as error:  # name the part: "ground_truth part 3 is missing column(s) ..."
+            raise ValueError(f"ground_truth part {k}{str(error).removeprefix('ground_truth')}") from None
+        if len(part):
+            ids = part["track_id"].to_numpy()
+            first, last = int(ids.min()), int(ids.max())
+            if last_id is not None and first <= last_id:
+                raise ValueError(
+                    f"ground_truth part {k} starts at track_id {first}, not after the previous part's "
+                    f"last track_id {last_id}: parts must hold whole tracks in rising track_id"
+                )
+            last_id = last
+        yield part
+
+
 def write_sequence(
     path: str | os.PathLike,
     events: EventStream,
-    ground_truth: pd.DataFrame | None,
+    ground_truth: pd.DataFrame | Iterable[pd.DataFrame] | None,
     attrs: Mapping[str, Any],
     frames: np.ndarray | None = None,
     camera: Any = None,
@@ -183,9 +211,13 @@ def write_sequence(
     events : EventStream
         The events; re-validated here (sorted by t, inside the sensor, polarity 0/1), and every
         ``t`` must lie in ``0 <= t < duration_s * 1e6`` us.
-    ground_truth : pandas.DataFrame or None
+    ground_truth : pandas.DataFrame, iterable of DataFrames, or None
         Long-form ground truth with the `GROUND_TRUTH_COLUMNS` (extra numeric columns are kept);
-        None for a recording without ground truth.
+        None for a recording without ground truth. Parts (such as
+        `stella_bench.generators.GroundTruthParts`) are stored as their concatenation, one part
+        in memory at a time: each must hold whole tracks, with the first part's columns and
+        dtypes, and every track_id above the previous part's. A part is validated as it comes,
+        so an invalid one stops the write after the events; nothing is left at ``path`` then.
     attrs : mapping
         ``duration_s`` (s, required), optional ``peak_velocity_px_s``, ``gt_rate_hz``,
         ``generator``, ``generator_version``, ``params`` (a JSON-serialisable dict), ``seed``,
@@ -206,7 +238,7 @@ def write_sequence(
     Raises
     ------
     ValueError
-        For any invalid input; nothing is written then.
+        For any invalid input; nothing is written then (``path`` is left as it was).
     """
     if not isinstance(events, EventStream):
         raise ValueError(f"events must be an EventStream; got {type(events).__name__}")
@@ -220,7 +252,8 @@ def write_sequence(
             f"events.t: {int(outside.sum())} events outside 0 <= t < duration_s * 1e6 = "
             f"{duration_us:.0f} us; first at index {i} (t={t[i]} us)"
         )
-    if ground_truth is not None:
+    in_parts = ground_truth is not None and not isinstance(ground_truth, pd.DataFrame)
+    if ground_truth is not None and not in_parts:
         validate_ground_truth(ground_truth)
         check_table_columns(ground_truth, "ground_truth")
     frames = _check_frames(frames, events.width, events.height)
@@ -242,7 +275,9 @@ def write_sequence(
         group.create_dataset("ms_to_idx", data=ms_to_idx(t, n_ms))
         f["ms_to_idx"] = group["ms_to_idx"]  # hard link: DSEC readers look for it at the root
         f["t_offset"] = np.int64(0)
-        if ground_truth is not None:
+        if in_parts:
+            write_table_parts(f, "ground_truth", _checked_parts(ground_truth), SEQUENCE_COMPRESSION)
+        elif ground_truth is not None:
             write_table(f, "ground_truth", ground_truth, SEQUENCE_COMPRESSION)
         if frames is not None:  # one frame at a time: a spool's frames are never all in memory
             chunks = (1, *frames.shape[1:])
