@@ -12,13 +12,14 @@ from .dvs import PixelArray, SensorConfig
 from .params import COMMON_PARAMS, catalogue, resolve_params
 from .presets import PRESETS, Preset
 from .routes import frames_to_events
-from .sequence_gen import generate_sequence
+from .sequence_gen import GroundTruthParts, generate_sequence
 from .stages import CameraStage, ReadoutStage, RouteStage, SceneStage, SensorStage, stage
 
 __all__ = [
     "COMMON_PARAMS",
     "PRESETS",
     "CameraStage",
+    "GroundTruthParts",
     "PixelArray",
     "Preset",
     "ReadoutStage",

@@ -108,6 +108,12 @@ def _is_complete(path: Path, params: dict, seed: int, index: int) -> bool:
         return False
 
 
+#: Ground-truth rows made and written at a time (whole tracks): ~45 MB of a full abc sequence's
+#: 7 M-row, ~550 MB table, which is never held whole. A full sequence then peaks at ~930 MB
+#: instead of ~1.4 GB; parts of 2**20 rows peaked at ~1000 (benchmarks/README.md).
+TRUTH_ROWS_PER_PART = 1 << 19
+
+
 def _make_sequence(
     out: str, index: int, params: dict, seed: int, split: str, frames: bool, progress: bool
 ) -> int:
@@ -118,7 +124,11 @@ def _make_sequence(
         if frames:
             spool = stack.enter_context(FrameSpool(params["width_px"], params["height_px"], out))
         events, gt, attrs, rendered, camera = generate_sequence(
-            params, sequence_seed(seed, index), frames=spool, progress=progress
+            params,
+            sequence_seed(seed, index),
+            frames=spool,
+            progress=progress,
+            truth_rows_per_part=TRUTH_ROWS_PER_PART,
         )
         attrs = {**attrs, "seed": seed, "sequence_index": index, "split": split}
         write_sequence(Path(out) / _file_name(index), events, gt, attrs, frames=rendered, camera=camera)

@@ -20,6 +20,8 @@ level and E_max the pixel-integrated peak after the light sheet). The generator 
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -122,36 +124,68 @@ class Scene:
 
         ``can_fire`` (the sensor's rule, `SensorStage.can_fire`) maps each sample's brightest-pixel
         irradiance above the background (DN) to the ``visible`` flag."""
+        return next(self.ground_truth_parts(params, can_fire))
+
+    def ground_truth_parts(
+        self, params: dict, can_fire, rows_per_part: int | None = None
+    ) -> Iterator[pd.DataFrame]:
+        """`ground_truth` in parts of whole tracks, in (track_id, t) order: parts of about
+        ``rows_per_part`` rows (a track longer than that is a part of its own; None: one part),
+        each with a RangeIndex from 0. Their concatenation is `ground_truth`, bit for bit (every
+        column is computed row by row). A full abc sequence's table is ~550 MB; a part of a
+        million rows ~80 MB."""
         n_s, n_p = self.track.shape
         # Track by track in time order. The samples lie in time order in the (sample, particle)
         # array, so a stable sort by track id alone gives (track_id, t); counting sort, as ids
         # are small integers.
-        order = counting_argsort(self.track.ravel(), int(self.track.max()) + 1)
-        particle = order % n_p
+        ids = self.track.ravel()
+        order, starts = counting_argsort(ids, int(ids.max()) + 1 if len(ids) else 0, return_starts=True)
         rows = self.pos.reshape(n_s * n_p, 3)  # a view: no copy of the positions
-        x, y, z = (rows[order, i] for i in range(3))
-        u, v, w = self.flow.velocity(x, y, z)
-        sigma = self.sigma_px[particle]
-        peak = self.peak(z, params)
         # The centred spot's profile depends on sigma alone: per particle, not per sample (erf).
-        profile0 = spot_profile(np.zeros(n_p), self.sigma_px)[particle]
-        visible = can_fire(centred_peak_pixel(peak, sigma, profile0))
-        return pd.DataFrame(
-            {
-                "track_id": self.track.ravel()[order],
-                "t": self.t_s[order // n_p],
-                "x": x,
-                "y": y,
-                "u": u,
-                "v": v,
-                "z": z,
-                "w": w,
-                "sigma_px": sigma,
-                "peak": peak,
-                "visible": visible,
-            },
-            copy=False,  # the columns are new arrays: no copy into pandas blocks (~0.8 s, ~0.5 GB)
-        )
+        profile0 = spot_profile(np.zeros(n_p), self.sigma_px)
+        for a, b in whole_track_parts(starts, rows_per_part):
+            part = order[a:b]
+            particle = part % n_p
+            x, y, z = (rows[part, i] for i in range(3))
+            u, v, w = self.flow.velocity(x, y, z)
+            sigma = self.sigma_px[particle]
+            peak = self.peak(z, params)
+            visible = can_fire(centred_peak_pixel(peak, sigma, profile0[particle]))
+            yield pd.DataFrame(
+                {
+                    "track_id": ids[part],
+                    "t": self.t_s[part // n_p],
+                    "x": x,
+                    "y": y,
+                    "u": u,
+                    "v": v,
+                    "z": z,
+                    "w": w,
+                    "sigma_px": sigma,
+                    "peak": peak,
+                    "visible": visible,
+                },
+                copy=False,  # the columns are new arrays: no copy into pandas blocks (~0.8 s, ~0.5 GB)
+            )
+
+
+def whole_track_parts(starts: np.ndarray, rows_per_part: int | None) -> list[tuple[int, int]]:
+    """Row ranges [a, b) of parts of about ``rows_per_part`` rows cut only where a track starts.
+
+    ``starts`` (n_tracks + 1,) nondecreasing: where each track's rows begin in the sorted table,
+    then the row count (`counting_argsort`'s ``return_starts``). A part ends at the first track
+    start at or after ``rows_per_part`` rows; None or a table that fits gives one part."""
+    if rows_per_part is not None and not (isinstance(rows_per_part, int) and rows_per_part >= 1):
+        raise ValueError(f"rows_per_part must be an int >= 1 or None; got {rows_per_part!r}")
+    n = int(starts[-1]) if len(starts) else 0
+    if rows_per_part is None or n <= rows_per_part:
+        return [(0, n)]
+    cuts = [0]
+    while cuts[-1] + rows_per_part < n:
+        # The first track start at or after rows_per_part more rows; it lies beyond the cut.
+        cuts.append(int(starts[np.searchsorted(starts, cuts[-1] + rows_per_part)]))
+    cuts.append(n)
+    return list(itertools.pairwise(cuts))
 
 
 def _uniform(rng: np.random.Generator, mean: float, spread: float) -> float:

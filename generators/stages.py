@@ -5,7 +5,9 @@ A sequence is made by one component of each kind, chained:
 - **scene** (``stella_bench.scenes``): particle motion and ground truth. ``simulate(params, rng)``
   returns an object with ``spots_at(t_s, params)`` (spot centres x, y in px, std in px, peak in
   DN), ``fastest_px_s()``, ``ground_truth(params, can_fire)`` (the long-form table) and ``draws``
-  (a JSON-able dict of what was drawn);
+  (a JSON-able dict of what was drawn); optionally ``ground_truth_parts(params, can_fire,
+  rows_per_part)``, the same table as DataFrames of whole tracks in rising track_id, which the
+  data set generator then makes and writes one part at a time (`GroundTruthParts`);
 - **route** (``stella_bench.routes``): how irradiance is sampled over time and fed to the sensor;
 - **sensor** (``stella_bench.sensors``): the pixel model turning irradiance into events, and the
   rule saying which spot can fire at all;

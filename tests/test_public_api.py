@@ -67,6 +67,7 @@ def test_generators_names_are_frozen():
         [
             "COMMON_PARAMS",
             "CameraStage",
+            "GroundTruthParts",  # on purpose: generate_sequence's truth_rows_per_part returns it
             "PRESETS",
             "PixelArray",
             "Preset",

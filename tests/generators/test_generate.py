@@ -1,10 +1,17 @@
 """`stella-bench generate`: presets, determinism, resume, refusals, bad input."""
 
 import numpy as np
+import pandas as pd
 import pytest
 import stella_bench.generators.dataset_gen as dataset_gen
 from scenes import SMALL_DISC
-from stella_bench.generators import PRESETS, generate_dataset
+from stella_bench.generators import (
+    PRESETS,
+    GroundTruthParts,
+    generate_dataset,
+    generate_sequence,
+    resolve_params,
+)
 
 from stella_bench import open_dataset, open_sequence, verify_dataset
 from stella_bench.cli import main
@@ -210,3 +217,25 @@ def test_command_line_generate_and_ideal_sensor(tmp_path, capsys):
     # `info` names the components that made it.
     assert main(["info", str(out / "seq_000.h5")]) == 0
     assert "scene abc, route rendered, sensor dvs, readout none" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("preset", "overrides"), [("abc-ci", TINY), ("disc-ci", "disc")])
+def test_the_ground_truth_written_in_parts_is_the_sequences_whole_table(
+    tmp_path, monkeypatch, preset, overrides
+):
+    # Parts of 500 rows (a few tracks each) for abc; the disc's scene makes its table whole.
+    if overrides == "disc":
+        overrides = {k: v for k, v in SMALL_DISC.items() if k != "scene"} | {"duration_s": 0.01}
+    monkeypatch.setattr(dataset_gen, "TRUTH_ROWS_PER_PART", 500)
+    out = generate_dataset(preset, tmp_path / "ds", seed=6, overrides=overrides, progress=False).parent
+    params = resolve_params(PRESETS[preset].overrides, overrides)
+    whole = generate_sequence(params, dataset_gen.sequence_seed(6, 0)).ground_truth
+    parts = generate_sequence(params, dataset_gen.sequence_seed(6, 0), truth_rows_per_part=500).ground_truth
+    assert isinstance(whole, pd.DataFrame) and isinstance(parts, GroundTruthParts)
+    assert (len(list(parts)) > 2) == (preset == "abc-ci")
+    pd.testing.assert_frame_equal(parts.to_frame(), whole, check_exact=True)
+    pd.testing.assert_frame_equal(parts.to_frame(), whole, check_exact=True)  # iterated again, the same
+    with open_sequence(out / "seq_000.h5") as seq:
+        pd.testing.assert_frame_equal(seq.ground_truth(), whole, check_exact=True)
+        visible = int(seq.ground_truth()["visible"].sum())
+        assert 0 < visible and (visible < len(whole) or preset == "disc-ci")  # abc: the evidence counted

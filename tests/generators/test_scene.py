@@ -3,12 +3,13 @@
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 from scenes import can_fire
 from stella_bench.generators import resolve_params
 from stella_bench.generators.flow import AbcFlow
 from stella_bench.generators.optics import centred_peak_pixel, particle_sigma_px, spot_profile
-from stella_bench.generators.scene import simulate_scene
+from stella_bench.generators.scene import simulate_scene, whole_track_parts
 
 from stella_bench.data.schema import validate_ground_truth
 
@@ -122,3 +123,29 @@ def test_median_track_lasts_between_0_2_and_1_s_at_the_papers_parameters():
     gt = simulate_scene(params, np.random.default_rng(0)).ground_truth(params, can_fire(params))
     durations = gt.groupby("track_id")["t"].agg(lambda t: t.max() - t.min())
     assert 0.2 <= durations.median() <= 1.0
+
+
+@pytest.mark.parametrize("rows", [1, 150, 1000, None])
+def test_ground_truth_in_parts_is_the_whole_table_bit_for_bit_in_whole_tracks(scene_and_params, rows):
+    scene, params = scene_and_params
+    whole = scene.ground_truth(params, can_fire(params))
+    parts = list(scene.ground_truth_parts(params, can_fire(params), rows))
+    pd.testing.assert_frame_equal(pd.concat(parts, ignore_index=True), whole, check_exact=True)
+    ids = [set(p["track_id"]) for p in parts]
+    assert sum(len(i) for i in ids) == whole["track_id"].nunique()  # no track in two parts
+    longest = whole.groupby("track_id").size().max()
+    for p in parts[:-1]:  # each part reaches rows_per_part, and passes it by less than a track
+        assert p.index.equals(pd.RangeIndex(len(p))) and rows <= len(p) < rows + longest
+    assert len(parts) == 1 if rows is None else len(parts) >= len(whole) // (rows + longest)
+
+
+def test_parts_are_cut_only_where_a_track_starts():
+    # Tracks of 3, 2, 4 and 1 rows (an id with no rows between the last two): starts 0, 3, 5, 9, 9.
+    starts = np.array([0, 3, 5, 9, 9, 10])
+    assert whole_track_parts(starts, 4) == [(0, 5), (5, 9), (9, 10)]
+    assert whole_track_parts(starts, 3) == [(0, 3), (3, 9), (9, 10)]
+    assert whole_track_parts(starts, 1) == [(0, 3), (3, 5), (5, 9), (9, 10)]
+    assert whole_track_parts(starts, 10) == whole_track_parts(starts, None) == [(0, 10)]
+    assert whole_track_parts(np.array([0]), 5) == [(0, 0)]
+    with pytest.raises(ValueError, match="rows_per_part must be an int >= 1 or None; got 0"):
+        whole_track_parts(starts, 0)
