@@ -37,22 +37,28 @@ from _revision import revision_python  # noqa: E402
 
 
 def measure(preset: str, overrides: dict, seed: int) -> dict:
-    """One sequence from parameters to a verified file, in this process: times (s), peak RSS (MB),
-    sizes and a digest of every stored array. Uses only API that older revisions have too."""
+    """One sequence from parameters to a verified file, in this process, as `generate` makes it:
+    times (s), peak RSS (MB, taken before anything is read back), sizes and a digest of every
+    stored array, read back from the file. Uses only API that older revisions have too; where
+    the data set generator makes the ground truth in parts while writing (``truth_rows_per_part``),
+    so does this, and that time counts as writing."""
+    import inspect
     import resource
     import time
 
-    from stella_bench.generators import resolve_params
-    from stella_bench.generators.dataset_gen import sequence_seed
+    from stella_bench.generators import dataset_gen, resolve_params
     from stella_bench.generators.presets import PRESETS
     from stella_bench.generators.sequence_gen import generate_sequence
 
     from stella_bench import open_sequence, write_sequence
 
     params = resolve_params(PRESETS[preset].overrides, overrides)
+    in_parts = "truth_rows_per_part" in inspect.signature(generate_sequence).parameters
+    kwargs = {"truth_rows_per_part": dataset_gen.TRUTH_ROWS_PER_PART} if in_parts else {}
     start = time.perf_counter()
-    events, gt, attrs, _, _ = generate_sequence(params, sequence_seed(seed, 0))
+    events, gt, attrs, _, _ = generate_sequence(params, dataset_gen.sequence_seed(seed, 0), **kwargs)
     simulate_s = time.perf_counter() - start
+    n_events, n_particles = len(events), attrs["params"]["draws"]["n_particles"]
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "seq.h5"
         write_start = time.perf_counter()
@@ -60,32 +66,43 @@ def measure(preset: str, overrides: dict, seed: int) -> dict:
         with open_sequence(path) as seq:  # the file reads back what was generated
             assert seq.n_events == len(events) and seq.events(0, 10_000).equals(events.window(0, 10_000))
         write_s = time.perf_counter() - write_start
+        peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        del events, gt
         size_mb = path.stat().st_size / 1e6
-    digest = hashlib.sha256()
-    _hash_events_and_truth(digest, events, gt)
+        digest = hashlib.sha256()
+        with open_sequence(path) as seq:
+            gt_rows = _hash_stored(digest, seq)
     return {
         "simulate_s": simulate_s,
         "write_s": write_s,
         "total_s": simulate_s + write_s,
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "peak_rss_mb": peak_rss_mb,
         "size_mb": size_mb,
-        "n_events": len(events),
-        "n_particles": attrs["params"]["draws"]["n_particles"],
-        "gt_rows": len(gt),
+        "n_events": n_events,
+        "n_particles": n_particles,
+        "gt_rows": gt_rows,
+        "truth_in_parts": in_parts,
         "sha256": digest.hexdigest(),
         "label": f"{preset}, route {params['route']}, {params['width_px']} x {params['height_px']} px, "
         f"{params['duration_s']} s",
     }
 
 
-def _hash_events_and_truth(digest, events, gt) -> None:
-    """Feed every event column and ground-truth column (with its name) into ``digest``."""
+def _hash_stored(digest, seq) -> int:
+    """Feed every stored event column and ground-truth column (with its name, one at a time) into
+    ``digest``; returns the ground truth's row count."""
     import numpy as np
 
+    events = seq.events()
     for name in "xytp":
         digest.update(np.ascontiguousarray(getattr(events, name)).tobytes())
-    for column in gt.columns:
-        digest.update(column.encode() + np.ascontiguousarray(gt[column].to_numpy()).tobytes())
+    del events
+    rows = 0
+    for column in seq.ground_truth_columns:
+        values = seq.ground_truth([column])[column].to_numpy()
+        digest.update(column.encode() + np.ascontiguousarray(values).tobytes())
+        rows = len(values)
+    return rows
 
 
 def measure_with_frames(preset: str, overrides: dict, seed: int) -> dict:
@@ -109,11 +126,11 @@ def measure_with_frames(preset: str, overrides: dict, seed: int) -> dict:
         path = out / "seq_000.h5"
         digest = hashlib.sha256()
         with open_sequence(path) as seq:
-            events, gt, n_frames = seq.events(), seq.ground_truth(), seq.n_frames
+            n_events, n_frames = seq.n_events, seq.n_frames
             for k in range(n_frames):  # one at a time, as they were written
                 digest.update(seq.frames(k, k + 1).tobytes())
             params, drawn = seq.params, seq.attrs["params"]["draws"]["n_particles"]
-        _hash_events_and_truth(digest, events, gt)
+            gt_rows = _hash_stored(digest, seq)
         size_mb = path.stat().st_size / 1e6
     return {
         "simulate_s": total_s,
@@ -121,9 +138,9 @@ def measure_with_frames(preset: str, overrides: dict, seed: int) -> dict:
         "total_s": total_s,
         "peak_rss_mb": peak_mb,
         "size_mb": size_mb,
-        "n_events": len(events),
+        "n_events": n_events,
         "n_particles": drawn,
-        "gt_rows": len(gt),
+        "gt_rows": gt_rows,
         "sha256": digest.hexdigest(),
         "label": f"{preset} with --frames: {n_frames} frames of {params['width_px']} x {params['height_px']}",
     }
@@ -162,8 +179,9 @@ def _report(label: str, runs: list[dict]) -> dict:
     }
     first = runs[0]
     totals = ", ".join(f"{r['total_s']:.1f}" for r in runs)
+    writing = "make the ground truth, write and verify" if first.get("truth_in_parts") else "write and verify"
     stages = (
-        f"simulate {med['simulate_s']:6.2f} s + write and verify {med['write_s']:5.2f} s = "
+        f"simulate {med['simulate_s']:6.2f} s + {writing} {med['write_s']:5.2f} s = "
         if med["write_s"]
         else "generate_dataset, the file written and hashed: "
     )
