@@ -20,7 +20,6 @@ from .scheme import (
     compiled_detection,
     emit_rows,
     match_nearest_compiled,
-    median_by_group,
     pixel_keys,
     row_buffers,
 )
@@ -76,7 +75,7 @@ class DbscanDetector(Detector):
         def window_rows(stream, start, end, _):
             keys = pixel_keys(stream)
             args = (dxs, dys, p.min_samples, p.match_px, stream.width, stream.height)
-            return _dbscan_rows(keys, stream.x, stream.y, start, end, *args)
+            return _dbscan_rows(keys, start, end, *args)
 
         return compiled_detection(events, p, window_rows)
 
@@ -87,30 +86,102 @@ class DbscanDetector(Detector):
 
 
 @numba.njit(cache=True)
-def window_dbscan(keys, x, y, dxs, dys, min_samples, width, height, index):
+def window_dbscan(keys, dxs, dys, min_samples, width, height, index):
     """DBSCAN of one window's events at pixels ``keys`` (`pixel_grid.PixelGrid.dbscan`): labels per
     event (-1 noise, else 0 .. n-1), n, and the median x and y of each cluster's events."""
-    # The distinct pixels (sorted), each event's pixel, and the events per pixel.
-    order = np.argsort(keys)
-    pixels = np.empty(len(keys), np.int64)
-    events_at = np.zeros(len(keys))
-    pixel_of = np.empty(len(keys), np.int64)
-    n_pixels = 0
-    for e in order:
-        if n_pixels == 0 or keys[e] != pixels[n_pixels - 1]:
-            pixels[n_pixels] = keys[e]
-            n_pixels += 1
-        pixel_of[e] = n_pixels - 1
-        events_at[n_pixels - 1] += 1.0
-    pixel_labels, n = _dbscan(
-        pixels[:n_pixels], events_at[:n_pixels], float(min_samples), dxs, dys, width, height, index
-    )
-    labels = pixel_labels[pixel_of]
-    return labels, n, median_by_group(labels, x, n), median_by_group(labels, y, n)
+    pixels, events_at, pixel_of = distinct_pixels(keys, index)
+    pixel_labels, n = _dbscan(pixels, events_at, float(min_samples), dxs, dys, width, height, index)
+    cx, cy = pixel_medians(pixels, events_at, pixel_labels, n, width)
+    return pixel_labels[pixel_of], n, cx, cy
 
 
 @numba.njit(cache=True)
-def _dbscan_rows(keys, x, y, start, end, dxs, dys, min_samples, match_px, width, height):
+def distinct_pixels(keys, index):
+    """The distinct pixels of ``keys`` (ascending), each event's pixel (an index into them) and the
+    events at each pixel (float). ``index`` (the dense index image, all -1) is left all -1.
+
+    Only the distinct pixels are sorted (about half of a window's events): sorting the events
+    themselves was a fifth of DBSCAN's window on a full abc sequence."""
+    distinct = np.empty(len(keys), np.int64)
+    n = 0
+    for e in range(len(keys)):
+        if index[keys[e]] < 0:
+            index[keys[e]] = 0
+            distinct[n] = keys[e]
+            n += 1
+    pixels = np.sort(distinct[:n])
+    for i in range(n):
+        index[pixels[i]] = i
+    pixel_of = np.empty(len(keys), np.int64)
+    events_at = np.zeros(n)
+    for e in range(len(keys)):
+        i = index[keys[e]]
+        pixel_of[e] = i
+        events_at[i] += 1.0
+    for i in range(n):
+        index[pixels[i]] = -1
+    return pixels, events_at, pixel_of
+
+
+@numba.njit(cache=True)
+def pixel_medians(pixels, events_at, labels, n, width):
+    """`median_by_group` of the events' x and y by cluster, from the pixels they sit on: pixel i
+    (key y * width + x, ascending) holds ``events_at[i]`` events of cluster ``labels[i]`` (-1:
+    none). The same medians (the same float operations on the same two middle values), found from
+    the pixels' counts instead of by sorting every event twice."""
+    # Each cluster's pixels in raster order (a stable counting sort by label): y never falls.
+    start = np.zeros(n + 1, np.int64)
+    for i in range(len(pixels)):
+        if labels[i] >= 0:
+            start[labels[i] + 1] += 1
+    for g in range(n):
+        start[g + 1] += start[g]
+    by_label = np.empty(start[n], np.int64)
+    at = start[:-1].copy()
+    for i in range(len(pixels)):
+        g = labels[i]
+        if g >= 0:
+            by_label[at[g]] = i
+            at[g] += 1
+    ys = pixels[by_label] // width
+    # x rises within a cluster once its pixels are sorted by (cluster, x).
+    by_x = by_label[np.argsort((labels[by_label] << 32) | (pixels[by_label] % width))]
+    xs = pixels[by_x] % width
+    return (
+        _counted_medians(start, xs, events_at[by_x]),
+        _counted_medians(start, ys, events_at[by_label]),
+    )
+
+
+@numba.njit(cache=True)
+def _counted_medians(start, values, counts):
+    """Per group g (entries start[g] .. start[g + 1] - 1, values not falling, counts[j] copies of
+    values[j]): 0.5 (v[lo] + v[hi]) of the group's m copies, lo = (m - 1) // 2, hi = m // 2; NaN
+    for an empty group."""
+    out = np.full(len(start) - 1, np.nan)
+    for g in range(len(start) - 1):
+        a, b = start[g], start[g + 1]
+        m = 0
+        for j in range(a, b):
+            m += np.int64(counts[j])
+        if m == 0:
+            continue
+        lo, hi = (m - 1) // 2, m // 2
+        v_lo = v_hi = -1
+        seen = 0
+        for j in range(a, b):
+            seen += np.int64(counts[j])
+            if v_lo < 0 and seen > lo:
+                v_lo = values[j]
+            if seen > hi:
+                v_hi = values[j]
+                break
+        out[g] = 0.5 * (float(v_lo) + float(v_hi))
+    return out
+
+
+@numba.njit(cache=True)
+def _dbscan_rows(keys, start, end, dxs, dys, min_samples, match_px, width, height):
     """The rows of every window: (event index, cluster id, window offset), in window order and,
     within a window, in event order. ``keys`` are the events' pixels, sorted by time; window w
     holds the events start[w] .. end[w] - 1."""
@@ -122,9 +193,7 @@ def _dbscan_rows(keys, x, y, start, end, dxs, dys, min_samples, match_px, width,
         a, b = start[w], end[w]
         if b - a < min_samples:
             continue
-        labels, n, cx, cy = window_dbscan(
-            keys[a:b], x[a:b], y[a:b], dxs, dys, min_samples, width, height, index
-        )
+        labels, n, cx, cy = window_dbscan(keys[a:b], dxs, dys, min_samples, width, height, index)
         if n == 0:
             continue
         if live_window != w - 1:

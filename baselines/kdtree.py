@@ -16,9 +16,9 @@ import pandas as pd
 from stella_bench.data.events import EventStream
 from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
-from .dbscan import DbscanParams, window_dbscan
+from .dbscan import DbscanParams, distinct_pixels, pixel_medians, window_dbscan
 from .pixel_grid import _claim, disc_offsets
-from .scheme import compiled_detection, emit_rows, median_by_group, pixel_keys, row_buffers
+from .scheme import compiled_detection, emit_rows, pixel_keys, row_buffers
 
 __all__ = ["KdtreeDetector", "KdtreeParams"]
 
@@ -48,7 +48,7 @@ class KdtreeDetector(Detector):
         def window_rows(stream, start, end, _):
             keys = pixel_keys(stream)
             args = (dxs, dys, p.min_samples, radius, p.min_ball_events, stream.width, stream.height)
-            return _kdtree_rows(keys, stream.x, stream.y, start, end, *args)
+            return _kdtree_rows(keys, start, end, *args)
 
         return compiled_detection(events, p, window_rows)
 
@@ -58,7 +58,7 @@ class KdtreeDetector(Detector):
 
 
 @numba.njit(cache=True)
-def _kdtree_rows(keys, x, y, start, end, dxs, dys, min_samples, radius, min_ball_events, width, height):
+def _kdtree_rows(keys, start, end, dxs, dys, min_samples, radius, min_ball_events, width, height):
     """The rows of every window: (event index, cluster id, window offset), in window order and,
     within a window, in event order. ``keys`` are the events' pixels, sorted by time; window w
     holds the events start[w] .. end[w] - 1."""
@@ -73,9 +73,9 @@ def _kdtree_rows(keys, x, y, start, end, dxs, dys, min_samples, radius, min_ball
         # Each event goes to the nearest live cluster whose ball holds it.
         owner = np.full(b - a, -1, np.int64)
         if b > a and len(live_ids) > 0:
-            pixels = np.unique(keys[a:b])
+            pixels, events_at, pixel_of = distinct_pixels(keys[a:b], index)
             pixel_owner = _claim(pixels, live_x, live_y, radius, width, height, index)
-            owner = pixel_owner[np.searchsorted(pixels, keys[a:b])]
+            owner = pixel_owner[pixel_of]
         # A cluster with more than min_ball_events events continues; a thinner one frees them.
         count = np.zeros(len(live_ids), np.int64)
         for e in range(b - a):
@@ -88,15 +88,19 @@ def _kdtree_rows(keys, x, y, start, end, dxs, dys, min_samples, radius, min_ball
         for e in range(b - a):
             if owner[e] >= 0:
                 local[e] = rank[owner[e]]
-        kx, ky = median_by_group(local, x[a:b], len(kept)), median_by_group(local, y[a:b], len(kept))
+        kx, ky = np.empty(0), np.empty(0)
+        if len(kept):  # the continuing clusters' medians, from the pixels they claimed
+            pixel_local = np.full(len(pixels), -1, np.int64)
+            for i in range(len(pixels)):
+                if pixel_owner[i] >= 0:
+                    pixel_local[i] = rank[pixel_owner[i]]
+            kx, ky = pixel_medians(pixels, events_at, pixel_local, len(kept), width)
         # The events left over: DBSCAN, its clusters new ones.
         rest = np.flatnonzero(local < 0)
         n_new, nx, ny = 0, np.empty(0), np.empty(0)
         if len(rest) >= min_samples:
             rest_keys = keys[a:b][rest]
-            labels, n_new, nx, ny = window_dbscan(
-                rest_keys, x[a:b][rest], y[a:b][rest], dxs, dys, min_samples, width, height, index
-            )
+            labels, n_new, nx, ny = window_dbscan(rest_keys, dxs, dys, min_samples, width, height, index)
             for j in range(len(rest)):
                 if labels[j] >= 0:
                     local[rest[j]] = len(kept) + labels[j]

@@ -581,3 +581,54 @@ def test_a_book_of_points_only_stitches_by_the_events_of_first_and_last_windows_
         len(book.table(SimpleNamespace(stitch_px=4.0, min_windows=3, min_events=1))["cluster_id"].unique())
         == 2
     )
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_medians_from_pixels_are_numpys_medians_of_the_events(seed):
+    # Events on a 40 x 30 grid, several per pixel, in clusters by pixel (some pixels noise, one
+    # cluster empty): the pixel-count medians equal numpy's median of each cluster's events.
+    from stella_bench.baselines.dbscan import distinct_pixels, pixel_medians
+
+    rng = np.random.default_rng(seed)
+    width, height = 40, 30
+    keys = rng.integers(0, width * height, 600) // 3 * 3  # repeated pixels
+    index = np.full(width * height, -1, np.int32)
+    pixels, events_at, pixel_of = distinct_pixels(keys, index)
+    assert np.array_equal(pixels, np.unique(keys)) and np.all(index == -1)
+    assert np.array_equal(pixels[pixel_of], keys) and events_at.sum() == len(keys)
+    n = 6
+    labels = rng.integers(-1, n - 1, len(pixels))  # cluster n - 1 gets no pixel
+    mx, my = pixel_medians(pixels, events_at, labels, n, width)
+    event_label = labels[pixel_of]
+    for g in range(n - 1):
+        mine = event_label == g
+        assert mx[g] == np.median(keys[mine] % width) and my[g] == np.median(keys[mine] // width)
+    assert np.isnan(mx[n - 1]) and np.isnan(my[n - 1])
+
+
+def test_dbscan_beside_the_edges_never_wraps_to_the_other_side():
+    # Blobs of pixels against the left and right edges at the same rows, against the top and the
+    # bottom, and one inside: scikit-learn's DBSCAN on the events finds the same clusters and
+    # noise. A neighbour search that wrapped a row (x - 2 at x = 0 read as the row above's right
+    # end) or the image (y - 2 at y = 0) would join blobs that lie far apart.
+    from sklearn.cluster import DBSCAN
+    from stella_bench.baselines.pixel_grid import PixelGrid
+
+    width, height = 30, 22
+    rng = np.random.default_rng(7)
+    blob = []
+    for x0, y0 in ((0, 5), (width - 4, 6), (13, 0), (13, height - 4), (13, 9)):
+        blob.append(np.c_[x0 + rng.integers(0, 4, 14), y0 + rng.integers(0, 4, 14)])
+    xy = np.unique(np.concatenate(blob), axis=0)
+    keys = xy[:, 1] * width + xy[:, 0]
+    order = np.argsort(keys)
+    keys, xy = keys[order], xy[order]
+    weight = rng.integers(1, 3, len(keys))
+    labels, n = PixelGrid(width, height).dbscan(keys, weight.astype(float), 2.5, 6)
+    reference = DBSCAN(eps=2.5, min_samples=6).fit(np.repeat(xy, weight, axis=0)).labels_
+    ours = np.repeat(labels, weight)
+    assert n == len(set(reference) - {-1}) >= 4
+    assert np.array_equal(ours < 0, reference < 0)
+    # The same partition (numbered alike up to a relabelling).
+    pairs = set(zip(ours[ours >= 0].tolist(), reference[reference >= 0].tolist(), strict=True))
+    assert len(pairs) == n
