@@ -5,7 +5,8 @@ Run on demand (BLAS/OpenMP pinned to one thread; every run in a fresh process, a
 that fills numba's cache):
 
     python benchmarks/bench_generate.py [--preset abc] [--route rendered|analytic]
-        [--duration-s S] [--set key=value ...] [--repeat 3] [--against-rev REV] [--frames]
+        [--duration-s S] [--set key=value ...] [--sequence-index N] [--repeat 3] [--against-rev REV]
+        [--frames]
 
 ``--against-rev REV`` (a commit, e.g. the one before a speed-up) checks REV out into a temporary git
 worktree, installs it into a throw-away virtual environment that shares this one's packages, and
@@ -36,7 +37,7 @@ from pathlib import Path  # noqa: E402
 from _revision import revision_python  # noqa: E402
 
 
-def measure(preset: str, overrides: dict, seed: int) -> dict:
+def measure(preset: str, overrides: dict, seed: int, index: int = 0) -> dict:
     """One sequence from parameters to a verified file, in this process, as `generate` makes it:
     times (s), peak RSS (MB, taken before anything is read back), sizes and a digest of every
     stored array, read back from the file. Uses only API that older revisions have too; where
@@ -56,7 +57,7 @@ def measure(preset: str, overrides: dict, seed: int) -> dict:
     in_parts = "truth_rows_per_part" in inspect.signature(generate_sequence).parameters
     kwargs = {"truth_rows_per_part": dataset_gen.TRUTH_ROWS_PER_PART} if in_parts else {}
     start = time.perf_counter()
-    events, gt, attrs, _, _ = generate_sequence(params, dataset_gen.sequence_seed(seed, 0), **kwargs)
+    events, gt, attrs, _, _ = generate_sequence(params, dataset_gen.sequence_seed(seed, index), **kwargs)
     simulate_s = time.perf_counter() - start
     n_events, n_particles = len(events), attrs["params"]["draws"]["n_particles"]
     with tempfile.TemporaryDirectory() as tmp:
@@ -83,8 +84,8 @@ def measure(preset: str, overrides: dict, seed: int) -> dict:
         "gt_rows": gt_rows,
         "truth_in_parts": in_parts,
         "sha256": digest.hexdigest(),
-        "label": f"{preset}, route {params['route']}, {params['width_px']} x {params['height_px']} px, "
-        f"{params['duration_s']} s",
+        "label": f"{preset} sequence {index}, route {params['route']}, {params['width_px']} x "
+        f"{params['height_px']} px, {params['duration_s']} s",
     }
 
 
@@ -155,6 +156,8 @@ def _child(python: str, args: argparse.Namespace) -> dict:
         args.preset,
         "--seed",
         str(args.seed),
+        "--sequence-index",
+        str(args.sequence_index),
     ]
     for item in _override_items(args):
         command += ["--set", item]
@@ -200,6 +203,12 @@ def main() -> None:
     )
     parser.add_argument("--duration-s", type=float, default=None, help="default: the preset's (2 s for abc)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--sequence-index",
+        type=int,
+        default=0,
+        help="which sequence of the data set (abc seed 0: 13 is the largest of the first 16)",
+    )
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="more overrides")
     parser.add_argument("--repeat", type=int, default=3, help="measured runs per side (median)")
     parser.add_argument("--against-rev", default=None, metavar="REV", help="also time this git revision")
@@ -209,8 +218,12 @@ def main() -> None:
     if args.child:
         from stella_bench.generators.params import parse_set
 
-        run = measure_with_frames if args.frames else measure
-        print(json.dumps(run(args.preset, dict(parse_set(s) for s in args.set), args.seed)))
+        overrides = dict(parse_set(s) for s in args.set)
+        if args.frames:
+            result = measure_with_frames(args.preset, overrides, args.seed)
+        else:
+            result = measure(args.preset, overrides, args.seed, args.sequence_index)
+        print(json.dumps(result))
         return
 
     with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
