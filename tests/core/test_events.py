@@ -76,6 +76,21 @@ def test_on_off_and_roi():
         ev.roi(5, 0, 4, 8)
 
 
+def test_on_and_off_are_the_polarity_masks_of_any_stream():
+    # Random streams and a window of one (a view starting mid-array): every column, its dtype
+    # and its order are the boolean mask's.
+    rng = np.random.default_rng(3)
+    t = np.sort(rng.integers(0, 10_000, 5000))
+    ev = stream(rng.integers(0, 64, 5000), rng.integers(0, 48, 5000), t, rng.integers(0, 2, 5000), 64, 48)
+    for part in (ev, ev.window(1234, 8000)):
+        for got, polarity in ((part.on(), 1), (part.off(), 0)):
+            mask = part.p == polarity
+            for c in "xytp":
+                assert getattr(got, c).dtype == getattr(part, c).dtype
+                assert np.array_equal(getattr(got, c), getattr(part, c)[mask])
+            assert (got.width, got.height) == (part.width, part.height)
+
+
 def test_len_duration_and_empty():
     assert stream([1, 1], [1, 1], [100, 350], [1, 1]).duration_us == 250
     assert len(stream([], [], [], [])) == 0
