@@ -182,7 +182,7 @@ class PixelArray:
                 parts.append(column)
 
     def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """All events so far: pixel index, time in us (float), polarity (1 ON, 0 OFF)."""
+        """All events so far: pixel index (int32), time in us (float), polarity (1 ON, 0 OFF)."""
         return tuple(
             _joined(parts, [], dtype) for parts, dtype in zip(self._events, _EVENT_DTYPES, strict=True)
         )
@@ -197,7 +197,12 @@ class PixelArray:
         return tuple(out)
 
     def finish(self, duration_us: float, rng: np.random.Generator) -> EventStream:
-        """The sequence's events over [0, duration_us): `finish_events` as a stream."""
+        """The sequence's events over [0, duration_us): `finish_events` as a stream. This ends
+        the array: its pixels' state (72 bytes a pixel, 66 MB at 1280 x 720) is released first,
+        so that it is not held beside the events while they are sorted."""
+        self._state = self.pending = None
+        for name in _STATE:
+            setattr(self, name, None)
         x, y, t, p = finish_events(self, duration_us, rng)
         return EventStream(x, y, t, p, self.config.width, self.config.height, validate=False)
 
@@ -218,7 +223,7 @@ def _advance(t0, t1, idx, irradiance1, state, pending, constants, lowpass):  # p
     dark, tau_scale, tau_min, tau_max, refractory = constants
     h = t1 - t0
     capacity = max(16, 2 * len(idx))
-    out_pix = np.empty(capacity, np.int64)
+    out_pix = np.empty(capacity, np.int32)  # a sensor has fewer than 2**31 pixels
     out_t = np.empty(capacity)
     out_p = np.empty(capacity, np.int8)
     n = 0
@@ -253,7 +258,7 @@ def _advance(t0, t1, idx, irradiance1, state, pending, constants, lowpass):  # p
                 break
             if n == capacity:
                 capacity *= 2
-                out_pix = np.concatenate((out_pix, np.empty(capacity - n, np.int64)))
+                out_pix = np.concatenate((out_pix, np.empty(capacity - n, np.int32)))
                 out_t = np.concatenate((out_t, np.empty(capacity - n)))
                 out_p = np.concatenate((out_p, np.empty(capacity - n, np.int8)))
             out_pix[n], out_t[n], out_p[n] = p, t_event, 1 if up else 0
@@ -302,7 +307,6 @@ def _respect_refractory(pix, t_us, is_noise, refractory_us, n_pixels):
     next to each other in a pixel's time order (ties in input order), drops the noise one of each
     close pair (the later one when both are noise) all at once, and repeats until no pair breaks
     the rule. Only pixels with a noise event take part. Returns the keep mask (N,) bool."""
-    pix = np.asarray(pix, np.int64)
     has_noise = np.zeros(n_pixels, bool)
     has_noise[pix[is_noise]] = True
     idx = np.flatnonzero(has_noise[pix])
@@ -406,12 +410,14 @@ def finish_events(pixels: PixelArray, duration_us: float, rng: np.random.Generat
     return _decoded(key, cfg.width, n_pixels)
 
 
-_EVENT_DTYPES = (np.int64, np.float64, np.int8)  # an event's pixel index, time (us), polarity
+#: An event's pixel index (int32: 4 bytes less per event while a sequence's events are held in
+#: parts and joined), time (us) and polarity.
+_EVENT_DTYPES = (np.int32, np.float64, np.int8)
 
 
 def _joined(parts: list, more: list, dtype) -> np.ndarray:
-    every = [*parts, *(m for m in more if len(m))]
-    return np.concatenate(every).astype(dtype, copy=False) if every else np.empty(0, dtype)
+    every = [*parts, *(m.astype(dtype, copy=False) for m in more if len(m))]  # no promotion
+    return np.concatenate(every) if every else np.empty(0, dtype)
 
 
 @njit(cache=True)
