@@ -4,6 +4,7 @@ time a change against the code before it in the same run (`bench_generate.py`, `
 from __future__ import annotations
 
 import contextlib
+import os
 import subprocess
 import sys
 import sysconfig
@@ -32,3 +33,14 @@ def revision_python(rev: str, workdir: Path) -> Iterator[str]:
         yield python
     finally:
         subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)])
+
+
+def own_numba_cache(workdir: Path, side: str) -> dict[str, str]:
+    """The environment for one side of a comparison: this environment with a numba cache folder
+    of the side's own, empty until its unmeasured warm-up run compiles into it.
+
+    numba drops a cached function when its own file changes, not when a compiled function it calls
+    from another file does, so a working tree's ``__pycache__`` can hold an edited function's old
+    machine code inside its callers: on 2026-12-20 ``dbscan.window_dbscan`` still ran the old
+    ``pixel_grid._dbscan`` (0.45 s more on a full abc sequence) until the caches were cleared."""
+    return {**os.environ, "NUMBA_CACHE_DIR": str(workdir / f"numba-{side}")}

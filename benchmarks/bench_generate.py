@@ -34,7 +34,7 @@ import sys  # noqa: E402
 import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from _revision import revision_python  # noqa: E402
+from _revision import own_numba_cache, revision_python  # noqa: E402
 
 
 def measure(preset: str, overrides: dict, seed: int, index: int = 0) -> dict:
@@ -147,7 +147,7 @@ def measure_with_frames(preset: str, overrides: dict, seed: int) -> dict:
     }
 
 
-def _child(python: str, args: argparse.Namespace) -> dict:
+def _child(python: str, args: argparse.Namespace, env: dict) -> dict:
     command = [
         python,
         str(Path(__file__).resolve()),
@@ -163,7 +163,9 @@ def _child(python: str, args: argparse.Namespace) -> dict:
         command += ["--set", item]
     if args.frames:
         command.append("--frames")
-    out = subprocess.run(command, check=True, capture_output=True, text=True, cwd=tempfile.gettempdir())
+    out = subprocess.run(
+        command, check=True, capture_output=True, text=True, cwd=tempfile.gettempdir(), env=env
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -231,12 +233,13 @@ def main() -> None:
         if args.against_rev:
             reference = stack.enter_context(revision_python(args.against_rev, Path(tmp)))
             sides = {args.against_rev[:9]: reference, **sides}
-        for python in sides.values():  # warm-up: numba compiles into its cache
-            _child(python, argparse.Namespace(**{**vars(args), "duration_s": 0.01}))
+        envs = {name: own_numba_cache(Path(tmp), name) for name in sides}
+        for name, python in sides.items():  # warm-up: numba compiles into the side's own cache
+            _child(python, argparse.Namespace(**{**vars(args), "duration_s": 0.01}), envs[name])
         runs: dict[str, list[dict]] = {name: [] for name in sides}
         for _ in range(args.repeat):  # alternate, so that drift in the machine hits both
             for name, python in sides.items():
-                runs[name].append(_child(python, args))
+                runs[name].append(_child(python, args, envs[name]))
     first = runs["this"][0]
     print(
         f"{first['label']}: {first['n_particles']} particles, {first['n_events']:,} events, "

@@ -33,7 +33,7 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from _revision import revision_python  # noqa: E402
+from _revision import own_numba_cache, revision_python  # noqa: E402
 
 STAGES = ("detection", "tracking", "scoring")
 
@@ -60,7 +60,12 @@ def warm_up_data(out: Path) -> Path:
 
 
 def run_once(
-    python: str, args: argparse.Namespace, out: Path, dataset: Path | None = None, split: str | None = None
+    python: str,
+    args: argparse.Namespace,
+    out: Path,
+    dataset: Path | None = None,
+    split: str | None = None,
+    env: dict | None = None,
 ) -> dict:
     """One grid run in a fresh process: wall time (s), per-stage sums (s) and peak RSS (MB), and
     each cell's metrics by its folder name (on ``dataset`` and ``split``, default the arguments')."""
@@ -78,7 +83,7 @@ def run_once(
     ]
     command += ["--workers", str(args.workers), "--pipelines", "none"]
     start = time.perf_counter()
-    subprocess.run(command, check=True, capture_output=True, text=True, cwd=tempfile.gettempdir())
+    subprocess.run(command, check=True, capture_output=True, text=True, cwd=tempfile.gettempdir(), env=env)
     wall = time.perf_counter() - start
     cells = [json.loads(p.read_text()) for p in sorted(out.glob("cells/*/*/cell.json"))]
     detections = {json.dumps(c["detector"], sort_keys=True): c["timing"]["detection"] for c in cells}
@@ -132,12 +137,13 @@ def main() -> None:
             reference = stack.enter_context(revision_python(args.against_rev, Path(tmp) / "rev"))
             sides = {args.against_rev[:9]: reference, **sides}
         warm = warm_up_data(Path(tmp) / "warm-data")
-        for name, python in sides.items():  # unmeasured: fills each side's numba cache
-            run_once(python, args, Path(tmp) / f"{name}-warm", dataset=warm, split="all")
+        envs = {name: own_numba_cache(Path(tmp), name) for name in sides}
+        for name, python in sides.items():  # unmeasured: compiles into each side's own numba cache
+            run_once(python, args, Path(tmp) / f"{name}-warm", dataset=warm, split="all", env=envs[name])
         runs: dict[str, list[dict]] = {name: [] for name in sides}
         for i in range(args.repeat):  # alternate, so that drift in the machine hits both
             for name, python in sides.items():
-                runs[name].append(run_once(python, args, Path(tmp) / f"{name}-{i}"))
+                runs[name].append(run_once(python, args, Path(tmp) / f"{name}-{i}", env=envs[name]))
     trackers = "every tracker" if args.trackers == "all" else f"trackers {args.trackers}"
     print(f"{args.dataset}: detectors {args.detectors}, {trackers}, {args.workers} worker(s)")
     medians = {name: report(name, r) for name, r in runs.items()}
