@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stella-bench-installed
 
-.PHONY: demo test ai ci-leaderboard abc-leaderboard abc-tune abc-tune-pareto abc-tuned-leaderboard disc-settings disc-leaderboard weights lint bench clean
+.PHONY: demo test ai ci-leaderboard abc-leaderboard abc-tune abc-tune-pareto abc-tuned-leaderboard disc-settings disc-leaderboard weights lint bench clean-numba clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -166,6 +166,12 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_generate.py
 	$(BIN)/python benchmarks/bench_baselines.py
 	$(BIN)/python benchmarks/bench_formats.py
+
+# numba's cache (in each package's __pycache__) drops a compiled function when its own file
+# changes, not when a compiled function it calls from another file does: after editing a kernel,
+# its callers elsewhere may still run the old one. This removes every cached function of the tree.
+clean-numba:
+	find . -path ./$(VENV) -prune -o \( -name '*.nbi' -o -name '*.nbc' \) -exec rm -f {} +
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis demo-output $(CI_OUT) $(ABC_OUT) $(DISC_OUT)
