@@ -86,6 +86,21 @@ def _clear(index, keys):
 
 
 @numba.njit(cache=True)
+def _reach(dxs, dys):
+    """How far the offsets reach in x or y, px (0 for none)."""
+    return max(np.max(np.abs(dxs)), np.max(np.abs(dys))) if len(dxs) else 0
+
+
+@numba.njit(cache=True)
+def _inside(key, reach, width, height):
+    """Whether pixel ``key`` lies at least ``reach`` px from every edge: its neighbours at offsets
+    within that reach are then at fixed key offsets dy * width + dx, no bounds check needed (the
+    kernels' fast path; the checked one gives the same neighbours in the same order)."""
+    x, y = key % width, key // width
+    return reach <= x < width - reach and reach <= y < height - reach
+
+
+@numba.njit(cache=True)
 def _neighbour(index, key, dx, dy, width, height):
     x, y = key % width + dx, key // width + dy
     if x < 0 or y < 0 or x >= width or y >= height:
@@ -113,10 +128,15 @@ def _number_sets(parent, member):
 def _components(keys, member, dxs, dys, width, height, index):
     _mark(index, keys)
     parent = np.arange(len(keys))
+    reach, step = _reach(dxs, dys), dys * width + dxs
     for i in range(len(keys)):
         if member[i]:
+            inside = _inside(keys[i], reach, width, height)
             for o in range(len(dxs)):
-                j = _neighbour(index, keys[i], dxs[o], dys[o], width, height)
+                if inside:
+                    j = index[keys[i] + step[o]]
+                else:
+                    j = _neighbour(index, keys[i], dxs[o], dys[o], width, height)
                 if j >= 0 and member[j]:
                     _union(parent, i, j)
     _clear(index, keys)
@@ -127,13 +147,11 @@ def _components(keys, member, dxs, dys, width, height, index):
 def _dbscan(keys, weight, min_weight, dxs, dys, width, height, index):
     n, m = len(keys), len(dxs)
     # Each pixel's neighbours within eps (nearest first), found once: (start, neighbours) as CSR.
-    # A pixel at least the disc's reach from every edge takes its neighbours at fixed offsets in
-    # the index image, without a bounds check or a division per offset: this kernel on a full abc
-    # sequence's windows 0.36-0.42 s instead of 0.8; the same neighbours in the same order as the
-    # checked path.
+    # A pixel away from the edges takes them at fixed offsets in the index image (`_inside`),
+    # without a bounds check or a division per offset: this kernel on a full abc sequence's
+    # windows 0.36-0.42 s instead of 0.8.
     _mark(index, keys)
-    reach = max(np.max(np.abs(dxs)), np.max(np.abs(dys))) if m else 0
-    step = dys * width + dxs
+    reach, step = _reach(dxs, dys), dys * width + dxs
     start = np.empty(n + 1, np.int64)
     neighbours = np.empty(n * m, np.int64)
     core = np.zeros(n, np.bool_)
@@ -141,8 +159,7 @@ def _dbscan(keys, weight, min_weight, dxs, dys, width, height, index):
     for i in range(n):
         start[i] = e
         total = 0.0
-        x, y = keys[i] % width, keys[i] // width
-        if reach <= x < width - reach and reach <= y < height - reach:
+        if _inside(keys[i], reach, width, height):
             for o in range(m):
                 j = index[keys[i] + step[o]]
                 if j >= 0:
@@ -181,15 +198,22 @@ def _coverage(keys, dxs, dys, width, height, count):
     """For each pixel within the offsets of an active pixel: how many active pixels cover it."""
     touched = np.empty(len(keys) * len(dxs), np.int64)
     m = 0
+    reach, step = _reach(dxs, dys), dys * width + dxs
     for i in range(len(keys)):
+        inside = _inside(keys[i], reach, width, height)
+        x0, y0 = keys[i] % width, keys[i] // width
         for o in range(len(dxs)):
-            x, y = keys[i] % width + dxs[o], keys[i] // width + dys[o]
-            if 0 <= x < width and 0 <= y < height:
+            if inside:
+                k = keys[i] + step[o]
+            else:
+                x, y = x0 + dxs[o], y0 + dys[o]
+                if not (0 <= x < width and 0 <= y < height):
+                    continue
                 k = y * width + x
-                if count[k] == 0:
-                    touched[m] = k
-                    m += 1
-                count[k] += 1
+            if count[k] == 0:
+                touched[m] = k
+                m += 1
+            count[k] += 1
     touched = touched[:m]
     covered = np.empty(m, np.int64)
     for i in range(m):
