@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from stella_bench._memory import release_free_memory
 from stella_bench._progress import progress_bar
 from stella_bench._version import __version__
 from stella_bench._workers import children_ignore_interrupts, init_worker, stop_processes
@@ -119,6 +120,7 @@ def _make_sequence(
 ) -> int:
     # The frames, when stored, are spooled to disk as they are rendered (1.8 GB for a full abc
     # sequence) and copied into the sequence file one at a time.
+    release_free_memory()  # what the worker's last sequence left in the heap
     with contextlib.ExitStack() as stack:
         spool = False
         if frames:

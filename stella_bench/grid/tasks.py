@@ -10,13 +10,10 @@ executor) a timeout becomes the result's status; nothing a plugin does stops the
 
 from __future__ import annotations
 
-import ctypes
-import functools
 import inspect
 import itertools
 import os
 import resource
-import sys
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -25,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from stella_bench._memory import release_free_memory
 from stella_bench._version import __version__
 from stella_bench.data._npz import save_npz
 from stella_bench.data.dataset import open_dataset
@@ -138,34 +136,6 @@ def input_label(inputs, camera_attrs: dict[str, Any]) -> str:
     return " + ".join(parts)
 
 
-def _release_free_memory() -> None:
-    """Hand the heap's free pages back to the system (glibc's malloc_trim; nothing elsewhere).
-
-    glibc keeps the memory of freed arrays that it served from the heap rather than from mmap
-    (its mmap threshold rises to the largest array freed, up to 32 MB), and a worker that has
-    freed a cell's clusters and tracks went on holding 100-200 MB of them into the next stage
-    (a detection on a 13 M-event sequence started at 582 MB after another detector's cells, 400
-    MB in a fresh process). Trimming before each stage keeps the worker's memory to what it holds
-    (on seq_130: tracking 911 against 949 MB; pixelwise's detection 965 against 983 MB). The pages
-    the stage then takes cost it page faults (0.2-0.3 s a detection, about a minute of the full
-    board's 79)."""
-    libc = _libc()
-    if libc is not None:
-        libc.malloc_trim(0)
-
-
-@functools.cache
-def _libc():
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-        libc.malloc_trim  # noqa: B018 - glibc only (musl has none)
-    except (OSError, AttributeError):
-        return None
-    return libc
-
-
 def _peak_rss_reset() -> bool:
     """Reset the kernel's peak-RSS mark for this process (Linux), so each stage reports its own."""
     try:
@@ -196,10 +166,10 @@ def _peak_rss_mb() -> float:
 
 class _Stage:
     """Wall and CPU seconds and peak RSS of one stage, which starts by handing the heap's free
-    pages back (`_release_free_memory`)."""
+    pages back (`release_free_memory`)."""
 
     def __enter__(self) -> _Stage:
-        _release_free_memory()
+        release_free_memory()
         self.rss_is_stage = _peak_rss_reset()
         self.start_rss_mb = _status_mb("VmRSS")  # what the worker held as the stage began
         self.wall0, self.cpu0 = time.perf_counter(), time.process_time()
