@@ -238,4 +238,4 @@ def test_the_ground_truth_written_in_parts_is_the_sequences_whole_table(
     with open_sequence(out / "seq_000.h5") as seq:
         pd.testing.assert_frame_equal(seq.ground_truth(), whole, check_exact=True)
         visible = int(seq.ground_truth()["visible"].sum())
-        assert 0 < visible and (visible < len(whole) or preset == "disc-ci")  # abc: the evidence counted
+        assert visible > 0 and (visible < len(whole) or preset == "disc-ci")  # abc: the evidence counted
