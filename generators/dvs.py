@@ -399,11 +399,11 @@ def finish_events(pixels: PixelArray, duration_us: float, rng: np.random.Generat
         keep &= _respect_refractory(pix, t_us, is_noise, cfg.refractory_us, n_pixels)
     del noise
     # One sort key: time, then pixel (row-major: y, then x), then polarity. The key holds the whole
-    # event, so sorting the keys themselves and decoding them gives what sorting the events by key
-    # gives (equal keys are equal events), without an order array and the gathers through it:
-    # 210 MB less at the peak of a full abc sequence. As equal keys are equal events, any sort of
-    # the keys gives the same array: numpy's default (SIMD quicksort where the CPU has it) took
-    # 0.06 s for a full sequence's 9.4 M keys, its stable timsort 0.39 s.
+    # event and equal keys are equal events, so sorting the keys themselves (by any sort) and
+    # decoding them gives what a stable sort of the events by key gives, without an order array
+    # and the gathers through it (210 MB less at the peak of a full abc sequence). numpy's default
+    # sort (SIMD quicksort where the CPU has it) took 0.06 s for a full sequence's 9.4 M keys, its
+    # stable timsort 0.39 s.
     key = _sort_keys(t_us, pix, p, keep, n_pixels)
     del pix, t_us, p, keep
     key.sort()

@@ -165,7 +165,7 @@ class Scene:
                     "peak": peak,
                     "visible": visible,
                 },
-                copy=False,  # the columns are new arrays: no copy into pandas blocks (~0.8 s, ~0.5 GB)
+                copy=False,  # new arrays: no copy into pandas blocks (~0.8 s, ~0.5 GB for a whole table)
             )
 
 
@@ -175,7 +175,11 @@ def whole_track_parts(starts: np.ndarray, rows_per_part: int | None) -> list[tup
     ``starts`` (n_tracks + 1,) nondecreasing: where each track's rows begin in the sorted table,
     then the row count (`counting_argsort`'s ``return_starts``). A part ends at the first track
     start at or after ``rows_per_part`` rows; None or a table that fits gives one part."""
-    if rows_per_part is not None and not (isinstance(rows_per_part, int) and rows_per_part >= 1):
+    if rows_per_part is not None and not (
+        isinstance(rows_per_part, int | np.integer)
+        and not isinstance(rows_per_part, bool)
+        and rows_per_part >= 1
+    ):
         raise ValueError(f"rows_per_part must be an int >= 1 or None; got {rows_per_part!r}")
     n = int(starts[-1]) if len(starts) else 0
     if rows_per_part is None or n <= rows_per_part:

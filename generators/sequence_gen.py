@@ -50,8 +50,11 @@ class GroundTruthParts:
     def __init__(
         self, scene: Any, params: dict, can_fire: Callable, events: EventStream, rows_per_part: int
     ) -> None:
-        if not (isinstance(rows_per_part, int) and rows_per_part >= 1):
-            raise ValueError(f"rows_per_part must be an int >= 1; got {rows_per_part!r}")
+        if isinstance(rows_per_part, bool) or not (
+            isinstance(rows_per_part, int | np.integer) and rows_per_part >= 1
+        ):
+            raise ValueError(f"truth_rows_per_part must be an int >= 1; got {rows_per_part!r}")
+        rows_per_part = int(rows_per_part)
         self._scene, self._params, self._can_fire = scene, params, can_fire
         self._events, self.rows_per_part = events, rows_per_part
 
