@@ -20,12 +20,13 @@ level and E_max the pixel-integrated peak after the light sheet). The generator 
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+
+from stella_bench.data.track_parts import whole_track_parts
 
 from ._sort import counting_argsort
 from .flow import AbcFlow
@@ -167,29 +168,6 @@ class Scene:
                 },
                 copy=False,  # new arrays: no copy into pandas blocks (~0.8 s, ~0.5 GB for a whole table)
             )
-
-
-def whole_track_parts(starts: np.ndarray, rows_per_part: int | None) -> list[tuple[int, int]]:
-    """Row ranges [a, b) of parts of about ``rows_per_part`` rows cut only where a track starts.
-
-    ``starts`` (n_tracks + 1,) nondecreasing: where each track's rows begin in the sorted table,
-    then the row count (`counting_argsort`'s ``return_starts``). A part ends at the first track
-    start at or after ``rows_per_part`` rows; None or a table that fits gives one part."""
-    if rows_per_part is not None and not (
-        isinstance(rows_per_part, int | np.integer)
-        and not isinstance(rows_per_part, bool)
-        and rows_per_part >= 1
-    ):
-        raise ValueError(f"rows_per_part must be an int >= 1 or None; got {rows_per_part!r}")
-    n = int(starts[-1]) if len(starts) else 0
-    if rows_per_part is None or n <= rows_per_part:
-        return [(0, n)]
-    cuts = [0]
-    while cuts[-1] + rows_per_part < n:
-        # The first track start at or after rows_per_part more rows; it lies beyond the cut.
-        cuts.append(int(starts[np.searchsorted(starts, cuts[-1] + rows_per_part)]))
-    cuts.append(n)
-    return list(itertools.pairwise(cuts))
 
 
 def _uniform(rng: np.random.Generator, mean: float, spread: float) -> float:

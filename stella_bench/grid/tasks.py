@@ -11,7 +11,6 @@ executor) a timeout becomes the result's status; nothing a plugin does stops the
 from __future__ import annotations
 
 import inspect
-import itertools
 import os
 import resource
 import time
@@ -28,6 +27,7 @@ from stella_bench.data._npz import save_npz
 from stella_bench.data.dataset import open_dataset
 from stella_bench.data.schema import SCORED_GROUND_TRUTH_COLUMNS, validate_clusters, validate_tracks
 from stella_bench.data.sequence import flat_params
+from stella_bench.data.track_parts import track_starts, whole_track_parts
 from stella_bench.errors import DataFileError, InvalidOutputError
 from stella_bench.grid.plugin_spec import PluginSpec
 from stella_bench.grid.plugins import Detector, Pipeline, SequenceInput, Tracker, checked_output
@@ -350,10 +350,10 @@ def _truth_on_grid_of(task: TrackTask, eval_dt_s: float):
         if not _parts_apply(track_id, t):  # small, unsorted or invalid: as one table (errors named)
             del track_id, t
             return truth_on_grid(seq.ground_truth(columns), eval_dt_s)
-        bounds = _part_bounds(track_id, GROUND_TRUTH_PART_ROWS)
+        bounds = whole_track_parts(track_starts(track_id), GROUND_TRUTH_PART_ROWS)
         t_range_s = (t.min(), t.max())
         del track_id, t
-        parts = (seq.ground_truth(columns, slice(a, b)) for a, b in itertools.pairwise(bounds))
+        parts = (seq.ground_truth(columns, slice(a, b)) for a, b in bounds)
         return truth_on_grid_parts(parts, t_range_s, eval_dt_s)
 
 
@@ -367,15 +367,6 @@ def _parts_apply(track_id: np.ndarray, t: np.ndarray) -> bool:
         and bool(np.all(track_id[1:] >= track_id[:-1]))
         and bool(np.isfinite(t).all())
     )
-
-
-def _part_bounds(track_id: np.ndarray, part_rows: int) -> np.ndarray:
-    """Row bounds of parts of about ``part_rows`` rows that split ``track_id`` (sorted) only where
-    a track starts: [0, ..., n]."""
-    starts = np.flatnonzero(track_id[1:] != track_id[:-1]) + 1
-    wanted = np.arange(part_rows, len(track_id), part_rows)
-    cut = starts[np.minimum(np.searchsorted(starts, wanted), len(starts) - 1)] if len(starts) else starts
-    return np.unique(np.r_[0, cut[cut < len(track_id)], len(track_id)])
 
 
 def _forget_inputs() -> None:

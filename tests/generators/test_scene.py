@@ -9,7 +9,7 @@ from scenes import can_fire
 from stella_bench.generators import resolve_params
 from stella_bench.generators.flow import AbcFlow
 from stella_bench.generators.optics import centred_peak_pixel, particle_sigma_px, spot_profile
-from stella_bench.generators.scene import simulate_scene, whole_track_parts
+from stella_bench.generators.scene import simulate_scene
 
 from stella_bench.data.schema import validate_ground_truth
 
@@ -137,15 +137,3 @@ def test_ground_truth_in_parts_is_the_whole_table_bit_for_bit_in_whole_tracks(sc
     for p in parts[:-1]:  # each part reaches rows_per_part, and passes it by less than a track
         assert p.index.equals(pd.RangeIndex(len(p))) and rows <= len(p) < rows + longest
     assert len(parts) == 1 if rows is None else len(parts) >= len(whole) // (rows + longest)
-
-
-def test_parts_are_cut_only_where_a_track_starts():
-    # Tracks of 3, 2, 4 and 1 rows (an id with no rows between the last two): starts 0, 3, 5, 9, 9.
-    starts = np.array([0, 3, 5, 9, 9, 10])
-    assert whole_track_parts(starts, 4) == [(0, 5), (5, 9), (9, 10)]
-    assert whole_track_parts(starts, 3) == [(0, 3), (3, 9), (9, 10)]
-    assert whole_track_parts(starts, 1) == [(0, 3), (3, 5), (5, 9), (9, 10)]
-    assert whole_track_parts(starts, 10) == whole_track_parts(starts, None) == [(0, 10)]
-    assert whole_track_parts(np.array([0]), 5) == [(0, 0)]
-    with pytest.raises(ValueError, match="rows_per_part must be an int >= 1 or None; got 0"):
-        whole_track_parts(starts, 0)

@@ -13,6 +13,7 @@ from stella_bench.metrics import truth_on_grid
 
 from stella_bench.data.dataset import open_dataset
 from stella_bench.data.schema import SCORED_GROUND_TRUTH_COLUMNS
+from stella_bench.data.track_parts import track_starts, whole_track_parts
 from stella_bench.grid import tasks
 
 
@@ -85,9 +86,9 @@ def test_cells_scored_from_kept_inputs_give_the_scores_of_the_table(tiny_dataset
 def test_part_bounds_cut_only_where_a_track_starts():
     track_id = np.array([0, 0, 0, 1, 1, 2, 2, 2, 2, 3])
     # parts of about 3 rows: track 0 (rows 0-2), tracks 1 and 2 (3-8: track 2 is not cut), track 3
-    np.testing.assert_array_equal(tasks._part_bounds(track_id, 3), [0, 3, 9, 10])
-    np.testing.assert_array_equal(tasks._part_bounds(track_id, 100), [0, 10])
-    np.testing.assert_array_equal(tasks._part_bounds(np.zeros(5, np.int64), 2), [0, 5])  # one track
+    assert whole_track_parts(track_starts(track_id), 3) == [(0, 3), (3, 9), (9, 10)]
+    assert whole_track_parts(track_starts(track_id), 100) == [(0, 10)]
+    assert whole_track_parts(track_starts(np.zeros(5, np.int64)), 2) == [(0, 5)]  # one track
 
 
 def test_the_truth_read_in_parts_is_the_truth_of_the_whole_table(dataset, monkeypatch):
