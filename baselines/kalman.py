@@ -34,6 +34,7 @@ import pandas as pd
 
 from stella_bench.data.events import EventStream
 from stella_bench.data.schema import TRACK_COLUMNS, empty_table
+from stella_bench.data.track_parts import track_starts
 from stella_bench.grid.plugins import Range, Tracker, check_fields, measurements, param
 
 from .correction import TrackerParams, correct_positions
@@ -308,9 +309,9 @@ class KalmanTracker(Tracker):
         # runs are found in the sorted ids and their windows in one compiled pass, not by np.unique
         # and row-long window arrays (their sorts and copies were 150 MB of a 6 M-row table's 200
         # MB peak).
-        start = np.flatnonzero(np.r_[True, cid[1:] != cid[:-1]]) if len(cid) else np.empty(0, np.int64)
-        ids, count = cid[start], np.diff(np.r_[start, len(cid)])
-        stop = start + count
+        bounds = track_starts(cid)
+        start, stop = bounds[:-1], bounds[1:]
+        ids = cid[start]
         first_w, last_w, init = _windows(t, start, stop, p.dt_s, p.init_windows)
         n_out = last_w - first_w + 1
         out_start = np.concatenate([[0], np.cumsum(n_out)]).astype(np.int64)

@@ -30,6 +30,7 @@ from scipy.interpolate import UnivariateSpline
 
 from stella_bench.data.events import EventStream
 from stella_bench.data.schema import TRACK_COLUMNS, empty_table
+from stella_bench.data.track_parts import track_starts
 from stella_bench.grid.plugins import Range, Tracker, check_fields, measurements, param
 
 from .correction import TrackerParams, correct_positions
@@ -116,8 +117,8 @@ def spline_tracks(table: pd.DataFrame, p: SplineParams) -> pd.DataFrame:
     order = slice(None) if np.all(ids[1:] >= ids[:-1]) else np.argsort(ids, kind="stable")
     ids = ids[order]
     t, x, y = (table[c].to_numpy(float)[order] for c in ("t", "x", "y"))
-    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
-    ends = np.r_[starts[1:], len(ids)]
+    bounds = track_starts(ids)
+    starts, ends = bounds[:-1], bounds[1:]
     if "kind" in table:  # a cluster with events among its rows is smoothed as events
         has_events = np.logical_or.reduceat((table["kind"] == "events").to_numpy()[order], starts)
     else:

@@ -15,6 +15,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pandas as pd
 
+from stella_bench.data.track_parts import track_starts
+
 __all__ = ["GridSamples", "resample", "resample_parts"]
 
 _EDGE_TOLERANCE = 1e-9  # in grid steps
@@ -128,9 +130,9 @@ def _resample(table: pd.DataFrame, dt_s: float, visible_only: bool, frame: tuple
     order = slice(None) if _sorted_by_track_time(tid, t) else np.lexsort((t, tid))
     tid, t = tid[order], t[order]
     values = [table[c].to_numpy(np.float64)[order] for c in ("x", "y", "u", "v")]
-    start = np.flatnonzero(np.r_[True, tid[1:] != tid[:-1]]) if len(tid) else np.empty(0, np.int64)
-    track_ids, count = tid[start], np.diff(np.r_[start, len(tid)])
-    last = start + count - 1
+    bounds = track_starts(tid)
+    start, count = bounds[:-1], np.diff(bounds)
+    track_ids, last = tid[start], bounds[1:] - 1
     n_tracks = len(track_ids)
     if len(t) == 0:
         empty_f, empty_i = np.empty(0), np.empty(0, np.int64)
