@@ -12,9 +12,11 @@ with the ON events: those events are not handed to the trackers, so the paper's 
 correction (the ``-corr`` trackers) has nothing to measure and leaves the positions as they are.
 
 Inference runs on one thread (``threads``): the runner's workers are the parallelism, and a fixed
-thread count keeps the results bit for bit the same. The shipped networks run on onnxruntime by
-default (``engine``: the ONNX export stored beside the model file, or one made in memory with
-torch where there is none; `_onnx` says why), or on eager torch with ``engine=torch``.
+thread count keeps the results bit for bit the same. The shipped networks run on onnxruntime
+(``engine``: the ONNX export stored beside the model file, or one made in memory with torch where
+there is none; `_onnx` says why), or on eager torch with ``engine=torch``. The heatmap network's
+default engine is ``sparse`` (`sparse`): the same network computed only near the window's events,
+4-5 x faster at 1280 x 720 px and, on the abc preset, the same detections.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from .inputs import FoldedPlanes, planes
 __all__ = [
     "ENGINES",
     "HeatmapDetector",
+    "HeatmapParams",
     "LearnedParams",
     "PointsDetector",
     "RecurrentDetector",
@@ -70,14 +73,37 @@ class LearnedParams(SchemeParams):
 
 @dataclass(frozen=True)
 class ShippedParams(LearnedParams):
+    #: The engines these parameters accept.
+    engines: ClassVar[tuple[str, ...]] = ENGINES
     engine: str = param(
         "onnxruntime", "", "inference: 'onnxruntime' (the network exported on load) or 'torch'"
     )
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.engine not in ENGINES:
-            raise ValueError(f"engine must be one of {ENGINES}; got {self.engine!r}")
+        if self.engine not in self.engines:
+            raise ValueError(f"engine must be one of {self.engines}; got {self.engine!r}")
+
+
+@dataclass(frozen=True)
+class HeatmapParams(ShippedParams):
+    engines: ClassVar[tuple[str, ...]] = ("sparse", *ENGINES)
+    engine: str = param(
+        "sparse",
+        "",
+        "inference: 'sparse' (the network computed near the window's events), 'onnxruntime' "
+        "(dense, the network exported on load) or 'torch'",
+    )
+    reach_cells: int = param(
+        1,
+        "cells",
+        "engine 'sparse': the score is computed within this many cells (stride px each) of a cell "
+        "with an event; farther cells keep an empty window's score",
+    )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_fields(self, non_negative=("reach_cells",))
 
 
 def support_of(window: EventStream, detections: np.ndarray, radius_px: float) -> np.ndarray:
@@ -200,6 +226,8 @@ class _ShippedNetwork(PointsDetector):
             )
         self._model = model
         self._session = self._folded = None
+        if self.params.engine == "sparse":
+            return  # `_sparse_engine` builds it for the sensor, at the first sequence
         if self.params.engine == "onnxruntime":
             from ._onnx import export_model, session, stored_session
 
@@ -212,8 +240,8 @@ class _ShippedNetwork(PointsDetector):
             self._folded = FoldedNet(load_network(model)).eval()
 
     def _threads(self) -> contextlib.AbstractContextManager:
-        """torch's thread count for the torch engine; an onnxruntime session has its own."""
-        return contextlib.nullcontext() if self._session is not None else super()._threads()
+        """torch's thread count for the torch engine; onnxruntime's sessions have their own."""
+        return super()._threads() if self.params.engine == "torch" else contextlib.nullcontext()
 
     def _input_maker(self, spec: dict[str, Any], dt_us: int, width: int, height: int):
         m = self._model
@@ -273,8 +301,33 @@ class HeatmapDetector(_ShippedNetwork):
     description = (
         "learned (MvHeatDET role): CNN on stacked pseudo-frames, centre heatmap + offsets, Hungarian matching"
     )
+    Params = HeatmapParams
+
+    def _input_maker(self, spec: dict[str, Any], dt_us: int, width: int, height: int):
+        if self.params.engine != "sparse":
+            return super()._input_maker(spec, dt_us, width, height)
+        m = self._model
+        folded = FoldedPlanes(
+            dt_us, spec["n_bins"], width, height, m.stride, spec["representation"], m.log_input
+        )
+        engine = self._sparse_engine(*folded.cells)
+        return lambda window, t0_us: engine.maps(*folded.entries(window.x, window.y, window.t, t0_us))
+
+    def _sparse_engine(self, rows: int, cols: int):
+        """The `sparse.SparseHeatmap` of this sensor's cell grid (kept for the next sequence of
+        the same size: its empty-window response takes about 0.2 s to compute)."""
+        from .sparse import SparseHeatmap, heatmap_layers
+
+        engine = getattr(self, "_sparse", None)
+        if engine is None or (engine.rows, engine.cols) != (rows, cols):
+            layers = heatmap_layers(self._model)
+            engine = SparseHeatmap(layers, rows, cols, self.params.reach_cells, self.params.threads)
+            self._sparse = engine
+        return engine
 
     def _step(self, x, state, width, height):
+        if self.params.engine == "sparse":
+            return self._decode(x[None], width, height), state  # x: the output maps already
         (out,) = self._forward(x[None])
         return self._decode(out, width, height), state
 

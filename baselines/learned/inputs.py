@@ -88,25 +88,41 @@ class FoldedPlanes:
         self.width, self.height, self.stride = width, height, stride
         self.counts = representation == "event_tensor"
         self.log_input = log_input
-        cells = (-(-height // stride), -(-width // stride))
-        self.array = np.zeros((n_bins * stride * stride, *cells), np.float32)
+        self.channels = n_bins * stride * stride
+        self.cells = (-(-height // stride), -(-width // stride))
+        self._array: np.ndarray | None = None  # made by the first `fill` (`entries` needs none)
         self._filled = np.empty(0, np.int64)
 
-    def fill(self, x: np.ndarray, y: np.ndarray, t_us: np.ndarray, t0_us: int) -> np.ndarray:
-        """The window [t0_us, t0_us + dt_us)'s folded planes (the shared array, overwritten by the
-        next call). Arguments as `planes`'."""
-        flat = self.array.reshape(-1)
-        flat[self._filled] = 0.0
+    @property
+    def array(self) -> np.ndarray:
+        """The folded planes, float32 [channels, rows, columns] (zero until `fill`)."""
+        if self._array is None:
+            self._array = np.zeros((self.channels, *self.cells), np.float32)
+        return self._array
+
+    def entries(
+        self, x: np.ndarray, y: np.ndarray, t_us: np.ndarray, t0_us: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The window [t0_us, t0_us + dt_us)'s entries that are not zero: their flat indices into
+        `array` (ascending, int64) and their values (float32). Arguments as `planes`'."""
         s = self.stride
         t = np.asarray(t_us, np.int64) - t0_us
         x, y = np.asarray(x, np.int64), np.asarray(y, np.int64)
         inside = (t >= 0) & (t < self.dt_us) & (x >= 0) & (x < self.width) & (y >= 0) & (y < self.height)
         x, y, t = x[inside], y[inside], t[inside]
         channel = ((t // self.bin_us) * s + y % s) * s + x % s
-        _, rows, cols = self.array.shape
-        cells, n = np.unique((channel * rows + y // s) * cols + x // s, return_counts=True)
-        value = n.astype(np.float32) if self.counts else np.ones(len(cells), np.float32)
-        flat[cells] = np.log1p(value) if self.log_input else value
+        rows, cols = self.cells
+        flat, n = np.unique((channel * rows + y // s) * cols + x // s, return_counts=True)
+        value = n.astype(np.float32) if self.counts else np.ones(len(flat), np.float32)
+        return flat, np.log1p(value) if self.log_input else value
+
+    def fill(self, x: np.ndarray, y: np.ndarray, t_us: np.ndarray, t0_us: int) -> np.ndarray:
+        """The window [t0_us, t0_us + dt_us)'s folded planes (the shared array, overwritten by the
+        next call). Arguments as `planes`'."""
+        flat = self.array.reshape(-1)
+        flat[self._filled] = 0.0
+        cells, value = self.entries(x, y, t_us, t0_us)
+        flat[cells] = value
         self._filled = cells
         return self.array
 

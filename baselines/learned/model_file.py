@@ -25,9 +25,21 @@ from stella_bench.data._atomic import atomic_path
 from stella_bench.data._npz import save_npz
 from stella_bench.errors import DataFileError
 
-__all__ = ["ModelFile", "export_path", "pooled_cells", "read_model", "shipped_model", "write_model"]
+__all__ = [
+    "HEATMAP_DILATIONS",
+    "ModelFile",
+    "export_path",
+    "pooled_cells",
+    "read_model",
+    "shipped_model",
+    "write_model",
+]
 
 _WEIGHTS = Path(__file__).with_name("weights")
+
+#: The heatmap network's 3 x 3 layers after the stem: their dilations, by the architecture's
+#: ``depth`` (`networks.HeatmapNet`; here so that inference without torch knows them too).
+HEATMAP_DILATIONS: dict[int, tuple[int, ...]] = {1: (2,), 2: (1, 2), 3: (1, 2, 1)}
 
 
 def shipped_model(detector: str) -> Path:

@@ -29,7 +29,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .model_file import pooled_cells
+from .model_file import HEATMAP_DILATIONS, pooled_cells
 
 __all__ = ["ConvGRUCell", "FoldedNet", "HeatmapNet", "RecurrentNet", "build_network", "load_network"]
 
@@ -53,8 +53,9 @@ class HeatmapNet(nn.Module):
     (+-10 px at stride 2), wider than a particle image smeared over one window at the abc flow's
     speeds."""
 
-    #: The dilation of each 3 x 3 layer after the stem, by ``depth``.
-    DILATIONS: ClassVar[dict[int, tuple[int, ...]]] = {1: (2,), 2: (1, 2), 3: (1, 2, 1)}
+    #: The dilation of each 3 x 3 layer after the stem, by ``depth`` (`model_file`'s, which the
+    #: torch-free ``sparse`` engine reads too).
+    DILATIONS: ClassVar[dict[int, tuple[int, ...]]] = HEATMAP_DILATIONS
 
     def __init__(
         self,

@@ -198,19 +198,33 @@ def test_a_thousand_particles_in_view_give_a_thousand_detections(name, thousand_
     assert checked == 3
 
 
-@pytest.mark.parametrize("name", LEARNED)
-def test_onnxruntime_and_torch_give_the_same_detections(name, thousand_spots):
-    """The default engine (the network exported to onnxruntime) against the torch module itself,
-    window after window (the recurrent state goes through each engine): their outputs differ in
-    the last bits only (about 2e-6), so every detection is the same particle to 1e-4 px."""
+@pytest.mark.parametrize(
+    ("name", "engine"), [("heatmap", "sparse"), ("heatmap", "onnxruntime"), ("recurrent", "onnxruntime")]
+)
+def test_every_engine_gives_torchs_detections(name, engine, thousand_spots):
+    """Each engine (the default first: heatmap's sparse one, the network exported to onnxruntime)
+    against the torch module itself, window after window (the recurrent state goes through each
+    engine): their outputs differ in the last bits only (about 2e-6), so every detection is the
+    same particle to 1e-4 px."""
     events, _ = thousand_spots
-    fast = DETECTORS.get(name)(min_windows=1).run(events)
+    fast = DETECTORS.get(name)(min_windows=1, engine=engine).run(events)
     exact = DETECTORS.get(name)(min_windows=1, engine="torch").run(events)
     assert len(fast) == len(exact) > 5_000  # about 1000 per window of 2 ms
     pd.testing.assert_frame_equal(fast.drop(columns=["x", "y"]), exact.drop(columns=["x", "y"]))
     assert np.abs(fast[["x", "y"]].to_numpy() - exact[["x", "y"]].to_numpy()).max() < 1e-4
-    with pytest.raises(ValueError, match=r"engine must be one of \('onnxruntime', 'torch'\); got 'tf'"):
-        DETECTORS.get(name)(engine="tf")
+
+
+def test_the_engines_are_checked():
+    assert DETECTORS.get("heatmap").Params().engine == "sparse"
+    assert DETECTORS.get("recurrent").Params().engine == "onnxruntime"
+    with pytest.raises(ValueError, match=r"engine must be one of \('onnxruntime', 'torch'\); got 'sparse'"):
+        DETECTORS.get("recurrent")(engine="sparse")  # its state changes everywhere (sparse.py)
+    with pytest.raises(
+        ValueError, match=r"engine must be one of \('sparse', 'onnxruntime', 'torch'\); got 'tf'"
+    ):
+        DETECTORS.get("heatmap")(engine="tf")
+    with pytest.raises(ValueError, match="reach_cells must be >= 0; got -1"):
+        DETECTORS.get("heatmap")(reach_cells=-1)
 
 
 def test_the_threshold_and_model_are_checked(tmp_path):
@@ -390,9 +404,10 @@ def test_the_shipped_exports_are_the_shipped_weights_and_give_their_detections(
     assert stored_session(read_model(shipped_model(name)), 1) is not None  # names these weights
     alone = tmp_path / f"{name}.npz"  # the same weights with no export beside: exported in memory
     shutil.copyfile(shipped_model(name), alone)
-    in_memory = DETECTORS.get(name)(model=str(alone))
+    in_memory = DETECTORS.get(name)(model=str(alone), engine="onnxruntime")
     assert in_memory._session is not None and stored_session(read_model(alone), 1) is None
-    assert in_memory.run(one_spot_events).equals(DETECTORS.get(name)().run(one_spot_events))
+    stored = DETECTORS.get(name)(engine="onnxruntime")
+    assert in_memory.run(one_spot_events).equals(stored.run(one_spot_events))
 
 
 def test_an_export_of_other_weights_is_not_used(tmp_path):

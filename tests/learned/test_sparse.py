@@ -1,0 +1,104 @@
+"""The sparse engine: the heatmap network computed near a window's events gives torch's dense
+pass, every cell with the whole receptive field and the cells near the events with less, and an
+empty window's output elsewhere."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from scipy.ndimage import binary_dilation
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("onnxruntime")
+
+from stella_bench.baselines.learned.networks import HeatmapNet  # noqa: E402
+from stella_bench.baselines.learned.sparse import (  # noqa: E402
+    SparseHeatmap,
+    _grow,
+    heatmap_layers,
+    support_radii,
+)
+
+ROWS, COLS, BINS, STRIDE = 30, 44, 2, 2
+
+
+def test_support_radii_by_hand():
+    reaches = [1, 1, 2, 1, 0]  # the shipped network: stem, dilations 1, 2, 1, the 1 x 1 head
+    assert support_radii(reaches, None) == [1, 2, 4, 5, 5]  # every cell an event changes
+    assert support_radii(reaches, 1) == [1, 2, 2, 1, 1]  # the head within 1 cell needs no more
+    assert support_radii(reaches, 0) == [1, 2, 1, 0, 0]
+    with pytest.raises(ValueError, match="reach_cells must be >= 0; got -1"):
+        support_radii(reaches, -1)
+
+
+def test_grow_is_a_square_dilation():
+    rng = np.random.default_rng(3)
+    seeds = np.zeros((ROWS, COLS), bool)
+    seeds[rng.integers(0, ROWS, 12), rng.integers(0, COLS, 12)] = True
+    seeds[0, 0] = seeds[ROWS - 1, COLS - 1] = True  # corners: the square is cut at the edges
+    mark = np.zeros(ROWS * COLS, np.uint8)
+    for reach in (0, 1, 3):
+        got = _grow(np.flatnonzero(seeds), ROWS, COLS, reach, mark)
+        expected = binary_dilation(seeds, np.ones((2 * reach + 1,) * 2, bool)) if reach else seeds
+        assert got.tolist() == np.flatnonzero(expected).tolist()
+        assert not mark.any()
+
+
+def _network(depth: int, stem: int, seed: int):
+    """A heatmap network with random weights, as a model file would hold them."""
+    torch.manual_seed(seed)
+    net = HeatmapNet(BINS, stride=STRIDE, depth=depth, stem=stem).eval()
+    with torch.no_grad():
+        for p in net.parameters():
+            p.copy_(torch.randn_like(p) * 0.4)
+    weights = {k: v.numpy() for k, v in net.state_dict().items()}
+    arch = {"kind": "heatmap", "n_bins": BINS, "stride": STRIDE, "depth": depth, "stem": stem}
+    return net, SimpleNamespace(architecture=arch, weights=weights, path="test.npz")
+
+
+def _window(seed: int, n: int = 25):
+    """A folded input [c, rows, cols] with ``n`` filled entries, two of them in corner cells."""
+    rng = np.random.default_rng(seed)
+    folded = np.zeros((BINS * STRIDE**2, ROWS, COLS), np.float32)
+    cells = np.concatenate([[0, ROWS * COLS - 1], rng.integers(0, ROWS * COLS, n - 2)])
+    folded.reshape(len(folded), -1)[rng.integers(0, len(folded), n), cells] = 1.0
+    flat = np.flatnonzero(folded)
+    return folded, flat, folded.reshape(-1)[flat]
+
+
+def _dense(net, folded):
+    with torch.no_grad():
+        out = net.folded_logits(torch.from_numpy(folded[None]))[0].numpy()
+    out[0] = 1.0 / (1.0 + np.exp(-out[0]))
+    return out
+
+
+@pytest.mark.parametrize(("depth", "stem"), [(3, 3), (2, 1), (1, 3)])
+def test_the_whole_reach_gives_the_dense_pass_everywhere(depth, stem):
+    net, model = _network(depth, stem, seed=depth)
+    engine = SparseHeatmap(heatmap_layers(model), ROWS, COLS)
+    for seed in range(3):  # one engine for successive windows: nothing of one is left in the next
+        folded, flat, values = _window(seed)
+        np.testing.assert_allclose(engine.maps(flat, values), _dense(net, folded), rtol=0, atol=2e-5)
+    empty = _dense(net, np.zeros_like(folded))
+    np.testing.assert_allclose(engine.maps(flat[:0], values[:0]), empty, rtol=0, atol=2e-5)
+
+
+def test_less_reach_gives_the_dense_pass_near_the_events_and_an_empty_window_elsewhere():
+    net, model = _network(3, 3, seed=7)
+    engine = SparseHeatmap(heatmap_layers(model), ROWS, COLS, reach_cells=1)
+    folded, flat, values = _window(11)
+    got = engine.maps(flat, values)
+    near = binary_dilation(folded.any(axis=0), np.ones((3, 3), bool))
+    dense, empty = _dense(net, folded), _dense(net, np.zeros_like(folded))
+    np.testing.assert_allclose(got[:, near], dense[:, near], rtol=0, atol=2e-5)
+    np.testing.assert_allclose(got[:, ~near], empty[:, ~near], rtol=0, atol=2e-5)
+    assert np.abs(dense[:, ~near] - empty[:, ~near]).max() > 1e-3  # so the reach did cut something
+
+
+def test_a_model_of_another_kind_is_refused():
+    model = SimpleNamespace(architecture={"kind": "recurrent"}, weights={}, path="r.npz")
+    with pytest.raises(ValueError, match=r"runs heatmap networks; r\.npz holds a 'recurrent' one"):
+        heatmap_layers(model)
