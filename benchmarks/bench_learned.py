@@ -1,6 +1,6 @@
 """Learned detectors' inference speed beside the image detector, on the same stretch of one
-sequence, one core each: windows/s and ON events/s, for each inference engine (onnxruntime, the
-default, beside eager torch in the same run).
+sequence, one core each: windows/s and ON events/s, for each inference engine (the default,
+``sparse``, beside the dense onnxruntime pass and eager torch in the same run).
 
 Run on demand: ``python benchmarks/bench_learned.py [--sequence FILE.h5] [--duration-s S]
 [--repeat N]``. Without ``--sequence`` it generates one full-scale ``abc`` sequence (1280 x 720 px)
@@ -30,8 +30,10 @@ from stella_bench.grid.registry import DETECTORS  # noqa: E402
 RUNS = (
     ("image", "image", {}),
     ("heatmap", "heatmap", {}),
+    ("heatmap/onnxruntime", "heatmap", {"engine": "onnxruntime"}),
     ("heatmap/torch", "heatmap", {"engine": "torch"}),
     ("recurrent", "recurrent", {}),
+    ("recurrent/onnxruntime", "recurrent", {"engine": "onnxruntime"}),
     ("recurrent/torch", "recurrent", {"engine": "torch"}),
 )
 
@@ -65,7 +67,7 @@ def main() -> None:
         n = clusters["cluster_id"].nunique()
         assert n > 0, label
         print(
-            f"detector {label:<16} {wall:7.2f} s  {n_windows / wall:8.1f} windows/s  "
+            f"detector {label:<22} {wall:7.2f} s  {n_windows / wall:8.1f} windows/s  "
             f"{len(on) / wall / 1e6:6.3f} M events/s  {n:5d} clusters  ({wall / reference:.1f} x image; "
             f"median of {args.repeat})"
         )

@@ -14,9 +14,10 @@ correction (the ``-corr`` trackers) has nothing to measure and leaves the positi
 Inference runs on one thread (``threads``): the runner's workers are the parallelism, and a fixed
 thread count keeps the results bit for bit the same. The shipped networks run on onnxruntime
 (``engine``: the ONNX export stored beside the model file, or one made in memory with torch where
-there is none; `_onnx` says why), or on eager torch with ``engine=torch``. The heatmap network's
-default engine is ``sparse`` (`sparse`): the same network computed only near the window's events,
-4-5 x faster at 1280 x 720 px and, on the abc preset, the same detections.
+there is none; `_onnx` says why), or on eager torch with ``engine=torch``. Both networks'
+default engine is ``sparse``: `heatmap`'s network computed only near the window's events (`sparse`,
+4 x faster at 1280 x 720 px), `recurrent`'s encoder computed so and its recurrence densely
+(`sparse_recurrent`, 1.4 x); on the abc preset the same detections.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ __all__ = [
     "LearnedParams",
     "PointsDetector",
     "RecurrentDetector",
+    "RecurrentParams",
     "ShippedParams",
     "support_of",
 ]
@@ -104,6 +106,18 @@ class HeatmapParams(ShippedParams):
     def __post_init__(self) -> None:
         super().__post_init__()
         check_fields(self, non_negative=("reach_cells",))
+
+
+@dataclass(frozen=True)
+class RecurrentParams(ShippedParams):
+    engines: ClassVar[tuple[str, ...]] = ("sparse", *ENGINES)
+    engine: str = param(
+        "sparse",
+        "",
+        "inference: 'sparse' (the encoder computed near the window's events, the recurrence dense; "
+        "the shipped architecture only, others run on onnxruntime), 'onnxruntime' (the network "
+        "exported on load) or 'torch'",
+    )
 
 
 def support_of(window: EventStream, detections: np.ndarray, radius_px: float) -> np.ndarray:
@@ -225,10 +239,11 @@ class _ShippedNetwork(PointsDetector):
                 f"detector {self.name!r}: {model.path} holds a {model.architecture.get('kind')!r} network"
             )
         self._model = model
-        self._session = self._folded = None
-        if self.params.engine == "sparse":
+        self._session = self._folded = self._sparse = None
+        self._uses_sparse = self.params.engine == "sparse" and self._splits(model)
+        if self._uses_sparse:
             return  # `_sparse_engine` builds it for the sensor, at the first sequence
-        if self.params.engine == "onnxruntime":
+        if self.params.engine in ("onnxruntime", "sparse"):
             from ._onnx import export_model, session, stored_session
 
             self._session = stored_session(model, self.params.threads)
@@ -242,13 +257,6 @@ class _ShippedNetwork(PointsDetector):
     def _threads(self) -> contextlib.AbstractContextManager:
         """torch's thread count for the torch engine; onnxruntime's sessions have their own."""
         return super()._threads() if self.params.engine == "torch" else contextlib.nullcontext()
-
-    def _input_maker(self, spec: dict[str, Any], dt_us: int, width: int, height: int):
-        m = self._model
-        folded = FoldedPlanes(
-            dt_us, spec["n_bins"], width, height, m.stride, spec["representation"], m.log_input
-        )
-        return lambda window, t0_us: folded.fill(window.x, window.y, window.t, t0_us)
 
     def _forward(self, *inputs: np.ndarray) -> list[np.ndarray]:
         """One pass of the network on numpy inputs (each with its batch axis): its outputs."""
@@ -288,6 +296,34 @@ class _ShippedNetwork(PointsDetector):
 
         return describe_params(RECIPES[cls.name])
 
+    @classmethod
+    def _splits(cls, model) -> bool:
+        """Whether the ``sparse`` engine runs this model (else it runs on onnxruntime)."""
+        return False
+
+    def _make_sparse(self, rows: int, cols: int):
+        """The sparse engine for a grid of ``rows`` x ``cols`` cells."""
+        raise NotImplementedError
+
+    def _sparse_engine(self, rows: int, cols: int):
+        """The sparse engine of this sensor's cell grid, kept for the next sequence of the same
+        size (an empty window's response, which it computes first, takes 0.2-1.3 s)."""
+        engine = self._sparse
+        if engine is None or (engine.rows, engine.cols) != (rows, cols):
+            engine = self._sparse = self._make_sparse(rows, cols)
+        return engine
+
+    def _input_maker(self, spec: dict[str, Any], dt_us: int, width: int, height: int):
+        """The folded input (`inputs.FoldedPlanes`), or for the sparse engine its non-zero entries."""
+        m = self._model
+        folded = FoldedPlanes(
+            dt_us, spec["n_bins"], width, height, m.stride, spec["representation"], m.log_input
+        )
+        if self._uses_sparse:
+            self._sparse_engine(*folded.cells)
+            return lambda window, t0_us: folded.entries(window.x, window.y, window.t, t0_us)
+        return lambda window, t0_us: folded.fill(window.x, window.y, window.t, t0_us)
+
     def fingerprint(self) -> str:
         return self._model.sha256
 
@@ -303,31 +339,19 @@ class HeatmapDetector(_ShippedNetwork):
     )
     Params = HeatmapParams
 
-    def _input_maker(self, spec: dict[str, Any], dt_us: int, width: int, height: int):
-        if self.params.engine != "sparse":
-            return super()._input_maker(spec, dt_us, width, height)
-        m = self._model
-        folded = FoldedPlanes(
-            dt_us, spec["n_bins"], width, height, m.stride, spec["representation"], m.log_input
-        )
-        engine = self._sparse_engine(*folded.cells)
-        return lambda window, t0_us: engine.maps(*folded.entries(window.x, window.y, window.t, t0_us))
+    @classmethod
+    def _splits(cls, model) -> bool:
+        return True  # every heatmap architecture
 
-    def _sparse_engine(self, rows: int, cols: int):
-        """The `sparse.SparseHeatmap` of this sensor's cell grid (kept for the next sequence of
-        the same size: its empty-window response takes about 0.2 s to compute)."""
+    def _make_sparse(self, rows: int, cols: int):
         from .sparse import SparseHeatmap, heatmap_layers
 
-        engine = getattr(self, "_sparse", None)
-        if engine is None or (engine.rows, engine.cols) != (rows, cols):
-            layers = heatmap_layers(self._model)
-            engine = SparseHeatmap(layers, rows, cols, self.params.reach_cells, self.params.threads)
-            self._sparse = engine
-        return engine
+        layers = heatmap_layers(self._model)
+        return SparseHeatmap(layers, rows, cols, self.params.reach_cells, self.params.threads)
 
     def _step(self, x, state, width, height):
-        if self.params.engine == "sparse":
-            return self._decode(x[None], width, height), state  # x: the output maps already
+        if self._uses_sparse:
+            return self._decode(self._sparse.maps(*x)[None], width, height), state
         (out,) = self._forward(x[None])
         return self._decode(out, width, height), state
 
@@ -338,8 +362,25 @@ class RecurrentDetector(_ShippedNetwork):
         "learned (RVT role): ConvGRU on event tensors, state carried across windows, heatmap + offsets"
     )
     stateful = True
+    Params = RecurrentParams
+
+    @classmethod
+    def _splits(cls, model) -> bool:
+        from .sparse_recurrent import splits
+
+        return splits(model)
+
+    def _make_sparse(self, rows: int, cols: int):
+        from .sparse_recurrent import SplitRecurrent
+
+        return SplitRecurrent(self._model, rows, cols, self.params.threads)
 
     def _step(self, x, state, width, height):
+        if self._uses_sparse:
+            if state is None:
+                state = self._sparse.start()
+            out, state = self._sparse.step(*x, state)
+            return self._decode(out, width, height), state
         if state is None:  # a sequence starts from a zero state (what RecurrentNet makes of an empty one)
             state = np.zeros((1, self._model.hidden, *self._model.state_cells(*x.shape[1:])), np.float32)
         out, state = self._forward(x[None], state)

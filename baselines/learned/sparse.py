@@ -29,8 +29,8 @@ computes 82 M multiply-adds a window instead of 251 M for the whole reach
 The products run on onnxruntime (`Products`), the gathering of the taps in numba (`_taps`).
 
 The recurrent network has no such shortcut: its state changes at every cell in every window
-(after 100 windows of `seq_000` it differs from an empty sequence's state by more than 1e-2 at
-94-97 % of the cells), so skipping cells would change what it computes.
+(after 50-300 windows of `seq_000` it differs from an empty sequence's state by more than 1e-2
+at 94-99.6 % of the cells), so skipping cells would change what it computes.
 """
 
 from __future__ import annotations
@@ -42,7 +42,15 @@ import numpy as np
 
 from .model_file import HEATMAP_DILATIONS
 
-__all__ = ["ConvLayer", "Products", "SparseHeatmap", "heatmap_layers", "support_radii"]
+__all__ = [
+    "ConvLayer",
+    "Products",
+    "SparseHeatmap",
+    "SparseMaps",
+    "SparseStack",
+    "heatmap_layers",
+    "support_radii",
+]
 
 #: Cells per block of `_empty_response` (the taps of all 230 k cells at once would be 130 MB).
 _EMPTY_BLOCK = 1 << 14
@@ -139,20 +147,21 @@ class Products:
         return self._sessions[layer.relu].run(None, feed)[0]
 
 
-class SparseHeatmap:
-    """A heatmap network's output maps, one window at a time, computed near its events (module
-    docstring).
+class SparseStack:
+    """A stack of convolutions computed, one window at a time, near the window's events (module
+    docstring): each layer on the cells within its radius (`support_radii`) of a cell with an
+    event, every other cell holding an empty window's output (`empty_output`).
 
     Parameters
     ----------
     layers : list of ConvLayer
-        The network from the folded input to the head (`heatmap_layers`).
+        From the folded input to the last output.
     rows, cols : int
         The cell grid (the folded input's).
     reach_cells : int or None
-        Compute the output within this many cells (Chebyshev) of a cell with an event; farther
-        cells keep an empty window's output. None: the whole receptive field, so that every
-        cell is the dense pass's.
+        Compute the last output within this many cells (Chebyshev) of a cell with an event;
+        farther cells keep an empty window's output. None: the whole receptive field, so that
+        every cell is the dense pass's.
     threads : int
         onnxruntime's threads for the products.
     """
@@ -170,19 +179,16 @@ class SparseHeatmap:
         # The gathered taps' scratch, kept from window to window: a fresh array of up to 30 MB a
         # window would be page-faulted in each time.
         self._scratch = np.empty(0, np.float32)
-        # The output maps, channels first as the decoder reads them: an empty window's, with each
-        # window's output cells written over them and put back at the next call.
-        self._pristine = np.ascontiguousarray(_contract(self._empty[-1][0]).T.reshape(-1, rows, cols))
-        self._maps = self._pristine.copy()
-        self._written = np.empty(0, np.int64)
 
-    def maps(self, flat: np.ndarray, values: np.ndarray) -> np.ndarray:
-        """The window's output maps [3, rows, cols] (score in 0..1, offsets in px) from its input's
-        non-zero entries: ``flat`` indices into the folded input [c_in, rows, cols] (ascending,
-        `inputs.FoldedPlanes.entries`) and their ``values``. The array is shared: valid until the
-        next call."""
-        written = self._written
-        self._maps.reshape(3, -1)[:, written] = self._pristine.reshape(3, -1)[:, written]
+    @property
+    def empty_output(self) -> np.ndarray:
+        """The last layer's output for a window with no event, [rows * cols, c_out]."""
+        return self._empty[-1][0]
+
+    def run(self, flat: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The window's last output where it is computed: (cells ascending, [len(cells), c_out]),
+        from its input's non-zero entries: ``flat`` indices into the folded input [c_in, rows,
+        cols] (ascending, `inputs.FoldedPlanes.entries`) and their ``values``."""
         n = self.rows * self.cols
         events, first = np.unique(flat % n, return_inverse=True)
         src = np.zeros((len(events), self.layers[0].weight.shape[1]), np.float32)
@@ -201,9 +207,7 @@ class SparseHeatmap:
             slot_in, slot_out = slot_out, slot_in
             cells, empty = out_cells, empty_out
         slot_in[cells] = -1
-        self._maps.reshape(3, -1)[:, cells] = _contract(src).T
-        self._written = cells
-        return self._maps
+        return cells, src
 
     def _layer(self, cells, src, slot, empty, layer: ConvLayer) -> np.ndarray:
         """`_conv` with this instance's scratch for the taps."""
@@ -213,6 +217,42 @@ class SparseHeatmap:
             self._scratch = np.empty(2 * need, np.float32)
         x = self._scratch[:need].reshape(len(cells), taps * c_in)
         return _conv(cells, self.cols, self.rows, src, slot, empty, layer, self._product, x)
+
+
+class SparseMaps:
+    """Maps [channels, rows, cols] that hold a fixed background except at the cells a window
+    writes, which the next window's `write` puts back first: one array for every window, and
+    only the written cells touched."""
+
+    def __init__(self, background: np.ndarray) -> None:
+        self._background = np.ascontiguousarray(background, np.float32)
+        self.array = self._background.copy()
+        self._written = np.empty(0, np.int64)
+
+    def write(self, cells: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """The background with ``values`` [len(cells), channels] at flat ``cells``."""
+        planes = self.array.reshape(len(self.array), -1)
+        _write_planes(planes, self._background.reshape(planes.shape), self._written, cells, values)
+        self._written = cells
+        return self.array
+
+
+class SparseHeatmap(SparseStack):
+    """A heatmap network's output maps, one window at a time, computed near its events (module
+    docstring). Parameters as `SparseStack`'s."""
+
+    def __init__(
+        self, layers: list[ConvLayer], rows: int, cols: int, reach_cells: int | None = None, threads: int = 1
+    ) -> None:
+        super().__init__(layers, rows, cols, reach_cells, threads)
+        # Channels first, as the decoder reads them.
+        self._maps = SparseMaps(_contract(self.empty_output).T.reshape(-1, rows, cols))
+
+    def maps(self, flat: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """The window's output maps [3, rows, cols] (score in 0..1, offsets in px) from its input's
+        non-zero entries (as `run`'s). The array is shared: valid until the next call."""
+        cells, out = self.run(flat, values)
+        return self._maps.write(cells, _contract(out))
 
 
 def _contract(head: np.ndarray) -> np.ndarray:
@@ -319,3 +359,15 @@ def _taps(cells, cols, rows, src, slot, empty, band, kernel, dilation, x):  # pr
                         k = centre
                     for ci in range(c_in):
                         x[a, at + ci] = empty[k, ci]
+
+
+@numba.njit(cache=True)
+def _write_planes(planes, background, written, cells, values):  # pragma: no cover - numba
+    """``planes[:, written] = background[:, written]``, then ``planes[:, cells] = values.T``, a
+    plane at a time (numpy's fancy indexing across the planes took 45 ms for a recurrent window's
+    64 planes of 26 k cells)."""
+    for ch in range(planes.shape[0]):
+        for k in written:
+            planes[ch, k] = background[ch, k]
+        for a in range(len(cells)):
+            planes[ch, cells[a]] = values[a, ch]

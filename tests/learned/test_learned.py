@@ -199,11 +199,17 @@ def test_a_thousand_particles_in_view_give_a_thousand_detections(name, thousand_
 
 
 @pytest.mark.parametrize(
-    ("name", "engine"), [("heatmap", "sparse"), ("heatmap", "onnxruntime"), ("recurrent", "onnxruntime")]
+    ("name", "engine"),
+    [
+        ("heatmap", "sparse"),
+        ("heatmap", "onnxruntime"),
+        ("recurrent", "sparse"),
+        ("recurrent", "onnxruntime"),
+    ],
 )
 def test_every_engine_gives_torchs_detections(name, engine, thousand_spots):
-    """Each engine (the default first: heatmap's sparse one, the network exported to onnxruntime)
-    against the torch module itself, window after window (the recurrent state goes through each
+    """Each engine (the default, sparse, and the network exported to onnxruntime) against the
+    torch module itself, window after window (the recurrent state goes through each
     engine): their outputs differ in the last bits only (about 2e-6), so every detection is the
     same particle to 1e-4 px."""
     events, _ = thousand_spots
@@ -214,15 +220,16 @@ def test_every_engine_gives_torchs_detections(name, engine, thousand_spots):
     assert np.abs(fast[["x", "y"]].to_numpy() - exact[["x", "y"]].to_numpy()).max() < 1e-4
 
 
-def test_the_engines_are_checked():
-    assert DETECTORS.get("heatmap").Params().engine == "sparse"
-    assert DETECTORS.get("recurrent").Params().engine == "onnxruntime"
-    with pytest.raises(ValueError, match=r"engine must be one of \('onnxruntime', 'torch'\); got 'sparse'"):
-        DETECTORS.get("recurrent")(engine="sparse")  # its state changes everywhere (sparse.py)
+@pytest.mark.parametrize("name", LEARNED)
+def test_the_engines_are_checked(name):
+    assert DETECTORS.get(name).Params().engine == "sparse"
     with pytest.raises(
         ValueError, match=r"engine must be one of \('sparse', 'onnxruntime', 'torch'\); got 'tf'"
     ):
-        DETECTORS.get("heatmap")(engine="tf")
+        DETECTORS.get(name)(engine="tf")
+
+
+def test_the_reach_is_checked():
     with pytest.raises(ValueError, match="reach_cells must be >= 0; got -1"):
         DETECTORS.get("heatmap")(reach_cells=-1)
 

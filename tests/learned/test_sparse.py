@@ -1,6 +1,7 @@
-"""The sparse engine: the heatmap network computed near a window's events gives torch's dense
+"""The sparse engines: the heatmap network computed near a window's events gives torch's dense
 pass, every cell with the whole receptive field and the cells near the events with less, and an
-empty window's output elsewhere."""
+empty window's output elsewhere; the recurrent network split into its encoder's part (computed
+so) and its state's (dense) gives torch's network window after window."""
 
 from __future__ import annotations
 
@@ -13,13 +14,14 @@ from scipy.ndimage import binary_dilation
 torch = pytest.importorskip("torch")
 pytest.importorskip("onnxruntime")
 
-from stella_bench.baselines.learned.networks import HeatmapNet  # noqa: E402
+from stella_bench.baselines.learned.networks import HeatmapNet, RecurrentNet  # noqa: E402
 from stella_bench.baselines.learned.sparse import (  # noqa: E402
     SparseHeatmap,
     _grow,
     heatmap_layers,
     support_radii,
 )
+from stella_bench.baselines.learned.sparse_recurrent import SplitRecurrent, split_layers, splits  # noqa: E402
 
 ROWS, COLS, BINS, STRIDE = 30, 44, 2, 2
 
@@ -102,3 +104,62 @@ def test_a_model_of_another_kind_is_refused():
     model = SimpleNamespace(architecture={"kind": "recurrent"}, weights={}, path="r.npz")
     with pytest.raises(ValueError, match=r"runs heatmap networks; r\.npz holds a 'recurrent' one"):
         heatmap_layers(model)
+
+
+# --- The recurrent network split (sparse_recurrent) ---
+
+
+def _recurrent(seed: int, **arch):
+    torch.manual_seed(seed)
+    net = RecurrentNet(5, stride=STRIDE, **arch).eval()
+    with torch.no_grad():
+        for p in net.parameters():
+            p.copy_(torch.randn_like(p) * 0.3)
+    weights = {k: v.numpy() for k, v in net.state_dict().items()}
+    arch = {"kind": "recurrent", "n_bins": 5, "stride": STRIDE, **arch}
+    return net, SimpleNamespace(architecture=arch, weights=weights, path="r.npz")
+
+
+def test_the_split_recurrent_network_is_the_network_window_after_window():
+    net, model = _recurrent(4)
+    engine = SplitRecurrent(model, ROWS, COLS)
+    state, h = engine.start(), torch.zeros(0)
+    rng = np.random.default_rng(2)
+    for window in range(6):  # the state carries each window's events into the next
+        folded = np.zeros((5 * STRIDE**2, ROWS, COLS), np.float32)
+        n = 0 if window == 3 else 30  # an empty window too
+        cells = rng.integers(0, ROWS * COLS, n)
+        folded.reshape(len(folded), -1)[rng.integers(0, len(folded), n), cells] = np.log1p(
+            rng.integers(1, 4, n)
+        )
+        flat = np.flatnonzero(folded)
+        maps, state = engine.step(flat, folded.reshape(-1)[flat], state)
+        with torch.no_grad():
+            out, h = net.folded_logits(torch.from_numpy(folded[None]), h)
+        expected = out.numpy()
+        expected[:, 0] = 1.0 / (1.0 + np.exp(-expected[:, 0]))
+        np.testing.assert_allclose(maps, expected, rtol=0, atol=2e-5)
+        np.testing.assert_allclose(state, h.numpy(), rtol=0, atol=2e-5)
+
+
+def test_only_the_shipped_recurrent_architecture_splits():
+    assert splits(_recurrent(0)[1])
+    assert not splits(_recurrent(0, state_pool=2)[1]) and not splits(_recurrent(0, head=1)[1])
+    with pytest.raises(
+        ValueError, match=r"r\.npz: only a recurrent network with the state on the output grid"
+    ):
+        split_layers(_recurrent(0, state_pool=2)[1])
+
+
+def test_a_recurrent_model_that_does_not_split_runs_on_onnxruntime(tmp_path, one_spot_events):
+    from stella_bench.baselines.learned.model_file import read_model, shipped_model, write_model
+
+    from stella_bench.grid.registry import DETECTORS
+
+    _, model = _recurrent(1, state_pool=2)
+    recipe = {**read_model(shipped_model("recurrent")).recipe, "architecture": model.architecture}
+    path = write_model(tmp_path / "pooled.npz", recipe, model.weights)
+    detector = DETECTORS.get("recurrent")(model=str(path))  # the default engine, sparse
+    assert not detector._uses_sparse and detector._session is not None
+    dense = DETECTORS.get("recurrent")(model=str(path), engine="onnxruntime")
+    assert detector.run(one_spot_events).equals(dense.run(one_spot_events))
