@@ -24,13 +24,14 @@ is the dense pass's; with fewer, the cells beyond keep an empty window's score, 
 threshold. The detector computes 1 cell around the events (`detectors.HeatmapParams`): on 300
 windows of `seq_000` (78 k detections) it gave the dense pass's detections, every one, and it
 computes 82 M multiply-adds a window instead of 251 M for the whole reach
-(`benchmarks/README.md`, "The heatmap network near the events").
+(`benchmarks/README.md`, "The learned detectors near the events").
 
 The products run on onnxruntime (`Products`), the gathering of the taps in numba (`_taps`).
 
-The recurrent network has no such shortcut: its state changes at every cell in every window
-(after 50-300 windows of `seq_000` it differs from an empty sequence's state by more than 1e-2
-at 94-99.6 % of the cells), so skipping cells would change what it computes.
+The recurrent network has no such shortcut for its state, which changes at nearly every cell in
+every window (after 50-300 windows of `seq_000` it differs from an empty sequence's state by more
+than 1e-2 at 94-99.6 % of the cells): `sparse_recurrent` computes near the events only the part
+of it that reads the window alone.
 """
 
 from __future__ import annotations
