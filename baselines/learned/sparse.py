@@ -151,7 +151,7 @@ class Products:
 class SparseStack:
     """A stack of convolutions computed, one window at a time, near the window's events (module
     docstring): each layer on the cells within its radius (`support_radii`) of a cell with an
-    event, every other cell holding an empty window's output (`empty_output`).
+    event, every other cell holding an empty window's output.
 
     Parameters
     ----------
@@ -165,31 +165,47 @@ class SparseStack:
         every cell is the dense pass's.
     threads : int
         onnxruntime's threads for the products.
+    finish : callable or None
+        Applied to the last layer's output rows [n, c_out] before they reach the maps (the
+        heatmap's sigmoid), to an empty window's as to each window's.
     """
 
     def __init__(
-        self, layers: list[ConvLayer], rows: int, cols: int, reach_cells: int | None = None, threads: int = 1
+        self,
+        layers: list[ConvLayer],
+        rows: int,
+        cols: int,
+        reach_cells: int | None = None,
+        threads: int = 1,
+        finish=None,
     ) -> None:
         self.layers, self.rows, self.cols = layers, rows, cols
         self.radii = support_radii([layer.reach for layer in layers], reach_cells)
+        self._finish = finish or (lambda rows_: rows_)
         n = rows * cols
         self._product = Products(threads)
-        self._empty = _empty_response(layers, rows, cols, self._product)
+        empty = _empty_response(layers, rows, cols, self._product)
+        # No layer reads the last one's empty response: only the maps keep it (compactly).
+        self._empty = empty[:-1]
+        last, band = empty.pop()
+        self._maps = SparseMaps(self._finish(last), band, rows, cols)
+        del last, empty
         self._slot = (np.full(n, -1, np.int32), np.full(n, -1, np.int32))
         self._mark = np.zeros(n, np.uint8)
         # The gathered taps' scratch, kept from window to window: a fresh array of up to 30 MB a
         # window would be page-faulted in each time.
         self._scratch = np.empty(0, np.float32)
 
-    @property
-    def empty_output(self) -> np.ndarray:
-        """The last layer's output for a window with no event, [rows * cols, c_out]."""
-        return self._empty[-1][0]
+    def maps(self, flat: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """The window's output maps [c_out, rows, cols], channels first, from its input's non-zero
+        entries: ``flat`` indices into the folded input [c_in, rows, cols] (ascending,
+        `inputs.FoldedPlanes.entries`) and their ``values``. The array is shared: valid until the
+        next call."""
+        cells, out = self._run(flat, values)
+        return self._maps.write(cells, self._finish(out))
 
-    def run(self, flat: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The window's last output where it is computed: (cells ascending, [len(cells), c_out]),
-        from its input's non-zero entries: ``flat`` indices into the folded input [c_in, rows,
-        cols] (ascending, `inputs.FoldedPlanes.entries`) and their ``values``."""
+    def _run(self, flat: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The last output where it is computed: (cells ascending, [len(cells), c_out])."""
         n = self.rows * self.cols
         events, first = np.unique(flat % n, return_inverse=True)
         src = np.zeros((len(events), self.layers[0].weight.shape[1]), np.float32)
@@ -198,7 +214,7 @@ class SparseStack:
         cells, empty = events, (np.zeros((0, src.shape[1]), np.float32), 0)  # an empty input is zeros
         slot_in, slot_out = self._slot
         slot_in[cells] = np.arange(len(cells), dtype=np.int32)
-        for layer, radius, empty_out in zip(self.layers, self.radii, self._empty, strict=True):
+        for layer, radius, empty_out in zip(self.layers, self.radii, [*self._empty, None], strict=True):
             if radius not in grown:
                 grown[radius] = _grow(events, self.rows, self.cols, radius, self._mark)
             out_cells = grown[radius]
@@ -221,39 +237,41 @@ class SparseStack:
 
 
 class SparseMaps:
-    """Maps [channels, rows, cols] that hold a fixed background except at the cells a window
-    writes, which the next window's `write` puts back first: one array for every window, and
-    only the written cells touched."""
+    """Maps [channels, rows, cols] that hold an empty window's output except at the cells a window
+    writes, which the next `write` puts back first: one array for every window, and only the
+    written cells touched.
 
-    def __init__(self, background: np.ndarray) -> None:
-        self._background = np.ascontiguousarray(background, np.float32)
-        self.array = self._background.copy()
+    The background is kept compactly: its row for the interior (the cells farther than ``band``
+    from every edge, which `_empty_response` made equal) and the rows of the band, not a second
+    full map (59 MB for the recurrent network's 64 planes at 1280 x 720 px).
+    """
+
+    def __init__(self, background: np.ndarray, band: int, rows: int, cols: int) -> None:
+        j, i = np.divmod(np.arange(rows * cols), cols)
+        edge = (j < band) | (j >= rows - band) | (i < band) | (i >= cols - band)
+        self._band, self._rows, self._cols = band, rows, cols
+        self._centre = np.ascontiguousarray(background[(rows // 2) * cols + cols // 2])
+        self._edge_slot = np.where(edge, np.cumsum(edge) - 1, -1).astype(np.int32)
+        self._edge_rows = np.ascontiguousarray(background[edge])
+        self.array = np.ascontiguousarray(background.T, np.float32).reshape(-1, rows, cols)
         self._written = np.empty(0, np.int64)
 
     def write(self, cells: np.ndarray, values: np.ndarray) -> np.ndarray:
         """The background with ``values`` [len(cells), channels] at flat ``cells``."""
         planes = self.array.reshape(len(self.array), -1)
-        _write_planes(planes, self._background.reshape(planes.shape), self._written, cells, values)
+        _write_planes(planes, self._centre, self._edge_slot, self._edge_rows, self._written, cells, values)
         self._written = cells
         return self.array
 
 
 class SparseHeatmap(SparseStack):
-    """A heatmap network's output maps, one window at a time, computed near its events (module
-    docstring). Parameters as `SparseStack`'s."""
+    """A heatmap network's output maps [3, rows, cols] (score in 0..1, offsets in px), one window
+    at a time, computed near its events (module docstring). Parameters as `SparseStack`'s."""
 
     def __init__(
         self, layers: list[ConvLayer], rows: int, cols: int, reach_cells: int | None = None, threads: int = 1
     ) -> None:
-        super().__init__(layers, rows, cols, reach_cells, threads)
-        # Channels first, as the decoder reads them.
-        self._maps = SparseMaps(_contract(self.empty_output).T.reshape(-1, rows, cols))
-
-    def maps(self, flat: np.ndarray, values: np.ndarray) -> np.ndarray:
-        """The window's output maps [3, rows, cols] (score in 0..1, offsets in px) from its input's
-        non-zero entries (as `run`'s). The array is shared: valid until the next call."""
-        cells, out = self.run(flat, values)
-        return self._maps.write(cells, _contract(out))
+        super().__init__(layers, rows, cols, reach_cells, threads, finish=_contract)
 
 
 def _contract(head: np.ndarray) -> np.ndarray:
@@ -363,12 +381,13 @@ def _taps(cells, cols, rows, src, slot, empty, band, kernel, dilation, x):  # pr
 
 
 @numba.njit(cache=True)
-def _write_planes(planes, background, written, cells, values):  # pragma: no cover - numba
-    """``planes[:, written] = background[:, written]``, then ``planes[:, cells] = values.T``, a
-    plane at a time (numpy's fancy indexing across the planes took 45 ms for a recurrent window's
-    64 planes of 26 k cells)."""
+def _write_planes(planes, centre, edge_slot, edge_rows, written, cells, values):  # pragma: no cover - numba
+    """Put the background back at ``written`` (``centre`` where ``edge_slot`` is -1, else that
+    row of ``edge_rows``), then ``planes[:, cells] = values.T``; a plane at a time (numpy's fancy
+    indexing across the planes took 45 ms for a recurrent window's 64 planes of 26 k cells)."""
     for ch in range(planes.shape[0]):
         for k in written:
-            planes[ch, k] = background[ch, k]
+            e = edge_slot[k]
+            planes[ch, k] = centre[ch] if e < 0 else edge_rows[e, ch]
         for a in range(len(cells)):
             planes[ch, cells[a]] = values[a, ch]

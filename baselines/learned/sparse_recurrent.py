@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .sparse import ConvLayer, SparseMaps, SparseStack
+from .sparse import ConvLayer, SparseStack
 
 __all__ = ["SplitRecurrent", "split_layers", "splits"]
 
@@ -143,8 +143,7 @@ class SplitRecurrent:
         layers, h_parts = split_layers(model)
         self.rows, self.cols = rows, cols
         self.hidden = h_parts["candidate"].shape[0]
-        self._encoder = SparseStack(layers, rows, cols, None, threads)
-        self._f_parts = SparseMaps(self._encoder.empty_output.T.reshape(-1, rows, cols))
+        self._f_parts = SparseStack(layers, rows, cols, None, threads)
         self._session = _recurrence(h_parts, threads)
 
     def start(self) -> np.ndarray:
@@ -153,8 +152,8 @@ class SplitRecurrent:
 
     def step(self, flat: np.ndarray, values: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One window: (its output maps [1, 3, rows, cols], the next state), from its input's
-        non-zero entries (as `sparse.SparseStack.run`'s) and the state."""
-        parts = self._f_parts.write(*self._encoder.run(flat, values))[None]
+        non-zero entries (as `sparse.SparseStack.maps`') and the state."""
+        parts = self._f_parts.maps(flat, values)[None]
         k = self.hidden
         feed = {"h": state, "gx": parts[:, : 2 * k], "cx": parts[:, 2 * k : 3 * k], "hf": parts[:, 3 * k :]}
         heatmap, state = self._session.run(None, feed)
