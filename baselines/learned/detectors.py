@@ -17,7 +17,7 @@ thread count keeps the results bit for bit the same. The shipped networks run on
 there is none; `_onnx` says why), or on eager torch with ``engine=torch``. Both networks'
 default engine is ``sparse``: `heatmap`'s network computed only near the window's events (`sparse`,
 4 x faster at 1280 x 720 px), `recurrent`'s encoder computed so and its recurrence densely
-(`sparse_recurrent`, 1.4 x); on the abc preset the same detections.
+(`sparse_recurrent`, 1.5 x); on the abc preset the same detections.
 """
 
 from __future__ import annotations

@@ -20,11 +20,12 @@ order (about 2e-6, as between onnxruntime and torch), and every other cell an em
 
 ``reach_cells`` chooses the output cells: those within that many cells of an event. With the
 whole receptive field (5 cells for the shipped network, the default of `SparseHeatmap`) every cell
-is the dense pass's; with fewer, the cells beyond keep an empty window's score, below any
-threshold. The detector computes 1 cell around the events (`detectors.HeatmapParams`): on 300
-windows of `seq_000` (78 k detections) it gave the dense pass's detections, every one, and it
-computes 82 M multiply-adds a window instead of 251 M for the whole reach
-(`benchmarks/README.md`, "The learned detectors near the events").
+is the dense pass's; with fewer, the cells beyond keep an empty window's score (for the shipped
+network 0.018 in the interior and at most 0.040 near the edges, far below the threshold of
+0.5). The detector computes 1 cell around the events (`detectors.HeatmapParams`): on 300 windows
+of `seq_000` (78 k detections) it gave the dense pass's detections, every one, and it computes
+82 M multiply-adds a window instead of 251 M for the whole reach (`benchmarks/README.md`, "The
+learned detectors near the events").
 
 The products run on onnxruntime (`Products`), the gathering of the taps in numba (`_taps`).
 
@@ -249,7 +250,6 @@ class SparseMaps:
     def __init__(self, background: np.ndarray, band: int, rows: int, cols: int) -> None:
         j, i = np.divmod(np.arange(rows * cols), cols)
         edge = (j < band) | (j >= rows - band) | (i < band) | (i >= cols - band)
-        self._band, self._rows, self._cols = band, rows, cols
         self._centre = np.ascontiguousarray(background[(rows // 2) * cols + cols // 2])
         self._edge_slot = np.where(edge, np.cumsum(edge) - 1, -1).astype(np.int32)
         self._edge_rows = np.ascontiguousarray(background[edge])
