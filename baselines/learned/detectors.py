@@ -47,12 +47,13 @@ __all__ = [
     "LearnedParams",
     "PointsDetector",
     "RecurrentDetector",
-    "RecurrentParams",
     "ShippedParams",
     "support_of",
 ]
 
-ENGINES = ("onnxruntime", "torch")
+#: The shipped networks' inference engines: ``sparse`` computes near each window's events what
+#: depends on the window alone (`sparse`, `sparse_recurrent`); the others run the dense network.
+ENGINES = ("sparse", "onnxruntime", "torch")
 
 
 @dataclass(frozen=True)
@@ -75,27 +76,22 @@ class LearnedParams(SchemeParams):
 
 @dataclass(frozen=True)
 class ShippedParams(LearnedParams):
-    #: The engines these parameters accept.
-    engines: ClassVar[tuple[str, ...]] = ENGINES
     engine: str = param(
-        "onnxruntime", "", "inference: 'onnxruntime' (the network exported on load) or 'torch'"
+        "sparse",
+        "",
+        "inference: 'sparse' (computed near the window's events: heatmap's whole network, "
+        "recurrent's encoder, its state densely; a recurrent model of another architecture runs "
+        "on onnxruntime), 'onnxruntime' (the dense network exported on load) or 'torch'",
     )
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.engine not in self.engines:
-            raise ValueError(f"engine must be one of {self.engines}; got {self.engine!r}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}; got {self.engine!r}")
 
 
 @dataclass(frozen=True)
 class HeatmapParams(ShippedParams):
-    engines: ClassVar[tuple[str, ...]] = ("sparse", *ENGINES)
-    engine: str = param(
-        "sparse",
-        "",
-        "inference: 'sparse' (the network computed near the window's events), 'onnxruntime' "
-        "(dense, the network exported on load) or 'torch'",
-    )
     reach_cells: int = param(
         1,
         "cells",
@@ -106,18 +102,6 @@ class HeatmapParams(ShippedParams):
     def __post_init__(self) -> None:
         super().__post_init__()
         check_fields(self, non_negative=("reach_cells",))
-
-
-@dataclass(frozen=True)
-class RecurrentParams(ShippedParams):
-    engines: ClassVar[tuple[str, ...]] = ("sparse", *ENGINES)
-    engine: str = param(
-        "sparse",
-        "",
-        "inference: 'sparse' (the encoder computed near the window's events, the recurrence dense; "
-        "the shipped architecture only, others run on onnxruntime), 'onnxruntime' (the network "
-        "exported on load) or 'torch'",
-    )
 
 
 def support_of(window: EventStream, detections: np.ndarray, radius_px: float) -> np.ndarray:
@@ -362,7 +346,6 @@ class RecurrentDetector(_ShippedNetwork):
         "learned (RVT role): ConvGRU on event tensors, state carried across windows, heatmap + offsets"
     )
     stateful = True
-    Params = RecurrentParams
 
     @classmethod
     def _splits(cls, model) -> bool:
