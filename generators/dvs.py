@@ -154,13 +154,15 @@ class PixelArray:
         # The fired events per interval, one list per column (pixel, time, polarity), so that
         # `finish_events` can join a column and release its parts before the next.
         self._events: tuple[list, list, list] = ([], [], [])
+        # Each pixel's 8-bit input while every input has been one (`feed_levels`), else None.
+        self._levels = _as_levels(irradiance0)
+        self._tables: dict[float, tuple] = {}  # `_level_tables` by interval length (us)
 
     def feed(self, t0_us: float, t1_us: float, idx: np.ndarray, irradiance1: np.ndarray) -> None:
         """Advance pixels ``idx`` (unique, any order) over [t0_us, t1_us], their irradiance going
         linearly in log from its current value to ``irradiance1`` (DN). Pixels not named keep
         their input constant and must be settled (see ``pending``)."""
-        cfg = self.config
-        refractory = cfg.refractory_us if cfg.refractory else 0.0
+        self._levels = None  # a float input: the pixels' 8-bit inputs are no longer known
         fired = _advance(
             float(t0_us),
             float(t1_us),
@@ -168,15 +170,55 @@ class PixelArray:
             np.asarray(irradiance1, np.float64),
             self._state,
             self.pending,
-            (
-                float(cfg.dark_level),
-                float(cfg.tau_ref_us * cfg.tau_ref_irradiance),
-                float(cfg.tau_min_us),
-                float(cfg.tau_max_us),
-                float(refractory),
-            ),
-            bool(cfg.lowpass),
+            self._constants(),
+            bool(self.config.lowpass),
         )
+        self._keep(fired)
+
+    def feed_levels(self, t0_us: float, t1_us: float, idx: np.ndarray, levels1: np.ndarray) -> None:
+        """`feed` with 8-bit inputs: ``levels1`` (uint8, one per pixel of ``idx``) are the
+        irradiances in DN, as a rendered frame holds them. The same events and state as `feed`
+        of ``levels1.astype(float64)``, bit for bit: while every input so far was 8-bit (the
+        start included), each pixel's log input, and for an interval of this length its time
+        constant and decay, are read from tables of the 256 levels instead of computed (three
+        of libm's log and exp per pixel and interval, 40 % of the rendered route's pixel model).
+        Otherwise it is `feed`."""
+        levels1 = np.asarray(levels1)
+        if self._levels is None or levels1.dtype != np.uint8:
+            self.feed(t0_us, t1_us, idx, levels1.astype(np.float64))
+            return
+        t0_us, t1_us = float(t0_us), float(t1_us)
+        tables = self._tables.get(t1_us - t0_us)
+        if tables is None:
+            if len(self._tables) >= _MAX_TABLES:  # frame times that round to many lengths
+                self._tables.clear()
+            tables = self._tables[t1_us - t0_us] = _level_tables(t1_us - t0_us, *self._constants()[:4])
+        fired = _advance_levels(
+            t0_us,
+            t1_us,
+            np.asarray(idx, np.int64),
+            levels1,
+            self._levels,
+            self._state,
+            self.pending,
+            tables,
+            self._constants()[4],
+            bool(self.config.lowpass),
+        )
+        self._keep(fired)
+
+    def _constants(self) -> tuple[float, float, float, float, float]:
+        """`_advance`'s ``constants``."""
+        cfg = self.config
+        return (
+            float(cfg.dark_level),
+            float(cfg.tau_ref_us * cfg.tau_ref_irradiance),
+            float(cfg.tau_min_us),
+            float(cfg.tau_max_us),
+            float(cfg.refractory_us if cfg.refractory else 0.0),
+        )
+
+    def _keep(self, fired: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
         if len(fired[0]):
             for parts, column in zip(self._events, fired, strict=True):
                 parts.append(column)
@@ -200,7 +242,8 @@ class PixelArray:
         """The sequence's events over [0, duration_us): `finish_events` as a stream. This ends
         the array: its pixels' state (72 bytes a pixel, 66 MB at 1280 x 720) is released first,
         so that it is not held beside the events while they are sorted."""
-        self._state = self.pending = None
+        self._state = self.pending = self._levels = None
+        self._tables = {}
         for name in _STATE:
             setattr(self, name, None)
         x, y, t, p = finish_events(self, duration_us, rng)
@@ -222,59 +265,148 @@ def _advance(t0, t1, idx, irradiance1, state, pending, constants, lowpass):  # p
     holds that reference), so the events do not depend on how pixels are batched or ordered."""
     dark, tau_scale, tau_min, tau_max, refractory = constants
     h = t1 - t0
-    capacity = max(16, 2 * len(idx))
-    out_pix = np.empty(capacity, np.int32)  # a sensor has fewer than 2**31 pixels
-    out_t = np.empty(capacity)
-    out_p = np.empty(capacity, np.int8)
-    n = 0
+    events, n = _event_buffers(len(idx)), 0
     for j in range(len(idx)):
         p = idx[j]
         l0 = state[p, _LOG]
         l1 = np.log(irradiance1[j] + dark)
-        a = state[p, _Y]  # y at t0
         if lowpass:
-            mean_irradiance = np.exp(0.5 * (l0 + l1)) - dark
-            tau = tau_scale / max(mean_irradiance, 1e-12)
-            tau = min(max(tau, tau_min), tau_max)
-            slope = (l1 - l0) / h
-            # Exact solution of the first-order filter for a linear input over the interval.
-            b = l1 - slope * tau + (a - l0 + slope * tau) * np.exp(-h / tau)
+            tau = _time_constant(l0, l1, dark, tau_scale, tau_min, tau_max)
+            b = _filtered(l0, l1, state[p, _Y], h, tau, np.exp(-h / tau))
         else:
             b = l1
-        row = state[p]
-        theta_on, theta_off = row[_THETA_ON], row[_THETA_OFF]
-        while True:
-            up_level = row[_REF] + theta_on
-            down_level = row[_REF] - theta_off
-            up = b >= up_level - _LEVEL_SLACK
-            if not (up or b <= down_level + _LEVEL_SLACK):
-                break
-            level = up_level if up else down_level
-            span = b - a
-            frac = (level - a) / span if span != 0 else 0.0
-            frac = min(max(frac, 0.0), 1.0)
-            t_event = max(t0 + frac * (t1 - t0), row[_T_READY])
-            if not t_event <= t1:  # waits for the next interval (refractory)
-                break
-            if n == capacity:
-                capacity *= 2
-                out_pix = np.concatenate((out_pix, np.empty(capacity - n, np.int32)))
-                out_t = np.concatenate((out_t, np.empty(capacity - n)))
-                out_p = np.concatenate((out_p, np.empty(capacity - n, np.int8)))
-            out_pix[n], out_t[n], out_p[n] = p, t_event, 1 if up else 0
-            n += 1
-            if up:
-                row[_N_ON] += 1.0
+        events, n = _cross(p, b, l1, t0, t1, state[p], pending, refractory, events, n)
+    return events[0][:n].copy(), events[1][:n].copy(), events[2][:n].copy()
+
+
+@njit(cache=True)
+def _advance_levels(
+    t0, t1, idx, levels1, levels, state, pending, tables, refractory, lowpass
+):  # pragma: no cover - numba
+    """`_advance` for 8-bit inputs ``levels1`` (uint8, per pixel of ``idx``), each pixel's
+    previous one in ``levels`` (updated): the log input, time constant and decay read from
+    ``tables`` (`_level_tables` of this interval's length), computed by the same formulas.
+    A pixel whose stored log is not its level's (its start came from numpy's log, which may
+    differ from libm's in the last bit) takes the formulas themselves."""
+    log_level, tau_table, decay_table, dark, tau_scale, tau_min, tau_max = tables
+    h = t1 - t0
+    events, n = _event_buffers(len(idx)), 0
+    for j in range(len(idx)):
+        p = idx[j]
+        k0, k1 = levels[p], levels1[j]
+        l0, l1 = state[p, _LOG], log_level[k1]
+        if lowpass:
+            if l0 == log_level[k0]:
+                tau, decay = tau_table[k0, k1], decay_table[k0, k1]
             else:
-                row[_N_OFF] += 1.0
-            # From the counts, never by adding thresholds up: no drift over many events.
-            row[_REF] = row[_BASE] + row[_N_ON] * theta_on - row[_N_OFF] * theta_off
-            row[_T_READY] = t_event + refractory
-        waiting = (b >= row[_REF] + theta_on - _LEVEL_SLACK) or (b <= row[_REF] - theta_off + _LEVEL_SLACK)
-        pending[p] = waiting or abs(b - l1) > _SETTLED
-        row[_Y] = b
-        row[_LOG] = l1
-    return out_pix[:n].copy(), out_t[:n].copy(), out_p[:n].copy()
+                tau = _time_constant(l0, l1, dark, tau_scale, tau_min, tau_max)
+                decay = np.exp(-h / tau)
+            b = _filtered(l0, l1, state[p, _Y], h, tau, decay)
+        else:
+            b = l1
+        events, n = _cross(p, b, l1, t0, t1, state[p], pending, refractory, events, n)
+        levels[p] = k1
+    return events[0][:n].copy(), events[1][:n].copy(), events[2][:n].copy()
+
+
+@njit(cache=True)
+def _time_constant(l0, l1, dark, tau_scale, tau_min, tau_max):  # pragma: no cover - numba
+    """Step 1's tau (us) for log inputs l0 -> l1: tau_ref E_ref / E at the interval's mean
+    irradiance E, clipped to [tau_min, tau_max]."""
+    mean_irradiance = np.exp(0.5 * (l0 + l1)) - dark
+    tau = tau_scale / max(mean_irradiance, 1e-12)
+    return min(max(tau, tau_min), tau_max)
+
+
+@njit(cache=True)
+def _filtered(l0, l1, a, h, tau, decay):  # pragma: no cover - numba
+    """Step 1: y at the interval's end from y = a at its start, for the input going linearly from
+    l0 to l1 over h us; ``decay`` = exp(-h / tau). The exact solution of the first-order filter."""
+    slope = (l1 - l0) / h
+    return l1 - slope * tau + (a - l0 + slope * tau) * decay
+
+
+@njit(cache=True)
+def _event_buffers(n_pixels):  # pragma: no cover - numba
+    capacity = max(16, 2 * n_pixels)  # a sensor has fewer than 2**31 pixels: int32
+    return np.empty(capacity, np.int32), np.empty(capacity), np.empty(capacity, np.int8)
+
+
+@njit(cache=True, inline="always")
+def _cross(p, b, l1, t0, t1, row, pending, refractory, events, n):  # pragma: no cover - numba
+    """Steps 2-4 for pixel ``p`` (its ``state`` row ``row``), whose filtered signal goes from
+    row[_Y] to ``b`` over [t0, t1] us while its input reaches ``l1``: the events it fires appended
+    to ``events`` (pixel, time, polarity buffers holding ``n``; grown by doubling), its row and
+    pending flag updated. Returns the buffers and the new count."""
+    out_pix, out_t, out_p = events
+    a = row[_Y]  # y at t0
+    theta_on, theta_off = row[_THETA_ON], row[_THETA_OFF]
+    while True:
+        up_level = row[_REF] + theta_on
+        down_level = row[_REF] - theta_off
+        up = b >= up_level - _LEVEL_SLACK
+        if not (up or b <= down_level + _LEVEL_SLACK):
+            break
+        level = up_level if up else down_level
+        span = b - a
+        frac = (level - a) / span if span != 0 else 0.0
+        frac = min(max(frac, 0.0), 1.0)
+        t_event = max(t0 + frac * (t1 - t0), row[_T_READY])
+        if not t_event <= t1:  # waits for the next interval (refractory)
+            break
+        if n == len(out_pix):
+            out_pix = np.concatenate((out_pix, np.empty(n, np.int32)))
+            out_t = np.concatenate((out_t, np.empty(n)))
+            out_p = np.concatenate((out_p, np.empty(n, np.int8)))
+        out_pix[n], out_t[n], out_p[n] = p, t_event, 1 if up else 0
+        n += 1
+        if up:
+            row[_N_ON] += 1.0
+        else:
+            row[_N_OFF] += 1.0
+        # From the counts, never by adding thresholds up: no drift over many events.
+        row[_REF] = row[_BASE] + row[_N_ON] * theta_on - row[_N_OFF] * theta_off
+        row[_T_READY] = t_event + refractory
+    waiting = (b >= row[_REF] + theta_on - _LEVEL_SLACK) or (b <= row[_REF] - theta_off + _LEVEL_SLACK)
+    pending[p] = waiting or abs(b - l1) > _SETTLED
+    row[_Y] = b
+    row[_LOG] = l1
+    return (out_pix, out_t, out_p), n
+
+
+#: At most this many interval lengths keep their tables (1 MB each) at once.
+_MAX_TABLES = 4
+
+
+@njit(cache=True)
+def _level_table_arrays(h, dark, tau_scale, tau_min, tau_max):  # pragma: no cover - numba
+    """`_level_tables`' arrays, by `_advance`'s own formulas (libm's log and exp, as it calls
+    them)."""
+    log_level = np.empty(256)
+    for k in range(256):
+        log_level[k] = np.log(float(k) + dark)
+    tau, decay = np.empty((256, 256)), np.empty((256, 256))
+    for k0 in range(256):
+        for k1 in range(256):
+            tau[k0, k1] = _time_constant(log_level[k0], log_level[k1], dark, tau_scale, tau_min, tau_max)
+            decay[k0, k1] = np.exp(-h / tau[k0, k1])
+    return log_level, tau, decay
+
+
+def _level_tables(h: float, dark: float, tau_scale: float, tau_min: float, tau_max: float):
+    """For intervals of ``h`` us: the log input of each 8-bit level (256,), and the time constant
+    (us) and decay exp(-h / tau) of each pair of levels (256, 256), with the constants they came
+    from (`_advance_levels`' ``tables``)."""
+    return (*_level_table_arrays(h, dark, tau_scale, tau_min, tau_max), dark, tau_scale, tau_min, tau_max)
+
+
+def _as_levels(irradiance: np.ndarray) -> np.ndarray | None:
+    """``irradiance`` (DN) as 8-bit levels (uint8) when every value is one of 0 .. 255, else None."""
+    irradiance = np.asarray(irradiance)
+    if irradiance.dtype == np.uint8:
+        return irradiance.copy()
+    levels = irradiance.astype(np.uint8)
+    return levels if np.array_equal(levels, irradiance) else None
 
 
 def _noise(config: SensorConfig, duration_us: float, rng: np.random.Generator):

@@ -70,7 +70,7 @@ def frames_to_events(
     for count, frame in enumerate(iterator, start=1):
         current = np.asarray(frame).ravel()
         idx = np.flatnonzero((current != previous) | pixels.pending)
-        pixels.feed((count - 1) * frame_us, count * frame_us, idx, current[idx].astype(np.float64))
+        _feed_levels(pixels, (count - 1) * frame_us, count * frame_us, idx, current[idx])
         previous = current
         bar.update()
     bar.close()
@@ -154,7 +154,7 @@ def _rendered_events(scene: Scene, params: dict, config, rng, *, frames, progres
     bar = progress_bar(total=n_frames - 1, desc="frames", unit="frame", progress=progress, leave=False)
     for k, (frame, changed) in enumerate(changes, start=1):
         idx = _union(changed, pending, marked)
-        pixels.feed((k - 1) * frame_us, k * frame_us, idx, frame[idx].astype(np.float64))
+        _feed_levels(pixels, (k - 1) * frame_us, k * frame_us, idx, frame[idx])
         pending = idx[pixels.pending[idx]]
         if sink is not None:
             sink.append(frame.reshape(height, width))  # copied out: ``frame`` is painted in place
@@ -162,6 +162,16 @@ def _rendered_events(scene: Scene, params: dict, config, rng, *, frames, progres
     bar.close()
     stream = pixels.finish((n_frames - 1) * frame_us, rng)
     return stream, (sink.array if isinstance(sink, _FrameArray) else sink)
+
+
+def _feed_levels(pixels, t0_us: float, t1_us: float, idx: np.ndarray, levels: np.ndarray) -> None:
+    """Feed 8-bit frame values: by the sensor's ``feed_levels`` where it has one (the DVS's
+    tabulated path, the same events), else as floats through ``feed``."""
+    feed_levels = getattr(pixels, "feed_levels", None)
+    if feed_levels is not None:
+        feed_levels(t0_us, t1_us, idx, levels)
+    else:
+        pixels.feed(t0_us, t1_us, idx, levels.astype(np.float64))
 
 
 @njit(cache=True)

@@ -128,6 +128,42 @@ def test_the_pixel_model_does_not_depend_on_the_order_pixels_are_fed():
         assert np.array_equal(part_a[key_a], part_b[key_b])
 
 
+@pytest.mark.parametrize("frame_us", [1000.0, 1e6 / 3000.0])
+def test_8_bit_inputs_from_tables_give_the_float_feeds_events_and_state(frame_us):
+    # The tabulated path (log, tau and decay per pair of levels and interval length) must be the
+    # formula's to the bit. 1e6 / 3000 us frames: interval lengths that differ in their last bits
+    # (several tables). Some pixels start with a log input an ulp off their level's (as numpy's
+    # log may give on some CPUs): they must take the formula, not their level's table entry. A
+    # start off the 8-bit grid, or a float input, leaves the tables for good.
+    cfg = SensorConfig.from_params(resolve_params({}), 40, 30)
+    rng = np.random.default_rng(4)
+    start = rng.integers(0, 256, 1200).astype(np.float64)
+    tabulated, computed = (PixelArray(cfg, start, np.random.default_rng(5)) for _ in range(2))
+    assert tabulated._levels is not None
+    for pixels in (tabulated, computed):
+        pixels.log[:100] = np.nextafter(pixels.log[:100], np.inf)
+    for k in range(40):
+        idx = rng.choice(1200, 500, replace=False)
+        idx = np.union1d(idx, np.flatnonzero(tabulated.pending))
+        levels = rng.integers(0, 256, len(idx)).astype(np.uint8)
+        levels[::7] = 255 - levels[::7]  # large steps too: several events in one interval
+        tabulated.feed_levels(k * frame_us, (k + 1) * frame_us, idx, levels)
+        computed.feed(k * frame_us, (k + 1) * frame_us, idx, levels.astype(np.float64))
+    assert np.array_equal(tabulated._state, computed._state)
+    assert np.array_equal(tabulated.pending, computed.pending)
+    for a, b in zip(tabulated.events(), computed.events(), strict=True):
+        assert np.array_equal(a, b)
+    assert len(tabulated.events()[0]) > 5000
+    assert len(tabulated._tables) >= (1 if frame_us == 1000.0 else 2)
+    # Not every level so far: the float path, then the same state as feeding floats throughout.
+    assert PixelArray(cfg, np.full(1200, 0.5), np.random.default_rng(5))._levels is None
+    tabulated.feed(40 * frame_us, 41 * frame_us, np.array([3]), np.array([17.25]))
+    computed.feed(40 * frame_us, 41 * frame_us, np.array([3]), np.array([17.25]))
+    tabulated.feed_levels(41 * frame_us, 42 * frame_us, np.arange(1200), np.full(1200, 9, np.uint8))
+    computed.feed(41 * frame_us, 42 * frame_us, np.arange(1200), np.full(1200, 9.0))
+    assert tabulated._levels is None and np.array_equal(tabulated._state, computed._state)
+
+
 def _refractory_reference(pix, t_us, is_noise, refractory_us):
     """The rounds of `_respect_refractory` over all events at once (the numpy version it replaced)."""
     keep = np.ones(len(pix), bool)
