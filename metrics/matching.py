@@ -1,6 +1,6 @@
 """Gated candidate pairs and optimal one-to-one assignment, solved per connected group.
 
-Candidates are found with a KD-tree, never all-pairs. An assignment problem splits into
+Candidates are found in cells a gate wide, never all-pairs. An assignment problem splits into
 independent problems on the connected groups of its candidate graph; most groups in a sparse
 particle scene are a single pair, which needs no solver at all, and the rest are small.
 """
@@ -10,10 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from .sampling import GridSamples
 
@@ -52,17 +52,8 @@ def candidate_pairs(pred: GridSamples, gt: GridSamples, gate_px: float) -> Candi
     if len(pred) == 0 or len(gt) == 0:
         empty = np.empty(0, np.int64)
         return Candidates(empty, empty, np.empty(0), empty, empty)
-    # One tree over (x, y, k * stride): samples of different instants are >= stride > gate apart,
-    # so a single radius query finds exactly the same-instant pairs. Distances are recomputed from
-    # x and y afterwards, so the third coordinate's round-off cannot matter.
-    stride = 4.0 * gate_px
-    k0 = min(pred.k.min(), gt.k.min())
-    tree_p = cKDTree(np.column_stack([pred.x, pred.y, (pred.k - k0) * stride]))
-    tree_g = cKDTree(np.column_stack([gt.x, gt.y, (gt.k - k0) * stride]))
-    found = tree_p.sparse_distance_matrix(tree_g, gate_px, output_type="ndarray")
-    ip, ig = found["i"].astype(np.int64), found["j"].astype(np.int64)
-    same = pred.k[ip] == gt.k[ig]
-    ip, ig = ip[same], ig[same]
+    ip, ig = _near_pairs(pred, gt, gate_px)
+    # The distance, and the gate on it, from x and y alone: the search only narrows the pairs.
     d = np.hypot(pred.x[ip] - gt.x[ig], pred.y[ip] - gt.y[ig])
     close = d < gate_px
     ip, ig, d = ip[close], ig[close], d[close]
@@ -70,6 +61,69 @@ def candidate_pairs(pred: GridSamples, gt: GridSamples, gate_px: float) -> Candi
     ip, ig, d = ip[order], ig[order], d[order]
     group = connected_groups(ip, ig, len(pred), len(gt))
     return Candidates(ip, ig, d, gt.k[ig], group)
+
+
+#: The search's cells are this much wider than the gate, so that a pair closer than the gate is
+#: never two cells apart, whatever the round-off in placing a sample in its cell.
+_CELL_MARGIN = 1.0 + 1e-6
+
+
+def _near_pairs(pred: GridSamples, gt: GridSamples, gate_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Every (pred, gt) sample pair of the same instant whose squared distance is within the
+    gate's (with a relative slack of 1e-9, so that every pair `np.hypot` puts inside the gate is
+    among them); indices into ``pred`` and ``gt``, in no particular order.
+
+    The truth samples are put into square cells a gate wide, sorted by (instant, cell row, cell
+    column); each prediction looks at the 3 x 3 cells around its own. Compiled (numba), because a
+    KD-tree over (x, y, instant) spent 0.7 s of a 1.8 s scoring of a full abc sequence on it."""
+    cell = gate_px * _CELL_MARGIN
+    x0, y0 = float(gt.x.min()), float(gt.y.min())
+    n_cols = int((float(gt.x.max()) - x0) // cell) + 1
+    gt_col = ((gt.x - x0) // cell).astype(np.int64)
+    gt_cell = ((gt.y - y0) // cell).astype(np.int64) * n_cols + gt_col
+    order = np.lexsort((gt_cell, gt.k))
+    n_rows = int((float(gt.y.max()) - y0) // cell) + 1
+    ip, ig = _pairs_in_cells(
+        pred.k, pred.x, pred.y, gt.k[order], gt_cell[order], gt.x[order], gt.y[order],
+        x0, y0, cell, n_cols, n_rows, gate_px * gate_px * (1.0 + 1e-9),
+    )  # fmt: skip
+    return ip, order[ig]
+
+
+@njit(cache=True)
+def _pairs_in_cells(pk, px, py, gk, g_cell, gx, gy, x0, y0, cell, n_cols, n_rows, gate2):  # pragma: no cover
+    """`_near_pairs`' search: the truth samples (gk, g_cell, gx, gy) sorted by (instant, cell);
+    returns indices into the predictions and into that sorted order."""
+    out_p = np.empty(max(16, len(pk)), np.int64)
+    out_g = np.empty(max(16, len(pk)), np.int64)
+    n = 0
+    for i in range(len(pk)):
+        x, y = px[i], py[i]
+        fc, fr = (x - x0) // cell, (y - y0) // cell
+        # Outside the truth's cells by more than one (a non-finite position too): nothing near.
+        if not (-1.0 <= fc <= n_cols and -1.0 <= fr <= n_rows):
+            continue
+        col, row = int(fc), int(fr)
+        first = np.searchsorted(gk, pk[i])
+        last = np.searchsorted(gk, pk[i], side="right")
+        if first == last:
+            continue
+        for r in range(max(row - 1, 0), min(row + 1, n_rows - 1) + 1):
+            lo_cell = r * n_cols + max(col - 1, 0)
+            hi_cell = r * n_cols + min(col + 1, n_cols - 1)
+            if hi_cell < lo_cell:
+                continue
+            j = first + np.searchsorted(g_cell[first:last], lo_cell)
+            while j < last and g_cell[j] <= hi_cell:
+                dx, dy = x - gx[j], y - gy[j]
+                if dx * dx + dy * dy <= gate2:
+                    if n == len(out_p):
+                        out_p = np.concatenate((out_p, np.empty(n, np.int64)))
+                        out_g = np.concatenate((out_g, np.empty(n, np.int64)))
+                    out_p[n], out_g[n] = i, j
+                    n += 1
+                j += 1
+    return out_p[:n].copy(), out_g[:n].copy()
 
 
 def _solve_one(a: np.ndarray, b: np.ndarray, weight: np.ndarray, most_pairs: bool) -> np.ndarray:
@@ -112,11 +166,16 @@ def _distinct_per_group(values: np.ndarray, group: np.ndarray) -> np.ndarray:
     return np.bincount(g[new], minlength=group.max() + 1)[group]
 
 
-def _stars(a: np.ndarray, b: np.ndarray, group: np.ndarray, size: np.ndarray) -> np.ndarray:
-    """Edges of groups that are stars: one node on one side, and each edge to a different node on
-    the other (two predictions near one particle, say: most groups that are not single pairs)."""
+def _shapes(
+    a: np.ndarray, b: np.ndarray, group: np.ndarray, size: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per edge: whether its group is a star (one node on one side, and each edge to a different
+    node on the other: two predictions near one particle, say; most groups that are not single
+    pairs), and whether it is a square (two nodes on each side: two predictions near two
+    particles, most of the rest)."""
     n_a, n_b = _distinct_per_group(a, group), _distinct_per_group(b, group)
-    return ((n_a == 1) & (n_b == size)) | ((n_b == 1) & (n_a == size))
+    star = ((n_a == 1) & (n_b == size)) | ((n_b == 1) & (n_a == size))
+    return star, (n_a == 2) & (n_b == 2)
 
 
 def _best_of_stars(
@@ -138,6 +197,46 @@ def _best_of_stars(
     first[1:] = g[order][1:] != g[order][:-1]
     best = star[order[first]]
     return best if most_pairs else best[weight[best] > 0]
+
+
+#: Two matchings of a square whose sums differ by less than this (relative) are left to the
+#: solver: its own round-off decides between them.
+_NEAR_TIE = 1e-9
+
+
+def _best_of_squares(
+    square: np.ndarray, a: np.ndarray, b: np.ndarray, weight: np.ndarray, group: np.ndarray, most_pairs: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """The chosen edges of the square groups among the edges ``square`` (two nodes a0 < a1 and
+    b0 < b1, three or four edges), vectorised: such a group's solver matrix is 2 x 2, so its
+    assignment is one of the two matchings {a0 b0, a1 b1} and {a0 b1, a1 b0}, the one of least
+    cost with the most pairs (``most_pairs``; a missing edge costs more than any), or of most
+    score (a missing edge scores 0; of the chosen, edges of score <= 0 are dropped). Groups whose
+    two sums are within `_NEAR_TIE` are returned undecided (their edges), for the solver.
+    Returns (chosen edges, undecided edges)."""
+    if len(square) == 0:
+        return square, square
+    square = square[np.argsort(group[square], kind="stable")]
+    starts = np.flatnonzero(np.r_[True, group[square][1:] != group[square][:-1]])
+    g = np.repeat(np.arange(len(starts)), np.diff(np.r_[starts, len(square)]))
+    ea, eb = a[square], b[square]
+    high_a = ea != np.minimum.reduceat(ea, starts)[g]
+    high_b = eb != np.minimum.reduceat(eb, starts)[g]
+    cell = 2 * high_a + high_b  # 0: a0 b0, 1: a0 b1, 2: a1 b0, 3: a1 b1
+    matrix = np.full((len(starts), 4), np.inf if most_pairs else 0.0)
+    matrix[g, cell] = weight[square]
+    straight, crossed = matrix[:, 0] + matrix[:, 3], matrix[:, 1] + matrix[:, 2]
+    with np.errstate(invalid="ignore"):  # inf - inf: a missing edge on each side cannot happen
+        gap = np.abs(straight - crossed)
+    scale = np.maximum(1.0, np.maximum(np.abs(np.where(np.isinf(straight), 0, straight)),
+                                       np.abs(np.where(np.isinf(crossed), 0, crossed))))  # fmt: skip
+    near = gap <= _NEAR_TIE * scale
+    take_straight = straight < crossed if most_pairs else straight > crossed
+    in_straight = (cell == 0) | (cell == 3)
+    picked = (in_straight == take_straight[g]) & ~near[g]
+    if not most_pairs:
+        picked &= weight[square] > 0
+    return square[picked], square[near[g]]
 
 
 def assign(
@@ -170,9 +269,13 @@ def assign(
     size = np.bincount(group)[group]
     single = size == 1
     chosen[single] = True if most_pairs else weight[single] > 0
-    star = _stars(a, b, group, size) & ~single
+    star, square = _shapes(a, b, group, size)
+    star &= ~single
     chosen[_best_of_stars(np.flatnonzero(star), a, b, weight, group, most_pairs)] = True
-    rest = np.flatnonzero(~single & ~star)
+    picked, undecided = _best_of_squares(np.flatnonzero(square), a, b, weight, group, most_pairs)
+    chosen[picked] = True
+    rest = np.flatnonzero(~single & ~star & ~square)
+    rest = np.concatenate([rest, undecided])
     if len(rest):
         rest = rest[np.argsort(group[rest], kind="stable")]
         bounds = np.flatnonzero(np.diff(group[rest])) + 1

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from stella_bench.metrics.matching import _solved, assign, connected_groups
+from stella_bench.metrics.matching import _solved, assign, candidate_pairs, connected_groups
+from stella_bench.metrics.sampling import GridSamples
 
 
 def solved_per_group(a, b, weight, group, most_pairs):
@@ -47,6 +48,39 @@ def test_the_shortcuts_choose_what_the_solver_chooses(most_pairs, density):
     assert n_stars >= 5  # the shortcut was exercised (most groups of a sparse graph are stars)
 
 
+@pytest.mark.parametrize("most_pairs", [True, False])
+def test_squares_take_the_better_matching_and_leave_near_ties_to_the_solver(most_pairs):
+    # Many groups of two predictions near two particles (2 x 2, three or four edges), with costs
+    # from a few values (exact ties), sums an ulp apart, and random ones: each as the solver
+    # chooses. By hand: costs a0b0 1, a0b1 2, a1b0 2, a1b1 4: the straight matching costs 5, the
+    # crossed 4 -> crossed for the most pairs; as scores, straight (5 > 4).
+    hand = assign(np.array([0, 0, 1, 1]), np.array([0, 1, 0, 1]), np.array([1.0, 2.0, 2.0, 4.0]),
+                  np.zeros(4, np.int64) + np.array([0, 0, 0, 0]), most_pairs=most_pairs)  # fmt: skip
+    assert hand.tolist() == ([False, True, True, False] if most_pairs else [True, False, False, True])
+    rng = np.random.default_rng(11)
+    n = 3000
+    a, b, weight = [], [], []
+    for k in range(n):
+        row = rng.permutation(4)[: 3 + (rng.random() < 0.6)]  # three or four of the four edges
+        kind = k % 3
+        values = (
+            rng.integers(1, 4, len(row)) * 0.5
+            if kind == 0
+            else np.array([1.0, 2.0, 2.0 + 2e-16, 1.0])[: len(row)]
+            if kind == 1
+            else rng.random(len(row))
+        )
+        for cell, w in zip(row, values, strict=True):
+            a.append(2 * k + cell // 2)
+            b.append(2 * k + cell % 2)
+            weight.append(w)
+    a, b, weight = np.array(a), np.array(b), np.array(weight)
+    group = connected_groups(a, b, 2 * n, 2 * n)
+    np.testing.assert_array_equal(
+        assign(a, b, weight, group, most_pairs=most_pairs), solved_per_group(a, b, weight, group, most_pairs)
+    )
+
+
 def test_a_star_takes_its_best_edge_and_the_first_of_equals():
     # One ground-truth sample (b = 0) within the gate of three predictions: the closest is paired;
     # of two equally close, the one listed first in the solver's matrix (the lower index).
@@ -56,3 +90,40 @@ def test_a_star_takes_its_best_edge_and_the_first_of_equals():
     assert assign(a, b, np.array([1.0, 2.0, 1.0]), group, most_pairs=True).tolist() == [True, False, False]
     assert assign(a, b, np.array([1.0, 2.0, 2.0]), group, most_pairs=False).tolist() == [False, True, False]
     assert not assign(a, b, np.array([0.0, -1.0, 0.0]), group, most_pairs=False).any()
+
+
+def samples(k, x, y):
+    n = len(k)
+    return GridSamples(np.zeros(n, np.int64), np.asarray(k), np.asarray(x, float), np.asarray(y, float),
+                       np.zeros(n), np.zeros(n), np.zeros(1, np.int64))  # fmt: skip
+
+
+def test_candidate_pairs_are_every_same_instant_pair_closer_than_the_gate():
+    # Against all pairs: clustered samples over 30 instants (many pairs near the gate), predictions
+    # beyond the truth's extent, on cell borders, and pairs about a gate apart.
+    rng = np.random.default_rng(3)
+    gate = 5.0
+    gk = rng.integers(0, 30, 3000)
+    gx, gy = rng.uniform(0, 200, 3000), rng.uniform(-50, 60, 3000)
+    pk = np.r_[rng.integers(-2, 33, 4000), gk[:200], gk[:200]]
+    px = np.r_[rng.uniform(-20, 220, 4000), gx[:200] + gate, gx[:200] + gate * 0.6]
+    py = np.r_[rng.uniform(-70, 80, 4000), gy[:200], gy[:200] - gate * 0.8 + 1e-12]
+    px[:50] = gx.min() + np.arange(50) * gate  # on the cells' borders
+    pred, gt = samples(pk, px, py), samples(gk, gx, gy)
+    cand = candidate_pairs(pred, gt, gate)
+    d = np.hypot(px[:, None] - gx[None, :], py[:, None] - gy[None, :])
+    ip, ig = np.nonzero((d < gate) & (pk[:, None] == gk[None, :]))
+    order = np.lexsort((ip, ig, gk[ig]))
+    assert len(ip) > 1000
+    np.testing.assert_array_equal(cand.pred, ip[order])
+    np.testing.assert_array_equal(cand.gt, ig[order])
+    np.testing.assert_array_equal(cand.d, d[ip[order], ig[order]])
+    np.testing.assert_array_equal(cand.k, gk[ig[order]])
+    # Far away, not finite, or exactly at the gate (3-4-5: strict) finds nothing; a truth of one
+    # sample still pairs.
+    far = candidate_pairs(
+        samples([0, 0, 0, 0], [1e300, np.nan, 3.0, 3.0], [0.0, 0.0, 3.9, 4.0]),
+        samples([0], [0.0], [0.0]),
+        gate,
+    )
+    assert far.pred.tolist() == [2] and far.gt.tolist() == [0]
