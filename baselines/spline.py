@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from numba import njit
 from scipy.interpolate import UnivariateSpline
 
 from stella_bench.data.events import EventStream
@@ -99,8 +100,57 @@ def _derivative(fit):
 def spline_samples(t: np.ndarray, x: np.ndarray, y: np.ndarray, out_t: np.ndarray, sigma_px: float):
     """(x, y, u, v) at ``out_t`` from smoothing splines fitted to (t, x) and (t, y)."""
     t, x, y = _collapse(np.asarray(t, float), np.asarray(x, float), np.asarray(y, float))
+    return _distinct_samples(t, x, y, out_t, sigma_px)
+
+
+def _distinct_samples(t, x, y, out_t, sigma_px):
+    """`spline_samples` of samples already collapsed to distinct, sorted times."""
     fx, fy = _fit_distinct(t, x, sigma_px), _fit_distinct(t, y, sigma_px)
     return fx(out_t), fy(out_t), _derivative(fx)(out_t), _derivative(fy)(out_t)
+
+
+@njit(cache=True)
+def _collapse_runs(bounds, t, x, y):  # pragma: no cover - numba
+    """`_collapse` of each run ``bounds[k]:bounds[k + 1]`` of (t, x, y): the collapsed samples
+    one run after another, and their run bounds. The same values as `_collapse`: a run is put
+    in time order by a stable sort (kept as it is when already in order), and a time's median is
+    the mean of its sorted values' two middle ones, as numpy's median takes it."""
+    n_runs = len(bounds) - 1
+    ct, cx, cy = np.empty(len(t)), np.empty(len(t)), np.empty(len(t))
+    out_bounds = np.zeros(n_runs + 1, np.int64)
+    n = 0
+    for k in range(n_runs):
+        s, e = bounds[k], bounds[k + 1]
+        rt, rx, ry = t[s:e], x[s:e], y[s:e]
+        ordered = True
+        for i in range(1, e - s):
+            if rt[i] < rt[i - 1]:
+                ordered = False
+                break
+        if not ordered:
+            order = np.argsort(rt, kind="mergesort")
+            rt, rx, ry = rt[order], rx[order], ry[order]
+        i = 0
+        while i < e - s:
+            j = i + 1
+            while j < e - s and rt[j] == rt[i]:
+                j += 1
+            ct[n] = rt[i]
+            if j - i == 1:
+                cx[n], cy[n] = rx[i], ry[i]
+            else:
+                cx[n], cy[n] = _middle(rx[i:j]), _middle(ry[i:j])
+            n += 1
+            i = j
+        out_bounds[k + 1] = n
+    return ct[:n].copy(), cx[:n].copy(), cy[:n].copy(), out_bounds
+
+
+@njit(cache=True)
+def _middle(values):  # pragma: no cover - numba
+    """numpy's median of a few values: the mean of the sorted values' two middle ones."""
+    v = np.sort(values)
+    return 0.5 * (v[(len(v) - 1) // 2] + v[len(v) // 2])
 
 
 def spline_tracks(table: pd.DataFrame, p: SplineParams) -> pd.DataFrame:
@@ -123,10 +173,14 @@ def spline_tracks(table: pd.DataFrame, p: SplineParams) -> pd.DataFrame:
         has_events = np.logical_or.reduceat((table["kind"] == "events").to_numpy()[order], starts)
     else:
         has_events = np.zeros(len(starts), bool)
+    # Every cluster's samples collapsed to distinct times at once (`_collapse`, compiled): per
+    # cluster, numpy's unique and median cost a fifth of the tracker's time beside FITPACK's.
+    ct, cx, cy, cbounds = _collapse_runs(bounds, t, x, y)
     parts: list[tuple[np.ndarray, ...]] = []
-    for s, e, events in zip(starts, ends, has_events, strict=True):
-        out_t = window_centres(t[s:e], p.dt_s)
-        samples = spline_samples(t[s:e], x[s:e], y[s:e], out_t, p.sigma_px(bool(events)))
+    for k, (s, events) in enumerate(zip(starts, has_events, strict=True)):
+        a, b = cbounds[k], cbounds[k + 1]
+        out_t = window_centres(ct[a:b], p.dt_s)
+        samples = _distinct_samples(ct[a:b], cx[a:b], cy[a:b], out_t, p.sigma_px(bool(events)))
         parts.append((np.full(len(out_t), ids[s], np.int64), out_t, *samples))
     columns = (np.concatenate(c) for c in zip(*parts, strict=True))
     return pd.DataFrame(dict(zip(("track_id", "t", "x", "y", "u", "v"), columns, strict=True)))

@@ -249,6 +249,32 @@ def test_spline_collapses_repeated_timestamps_to_their_median():
     assert fit(0.005) == pytest.approx(2.0 + 0.5 + 1.0, abs=1e-6)  # the medians lie 1 px above the line
 
 
+def test_runs_collapse_at_once_as_each_does_alone():
+    # The tracker collapses every cluster in one compiled pass; each run must give what
+    # `_collapse` (numpy's unique and median) gives it: runs in time order and not, with repeated
+    # times (odd and even counts), single samples and empty runs.
+    from stella_bench.baselines.spline import _collapse, _collapse_runs
+
+    rng = np.random.default_rng(8)
+    lengths = rng.integers(0, 40, 300)
+    bounds = np.r_[0, np.cumsum(lengths)]
+    t = np.concatenate([np.sort(rng.integers(0, 15, n)) * 1e-4 for n in lengths])
+    t[bounds[1] : bounds[2]] = t[bounds[1] : bounds[2]][::-1]  # one run out of order
+    shuffled = rng.random(len(lengths)) < 0.3
+    for k in np.flatnonzero(shuffled):
+        t[bounds[k] : bounds[k + 1]] = rng.permutation(t[bounds[k] : bounds[k + 1]])
+    x, y = rng.normal(0, 3, len(t)), rng.normal(0, 3, len(t))
+    ct, cx, cy, cbounds = _collapse_runs(bounds, t, x, y)
+    for k in range(len(lengths)):
+        s, e, a, b = bounds[k], bounds[k + 1], cbounds[k], cbounds[k + 1]
+        if s == e:
+            assert a == b
+            continue
+        for got, want in zip((ct[a:b], cx[a:b], cy[a:b]), _collapse(t[s:e], x[s:e], y[s:e]), strict=True):
+            np.testing.assert_array_equal(got, want)
+    assert len(ct) < len(t)  # repeated times were collapsed
+
+
 @pytest.mark.parametrize("name", ["hybrid-xk-us", "hybrid-xk-uks", "hybrid-xks-uks"])
 def test_hybrids_on_exact_points(name):
     from stella_bench.grid.registry import TRACKERS
