@@ -168,7 +168,7 @@ def spline_tracks(table: pd.DataFrame, p: SplineParams) -> pd.DataFrame:
     ids = ids[order]
     t, x, y = (table[c].to_numpy(float)[order] for c in ("t", "x", "y"))
     bounds = track_starts(ids)
-    starts, ends = bounds[:-1], bounds[1:]
+    starts = bounds[:-1]
     if "kind" in table:  # a cluster with events among its rows is smoothed as events
         has_events = np.logical_or.reduceat((table["kind"] == "events").to_numpy()[order], starts)
     else:
