@@ -14,6 +14,7 @@ within the gate; IDF1 = 2 IDTP / (N_gt + N_pred).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from .matching import Candidates, assign, connected_groups
 from .sampling import GridSamples
@@ -30,6 +31,24 @@ def _previous_instant(samples: GridSamples) -> np.ndarray:
         same = (samples.track[1:] == samples.track[:-1]) & (samples.k[1:] == samples.k[:-1] + 1)
         prev[1:][same] = np.flatnonzero(same)
     return prev
+
+
+@njit(cache=True)
+def _rounds(group, gt, prev, group_of):  # pragma: no cover - numba
+    """The round of each edge's group: 0 when no particle of the group was in a group of several
+    edges at the instant before, else one more than the latest such group's. ``group``, ``gt``:
+    the edges' group and truth sample, in time order; ``prev``: each truth sample's sample at the
+    instant before (-1: none); ``group_of``: each truth sample's group among these (-1: none).
+    Numba: a loop over the edges in time order."""
+    round_of = np.zeros(group.max() + 1 if len(group) else 0, np.int64)
+    for e in range(len(group)):
+        before = prev[gt[e]]
+        if before >= 0 and group_of[before] >= 0:
+            round_of[group[e]] = max(round_of[group[e]], round_of[group_of[before]] + 1)
+    out = np.empty(len(group), np.int64)
+    for e in range(len(group)):
+        out[e] = round_of[group[e]]
+    return out
 
 
 def clear_stats(pred: GridSamples, gt: GridSamples, cand: Candidates, gate_px: float) -> dict[str, float]:
@@ -52,16 +71,23 @@ def clear_stats(pred: GridSamples, gt: GridSamples, cand: Candidates, gate_px: f
     prev = _previous_instant(gt)
     rest = np.flatnonzero(~single)
     if len(rest):
-        # Groups in time order, so that the previous instant is final when an instant is solved.
+        # A group's weights need the matches of its particles at the instant before, so it is
+        # solved after the groups holding them. Groups are solved in rounds (`_rounds`): each
+        # round's groups need only earlier rounds' matches, so they are solved together, as
+        # solving them one by one in time order would (a Python loop per group cost a third
+        # of a full abc sequence's scoring).
         rest = rest[np.lexsort((cand.group[rest], cand.k[rest]))]
-        bounds = np.flatnonzero(np.diff(cand.group[rest])) + 1
-        for idx in np.split(rest, bounds):
+        group_of = np.full(len(gt), -1, np.int64)
+        group_of[cand.gt[rest]] = cand.group[rest]
+        rounds = _rounds(cand.group[rest], cand.gt[rest], prev, group_of)
+        order = np.argsort(rounds, kind="stable")
+        bounds = np.flatnonzero(np.diff(rounds[order])) + 1
+        for idx in np.split(rest[order], bounds):
             before = prev[cand.gt[idx]]
             kept = (before >= 0) & (match[np.maximum(before, 0)] == pred.track[cand.pred[idx]])
             weight = _CONTINUATION_BONUS * kept + sim[idx]
-            chosen = idx[
-                assign(cand.pred[idx], cand.gt[idx], weight, np.zeros(len(idx), np.int64), most_pairs=False)
-            ]
+            _, local = np.unique(cand.group[idx], return_inverse=True)
+            chosen = idx[assign(cand.pred[idx], cand.gt[idx], weight, local, most_pairs=False)]
             match[cand.gt[chosen]] = pred.track[cand.pred[chosen]]
 
     matched = np.flatnonzero(match >= 0)

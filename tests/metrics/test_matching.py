@@ -127,3 +127,60 @@ def test_candidate_pairs_are_every_same_instant_pair_closer_than_the_gate():
         gate,
     )
     assert far.pred.tolist() == [2] and far.gt.tolist() == [0]
+
+
+def clear_one_group_at_a_time(pred, gt, cand, gate_px):
+    """The reference for `clear_stats`' rounds: every group of several edges solved alone, in time
+    order (the loop it replaced); returns each truth sample's matched predicted track."""
+    from stella_bench.metrics.clear import _CONTINUATION_BONUS, _previous_instant
+
+    sim = 1.0 - cand.d / gate_px
+    match = np.full(len(gt), -1, np.int64)
+    size = np.bincount(cand.group)[cand.group]
+    match[cand.gt[size == 1]] = pred.track[cand.pred[size == 1]]
+    prev = _previous_instant(gt)
+    rest = np.flatnonzero(size > 1)
+    rest = rest[np.lexsort((cand.group[rest], cand.k[rest]))]
+    for idx in np.split(rest, np.flatnonzero(np.diff(cand.group[rest])) + 1):
+        before = prev[cand.gt[idx]]
+        kept = (before >= 0) & (match[np.maximum(before, 0)] == pred.track[cand.pred[idx]])
+        weight = _CONTINUATION_BONUS * kept + sim[idx]
+        chosen = idx[_solved(cand.pred[idx], cand.gt[idx], weight, most_pairs=False)]
+        match[cand.gt[chosen]] = pred.track[cand.pred[chosen]]
+    return match
+
+
+def test_clear_solves_its_groups_in_rounds_as_one_at_a_time():
+    # Particles in bunches of three within a few px of each other for the whole sequence, each
+    # followed by two noisy predicted tracks that swap partners now and then: long chains of
+    # groups whose weights hang on the instant before (the rounds), stars, squares and larger
+    # groups. The matches must be those of solving each group alone in time order.
+    from stella_bench.metrics.clear import _previous_instant, clear_stats
+
+    rng = np.random.default_rng(12)
+    n_bunches, n_k, gate = 40, 120, 5.0
+    k = np.tile(np.arange(n_k), 3 * n_bunches)
+    track = np.repeat(np.arange(3 * n_bunches), n_k)
+    centre = np.repeat(rng.uniform(0, 2000, n_bunches), 3 * n_k) + k * 0.5
+    gx, gy = centre + rng.normal(0, 1.5, len(k)), np.repeat(np.arange(3 * n_bunches) // 3 * 50.0, n_k)
+    gy = gy + rng.normal(0, 1.5, len(k))
+    gt = GridSamples(track, k, gx, gy, np.zeros(len(k)), np.zeros(len(k)), np.arange(3 * n_bunches))
+    swap = rng.random(len(k)) < 0.05
+    source = np.where(swap, np.roll(np.arange(len(k)), n_k), np.arange(len(k)))  # another particle's sample
+    px = np.r_[gx[source] + rng.normal(0, 1, len(k)), gx + rng.normal(0, 2, len(k))]
+    py = np.r_[gy[source] + rng.normal(0, 1, len(k)), gy + rng.normal(0, 2, len(k))]
+    pred = GridSamples(np.r_[track, track + 3 * n_bunches], np.r_[k, k], px, py, np.zeros(2 * len(k)),
+                       np.zeros(2 * len(k)), np.arange(6 * n_bunches))  # fmt: skip
+    cand = candidate_pairs(pred, gt, gate)
+    match = clear_one_group_at_a_time(pred, gt, cand, gate)
+    stats = clear_stats(pred, gt, cand, gate)
+    sizes = np.bincount(cand.group)
+    assert (sizes > 4).sum() > 50  # larger groups than squares, for the solver
+    matched = np.flatnonzero(match >= 0)
+    track_m, partner = gt.track[matched], match[matched]
+    assert stats["clear_tp"] == len(matched)
+    assert stats["clear_idsw"] == np.sum((track_m[1:] == track_m[:-1]) & (partner[1:] != partner[:-1])) > 10
+    before = _previous_instant(gt)[matched]
+    starts = ~((before >= 0) & (match[np.maximum(before, 0)] >= 0))
+    segments = np.bincount(track_m[starts], minlength=gt.n_tracks)
+    assert stats["clear_frag"] == np.sum(np.maximum(segments - 1, 0)) >= 1
