@@ -83,17 +83,22 @@ def _near_pairs(pred: GridSamples, gt: GridSamples, gate_px: float) -> tuple[np.
     gt_cell = ((gt.y - y0) // cell).astype(np.int64) * n_cols + gt_col
     order = np.lexsort((gt_cell, gt.k))
     n_rows = int((float(gt.y.max()) - y0) // cell) + 1
+    k0 = int(gt.k.min())
+    instant_start = np.searchsorted(gt.k[order], np.arange(k0, int(gt.k.max()) + 2))
     ip, ig = _pairs_in_cells(
-        pred.k, pred.x, pred.y, gt.k[order], gt_cell[order], gt.x[order], gt.y[order],
+        pred.k, pred.x, pred.y, k0, instant_start, gt_cell[order], gt.x[order], gt.y[order],
         x0, y0, cell, n_cols, n_rows, gate_px * gate_px * (1.0 + 1e-9),
     )  # fmt: skip
     return ip, order[ig]
 
 
 @njit(cache=True)
-def _pairs_in_cells(pk, px, py, gk, g_cell, gx, gy, x0, y0, cell, n_cols, n_rows, gate2):  # pragma: no cover
-    """`_near_pairs`' search: the truth samples (gk, g_cell, gx, gy) sorted by (instant, cell);
-    returns indices into the predictions and into that sorted order."""
+def _pairs_in_cells(
+    pk, px, py, k0, instant_start, g_cell, gx, gy, x0, y0, cell, n_cols, n_rows, gate2
+):  # pragma: no cover - numba
+    """`_near_pairs`' search: the truth samples (g_cell, gx, gy) sorted by (instant, cell), those
+    of instant k0 + i from ``instant_start[i]``; returns indices into the predictions and into
+    that sorted order."""
     out_p = np.empty(max(16, len(pk)), np.int64)
     out_g = np.empty(max(16, len(pk)), np.int64)
     n = 0
@@ -104,10 +109,9 @@ def _pairs_in_cells(pk, px, py, gk, g_cell, gx, gy, x0, y0, cell, n_cols, n_rows
         if not (-1.0 <= fc <= n_cols and -1.0 <= fr <= n_rows):
             continue
         col, row = int(fc), int(fr)
-        first = np.searchsorted(gk, pk[i])
-        last = np.searchsorted(gk, pk[i], side="right")
-        if first == last:
+        if pk[i] < k0 or pk[i] - k0 + 1 >= len(instant_start):
             continue
+        first, last = instant_start[pk[i] - k0], instant_start[pk[i] - k0 + 1]
         for r in range(max(row - 1, 0), min(row + 1, n_rows - 1) + 1):
             lo_cell = r * n_cols + max(col - 1, 0)
             hi_cell = r * n_cols + min(col + 1, n_cols - 1)
