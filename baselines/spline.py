@@ -21,6 +21,7 @@ ten times smoother than their noise (MedAE_xy 0.5-0.65 px instead of 0.2-0.3).
 
 from __future__ import annotations
 
+import itertools
 import warnings
 from dataclasses import dataclass
 
@@ -109,6 +110,10 @@ def _distinct_samples(t, x, y, out_t, sigma_px):
     return fx(out_t), fy(out_t), _derivative(fx)(out_t), _derivative(fy)(out_t)
 
 
+#: Rows of clusters collapsed at a time (whole clusters; a longer cluster alone).
+_COLLAPSE_ROWS = 1 << 16
+
+
 @njit(cache=True)
 def _collapse_runs(bounds, t, x, y):  # pragma: no cover - numba
     """`_collapse` of each run ``bounds[k]:bounds[k + 1]`` of (t, x, y): the collapsed samples
@@ -173,15 +178,22 @@ def spline_tracks(table: pd.DataFrame, p: SplineParams) -> pd.DataFrame:
         has_events = np.logical_or.reduceat((table["kind"] == "events").to_numpy()[order], starts)
     else:
         has_events = np.zeros(len(starts), bool)
-    # Every cluster's samples collapsed to distinct times at once (`_collapse`, compiled): per
-    # cluster, numpy's unique and median cost a fifth of the tracker's time beside FITPACK's.
-    ct, cx, cy, cbounds = _collapse_runs(bounds, t, x, y)
     parts: list[tuple[np.ndarray, ...]] = []
-    for k, (s, events) in enumerate(zip(starts, has_events, strict=True)):
-        a, b = cbounds[k], cbounds[k + 1]
-        out_t = window_centres(ct[a:b], p.dt_s)
-        samples = _distinct_samples(ct[a:b], cx[a:b], cy[a:b], out_t, p.sigma_px(bool(events)))
-        parts.append((np.full(len(out_t), ids[s], np.int64), out_t, *samples))
+    # The clusters' samples collapsed to distinct times 2**16 rows at a time (`_collapse`,
+    # compiled: per cluster, numpy's unique and median cost a fifth of the tracker's time beside
+    # FITPACK's). All at once, the collapsed copy raised the tracker's peak on the largest test
+    # sequence by 0.15 GB; in chunks it is within 14 MB of the per-cluster path's.
+    cuts = np.unique(np.r_[np.searchsorted(bounds, np.arange(0, bounds[-1], _COLLAPSE_ROWS)), len(starts)])
+    for first, last in itertools.pairwise(cuts):
+        chunk = bounds[first : last + 1]
+        lo, hi = chunk[0], chunk[-1]
+        ct, cx, cy, cbounds = _collapse_runs(chunk - lo, t[lo:hi], x[lo:hi], y[lo:hi])
+        for k in range(last - first):
+            a, b = cbounds[k], cbounds[k + 1]
+            out_t = window_centres(ct[a:b], p.dt_s)
+            sigma = p.sigma_px(bool(has_events[first + k]))
+            samples = _distinct_samples(ct[a:b], cx[a:b], cy[a:b], out_t, sigma)
+            parts.append((np.full(len(out_t), ids[starts[first + k]], np.int64), out_t, *samples))
     columns = (np.concatenate(c) for c in zip(*parts, strict=True))
     return pd.DataFrame(dict(zip(("track_id", "t", "x", "y", "u", "v"), columns, strict=True)))
 

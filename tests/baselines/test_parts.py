@@ -658,3 +658,21 @@ def test_dbscan_beside_the_edges_never_wraps_to_the_other_side():
     # The same partition (numbered alike up to a relabelling).
     pairs = set(zip(ours[ours >= 0].tolist(), reference[reference >= 0].tolist(), strict=True))
     assert len(pairs) == n
+
+
+def test_spline_tracks_are_the_same_collapsed_in_chunks(monkeypatch):
+    # The clusters are collapsed a bounded number of rows at a time; chunks of a few rows (a
+    # cluster longer than a chunk alone) must give the tracks of one chunk for all.
+    import stella_bench.baselines.spline as spline
+
+    rng = np.random.default_rng(9)
+    n = rng.integers(1, 30, 40)
+    cid = np.repeat(np.arange(40), n)
+    t = np.concatenate([np.sort(rng.integers(0, 20, k)) * 1e-3 for k in n])
+    table = pd.DataFrame(
+        {"cluster_id": cid, "t": t, "x": rng.normal(50, 2, len(t)), "y": rng.normal(9, 2, len(t))}
+    )
+    whole = spline.spline_tracks(table, spline.SplineParams())
+    monkeypatch.setattr(spline, "_COLLAPSE_ROWS", 7)
+    pd.testing.assert_frame_equal(spline.spline_tracks(table, spline.SplineParams()), whole)
+    assert whole["track_id"].nunique() == 40
