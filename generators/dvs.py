@@ -181,7 +181,8 @@ class PixelArray:
         of ``levels1.astype(float64)``, bit for bit: while every input so far was 8-bit (the
         start included), each pixel's log input, and for an interval of this length its time
         constant and decay, are read from tables of the 256 levels instead of computed (three
-        of libm's log and exp per pixel and interval, 40 % of the rendered route's pixel model).
+        of libm's log and exp per pixel and interval: the kernel 0.6-0.9 x the time on 400 frames
+        of a full sequence's feeds, bound as much by its scattered reads of the pixels' state).
         Otherwise it is `feed`."""
         levels1 = np.asarray(levels1)
         if self._levels is None or levels1.dtype != np.uint8:
