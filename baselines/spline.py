@@ -36,7 +36,6 @@ from stella_bench.data.track_parts import track_starts
 from stella_bench.grid.plugins import Range, Tracker, check_fields, measurements, param
 
 from .correction import TrackerParams, correct_positions
-from .scheme import group_median
 
 __all__ = ["SplineParams", "SplineTracker", "fit_axis", "spline_tracks", "window_centres"]
 
@@ -66,15 +65,6 @@ def window_centres(t: np.ndarray, dt_s: float) -> np.ndarray:
     return (np.arange(first, last + 1) + 0.5) * dt_s
 
 
-def _collapse(t: np.ndarray, *values: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Distinct times, sorted, with the median of each of ``values`` over the samples sharing each."""
-    unique, group = np.unique(t, return_inverse=True)
-    if len(unique) == len(t):
-        order = np.argsort(t, kind="stable")
-        return (t[order], *(z[order] for z in values))
-    return (unique, *(group_median(group, z, len(unique)) for z in values))
-
-
 def _fit_distinct(t: np.ndarray, z: np.ndarray, sigma_px: float):
     """`fit_axis` on samples already collapsed to distinct, sorted times."""
     if len(t) < 4:
@@ -91,21 +81,18 @@ def _fit_distinct(t: np.ndarray, z: np.ndarray, sigma_px: float):
 def fit_axis(t: np.ndarray, z: np.ndarray, sigma_px: float):
     """The smoothing spline of z(t) for samples of noise ``sigma_px`` (callable, with
     ``.derivative()``), or a straight line (numpy polynomial) for fewer than 4 distinct times."""
-    return _fit_distinct(*_collapse(np.asarray(t, float), np.asarray(z, float)), sigma_px)
+    t, z = np.asarray(t, float), np.asarray(z, float)
+    ct, cz, _, _ = _collapse_runs(np.array([0, len(t)]), t, z, z)  # one run, one axis (as x and y)
+    return _fit_distinct(ct, cz, sigma_px)
 
 
 def _derivative(fit):
     return fit.derivative() if hasattr(fit, "derivative") else fit.deriv()
 
 
-def spline_samples(t: np.ndarray, x: np.ndarray, y: np.ndarray, out_t: np.ndarray, sigma_px: float):
-    """(x, y, u, v) at ``out_t`` from smoothing splines fitted to (t, x) and (t, y)."""
-    t, x, y = _collapse(np.asarray(t, float), np.asarray(x, float), np.asarray(y, float))
-    return _distinct_samples(t, x, y, out_t, sigma_px)
-
-
 def _distinct_samples(t, x, y, out_t, sigma_px):
-    """`spline_samples` of samples already collapsed to distinct, sorted times."""
+    """(x, y, u, v) at ``out_t`` from smoothing splines fitted to (t, x) and (t, y), samples
+    already collapsed to distinct, sorted times."""
     fx, fy = _fit_distinct(t, x, sigma_px), _fit_distinct(t, y, sigma_px)
     return fx(out_t), fy(out_t), _derivative(fx)(out_t), _derivative(fy)(out_t)
 
@@ -116,10 +103,11 @@ _COLLAPSE_ROWS = 1 << 16
 
 @njit(cache=True)
 def _collapse_runs(bounds, t, x, y):  # pragma: no cover - numba
-    """`_collapse` of each run ``bounds[k]:bounds[k + 1]`` of (t, x, y): the collapsed samples
-    one run after another, and their run bounds. The same values as `_collapse`: a run is put
-    in time order by a stable sort (kept as it is when already in order), and a time's median is
-    the mean of its sorted values' two middle ones, as numpy's median takes it."""
+    """Each run ``bounds[k]:bounds[k + 1]`` of (t, x, y) collapsed to its distinct times, sorted,
+    with the median of x and of y over the samples sharing each: the collapsed samples one run
+    after another, and their run bounds. A run is put in time order by a stable sort (kept as it
+    is when already in order), and a time's median is the mean of its sorted values' two middle
+    ones, as numpy's median takes it."""
     n_runs = len(bounds) - 1
     ct, cx, cy = np.empty(len(t)), np.empty(len(t)), np.empty(len(t))
     out_bounds = np.zeros(n_runs + 1, np.int64)
@@ -179,7 +167,7 @@ def spline_tracks(table: pd.DataFrame, p: SplineParams) -> pd.DataFrame:
     else:
         has_events = np.zeros(len(starts), bool)
     parts: list[tuple[np.ndarray, ...]] = []
-    # The clusters' samples collapsed to distinct times 2**16 rows at a time (`_collapse`,
+    # The clusters' samples collapsed to distinct times 2**16 rows at a time (`_collapse_runs`,
     # compiled: per cluster, numpy's unique and median cost a fifth of the tracker's time beside
     # FITPACK's). All at once, the collapsed copy raised the tracker's peak on the largest test
     # sequence by 0.15 GB; in chunks it is within 14 MB of the per-cluster path's.

@@ -251,9 +251,13 @@ def test_spline_collapses_repeated_timestamps_to_their_median():
 
 def test_runs_collapse_at_once_as_each_does_alone():
     # The tracker collapses every cluster in one compiled pass; each run must give what
-    # `_collapse` (numpy's unique and median) gives it: runs in time order and not, with repeated
+    # numpy's unique and median give it: runs in time order and not, with repeated
     # times (odd and even counts), single samples and empty runs.
-    from stella_bench.baselines.spline import _collapse, _collapse_runs
+    from stella_bench.baselines.spline import _collapse_runs
+
+    def by_numpy(t, x, y):
+        times, group = np.unique(t, return_inverse=True)
+        return times, *(np.array([np.median(z[group == g]) for g in range(len(times))]) for z in (x, y))
 
     rng = np.random.default_rng(8)
     lengths = rng.integers(0, 40, 300)
@@ -270,7 +274,7 @@ def test_runs_collapse_at_once_as_each_does_alone():
         if s == e:
             assert a == b
             continue
-        for got, want in zip((ct[a:b], cx[a:b], cy[a:b]), _collapse(t[s:e], x[s:e], y[s:e]), strict=True):
+        for got, want in zip((ct[a:b], cx[a:b], cy[a:b]), by_numpy(t[s:e], x[s:e], y[s:e]), strict=True):
             np.testing.assert_array_equal(got, want)
     assert len(ct) < len(t)  # repeated times were collapsed
 
