@@ -406,6 +406,8 @@ def _as_levels(irradiance: np.ndarray) -> np.ndarray | None:
     irradiance = np.asarray(irradiance)
     if irradiance.dtype == np.uint8:
         return irradiance.copy()
+    if not (len(irradiance) and irradiance.min() >= 0 and irradiance.max() <= 255):
+        return None  # NaN too: not cast, so no warning
     levels = irradiance.astype(np.uint8)
     return levels if np.array_equal(levels, irradiance) else None
 

@@ -230,11 +230,9 @@ def _best_of_squares(
     matrix = np.full((len(starts), 4), np.inf if most_pairs else 0.0)
     matrix[g, cell] = weight[square]
     straight, crossed = matrix[:, 0] + matrix[:, 3], matrix[:, 1] + matrix[:, 2]
-    with np.errstate(invalid="ignore"):  # inf - inf: a missing edge on each side cannot happen
-        gap = np.abs(straight - crossed)
-    scale = np.maximum(1.0, np.maximum(np.abs(np.where(np.isinf(straight), 0, straight)),
-                                       np.abs(np.where(np.isinf(crossed), 0, crossed))))  # fmt: skip
-    near = gap <= _NEAR_TIE * scale
+    # A tie needs both matchings complete (a missing edge on each side cannot happen).
+    scale = np.maximum(1.0, np.maximum(np.abs(straight), np.abs(crossed)))
+    near = np.isfinite(straight) & np.isfinite(crossed) & (np.abs(straight - crossed) <= _NEAR_TIE * scale)
     take_straight = straight < crossed if most_pairs else straight > crossed
     in_straight = (cell == 0) | (cell == 3)
     picked = (in_straight == take_straight[g]) & ~near[g]
