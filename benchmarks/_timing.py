@@ -18,3 +18,11 @@ def timed(fn: Callable[[], T], repeat: int) -> tuple[float, T]:
         result = fn()
         times.append(time.perf_counter() - start)
     return statistics.median(times), result
+
+
+def print_machine() -> None:
+    """Print the machine's line (`stella_bench._machine`): a figure compares only with those
+    measured on the same CPU, and this project's sessions ran on several."""
+    from stella_bench._machine import describe, machine
+
+    print(f"machine: {describe(machine())}", flush=True)

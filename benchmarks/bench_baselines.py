@@ -19,7 +19,7 @@ import argparse  # noqa: E402
 import resource  # noqa: E402
 import time  # noqa: E402
 
-from _timing import timed  # noqa: E402
+from _timing import print_machine, timed  # noqa: E402
 from stella_bench.generators import resolve_params  # noqa: E402
 from stella_bench.generators.dataset_gen import sequence_seed  # noqa: E402
 from stella_bench.generators.sequence_gen import generate_sequence  # noqa: E402
@@ -39,6 +39,7 @@ def main() -> None:
     parser.add_argument("--detectors-only", action="store_true", help="time the detectors, not the trackers")
     parser.add_argument("--repeat", type=int, default=3, help="runs per detector (the median is reported)")
     args = parser.parse_args()
+    print_machine()
     if args.sequence:
         with open_sequence(args.sequence) as seq:
             events, duration = seq.events(), seq.duration_s

@@ -22,7 +22,7 @@ import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
-from _timing import timed  # noqa: E402
+from _timing import print_machine, timed  # noqa: E402
 
 from stella_bench import EventStream, open_sequence  # noqa: E402
 from stella_bench.formats import read_events, write_events  # noqa: E402
@@ -57,6 +57,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="runs per decoder (median reported)")
     parser.add_argument("--big-gb", type=float, default=1.0, help="size of the streamed file in GB")
     args = parser.parse_args()
+    print_machine()
 
     base = source_events(args.sequence)
     tiles = -(-args.min_events // len(base))

@@ -35,6 +35,7 @@ import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from _revision import own_numba_cache, revision_python  # noqa: E402
+from _timing import print_machine  # noqa: E402
 
 
 def measure(preset: str, overrides: dict, seed: int, index: int = 0) -> dict:
@@ -217,6 +218,7 @@ def main() -> None:
     parser.add_argument("--frames", action="store_true", help="time `generate --frames` (frames stored)")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    print_machine()
     if args.child:
         from stella_bench.generators.params import parse_set
 

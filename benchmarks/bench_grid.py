@@ -34,6 +34,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from _revision import own_numba_cache, revision_python  # noqa: E402
+from _timing import print_machine  # noqa: E402
 
 STAGES = ("detection", "tracking", "scoring")
 
@@ -131,6 +132,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=1, help="runs per side (median)")
     parser.add_argument("--against-rev", default=None, metavar="REV", help="also time this git revision")
     args = parser.parse_args()
+    print_machine()
     with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
         sides = {"this": sys.executable}
         if args.against_rev:

@@ -18,7 +18,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMB
 import argparse  # noqa: E402
 import resource  # noqa: E402
 
-from _timing import timed  # noqa: E402
+from _timing import print_machine, timed  # noqa: E402
 from stella_bench.generators import resolve_params  # noqa: E402
 from stella_bench.generators.dataset_gen import sequence_seed  # noqa: E402
 from stella_bench.generators.sequence_gen import generate_sequence  # noqa: E402
@@ -44,6 +44,7 @@ def main() -> None:
     parser.add_argument("--duration-s", type=float, default=0.5, help="the stretch timed, s")
     parser.add_argument("--repeat", type=int, default=3, help="runs per detector (the median is reported)")
     args = parser.parse_args()
+    print_machine()
     t1_us = round(args.duration_s * 1e6)
     if args.sequence:
         with open_sequence(args.sequence) as seq:

@@ -18,7 +18,7 @@ import resource  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
-from _timing import timed  # noqa: E402
+from _timing import print_machine, timed  # noqa: E402
 from stella_bench.metrics import evaluate  # noqa: E402
 from stella_bench.metrics.clear import clear_stats, identity_stats  # noqa: E402
 from stella_bench.metrics.hota import hota_stats  # noqa: E402
@@ -81,6 +81,7 @@ def main() -> None:
     parser.add_argument("--gt-rate-hz", type=float, default=1000.0, help="ground-truth sample rate")
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
+    print_machine()
     gt, pred = scene(args.tracks, args.duration_s, args.gt_rate_hz)
     gate, dt = 5.0, 1e-3
 

@@ -14,7 +14,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from _timing import timed
+from _timing import print_machine, timed
 
 from stella_bench import EventStream, open_sequence, write_sequence
 from stella_bench.data.dataset import sha256_file
@@ -26,6 +26,7 @@ def main() -> None:
     parser.add_argument("--duration-s", type=float, default=2.0, help="sequence length in s")
     parser.add_argument("--repeat", type=int, default=5, help="runs per measurement (median reported)")
     args = parser.parse_args()
+    print_machine()
 
     rng = np.random.default_rng(0)
     n, duration_us = args.events, int(args.duration_s * 1e6)

@@ -23,7 +23,13 @@ from stella_bench.grid.runner import (
     run_grid,
 )
 from stella_bench.reports.columns import DEFAULT_SORT, format_metric
-from stella_bench.reports.leaderboard import compare_deterministic, cross_cpu_tolerances, write_leaderboard
+from stella_bench.reports.leaderboard import (
+    compare_deterministic,
+    cross_cpu_tolerances,
+    leaderboard_machines,
+    machines_note,
+    write_leaderboard,
+)
 
 __all__ = ["add_grid_commands"]
 
@@ -136,6 +142,7 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
         missing = [c for c in ("dataset", "split", "detector", "tracker") if c not in reference.columns]
         if missing:
             raise DataFileError(args.check, f"is not a leaderboard CSV (no column {missing[0]!r})")
+        committed_machines = leaderboard_machines(Path(args.check).with_suffix(".json"))
     paths = write_leaderboard(args.results, args.out, split=args.split, sort=args.sort, n_boot=args.n_boot)
     print(Path(paths["md"]).read_text(), end="")
     for kind, path in paths.items():
@@ -143,6 +150,9 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
     if reference is not None:
         tolerances = cross_cpu_tolerances(reference)
         problems = compare_deterministic(pd.read_csv(paths["csv"]), reference, plugin_rtol=tolerances)
+        note = machines_note(committed_machines, leaderboard_machines(paths["json"]))
+        if note:
+            print(note, file=sys.stderr)
         if problems:
             print(f"the leaderboard differs from {args.check} in {len(problems)} value(s):", file=sys.stderr)
             for problem in problems[:50]:

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from stella_bench._machine import machine
 from stella_bench._memory import release_free_memory
 from stella_bench._version import __version__
 from stella_bench.data._npz import save_npz
@@ -190,6 +191,7 @@ class _Stage:
             "peak_rss_mb": self.peak_rss_mb,
             "peak_rss_scope": "stage" if self.rss_is_stage else "process",
             "start_rss_mb": self.start_rss_mb,
+            "machine": machine(),  # the timings, and a learned detector's last bits, depend on it
         }
 
 

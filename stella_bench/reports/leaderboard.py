@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from stella_bench._machine import describe
 from stella_bench._validation import check_choice
 from stella_bench.data._atomic import atomic_path, atomic_write_text
 from stella_bench.grid.plugin_spec import base_name, tuning_text
@@ -45,9 +46,12 @@ from stella_bench.reports.columns import (
 from stella_bench.reports.html import write_figures, write_html
 
 __all__ = [
+    "CROSS_CPU_COUNT_SLACK",
     "build_leaderboard",
     "compare_deterministic",
     "cross_cpu_tolerances",
+    "leaderboard_machines",
+    "machines_note",
     "sort_key",
     "write_leaderboard",
 ]
@@ -180,6 +184,7 @@ def build_leaderboard(
     note = _settings_note(groups.values())
     if note:
         table.attrs["settings"] = note
+    table.attrs["machines"] = _machines(cell for cells in groups.values() for cell in cells)
     if rate_rows:
         table.attrs["disc_rates"] = pd.DataFrame(rate_rows)
     if ring_tables:
@@ -264,6 +269,30 @@ def _error_line(cell: dict) -> str:
     elif error.get("message"):
         text += f" ({error['message']})"
     return text.replace("\n", " ")[:300]
+
+
+def _machines(cells) -> list[dict[str, Any]]:
+    """The machines the cells' timings were measured on (each stage records its own; a cell whose
+    stages ran on two counts for both), with how many cells each timed, most first. ``machine``
+    is None for stages stored before the records named one."""
+    counts: dict[str, list] = {}
+    for cell in cells:
+        seen = {}
+        for stage in (cell.get("timing") or {}).values():
+            if isinstance(stage, dict):
+                record = stage.get("machine")
+                seen[json.dumps(record, sort_keys=True)] = record
+        for key, record in seen.items():
+            counts.setdefault(key, [record, 0])[1] += 1
+    ranked = sorted(counts.items(), key=lambda item: (-item[1][1], item[0]))
+    return [{"machine": record, "cells": n} for _, (record, n) in ranked]
+
+
+def _machines_line(machines: list[dict[str, Any]]) -> str:
+    if not machines:
+        return ""
+    listed = "; ".join(f"{describe(m['machine'])} ({m['cells']} cells)" for m in machines)
+    return f"Timings measured on: {_md(listed)}.\n\n"
 
 
 def _timing_columns(cells: list[dict]) -> dict[str, float]:
@@ -394,6 +423,7 @@ def write_leaderboard(
         "n_boot": n_boot,
         "seed": seed,
         **({"settings": table.attrs["settings"]} if "settings" in table.attrs else {}),
+        "machines": table.attrs.get("machines", []),
     }
     records = json.loads(table.to_json(orient="records", double_precision=15))
     docs = {name: doc for name, doc in column_docs().items() if name in table.columns}
@@ -407,6 +437,7 @@ def write_leaderboard(
             f"Settings: the data set's recommended baseline settings, under any `--set` or tuned value "
             f"({_md(table.attrs['settings'])}); each cell.json holds its sequence's values.\n\n"
         )
+    title += _machines_line(meta["machines"])
     atomic_write_text(paths["md"], title + markdown_table(table, sort) + _rates_markdown(table))
     figures = write_figures(table, out)
     write_html(table, paths["html"], meta, figures, column_docs())
@@ -417,6 +448,16 @@ def _write_csv(path: Path, table: pd.DataFrame) -> None:
     """A table as CSV, atomically, with every float to the last digit."""
     with atomic_path(path) as tmp:
         table.to_csv(tmp, index=False, float_format="%.17g", lineterminator="\n")
+
+
+#: How many units a count metric (``format`` 'd': tracks, pairs, switches) of a row with a cross-CPU
+#: tolerance may move beside its relative tolerance. A count moves by whole decisions: one
+#: detection that rounds to the other side of a gate moves it by one, and a count of a few
+#: hundred (213 outliers dropped) by 1 is 5e-3 relative. Between the abc board made on a Zen 5
+#: host with AVX-512 and the same code on a Zen 3 with AVX2, `recurrent`'s rows moved their
+#: counts by at most 1 (n_pairs by 111 of 12.5 M, within 1e-3), their other values by 8.3e-5. A real
+#: change (a retrained model, another decoder) still moves the row's rates by far more than 1e-3.
+CROSS_CPU_COUNT_SLACK = 2
 
 
 def compare_deterministic(
@@ -430,8 +471,10 @@ def compare_deterministic(
     only, and values that differ (relative tolerance ``rtol``; NaN equals NaN). Empty when equal.
 
     ``plugin_rtol`` maps ``('detector', name)`` or ``('tracker', name)`` to a wider tolerance for
-    that plugin's rows (its ``cross_cpu_rtol``: results that round differently on another CPU)."""
+    that plugin's rows (its ``cross_cpu_rtol``: results that round differently on another CPU);
+    their count metrics may also differ by `CROSS_CPU_COUNT_SLACK` units."""
     plugin_rtol = dict(plugin_rtol or {})
+    counts = {name for name, spec in metric_specs().items() if spec.format == "d"}
     skip = set(TIMING_COLUMNS)
     problems = []
     columns_a, columns_b = (
@@ -459,9 +502,35 @@ def compare_deterministic(
             if column in key:
                 continue
             x, y = a.at[row, column], b.at[row, column]
-            if _differs(x, y, row_rtol):
+            slack = CROSS_CPU_COUNT_SLACK if row_rtol > rtol and column in counts else 0
+            if _differs(x, y, row_rtol, slack):
                 problems.append(f"{'/'.join(map(str, row))}: {column} {y!r} -> {x!r}")
     return problems
+
+
+def leaderboard_machines(path: str | os.PathLike) -> list[str] | None:
+    """The machines a ``leaderboard.json`` says its timings came from, one line each; None where
+    the file is missing, unreadable or older than the field."""
+    try:
+        machines = json.loads(Path(path).read_text(encoding="utf-8")).get("machines")
+    except (OSError, ValueError, AttributeError):
+        return None
+    if not isinstance(machines, list):
+        return None
+    return [describe(m.get("machine")) for m in machines if isinstance(m, dict)]
+
+
+def machines_note(before: list[str] | None, now: list[str] | None) -> str:
+    """A line saying that a committed leaderboard's timings (``before``, `leaderboard_machines`)
+    and a new one's (``now``) come from different machines, '' when they name the same or either
+    is unknown: the timing columns then do not compare, and a learned row's last bits may differ
+    (`cross_cpu_tolerances`)."""
+    if not before or not now or set(before) == set(now):
+        return ""
+    return (
+        f"the committed leaderboard's timings were measured on {'; '.join(before)}, these on "
+        f"{'; '.join(now)}: timings do not compare, and learned rows may round differently"
+    )
 
 
 def cross_cpu_tolerances(table: pd.DataFrame) -> dict[tuple[str, str], float]:
@@ -479,10 +548,10 @@ def cross_cpu_tolerances(table: pd.DataFrame) -> dict[tuple[str, str], float]:
     return out
 
 
-def _differs(x: Any, y: Any, rtol: float) -> bool:
+def _differs(x: Any, y: Any, rtol: float, atol: float = 0.0) -> bool:
     x_missing, y_missing = pd.isna(x), pd.isna(y)
     if x_missing or y_missing:
         return bool(x_missing) != bool(y_missing)
     if isinstance(x, int | float | np.number) and isinstance(y, int | float | np.number):
-        return not math.isclose(float(x), float(y), rel_tol=rtol, abs_tol=1e-300)
+        return not math.isclose(float(x), float(y), rel_tol=rtol, abs_tol=max(atol, 1e-300))
     return str(x) != str(y)

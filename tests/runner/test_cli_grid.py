@@ -52,6 +52,14 @@ def test_run_then_leaderboard_then_check(tiny_dataset, tmp_path, capsys):
     committed.write_text((board / "leaderboard.csv").read_text())
     args = ["leaderboard", str(out), "--out", str(board), "--split", "all", "--n-boot", "50", "--check"]
     assert main([*args, str(committed)]) == 0
+    assert "timings were measured on" not in capsys.readouterr().err  # no committed.json
+    # A committed board made on another machine: the check says so beside its verdict.
+    elsewhere = {"cpu": "Elsewhere", "vector_isa": "avx512", "cores": 64}
+    other = {"machines": [{"machine": elsewhere, "cells": 12}]}
+    committed.with_suffix(".json").write_text(json.dumps(other))
+    assert main([*args, str(committed)]) == 0
+    err = capsys.readouterr().err
+    assert "the committed leaderboard's timings were measured on Elsewhere, avx512, 64 cores, these on" in err
     table = pd.read_csv(committed)
     table.loc[0, "medae_xy"] *= 1.01
     table.to_csv(committed, index=False)

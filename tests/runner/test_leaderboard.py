@@ -162,3 +162,45 @@ def test_figures_use_few_marker_shapes_and_say_what_and_when():
         assert styles[f"{family}-corr"] == (styles[family][0], False) and styles[family][1]
     table = pd.DataFrame({"dataset": ["abc-ci", "abc-ci"], "split": ["all", "all"]})
     assert figure_title(table, "fig7b", "2026-12-17") == "Fig. 7b: abc-ci, split all, 2026-12-17"
+
+
+def test_a_cross_cpu_rows_count_metrics_may_move_by_two_units_and_nothing_else_may(results):
+    from stella_bench.reports.leaderboard import CROSS_CPU_COUNT_SLACK
+
+    assert CROSS_CPU_COUNT_SLACK == 2
+    table = build_leaderboard(results, split="all", n_boot=20).iloc[:4].reset_index(drop=True)
+    first, other = table.loc[0, "detector"], table.index[table["detector"] != table.loc[0, "detector"]][0]
+    wide = {("detector", first): 1e-3}
+    moved = table.copy()
+    moved.loc[0, "idsw"] += 2  # one row of the wide plugin: 2 switches more, whatever the count
+    moved.loc[0, "n_dropped_outliers"] -= 2
+    assert compare_deterministic(moved, table, plugin_rtol=wide) == []
+    moved.loc[0, "frag"] += 3  # three units are more than the slack (frag is far below 3000)
+    assert table.loc[0, "frag"] * 1e-3 < 3
+    (problem,) = compare_deterministic(moved, table, plugin_rtol=wide)
+    assert ": frag " in problem
+    # A row held to the default tolerance gets no slack, and a status count is no metric.
+    exact = table.copy()
+    exact.loc[other, "idsw"] += 1
+    exact.loc[0, "n_failed"] += 1
+    problems = compare_deterministic(exact, table, plugin_rtol=wide)
+    assert len(problems) == 2 and {p.split(": ")[1].split()[0] for p in problems} == {"idsw", "n_failed"}
+
+
+def test_the_board_names_the_machines_its_timings_came_from(results, tmp_path):
+    from stella_bench._machine import describe, machine
+    from stella_bench.reports.leaderboard import leaderboard_machines, machines_note
+
+    table = build_leaderboard(results, split="all", n_boot=10)
+    # Every stage of this run was timed here: one machine, every cell of the table.
+    (only,) = table.attrs["machines"]
+    assert only["machine"] == machine() and only["cells"] == 6 * 3
+    paths = write_leaderboard(results, tmp_path / "lb", split="all", n_boot=10)
+    assert f"Timings measured on: {describe(machine())} (18 cells)." in paths["md"].read_text()
+    here = leaderboard_machines(paths["json"])
+    assert here == [describe(machine())]
+    assert machines_note(here, here) == "" and machines_note(None, here) == ""
+    other = ["AMD EPYC (family 26, model 2), avx512, 2 cores"]
+    note = machines_note(other, here)
+    assert note.startswith(f"the committed leaderboard's timings were measured on {other[0]}, these on")
+    assert leaderboard_machines(tmp_path / "missing.json") is None
