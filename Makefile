@@ -46,6 +46,7 @@ ci-leaderboard: $(STAMP)
 	rm -rf $(CI_OUT)
 	mkdir -p $(CI_OUT)
 	cp leaderboards/ci/leaderboard.csv $(CI_OUT)/committed.csv
+	cp leaderboards/ci/leaderboard.json $(CI_OUT)/committed.json  # its machines, which --check names
 	$(BIN)/stella-bench generate abc-ci --out $(CI_OUT)/abc-ci --seed 0 --set camera=paper-700
 	$(BIN)/stella-bench run $(CI_OUT)/abc-ci --out $(CI_OUT)/results --split all
 	$(BIN)/stella-bench leaderboard $(CI_OUT)/results --out leaderboards/ci --split all --check $(CI_OUT)/committed.csv
@@ -78,6 +79,7 @@ $(ABC_FULL)/manifest.json: | $(STAMP)
 abc-leaderboard: $(ABC_FULL)/manifest.json ai
 	mkdir -p $(ABC_OUT)
 	cp leaderboards/abc/leaderboard.csv $(ABC_OUT)/committed.csv
+	cp leaderboards/abc/leaderboard.json $(ABC_OUT)/committed.json  # its machines, which --check names
 	$(BIN)/stella-bench run $(ABC_FULL) --out $(ABC_OUT)/results --split test --workers 2 --keep scores
 	$(BIN)/stella-bench leaderboard $(ABC_OUT)/results --out leaderboards/abc --split test --check $(ABC_OUT)/committed.csv
 
