@@ -1,6 +1,7 @@
 """Learned detectors' inference speed beside the image detector, on the same stretch of one
 sequence, one core each: windows/s and ON events/s, for each inference engine (the default,
-``sparse``, beside the dense onnxruntime pass and eager torch in the same run).
+``sparse``, beside ``recurrent``'s approximate ``near-events``, the dense onnxruntime pass and
+eager torch in the same run; ``--runs`` picks some).
 
 Run on demand: ``python benchmarks/bench_learned.py [--sequence FILE.h5] [--duration-s S]
 [--repeat N]``. Without ``--sequence`` it generates one full-scale ``abc`` sequence (1280 x 720 px)
@@ -33,6 +34,7 @@ RUNS = (
     ("heatmap/onnxruntime", "heatmap", {"engine": "onnxruntime"}),
     ("heatmap/torch", "heatmap", {"engine": "torch"}),
     ("recurrent", "recurrent", {}),
+    ("recurrent/near-events", "recurrent", {"engine": "near-events"}),
     ("recurrent/onnxruntime", "recurrent", {"engine": "onnxruntime"}),
     ("recurrent/torch", "recurrent", {"engine": "torch"}),
 )
@@ -43,6 +45,11 @@ def main() -> None:
     parser.add_argument("--sequence", help="an existing sequence file (default: generate one abc sequence)")
     parser.add_argument("--duration-s", type=float, default=0.5, help="the stretch timed, s")
     parser.add_argument("--repeat", type=int, default=3, help="runs per detector (the median is reported)")
+    parser.add_argument(
+        "--runs",
+        default=",".join(label for label, _, _ in RUNS),
+        help="the labels timed, comma-separated (the first is the reference of the ratios)",
+    )
     args = parser.parse_args()
     print_machine()
     t1_us = round(args.duration_s * 1e6)
@@ -60,7 +67,11 @@ def main() -> None:
         f"{n_windows} windows of 2 ms"
     )
     reference = None
-    for label, name, params in RUNS:
+    chosen = args.runs.split(",")
+    unknown = sorted(set(chosen) - {label for label, _, _ in RUNS})
+    if unknown:
+        parser.error(f"--runs: unknown label(s) {unknown}; valid: {', '.join(label for label, _, _ in RUNS)}")
+    for label, name, params in sorted((r for r in RUNS if r[0] in chosen), key=lambda r: chosen.index(r[0])):
         detector = DETECTORS.get(name)(**params)
         detector.run(events.window(0, 20_000))  # warm-up: numba kernels, torch's first pass
         wall, clusters = timed(lambda d=detector: d.run(events), args.repeat)

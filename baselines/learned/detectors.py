@@ -52,8 +52,10 @@ __all__ = [
 ]
 
 #: The shipped networks' inference engines: ``sparse`` computes near each window's events what
-#: depends on the window alone (`sparse`, `sparse_recurrent`); the others run the dense network.
-ENGINES = ("sparse", "onnxruntime", "torch")
+#: depends on the window alone (`sparse`, `sparse_recurrent`); ``near-events`` (recurrent only)
+#: also updates the state only near recent events, an approximation (`near_state`); the others
+#: run the dense network.
+ENGINES = ("sparse", "near-events", "onnxruntime", "torch")
 
 
 @dataclass(frozen=True)
@@ -81,7 +83,9 @@ class ShippedParams(LearnedParams):
         "",
         "inference: 'sparse' (computed near the window's events: heatmap's whole network, "
         "recurrent's encoder, its state densely; a recurrent model of another architecture runs "
-        "on onnxruntime), 'onnxruntime' (the dense network exported on load) or 'torch'",
+        "on onnxruntime), 'near-events' (recurrent only: as 'sparse', and the state updated only "
+        "near the last two windows' events, an approximation), 'onnxruntime' (the dense network "
+        "exported on load) or 'torch'",
     )
 
     def __post_init__(self) -> None:
@@ -224,10 +228,15 @@ class _ShippedNetwork(PointsDetector):
             )
         self._model = model
         self._session = self._folded = self._sparse = None
-        self._uses_sparse = self.params.engine == "sparse" and self._splits(model)
+        if self.params.engine == "near-events" and not self.stateful:
+            raise ValueError(
+                f"detector {self.name!r}: engine 'near-events' updates a recurrent state; this "
+                f"network has none (its 'sparse' engine already computes near the events)"
+            )
+        self._uses_sparse = self.params.engine in ("sparse", "near-events") and self._splits(model)
         if self._uses_sparse:
             return  # `_sparse_engine` builds it for the sensor, at the first sequence
-        if self.params.engine in ("onnxruntime", "sparse"):
+        if self.params.engine in ("onnxruntime", "sparse", "near-events"):
             from ._onnx import export_model, session, stored_session
 
             self._session = stored_session(model, self.params.threads)
@@ -354,6 +363,10 @@ class RecurrentDetector(_ShippedNetwork):
         return splits(model)
 
     def _make_sparse(self, rows: int, cols: int):
+        if self.params.engine == "near-events":
+            from .near_state import MEMORY_WINDOWS, NearEventsRecurrent
+
+            return NearEventsRecurrent(self._model, rows, cols, MEMORY_WINDOWS, self.params.threads)
         from .sparse_recurrent import SplitRecurrent
 
         return SplitRecurrent(self._model, rows, cols, self.params.threads)

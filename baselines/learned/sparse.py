@@ -202,11 +202,18 @@ class SparseStack:
         entries: ``flat`` indices into the folded input [c_in, rows, cols] (ascending,
         `inputs.FoldedPlanes.entries`) and their ``values``. The array is shared: valid until the
         next call."""
-        cells, out = self._run(flat, values)
+        cells, out = self.near(flat, values)
         return self._maps.write(cells, self._finish(out))
 
-    def _run(self, flat: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The last output where it is computed: (cells ascending, [len(cells), c_out])."""
+    @property
+    def background(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """An empty window's last output, after ``finish`` as `maps` holds it, compactly
+        (`SparseMaps.background`)."""
+        return self._maps.background
+
+    def near(self, flat: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The last output where it is computed, before ``finish``: (cells ascending, [len(cells),
+        c_out]); every other cell holds `background`'s. Arguments as `maps`'."""
         n = self.rows * self.cols
         events, first = np.unique(flat % n, return_inverse=True)
         src = np.zeros((len(events), self.layers[0].weight.shape[1]), np.float32)
@@ -255,6 +262,12 @@ class SparseMaps:
         self._edge_rows = np.ascontiguousarray(background[edge])
         self.array = np.ascontiguousarray(background.T, np.float32).reshape(-1, rows, cols)
         self._written = np.empty(0, np.int64)
+
+    @property
+    def background(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(the interior's row [channels], each cell's row among the band's or -1 [rows * cols],
+        the band's rows [n_band, channels])."""
+        return self._centre, self._edge_slot, self._edge_rows
 
     def write(self, cells: np.ndarray, values: np.ndarray) -> np.ndarray:
         """The background with ``values`` [len(cells), channels] at flat ``cells``."""

@@ -220,11 +220,27 @@ def test_every_engine_gives_torchs_detections(name, engine, thousand_spots):
     assert np.abs(fast[["x", "y"]].to_numpy() - exact[["x", "y"]].to_numpy()).max() < 1e-4
 
 
+def test_the_recurrent_state_near_the_events_keeps_the_detections(one_spot_events, thousand_spots):
+    """The approximation (`near_state`) on the spot and on a thousand particles: the same spot
+    within half a pixel, and window by window the dense state's detections, each within 0.05 px
+    (the thousand spots keep nearly every cell active; the spot leaves most of the sensor idle)."""
+    near = DETECTORS.get("recurrent")(engine="near-events")
+    error = spot_errors(near.run(one_spot_events))
+    assert len(error) > 20 and np.median(error) < 0.5
+    events, _ = thousand_spots
+    got = near.__class__(min_windows=1, engine="near-events").run(events)
+    dense = DETECTORS.get("recurrent")(min_windows=1).run(events)
+    assert len(got) == len(dense) > 5_000
+    pd.testing.assert_frame_equal(got.drop(columns=["x", "y"]), dense.drop(columns=["x", "y"]))
+    assert np.abs(got[["x", "y"]].to_numpy() - dense[["x", "y"]].to_numpy()).max() < 0.05
+
+
 @pytest.mark.parametrize("name", LEARNED)
 def test_the_engines_are_checked(name):
     assert DETECTORS.get(name).Params().engine == "sparse"
     with pytest.raises(
-        ValueError, match=r"engine must be one of \('sparse', 'onnxruntime', 'torch'\); got 'tf'"
+        ValueError,
+        match=r"engine must be one of \('sparse', 'near-events', 'onnxruntime', 'torch'\); got 'tf'",
     ):
         DETECTORS.get(name)(engine="tf")
 

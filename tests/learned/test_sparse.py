@@ -163,3 +163,66 @@ def test_a_recurrent_model_that_does_not_split_runs_on_onnxruntime(tmp_path, one
     assert not detector._uses_sparse and detector._session is not None
     dense = DETECTORS.get("recurrent")(model=str(path), engine="onnxruntime")
     assert detector.run(one_spot_events).equals(dense.run(one_spot_events))
+
+
+# --- The state updated near recent events only (near_state) ---
+
+
+def _masked_reference(net, folded, h, age, memory_windows, reach):
+    """The network with the freezing written out in torch: the window's event cells grown by
+    ``reach`` reset their age; cells of age <= ``memory_windows`` take the GRU's new state, the
+    others keep theirs; the head reads that state; the maps are the head's on the active cells
+    and 0 elsewhere. Returns (maps, state, active, what the state would have been unfrozen)."""
+    events = folded.any(axis=0)
+    near = binary_dilation(events, np.ones((2 * reach + 1,) * 2, bool)) if events.any() else events
+    age += 1
+    age[near] = 0
+    active = age <= memory_windows
+    with torch.no_grad():
+        f = net.encoder(torch.from_numpy(folded[None]))
+        unfrozen = net.cell(f, h)
+        state = torch.where(torch.from_numpy(active)[None, None], unfrozen, h)
+        out = net.head(torch.cat([state, f], dim=1))[0].numpy()
+    out[0] = 1.0 / (1.0 + np.exp(-out[0]))
+    out[:, ~active] = 0.0
+    return out, state, active, unfrozen
+
+
+@pytest.mark.parametrize("memory_windows", [0, 1, 3])
+def test_the_near_events_state_is_the_network_frozen_off_the_active_cells(memory_windows):
+    from stella_bench.baselines.learned.near_state import NearEventsRecurrent
+
+    net, model = _recurrent(5)
+    engine = NearEventsRecurrent(model, ROWS, COLS, memory_windows)
+    assert engine.reach == 3  # the encoder's two 3 x 3 layers and the f parts' one
+    state = engine.start()
+    h = torch.zeros(1, engine.hidden, ROWS, COLS)
+    age = np.full((ROWS, COLS), 10**6)
+    rng = np.random.default_rng(memory_windows)
+    froze = 0
+    for window in range(7):
+        folded = np.zeros((5 * STRIDE**2, ROWS, COLS), np.float32)
+        n = 0 if window == 4 else 6  # an empty window too: only the memory keeps cells active
+        cells = rng.integers(0, ROWS * COLS, n)
+        if window == 1:
+            cells[:2] = [0, ROWS * COLS - 1]  # events in two corners
+        folded.reshape(len(folded), -1)[rng.integers(0, len(folded), n), cells] = np.log1p(
+            rng.integers(1, 4, n)
+        )
+        flat = np.flatnonzero(folded)
+        maps, state = engine.step(flat, folded.reshape(-1)[flat], state)
+        expected, h, active, unfrozen = _masked_reference(net, folded, h, age, memory_windows, engine.reach)
+        np.testing.assert_allclose(maps[0], expected, rtol=0, atol=2e-5)
+        got = state.reshape(ROWS, COLS, -1).transpose(2, 0, 1)
+        np.testing.assert_allclose(got, h[0].numpy(), rtol=0, atol=2e-5)
+        froze += int(((unfrozen - h).abs()[0].amax(dim=0).numpy()[~active] > 1e-3).sum())
+        assert 0 < active.sum() < active.size or window == 4
+    assert froze > 100  # the frozen cells would have changed: the freezing is what was tested
+
+
+def test_near_events_is_refused_for_a_network_without_a_state():
+    from stella_bench.grid.registry import DETECTORS
+
+    refused = "engine 'near-events' updates a recurrent state; this network has none"
+    with pytest.raises(ValueError, match=refused):
+        DETECTORS.get("heatmap")(engine="near-events")
