@@ -1,5 +1,5 @@
 """The shipped recurrent network with its state updated only near recent events: an
-approximation of the network, the ``state_update='near-events'`` option of the ``sparse`` engine.
+approximation of the network: `detectors.RecurrentDetector`'s ``engine='near-events'``.
 
 `sparse_recurrent.SplitRecurrent` computes exactly: its state's half runs densely, because the
 state changes at nearly every cell in every window. Most of those changes are the slow decay of
@@ -17,7 +17,7 @@ recall 0.9255 and a median error of 0.1755 px, this one 0.9269 and 0.1817 px. On
 0.3 s, without memory (``memory_windows`` 0: only the cells near this window's events) recall
 fell by 0.006, since a particle that sent no event in a window is still found from the state
 beside its last events; one window of memory (the default) keeps it, with 15 % of the cells
-active. On one core it runs 1.9 x the exact engine's windows/s (`benchmarks/README.md`, "The
+active. On one core it runs 1.65-1.93 x the exact engine's windows/s (`benchmarks/README.md`, "The
 recurrent state near the events").
 
 The computation per window, channels last (the state is [cells, hidden], not the dense
@@ -38,7 +38,7 @@ from .sparse_recurrent import split_layers
 __all__ = ["MEMORY_WINDOWS", "NearEventsRecurrent"]
 
 #: The detector's ``memory_windows``: a cell stays active one window after the last event within
-#: reach (module docstring: none loses 0.006 of recall, one gives the exact network's).
+#: reach (module docstring: with none, recall fell by 0.006; with one it kept the exact network's).
 MEMORY_WINDOWS = 1
 
 
@@ -81,6 +81,9 @@ class NearEventsRecurrent:
         self._no_rows = np.zeros((0, k), np.float32)
         self._maps = SparseMaps(np.zeros((n, 3), np.float32), 0, rows, cols)  # score 0: no detection
         self._age = np.empty(n, np.int32)
+        # The gathered taps' scratch, kept from window to window (as `sparse.SparseStack`'s): a
+        # fresh 25 MB array for each product would be page-faulted in every window.
+        self._scratch = np.empty(0, np.float32)
 
     def start(self) -> np.ndarray:
         """The state a sequence starts from: zeros [rows * cols, hidden], every cell inactive."""
@@ -125,7 +128,10 @@ class NearEventsRecurrent:
     def _conv(self, cells, src, slot, layer: ConvLayer) -> np.ndarray:
         """``layer`` (3 x 3, no bias) at ``cells``, reading ``src``'s row ``slot[cell]`` for each
         tap, zeros off the grid: [len(cells), c_out]."""
-        x = np.empty((len(cells), layer.weight.shape[0] * layer.weight.shape[1]), np.float32)
+        width = layer.weight.shape[0] * layer.weight.shape[1]
+        if len(self._scratch) < len(cells) * width:
+            self._scratch = np.empty(2 * len(cells) * width, np.float32)
+        x = self._scratch[: len(cells) * width].reshape(len(cells), width)
         _taps(cells, self.cols, self.rows, src, slot, self._no_rows, 0, layer.kernel, layer.dilation, x)
         return self._product(x, layer)
 
