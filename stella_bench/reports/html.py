@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from stella_bench._machine import describe
 from stella_bench.data._atomic import atomic_path, atomic_write_text
 from stella_bench.reports.columns import (
     DISC_MARKDOWN_METRICS,
@@ -251,6 +252,11 @@ def write_html(
             "Settings: the data set's recommended baseline settings, under any --set or tuned value "
             f"(<b>{esc(str(meta['settings']))}</b>). "
         )
+    machines = "; ".join(
+        f"<b>{esc(describe(m.get('machine')))}</b> ({int(m.get('cells', 0))} cells)"
+        for m in meta.get("machines") or []
+    )
+    timed_on = f" Timings measured on {machines}." if machines else ""
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{title}</title><style>{_STYLE}</style></head>
 <body>
@@ -258,7 +264,7 @@ def write_html(
 <p>{made_by}Split <b>{esc(str(meta["split"]))}</b>, sorted by <b>{esc(str(meta["sort"]))}</b>.
 Metrics pooled over the split's sequences (exact pooled medians); brackets: 95 % bootstrap interval
 over sequences ({int(meta["n_boot"])} resamples, seed {int(meta["seed"])}). Hover a column name for its
-definition.</p>
+definition.{timed_on}</p>
 {"".join(images)}
 <table id="leaderboard"><thead><tr>{head}</tr></thead><tbody>
 {chr(10).join(rows)}

@@ -197,6 +197,7 @@ def test_the_board_names_the_machines_its_timings_came_from(results, tmp_path):
     assert only["machine"] == machine() and only["cells"] == 6 * 3
     paths = write_leaderboard(results, tmp_path / "lb", split="all", n_boot=10)
     assert f"Timings measured on: {describe(machine())} (18 cells)." in paths["md"].read_text()
+    assert f"Timings measured on <b>{describe(machine())}</b> (18 cells)." in paths["html"].read_text()
     here = leaderboard_machines(paths["json"])
     assert here == [describe(machine())]
     assert machines_note(here, here) == "" and machines_note(None, here) == ""
