@@ -509,15 +509,16 @@ def compare_deterministic(
 
 
 def leaderboard_machines(path: str | os.PathLike) -> list[str] | None:
-    """The machines a ``leaderboard.json`` says its timings came from, one line each; None where
-    the file is missing, unreadable or older than the field."""
+    """The machines a ``leaderboard.json`` says its timings came from, one line each (stages stored
+    before the results named one are left out); None where the file is missing, unreadable or
+    older than the field."""
     try:
         machines = json.loads(Path(path).read_text(encoding="utf-8")).get("machines")
     except (OSError, ValueError, AttributeError):
         return None
     if not isinstance(machines, list):
         return None
-    return [describe(m.get("machine")) for m in machines if isinstance(m, dict)]
+    return [describe(m["machine"]) for m in machines if isinstance(m, dict) and m.get("machine")]
 
 
 def machines_note(before: list[str] | None, now: list[str] | None) -> str:

@@ -205,3 +205,6 @@ def test_the_board_names_the_machines_its_timings_came_from(results, tmp_path):
     note = machines_note(other, here)
     assert note.startswith(f"the committed leaderboard's timings were measured on {other[0]}, these on")
     assert leaderboard_machines(tmp_path / "missing.json") is None
+    unrecorded = tmp_path / "old.json"  # a board of results stored before stages named a machine
+    unrecorded.write_text(json.dumps({"machines": [{"machine": None, "cells": 5}]}))
+    assert leaderboard_machines(unrecorded) == [] and machines_note([], here) == ""
