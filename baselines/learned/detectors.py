@@ -236,7 +236,7 @@ class _ShippedNetwork(PointsDetector):
         self._uses_sparse = self.params.engine in ("sparse", "near-events") and self._splits(model)
         if self._uses_sparse:
             return  # `_sparse_engine` builds it for the sensor, at the first sequence
-        if self.params.engine in ("onnxruntime", "sparse", "near-events"):
+        if self.params.engine != "torch":  # onnxruntime, or a sparse engine this model cannot use
             from ._onnx import export_model, session, stored_session
 
             self._session = stored_session(model, self.params.threads)

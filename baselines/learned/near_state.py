@@ -32,7 +32,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .sparse import ConvLayer, Products, SparseMaps, SparseStack, _grow, _taps
+from .sparse import ConvLayer, Products, SparseMaps, SparseStack, TapsScratch, _contract, _conv, _grow
 from .sparse_recurrent import split_layers
 
 __all__ = ["MEMORY_WINDOWS", "NearEventsRecurrent"]
@@ -81,9 +81,7 @@ class NearEventsRecurrent:
         self._no_rows = np.zeros((0, k), np.float32)
         self._maps = SparseMaps(np.zeros((n, 3), np.float32), 0, rows, cols)  # score 0: no detection
         self._age = np.empty(n, np.int32)
-        # The gathered taps' scratch, kept from window to window (as `sparse.SparseStack`'s): a
-        # fresh 25 MB array for each product would be page-faulted in every window.
-        self._scratch = np.empty(0, np.float32)
+        self._scratch = TapsScratch()
 
     def start(self) -> np.ndarray:
         """The state a sequence starts from: zeros [rows * cols, hidden], every cell inactive."""
@@ -121,19 +119,13 @@ class NearEventsRecurrent:
         _update(state, active, at, gates, candidate)
         head = self._conv(active, state, self._every, self._head)
         _add_rows(head, f_ring, at, 3 * k, True)
-        out = self._product(head, self._out)
-        out[:, 0] = 1.0 / (1.0 + np.exp(-out[:, 0]))
-        return self._maps.write(active, out)[None], state
+        return self._maps.write(active, _contract(self._product(head, self._out)))[None], state
 
     def _conv(self, cells, src, slot, layer: ConvLayer) -> np.ndarray:
         """``layer`` (3 x 3, no bias) at ``cells``, reading ``src``'s row ``slot[cell]`` for each
         tap, zeros off the grid: [len(cells), c_out]."""
-        width = layer.weight.shape[0] * layer.weight.shape[1]
-        if len(self._scratch) < len(cells) * width:
-            self._scratch = np.empty(2 * len(cells) * width, np.float32)
-        x = self._scratch[: len(cells) * width].reshape(len(cells), width)
-        _taps(cells, self.cols, self.rows, src, slot, self._no_rows, 0, layer.kernel, layer.dilation, x)
-        return self._product(x, layer)
+        x = self._scratch.for_layer(len(cells), layer)
+        return _conv(cells, self.cols, self.rows, src, slot, (self._no_rows, 0), layer, self._product, x)
 
 
 @numba.njit(cache=True)

@@ -193,9 +193,7 @@ class SparseStack:
         del last, empty
         self._slot = (np.full(n, -1, np.int32), np.full(n, -1, np.int32))
         self._mark = np.zeros(n, np.uint8)
-        # The gathered taps' scratch, kept from window to window: a fresh array of up to 30 MB a
-        # window would be page-faulted in each time.
-        self._scratch = np.empty(0, np.float32)
+        self._scratch = TapsScratch()
 
     def maps(self, flat: np.ndarray, values: np.ndarray) -> np.ndarray:
         """The window's output maps [c_out, rows, cols], channels first, from its input's non-zero
@@ -236,12 +234,23 @@ class SparseStack:
 
     def _layer(self, cells, src, slot, empty, layer: ConvLayer) -> np.ndarray:
         """`_conv` with this instance's scratch for the taps."""
-        taps, c_in, _ = layer.weight.shape
-        need = len(cells) * taps * c_in
-        if len(self._scratch) < need:
-            self._scratch = np.empty(2 * need, np.float32)
-        x = self._scratch[:need].reshape(len(cells), taps * c_in)
+        x = self._scratch.for_layer(len(cells), layer)
         return _conv(cells, self.cols, self.rows, src, slot, empty, layer, self._product, x)
+
+
+class TapsScratch:
+    """The gathered taps' buffer, kept from window to window: a fresh array of up to 30 MB for
+    each layer would be page-faulted in every window."""
+
+    def __init__(self) -> None:
+        self._buffer = np.empty(0, np.float32)
+
+    def for_layer(self, n_cells: int, layer: ConvLayer) -> np.ndarray:
+        """A [n_cells, taps * c_in] float32 view for ``layer``'s taps (valid until the next call)."""
+        width = layer.weight.shape[0] * layer.weight.shape[1]
+        if len(self._buffer) < n_cells * width:
+            self._buffer = np.empty(2 * n_cells * width, np.float32)
+        return self._buffer[: n_cells * width].reshape(n_cells, width)
 
 
 class SparseMaps:
