@@ -120,7 +120,8 @@ def _error_metric_samples(
     """The resampled values of the ``wanted`` order-statistic metrics; only their error keys are
     sorted and only their percentiles searched (a leaderboard wants two medians of the nine)."""
     needed = {name: _ERROR_METRICS[name] for name in wanted if name in _ERROR_METRICS}
-    pooled = {key: _PooledErrors([s.errors[key] for s in scores]) for key in {k for k, _ in needed.values()}}
+    keys = dict.fromkeys(key for key, _ in needed.values())  # each once, in the metrics' order
+    pooled = {key: _PooledErrors([s.errors[key] for s in scores]) for key in keys}
     percentiles: dict[tuple[str, float], np.ndarray] = {}
 
     def percentile(key: str, q: float) -> np.ndarray:
