@@ -16,6 +16,7 @@ and the abc board's largest row (41.7 M error pairs) took 14 s before that, 3.1 
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -37,8 +38,12 @@ class _PooledErrors:
         self.union = np.sort(np.concatenate(own)).astype(np.float64) if own else np.empty(0)
         del own
         self.n = np.array([len(e) for e in self.sorted], np.int64)
-        self.sum = np.array([e.sum() for e in self.sorted])
-        self.sum_sq = np.array([(e * e).sum() for e in self.sorted])
+
+    @functools.cached_property
+    def _sums(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each sequence's sum and sum of squares: made only where a skewness is asked for (a
+        leaderboard asks for none; on the abc board's largest row they took 0.08 s a key)."""
+        return np.array([e.sum() for e in self.sorted]), np.array([(e * e).sum() for e in self.sorted])
 
     def at_rank(self, m: np.ndarray, rank: np.ndarray) -> np.ndarray:
         """Value at 0-based ``rank`` (B,) of each resample's multiset (multiplicities m, (B, S))."""
@@ -88,8 +93,9 @@ class _PooledErrors:
     def mean_std(self, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         total = (m @ self.n).astype(float)
         with np.errstate(invalid="ignore", divide="ignore"):
-            mean = (m @ self.sum) / total
-            var = np.maximum((m @ self.sum_sq) / total - mean * mean, 0.0)
+            sums, squares = self._sums
+            mean = (m @ sums) / total
+            var = np.maximum((m @ squares) / total - mean * mean, 0.0)
         return mean, np.sqrt(var)
 
 
