@@ -50,20 +50,16 @@ def main() -> None:
     parser.add_argument("--against-rev", metavar="REV", help="also time this git revision")
     args = parser.parse_args()
     print_machine()
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
         work = Path(tmp)
         sides = {"this": sys.executable}
-        other_side = contextlib.nullcontext()
-        if args.against_rev:
-            other_side = revision_python(args.against_rev, work / "rev")
-        with other_side as other:
-            if other:
-                sides[args.against_rev] = other
-            runs: dict[str, list[dict]] = {side: [] for side in sides}
-            for i in range(args.repeat):
-                for side, python in sides.items():  # alternating, so that a drift hits both
-                    runs[side].append(run_side(python, args.results, args.split, work / f"{side}-{i}.csv"))
-                    print(f"{side:10s} run {i + 1}: {runs[side][-1]['wall_s']:.1f} s", flush=True)
+        if args.against_rev:  # as bench_generate.py and bench_grid.py set up their reference
+            sides[args.against_rev] = stack.enter_context(revision_python(args.against_rev, work / "rev"))
+        runs: dict[str, list[dict]] = {side: [] for side in sides}
+        for i in range(args.repeat):
+            for side, python in sides.items():  # alternating, so that a drift hits both
+                runs[side].append(run_side(python, args.results, args.split, work / f"{side}-{i}.csv"))
+                print(f"{side:10s} run {i + 1}: {runs[side][-1]['wall_s']:.1f} s", flush=True)
         medians = {side: statistics.median(r["wall_s"] for r in rs) for side, rs in runs.items()}
         for side, rs in runs.items():
             rss = max(r["rss_mb"] for r in rs)
