@@ -52,7 +52,11 @@ def write_table_npz(path, table: pd.DataFrame) -> None:
 
 
 def read_table_npz(path) -> pd.DataFrame:
-    """A table written by `write_table_npz`."""
+    """A table written by `write_table_npz`, each column the array read from its member.
+
+    ``copy=False``: pandas would otherwise copy same-dtype columns into one block, which for a
+    detection's clusters (4.7 M rows, 230 MB) cost 0.3-0.55 s a read and held the table twice;
+    a grid reads its detection's clusters once per cell."""
     with np.load(path, allow_pickle=False) as data:
         columns = [str(c) for c in data[TABLE_COLUMNS_KEY]]
         out = {}
@@ -61,7 +65,7 @@ def read_table_npz(path) -> pd.DataFrame:
                 out[name] = pd.Categorical.from_codes(data["kind"], categories=CLUSTER_KINDS)
             else:
                 out[name] = data[name]
-    return pd.DataFrame(out, columns=columns)
+    return pd.DataFrame(out, columns=columns, copy=False)
 
 
 def is_table_npz(path) -> bool:
