@@ -223,15 +223,13 @@ def _detection_record(task: DetectTask | TrackTask) -> dict[str, Any]:
 
 
 def _run_detection(task: DetectTask) -> dict[str, Any]:
-    _forget_inputs()
+    _forget_truth()
     record = _detection_record(task)
     clusters = None
     n_events = 0
     stage = DATA_STAGE
     try:
-        dataset = open_dataset(task.dataset_dir)
-        with dataset.open(task.sequence) as seq:
-            events = seq.events()
+        events = _kept_sequence(task, {}).events
         n_events = len(events)
         stage = "loading"
         detector = task.detector.instantiate()
@@ -309,12 +307,14 @@ def _kept_sequence(task: TrackTask, record: dict[str, Any]) -> _KeptSequence:
     """The cell's sequence: read, or kept from the previous cell; its record gets the extras.
 
     A grid runs a detection's cells one after another, each on the same sequence (twelve trackers
-    each, for a full abc sequence of 10 M events and 7 M ground-truth rows: 2.4 s to read and
+    each, for a full abc sequence of 10 M events and 7 M ground-truth rows: 0.4-2.4 s to read and
     1.2 s to resample). The worker keeps the last sequence's events, and its ground truth as
-    scoring needs it (a tenth of the table's 560 MB), for the next cell. They are keyed by the
-    file's path, size and modification time, so a rewritten file is read again. The events are
-    read-only views, and scoring does not change the truth. Detections drop what is kept
-    (`_forget_inputs`): a worker holds one sequence at a time."""
+    scoring needs it (a tenth of the table's 560 MB), for the next cell; a detection reads its
+    events here too, so that the cells after it on its worker, and the sequence's next detection,
+    need not read them again. They are keyed by the file's path, size and modification time, so
+    a rewritten file is read again. The events are read-only views, and scoring does not change
+    the truth. A worker holds one sequence at a time: another sequence's are dropped before it is
+    read, and a detection drops the kept ground truth (`_forget_truth`), which it does not need."""
     dataset = open_dataset(task.dataset_dir)
     with dataset.open(task.sequence) as seq:  # opening checks the file (a fault of the data is named)
         stat = os.stat(seq.path)
@@ -373,6 +373,12 @@ def _parts_apply(track_id: np.ndarray, t: np.ndarray) -> bool:
 
 def _forget_inputs() -> None:
     _kept.clear()
+
+
+def _forget_truth() -> None:
+    """Drop the kept sequence's ground truth (a detection's stage holds only the events)."""
+    if _kept:
+        _kept[0].truth = None
 
 
 def _eval_dt_s(task: TrackTask) -> float:
@@ -525,11 +531,14 @@ def load_scores(folder: str | os.PathLike):
     from stella_bench.metrics import SequenceScores
 
     folder = Path(folder)
+    stats, errors = {}, {}
     with np.load(folder / SCORES_FILE, allow_pickle=False) as data:
-        stats = {
-            k[6:]: (data[k] if data[k].ndim else float(data[k])) for k in data.files if k.startswith("stats/")
-        }
-        errors = {k[7:]: data[k] for k in data.files if k.startswith("errors/")}
+        for key in data.files:  # each member read once: a leaderboard reads 2016 of these files
+            if key.startswith("stats/"):
+                value = data[key]
+                stats[key[6:]] = value if value.ndim else float(value)
+            elif key.startswith("errors/"):
+                errors[key[7:]] = data[key]
     metrics = read_json(folder / "metrics.json")
     metrics = {k: (float("nan") if v is None else v) for k, v in metrics.items()}
     return SequenceScores(metrics=metrics, stats=stats, errors=errors)

@@ -59,6 +59,29 @@ def test_a_rewritten_file_is_read_again(dataset):
         assert len(reread.events) == seq.n_events != len(kept.events)
 
 
+def test_a_detection_keeps_its_events_for_the_cells_after_it_and_drops_the_kept_truth(tiny_dataset, tmp_path):
+    from stella_bench.grid.runner import plan_grid, resolve_names
+
+    detectors = resolve_names("detector", ["pixelwise"], {})
+    trackers = resolve_names("tracker", ["kalman"], {})
+    plan = plan_grid(tiny_dataset, tmp_path / "r", detectors, trackers, split="all")
+    first, second = plan.detections[:2]
+    assert first.sequence != second.sequence
+    tasks._forget_inputs()
+    try:
+        before = tasks._kept_sequence(cell(tiny_dataset, first.sequence), {})
+        before.truth = "prepared"  # a cell of this sequence scored before the detection
+        assert tasks.execute(first)["status"] == "ok"
+        assert tasks._kept == [before] and before.truth is None  # events reused, truth dropped
+        assert tasks._kept_sequence(cell(tiny_dataset, first.sequence), {}) is before  # cells read nothing
+        assert tasks.execute(second)["status"] == "ok"
+        (kept,) = tasks._kept
+        with open_dataset(tiny_dataset).open(second.sequence) as seq:
+            assert kept is not before and len(kept.events) == seq.n_events  # one sequence at a time
+    finally:
+        tasks._forget_inputs()
+
+
 def test_cells_scored_from_kept_inputs_give_the_scores_of_the_table(tiny_dataset, tmp_path):
     """Three trackers' cells of each sequence in one worker (all but the first score against the
     kept truth): every cell's metrics are those of its tracks scored against the table itself."""
