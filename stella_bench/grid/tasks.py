@@ -303,8 +303,9 @@ class _KeptSequence:
 _kept: list[_KeptSequence] = []
 
 
-def _kept_sequence(task: TrackTask, record: dict[str, Any]) -> _KeptSequence:
-    """The cell's sequence: read, or kept from the previous cell; its record gets the extras.
+def _kept_sequence(task: DetectTask | TrackTask, record: dict[str, Any]) -> _KeptSequence:
+    """The task's sequence: read, or kept from the worker's previous task; ``record`` (a cell's)
+    gets the extras.
 
     A grid runs a detection's cells one after another, each on the same sequence (twelve trackers
     each, for a full abc sequence of 10 M events and 7 M ground-truth rows: 0.4-2.4 s to read and
