@@ -41,7 +41,24 @@ from .truth import TruthOnGrid, truth_on_grid
 
 __all__ = ["InstantPairs", "SequenceScores", "evaluate", "pair_instants", "pool", "pool_stats"]
 
-_ERROR_KEYS = ("xy", "u", "u_rel")
+#: Each metric that is an order statistic of the per-pair errors (the names `error_metrics`
+#: returns): its error key and what it is of them, a percentile or "skew" (the median skewness).
+#: The bootstrap (`intervals`) resamples these from it.
+_ERROR_METRICS: dict[str, tuple[str, float | str]] = {
+    **{
+        name: (key, what)
+        for key in ("xy", "u")
+        for name, what in (
+            (f"medae_{key}", 50.0),
+            (f"medae_{key}_p25", 25.0),
+            (f"medae_{key}_p75", 75.0),
+            (f"skew_{key}", "skew"),
+        )
+    },
+    "medae_u_rel": ("u_rel", 50.0),
+}
+#: The per-pair errors a `SequenceScores` holds, in the metrics' order: xy, u, u_rel.
+_ERROR_KEYS = tuple(dict.fromkeys(key for key, _ in _ERROR_METRICS.values()))
 
 
 @dataclass

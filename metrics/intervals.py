@@ -21,7 +21,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .evaluate import SequenceScores, stat_metrics
+from .evaluate import _ERROR_METRICS, SequenceScores, stat_metrics
 from .specs import METRICS
 
 __all__ = ["bootstrap_intervals", "pooled_order_statistics"]
@@ -102,22 +102,6 @@ class _PooledErrors:
 def pooled_order_statistics(errors: Sequence[np.ndarray], m: np.ndarray, q: float) -> np.ndarray:
     """Percentile ``q`` of the errors of several sequences pooled with multiplicities ``m`` (B, S)."""
     return _PooledErrors(errors).percentile(np.atleast_2d(m), q)
-
-
-#: Each order-statistic metric: its error key and what it is of them (a percentile, or "skew").
-_ERROR_METRICS: dict[str, tuple[str, float | str]] = {
-    **{
-        name: (key, what)
-        for key in ("xy", "u")
-        for name, what in (
-            (f"medae_{key}", 50.0),
-            (f"medae_{key}_p25", 25.0),
-            (f"medae_{key}_p75", 75.0),
-            (f"skew_{key}", "skew"),
-        )
-    },
-    "medae_u_rel": ("u_rel", 50.0),
-}
 
 
 def _error_metric_samples(

@@ -63,6 +63,17 @@ def test_only_the_wanted_metrics_are_resampled():
     assert both["medae_xy"] == bootstrap_intervals(scores, metrics=["medae_xy"], seed=2)["medae_xy"]
 
 
+def test_the_order_statistic_table_names_what_error_metrics_returns():
+    from stella_bench.metrics.evaluate import _ERROR_METRICS, error_metrics
+
+    errors = {"xy": np.array([1.0, 2.0, 3.0, 10.0]), "u": np.array([4.0, 8.0]), "u_rel": np.array([0.5, 0.3])}
+    values = error_metrics(errors)
+    assert set(values) == set(_ERROR_METRICS)
+    for name, (key, what) in _ERROR_METRICS.items():  # each entry is the statistic it names
+        if what != "skew":
+            assert values[name] == np.percentile(errors[key], what)
+
+
 def test_one_sequence_gives_a_degenerate_interval_at_its_value():
     lo, hi = bootstrap_intervals([scores_with_errors([1.0, 2.0, 4.0])], metrics=["medae_xy"])["medae_xy"]
     assert lo == hi == 2.0
