@@ -266,7 +266,9 @@ class SparseMaps:
     def __init__(self, background: np.ndarray, band: int, rows: int, cols: int) -> None:
         j, i = np.divmod(np.arange(rows * cols), cols)
         edge = (j < band) | (j >= rows - band) | (i < band) | (i >= cols - band)
-        self._centre = np.ascontiguousarray(background[(rows // 2) * cols + cols // 2])
+        # A copy: a row of the contiguous background is a view, and it would keep the whole map
+        # alive (59 MB for the recurrent network's 64 planes, held for the detector's lifetime).
+        self._centre = background[(rows // 2) * cols + cols // 2].copy()
         self._edge_slot = np.where(edge, np.cumsum(edge) - 1, -1).astype(np.int32)
         self._edge_rows = np.ascontiguousarray(background[edge])
         self.array = np.ascontiguousarray(background.T, np.float32).reshape(-1, rows, cols)

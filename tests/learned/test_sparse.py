@@ -17,6 +17,7 @@ pytest.importorskip("onnxruntime")
 from stella_bench.baselines.learned.networks import HeatmapNet, RecurrentNet  # noqa: E402
 from stella_bench.baselines.learned.sparse import (  # noqa: E402
     SparseHeatmap,
+    SparseMaps,
     _grow,
     heatmap_layers,
     support_radii,
@@ -98,6 +99,24 @@ def test_less_reach_gives_the_dense_pass_near_the_events_and_an_empty_window_els
     np.testing.assert_allclose(got[:, near], dense[:, near], rtol=0, atol=2e-5)
     np.testing.assert_allclose(got[:, ~near], empty[:, ~near], rtol=0, atol=2e-5)
     assert np.abs(dense[:, ~near] - empty[:, ~near]).max() > 1e-3  # so the reach did cut something
+
+
+def test_the_maps_keep_no_reference_to_the_background_they_were_made_from():
+    # The background is a full map (59 MB for the recurrent network at 1280 x 720 px); the maps
+    # keep it compactly (its interior row and its band) and must not keep it alive as well.
+    import gc
+    import weakref
+
+    rows, cols, channels = 9, 11, 4
+    background = np.arange(rows * cols * channels, dtype=np.float32).reshape(rows * cols, channels).copy()
+    centre = background[(rows // 2) * cols + cols // 2].copy()
+    maps = SparseMaps(background, 2, rows, cols)
+    alive = weakref.ref(background)
+    del background
+    gc.collect()
+    assert alive() is None
+    np.testing.assert_array_equal(maps.background[0], centre)
+    assert maps.array.shape == (channels, rows, cols)
 
 
 def test_a_model_of_another_kind_is_refused():
