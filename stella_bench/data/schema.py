@@ -171,7 +171,7 @@ def validate_ground_truth(df: pd.DataFrame, columns: tuple[str, ...] | None = No
 def validate_clusters(df: pd.DataFrame) -> pd.DataFrame:
     """Check a cluster table against `CLUSTER_COLUMNS` and the allowed `CLUSTER_KINDS`."""
     _validate(df, CLUSTER_COLUMNS, "clusters")
-    bad = ~df["kind"].isin(CLUSTER_KINDS).to_numpy()
+    bad = _kinds_not_allowed(df["kind"])
     if bad.any():
         i = first_index(bad)
         raise ValueError(
@@ -179,3 +179,17 @@ def validate_clusters(df: pd.DataFrame) -> pd.DataFrame:
             f"first at row {i} (kind={df['kind'].iloc[i]!r})"
         )
     return df
+
+
+def _kinds_not_allowed(kind: pd.Series) -> np.ndarray:
+    """(n,) bool: the rows whose kind is not one of `CLUSTER_KINDS` (a missing value included).
+
+    A categorical column (the detectors') is checked through its codes: pandas' ``isin`` on one
+    builds a row-long int64 array and more, 78 MB on the 6.8 M rows of ``image``'s clusters of the
+    largest test sequence, at the detection stage's peak."""
+    if isinstance(kind.dtype, pd.CategoricalDtype):
+        allowed = np.isin(np.asarray(kind.cat.categories, object), CLUSTER_KINDS)
+        # code -1 (a missing value) reads the appended False
+        allowed_rows = np.append(allowed, False)[kind.cat.codes.to_numpy()]
+        return np.logical_not(allowed_rows, out=allowed_rows)
+    return ~kind.isin(CLUSTER_KINDS).to_numpy()

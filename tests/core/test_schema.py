@@ -147,6 +147,24 @@ def test_cluster_kind_is_checked_and_event_clusters_may_repeat_times():
         validate_clusters(clusters(kind=("events", "points", "blob")))
 
 
+@pytest.mark.parametrize(
+    ("kinds", "categories", "first", "shown"),
+    [
+        (("events", "blob", "blob"), ("events", "points", "blob"), 1, "'blob'"),  # a category not allowed
+        (("points", "events", None), ("events", "points"), 2, "nan"),  # a missing value (code -1)
+        (("blob", "events", "points"), ("blob", "events", "points", "unused"), 0, "'blob'"),
+    ],
+)
+def test_a_categorical_kind_is_checked_row_by_row(kinds, categories, first, shown):
+    # The detectors hand a categorical kind column; its rows are checked through the codes.
+    table = clusters().assign(kind=pd.Categorical(list(kinds), categories=list(categories)))
+    bad = sum(k not in ("events", "points") for k in kinds)
+    with pytest.raises(ValueError, match=rf"{bad} of 3 rows .* first at row {first} \(kind={shown}\)"):
+        validate_clusters(table)
+    allowed = pd.Categorical(["events", "events", "points"], categories=["points", "events", "x"])
+    validate_clusters(clusters().assign(kind=allowed))
+
+
 def test_not_a_dataframe():
     with pytest.raises(ValueError, match="tracks must be a pandas DataFrame; got dict"):
         validate_tracks({"track_id": [1]})
