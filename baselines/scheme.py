@@ -395,30 +395,6 @@ def _joined(per_column: list[list[np.ndarray]]) -> list[np.ndarray]:
     return out
 
 
-@numba.njit(cache=True)
-def _edge_rows(point_ids, point_windows, ids, windows):
-    """Of rows (cluster ``ids``, ``windows``) that lie in windows of their cluster's points: the
-    mask of those in the first or the last window of the cluster, and per cluster id (0 .. the
-    points' largest) the number of the others."""
-    n = 0
-    for c in point_ids:
-        n = max(n, c + 1)
-    first = np.full(n, np.iinfo(np.int64).max)
-    last = np.full(n, np.iinfo(np.int64).min)
-    for i in range(len(point_ids)):
-        c, w = point_ids[i], point_windows[i]
-        first[c] = min(first[c], w)
-        last[c] = max(last[c], w)
-    edge = np.empty(len(ids), np.bool_)
-    unlisted = np.zeros(n, np.int64)
-    for i in range(len(ids)):
-        c, w = ids[i], windows[i]
-        edge[i] = w == first[c] or w == last[c]
-        if not edge[i]:
-            unlisted[c] += 1
-    return edge, unlisted
-
-
 def match_nearest(a: np.ndarray, b: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray]:
     """One-to-one nearest-neighbour matching of points ``a`` (N, 2) to ``b`` (M, 2) within the gate
     (distance < gate_px): the closest pair is matched first, then the closest of the rest
@@ -522,6 +498,69 @@ class RowStore:
         per_column = [list(c) for c in zip(*self._parts, strict=True)]
         self._parts = []
         return _joined(per_column)
+
+
+class EdgeRows:
+    """The events under point detections, reduced to what pruning reads of them: the rows (cluster
+    id, x, y in px, window) of each cluster's first and last windows, and a count of the others
+    per cluster id (`surviving_clusters`' ``unlisted_rows``).
+
+    A cluster's windows follow one another (`ClusterBook.live` offers only the last window's
+    clusters), so a window's rows of a cluster that began earlier are held back until the next
+    window: kept if the cluster ends there, counted if it goes on. Storing every row and picking
+    the edges at the end held 80 MB more on the largest abc test sequence (5 M rows, of which
+    about a tenth are edges): most of a learned detector's growth over a sequence.
+    """
+
+    _DTYPES = (np.int64, np.uint16, np.uint16, np.int32)
+
+    def __init__(self, capacity: int | None = None) -> None:
+        self._rows = RowStore(self._DTYPES, capacity)
+        self._held: tuple[np.ndarray, ...] | None = None
+        self._counted = np.zeros(0, np.int64)  # per cluster id: the rows neither first nor last
+
+    def append(
+        self,
+        window: int,
+        ids: np.ndarray,
+        x: np.ndarray,
+        y: np.ndarray,
+        starts: np.ndarray,
+        continued: np.ndarray,
+    ) -> None:
+        """One window's rows: their cluster ``ids`` and (x, y) px (N,), ``starts`` (N,) bool true
+        for a row of a cluster that begins in this window, and the ids of the clusters that this
+        window ``continued`` from the window before."""
+        self._settle(continued)
+        win = np.full(len(ids), window, np.int32)
+        self._rows.append(ids[starts], x[starts], y[starts], win[starts])
+        later = ~starts
+        self._held = (ids[later], x[later], y[later], win[later])
+
+    def _settle(self, continued: np.ndarray) -> None:
+        """The held rows: counted where their cluster is ``continued``, else kept (its last window)."""
+        if self._held is None:
+            return
+        ids, x, y, win = self._held
+        self._held = None
+        middle = np.isin(ids, continued)
+        if middle.any():
+            lo = int(ids[middle].min())
+            counts = np.bincount(ids[middle] - lo)
+            if len(self._counted) < lo + len(counts):
+                grown = np.zeros(max(lo + len(counts), 2 * len(self._counted)), np.int64)
+                grown[: len(self._counted)] = self._counted
+                self._counted = grown
+            self._counted[lo : lo + len(counts)] += counts
+        last = ~middle
+        self._rows.append(ids[last], x[last], y[last], win[last])
+
+    def take(self) -> list[np.ndarray]:
+        """The kept rows' columns (cluster id, x, y, window) and the counts per cluster id (from 0;
+        may stop short of the largest id, or run past it with zeros), emptying the store."""
+        self._settle(np.empty(0, np.int64))
+        counted, self._counted = self._counted, np.zeros(0, np.int64)
+        return [*self._rows.take(), counted]
 
 
 #: A ClusterBook's columns: cluster id, t (us), x, y (px), weight, window.
@@ -750,9 +789,10 @@ class DetectionBook:
         # instead of 40. A book that hands on only its points keeps just what pruning reads of
         # them (cluster id, x, y, window): 16 bytes. On a 13 M-event sequence (6-7 M such rows)
         # that is 110 MB less for `image` and 140 MB for a learned detector.
+        # Without the events, only those of each cluster's first and last windows are kept, as
+        # they come (`EdgeRows`), the others counted.
         full = (np.int64, np.int64, np.uint16, np.uint16, np.int32)
-        lean = (np.int64, np.uint16, np.uint16, np.int32)
-        self._support = RowStore(full if keep_events else lean, capacity)
+        self._support = RowStore(full, capacity) if keep_events else EdgeRows(capacity)
 
     def add(self, window_index: int, t_us: float, centres: np.ndarray, under: np.ndarray, window) -> None:
         """Add one window's detections.
@@ -786,11 +826,14 @@ class DetectionBook:
             np.ones(n),
         )
         kept = under >= 0
-        ids, windows = self._points.last_ids[under[kept]], np.full(int(kept.sum()), window_index, np.int64)
+        ids = self._points.last_ids[under[kept]]
         if self.keep_events:
+            windows = np.full(len(ids), window_index, np.int64)
             self._support.append(ids, window.t[kept], window.x[kept], window.y[kept], windows)
         else:
-            self._support.append(ids, window.x[kept], window.y[kept], windows)
+            starts = continues[under[kept]] < 0  # the rows of clusters that begin in this window
+            continued = continues[continues >= 0]
+            self._support.append(window_index, ids, window.x[kept], window.y[kept], starts, continued)
 
     def table(self, params) -> pd.DataFrame:
         """The cluster table, pruned by `prune` (which counts a cluster's points and events); with
@@ -805,14 +848,15 @@ class DetectionBook:
             unlisted = None
         else:
             # Only the points go on, and pruning reads of the events only their count and, for the
-            # stitching, their positions in the first and last windows of each cluster: the rest
-            # are counted and left out (on a 13 M-event sequence, 6 M rows become about 0.5 M).
-            # The events' time and weight are read by nothing.
-            ids, x, y, win = support
-            edge, unlisted = _edge_rows(points[0], points[5], ids, win)
-            ids, x, y, win = ids[edge], x[edge], y[edge], win[edge]
+            # stitching, their positions in the first and last windows of each cluster: the book
+            # kept those rows alone and counted the rest (`EdgeRows`). The events' time and
+            # weight are read by nothing.
+            ids, x, y, win, counted = support
+            n_ids = int(points[0].max()) + 1 if n_points else 0
+            unlisted = np.zeros(n_ids, np.int64)
+            unlisted[: min(n_ids, len(counted))] = counted[:n_ids]
             t = np.broadcast_to(np.float64(0.0), (len(ids),))
-            del edge
+            del counted
         n = n_points + len(ids)
         # Pruning reads the ids, windows and positions of every row, but the time and weight only
         # of the rows it keeps: those two stay in their parts, not made into columns of the whole

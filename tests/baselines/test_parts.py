@@ -613,6 +613,34 @@ def test_a_book_of_points_only_stitches_by_the_events_of_first_and_last_windows_
     )
 
 
+def test_edge_rows_keep_each_clusters_first_and_last_windows_and_count_the_middle():
+    """Cluster 0 in windows 0-3 (rows at x = 0, 1, 2, 3 px, two in window 1), cluster 1 in window 1
+    alone, cluster 2 in windows 1-2, then a gap: window 5 continues nothing, so cluster 3 starts
+    there. Kept: 0's windows 0 and 3, 1's window 1, 2's windows 1 and 2, 3's window 5; counted:
+    0's windows 1 (2 rows) and 2 (1 row)."""
+    from stella_bench.baselines.scheme import EdgeRows
+
+    store = EdgeRows(capacity=20)
+    windows = [  # (window, ids, starts, continued)
+        (0, [0], [True], []),
+        (1, [0, 0, 1, 2], [False, False, True, True], [0]),
+        (2, [0, 2], [False, False], [0, 2]),
+        (3, [0], [False], [0]),
+        (5, [3], [True], []),
+    ]
+    for w, ids, starts, continued in windows:
+        ids = np.array(ids, np.int64)
+        x = np.full(len(ids), w, np.uint16)
+        store.append(w, ids, x, x + 10, np.array(starts), np.array(continued, np.int64))
+    ids, x, y, win, counted = store.take()
+    kept = sorted(zip(ids.tolist(), win.tolist(), strict=True))
+    assert kept == [(0, 0), (0, 3), (1, 1), (2, 1), (2, 2), (3, 5)]
+    assert (x == win).all() and (y == win + 10).all() and win.dtype == np.int32
+    # per id from 0, as long as the largest id counted (or longer, with zeros)
+    assert np.pad(counted, (0, 4))[:4].tolist() == [2 + 1, 0, 0, 0] and not counted[4:].any()
+    assert [len(c) for c in store.take()] == [0, 0, 0, 0, 0]  # taken: the store is empty
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_medians_from_pixels_are_numpys_medians_of_the_events(seed):
     # Events on a 40 x 30 grid, several per pixel, in clusters by pixel (some pixels noise, one
