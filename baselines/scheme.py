@@ -199,7 +199,10 @@ def event_rows(stream: EventStream, rows: list[np.ndarray], k: np.ndarray) -> li
     event, cluster, window = rows
     rows.clear()
     t = _gathered_float(stream.t, event)  # not stream.t[event].astype(): one array, not two
-    x, y = stream.x[event].astype(float), stream.y[event].astype(float)
+    # The positions as (head, tail) columns (`prune`): the events' own uint16, made float64 only
+    # at the kept rows, where two float64 columns of every row were 77 MB more at the peak.
+    none = np.empty(0, np.float64)
+    x, y = (none, stream.x[event]), (none, stream.y[event])
     del event
     weight = np.broadcast_to(np.float64(1.0), (len(cluster),))  # read only at the kept rows: not made
     window = k[window]
@@ -236,8 +239,9 @@ def prune(
     ``columns`` is consumed: each array is released once its kept rows are gathered, so that the
     rows are not held twice over (`ClusterBook.take_columns` hands them over so). With ``only``
     a kind, the table holds that kind's rows alone; the others still count and place the clusters.
-    ``unlisted_rows``: see `surviving_clusters`. The time and weight columns (1 and 4), which
-    only the kept rows are read of, may each be a (head, tail) pair read as its concatenation.
+    ``unlisted_rows``: see `surviving_clusters`. The time, position and weight columns (1 to 4),
+    which only the kept rows are read of (the positions also at the rows of each cluster's first
+    and last windows), may each be a (head, tail) pair read as its concatenation.
     """
     keep, new_ids = surviving_clusters(
         columns[0],
@@ -248,6 +252,7 @@ def prune(
         min_windows=params.min_windows,
         min_events=params.min_events,
         unlisted_rows=unlisted_rows,
+        own_ids=isinstance(columns, list),  # a list is consumed: its ids are ours
     )
     if isinstance(columns, list):  # the old ids: read by nothing more
         columns[0] = None
@@ -270,9 +275,16 @@ def prune(
         codes = np.asarray(kinds, np.int8)[rows]
     gathered = []
     for i in range(1, 6):
-        gathered.append(_take(columns[i], rows))
+        column = columns[i]
+        if i == 5 and isinstance(column, np.ndarray) and column.dtype == rows.dtype:
+            # The last column read: gathered into the row indices themselves, which nothing reads
+            # after it (one row-long array less at the peak, 54 MB on the largest test sequence).
+            gathered.append(_relabel(rows, column))
+        else:
+            gathered.append(_take(column, rows))
         if isinstance(columns, list):
             columns[i] = None
+        del column
     del rows
     ids = np.repeat(np.arange(len(counts), dtype=np.int64), counts)  # made once the rows are gone
     return ClusterBook.frame((ids, *gathered), codes, fresh=True)
@@ -280,14 +292,23 @@ def prune(
 
 def _take(column, rows: np.ndarray) -> np.ndarray:
     """column[rows]; a column given as (head, tail) is read as their concatenation (never made:
-    a table's time and weight columns, which pruning reads only at the kept rows). The values
-    are cast as np.concatenate would cast them."""
+    a table's time and weight columns, which pruning reads only at the kept rows, and the events'
+    positions, kept in their uint16 until then). The values are cast as np.concatenate would
+    cast them."""
     if not isinstance(column, tuple):
         return column[rows]
     head, tail = column
     out = np.empty(len(rows), np.result_type(head, tail))
     _take_two(head, tail, rows, out)
     return out
+
+
+def _masked(column, mask: np.ndarray) -> np.ndarray:
+    """column[mask] for a (N,) bool mask; a (head, tail) column as `_take` reads it."""
+    if not isinstance(column, tuple):
+        return column[mask]
+    head, tail = column
+    return np.concatenate([head[mask[: len(head)]], tail[mask[len(head) :]]])
 
 
 @numba.njit(cache=True)
@@ -360,6 +381,25 @@ def _distinct_windows(cluster, window, lo, n):
             seen_by[w] = c
             count[c] += 1
     return count
+
+
+@numba.njit(cache=True)
+def _in_window(cluster, window, window_of):
+    """(N,) bool: whether each row lies in ``window_of`` its cluster (``window == window_of[cluster]``
+    without the row-long gathered array, 54 MB on the largest abc test sequence)."""
+    out = np.empty(len(cluster), np.bool_)
+    for i in range(len(cluster)):
+        out[i] = window[i] == window_of[cluster[i]]
+    return out
+
+
+@numba.njit(cache=True)
+def _relabel(cluster, new_label):
+    """``cluster[:] = new_label[cluster]`` in place (each entry read before it is written); returns
+    ``cluster``."""
+    for i in range(len(cluster)):
+        cluster[i] = new_label[cluster[i]]
+    return cluster
 
 
 @numba.njit(cache=True)
@@ -693,20 +733,24 @@ def stitch_and_prune(
 def surviving_clusters(
     cluster_id: np.ndarray,
     window: np.ndarray,
-    x: np.ndarray,
-    y: np.ndarray,
+    x: np.ndarray | tuple,
+    y: np.ndarray | tuple,
     *,
     stitch_px: float,
     min_windows: int,
     min_events: int,
     unlisted_rows: np.ndarray | None = None,
+    own_ids: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """`stitch_and_prune` on the rows' arrays (N,): the mask of rows kept and their new cluster
     ids (0 .. n-1 in order of appearance).
 
     ``unlisted_rows``: for cluster ids 0 .. len - 1, rows of each that the arrays leave out and
     ``min_events`` counts (rows in neither the first nor the last window of their cluster, which
-    nothing else reads: `DetectionBook.table`); the ids must then be those integers."""
+    nothing else reads: `DetectionBook.table`); the ids must then be those integers.
+    ``own_ids``: ``cluster_id`` is the caller's to give away (`prune`'s): an int64 one is
+    overwritten with the stitched ids rather than a row-long copy made beside it. ``x`` and ``y``
+    may be (head, tail) pairs, as `prune` takes them."""
     if len(cluster_id) == 0:
         return np.zeros(0, bool), np.empty(0, np.int64)
     cluster_id = np.asarray(cluster_id)
@@ -726,8 +770,9 @@ def surviving_clusters(
     np.maximum.at(last_w, cid, window)
 
     def position_in(window_of: np.ndarray) -> np.ndarray:  # median (x, y) of each cluster in one window
-        rows = window == window_of[cid]
-        return np.column_stack([group_median(cid[rows], x[rows], n), group_median(cid[rows], y[rows], n)])
+        rows = _in_window(cid, window, window_of)
+        g = cid[rows]
+        return np.column_stack([group_median(g, _masked(x, rows), n), group_median(g, _masked(y, rows), n)])
 
     end_pos, start_pos = position_in(last_w), position_in(first_w)
     # Candidates: B starts in the window right after A ends, within stitch_px. One KD-tree query
@@ -756,7 +801,8 @@ def surviving_clusters(
         if np.array_equal(nxt, root):
             break
         root = nxt
-    merged = root[cid]
+    # The caller's ids are not read again: stitched in place.
+    merged = _relabel(cid, root) if own_ids and cid is cluster_id else root[cid]
     # Windows per merged cluster: distinct (cluster, window) pairs (np.unique of the pairs took a
     # quarter of this function's time).
     n_windows = _distinct_windows(merged, window, np.int64(window.min()), n)
@@ -861,12 +907,16 @@ class DetectionBook:
         # Pruning reads the ids, windows and positions of every row, but the time and weight only
         # of the rows it keeps: those two stay in their parts, not made into columns of the whole
         # table (100 MB of `image`'s peak on a 13 M-event sequence). The events weigh nothing.
-        per_column = [[points[0], ids], [points[2], x], [points[3], y], [points[5], win]]
+        # The positions too: pruning reads them at the first and last windows' rows only, and the
+        # events' stay in their uint16 until the kept rows are gathered (two float64 columns of the
+        # whole table less, 100 MB on the largest test sequence).
+        per_column = [[points[0], ids], [points[5], win]]
         times, weights = (points[1], t), (points[4], np.broadcast_to(np.float64(0.0), (n - n_points,)))
+        xs, ys = (points[2], x), (points[3], y)
         del ids, t, x, y, win, support, points  # each part released as soon as its column is joined
-        ids, x, y, win = _joined(per_column)
-        columns = [ids, times, x, y, weights, win]
-        del ids, x, y, win, times, weights
+        ids, win = _joined(per_column)
+        columns = [ids, times, xs, ys, weights, win]
+        del ids, win, times, xs, ys, weights
         codes = np.array([CLUSTER_KINDS.index("points"), CLUSTER_KINDS.index("events")], np.int8)
         kinds = np.repeat(codes, [n_points, n - n_points])
         only = None if self.keep_events else "points"

@@ -86,6 +86,33 @@ def test_stitching_joins_an_end_to_the_next_windows_start_and_pruning_drops_smal
     assert out.loc[out["cluster_id"] == 0, "window"].tolist() == [4] * 10 + [5] * 10 + [6] * 10 + [7] * 10
 
 
+def test_pruning_reads_positions_given_in_two_parts_and_stitches_ids_it_is_given_in_place():
+    # Cluster 0 (a point at x = 10, windows 0-1, then 2 events at x = 12 in window 1) ends 2 px
+    # from where cluster 1 starts (events at x = 14 in window 2, then points at 14, 15): stitched
+    # within 3 px. The events' x come as the (head, tail) column a detector hands on (float64
+    # points, uint16 events); the ids, prune's own, are overwritten with the stitched ids.
+    from types import SimpleNamespace
+
+    from stella_bench.baselines.scheme import prune
+
+    ids = np.array([0, 0, 1, 1, 0, 0, 1], np.int64)  # points first, then events
+    window = np.array([0, 1, 2, 3, 1, 1, 2], np.int64)
+    x_points, x_events = np.array([10.0, 10.0, 14.0, 15.0]), np.array([12, 12, 14], np.uint16)
+    t = np.array([0.5, 1.5, 2.5, 3.5, 1.2, 1.4, 2.1]) * 2000
+    kinds = np.array([1, 1, 1, 1, 0, 0, 0], np.int8)  # CLUSTER_KINDS: events 0, points 1
+    params = SimpleNamespace(stitch_px=3.0, min_windows=4, min_events=7)
+    table = prune([ids, t, (x_points, x_events), np.full(7, 5.0), np.ones(7), window], kinds, params)
+    assert ids.tolist() == [0, 0, 0, 0, 0, 0, 0]  # the given ids, stitched in place
+    assert table["cluster_id"].tolist() == [0] * 7
+    # rows by cluster in their order: the points and events as they came
+    assert table["x"].tolist() == [10.0, 10.0, 14.0, 15.0, 12.0, 12.0, 14.0]
+    assert table["x"].dtype == np.float64 and table["window"].tolist() == window.tolist()
+    # Cluster 1 moved 2 px on: it starts 4 px from cluster 0's end; neither alone has 4 windows.
+    ids = np.array([0, 0, 1, 1, 0, 0, 1], np.int64)
+    x_apart = (x_points + np.array([0, 0, 2, 2]), x_events + np.array([0, 0, 2], np.uint16))
+    assert prune([ids, t, x_apart, np.full(7, 5.0), np.ones(7), window], kinds, params).empty
+
+
 def points(n=50, dt=2e-3, x0=5.0, u=300.0, v=-40.0):
     t = (np.arange(n) + 0.5) * dt
     return pd.DataFrame(
