@@ -802,7 +802,7 @@ def surviving_clusters(
             break
         root = nxt
     # The caller's ids are not read again: stitched in place.
-    merged = _relabel(cid, root) if own_ids and cid is cluster_id else root[cid]
+    merged = _relabel(cid, root) if own_ids and cid is cluster_id and cid.flags.writeable else root[cid]
     # Windows per merged cluster: distinct (cluster, window) pairs (np.unique of the pairs took a
     # quarter of this function's time).
     n_windows = _distinct_windows(merged, window, np.int64(window.min()), n)

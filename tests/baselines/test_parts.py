@@ -107,6 +107,10 @@ def test_pruning_reads_positions_given_in_two_parts_and_stitches_ids_it_is_given
     # rows by cluster in their order: the points and events as they came
     assert table["x"].tolist() == [10.0, 10.0, 14.0, 15.0, 12.0, 12.0, 14.0]
     assert table["x"].dtype == np.float64 and table["window"].tolist() == window.tolist()
+    fixed = np.array([0, 0, 1, 1, 0, 0, 1], np.int64)
+    fixed.flags.writeable = False  # ids it may not write: stitched beside them
+    table = prune([fixed, t, (x_points, x_events), np.full(7, 5.0), np.ones(7), window], kinds, params)
+    assert table["cluster_id"].tolist() == [0] * 7 and fixed.tolist() == [0, 0, 1, 1, 0, 0, 1]
     # Cluster 1 moved 2 px on: it starts 4 px from cluster 0's end; neither alone has 4 windows.
     ids = np.array([0, 0, 1, 1, 0, 0, 1], np.int64)
     x_apart = (x_points + np.array([0, 0, 2, 2]), x_events + np.array([0, 0, 2], np.uint16))
