@@ -49,10 +49,17 @@ class TrackerParams:
     def __post_init__(self) -> None:
         check_fields(self, positive=("dt_s", "noise_events_px", "noise_points_px"), non_negative=("beta",))
 
-    def noise_px(self, rows: pd.DataFrame) -> np.ndarray:
-        """The measurement noise (std, px) of each row of a cluster table, by its ``kind``."""
+    def noise_variance(self, rows: pd.DataFrame) -> np.ndarray:
+        """(N,) the measurement noise's variance (px^2) of each row of a cluster table, by its
+        ``kind``. Rows all of one kind (an event detector's table) share one value: a read-only
+        broadcast, not a row-long array (50 MB of a tracking stage's peak on the 6.5 M rows of
+        the largest abc test sequence)."""
         is_point = (rows["kind"] == "points").to_numpy()
-        return np.where(is_point, self.noise_points_px, self.noise_events_px)
+        if len(rows) and (is_point.all() or not is_point.any()):
+            noise = self.noise_points_px if is_point[0] else self.noise_events_px
+            return np.broadcast_to(np.square(np.float64(noise)), (len(rows),))
+        r = np.where(is_point, self.noise_points_px, self.noise_events_px)
+        return np.square(r, out=r)
 
 
 def perpendicular_spread(tracks: pd.DataFrame, clusters: pd.DataFrame, dt_s: float) -> np.ndarray:

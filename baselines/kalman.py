@@ -318,8 +318,7 @@ class KalmanTracker(Tracker):
         out_track = np.repeat(np.arange(len(ids)), n_out)
         out_t = (first_w[out_track] + np.arange(out_start[-1]) - out_start[out_track] + 0.5) * p.dt_s
 
-        r = p.noise_px(c)
-        r = np.square(r, out=r)  # the same numbers as r ** 2, without a second array
+        r = p.noise_variance(c)
         member = np.searchsorted(start, np.flatnonzero(init), side="right") - 1  # each init row's cluster
         start_x = _initial_state(member, t[init], x[init], r[init], t[start], len(ids), p.p0)
         start_y = _initial_state(member, t[init], y[init], r[init], t[start], len(ids), p.p0)

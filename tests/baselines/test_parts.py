@@ -131,6 +131,23 @@ def points(n=50, dt=2e-3, x0=5.0, u=300.0, v=-40.0):
     )
 
 
+def test_the_measurement_variance_is_each_kinds_noise_squared():
+    from stella_bench.baselines.correction import TrackerParams
+
+    from stella_bench.data.schema import CLUSTER_KINDS
+
+    p = TrackerParams(noise_events_px=1.5, noise_points_px=0.25)
+
+    def rows(*kinds):
+        return pd.DataFrame({"kind": pd.Categorical(list(kinds), categories=CLUSTER_KINDS)})
+
+    assert p.noise_variance(rows("events", "points", "events")).tolist() == [2.25, 0.0625, 2.25]
+    events, points = p.noise_variance(rows(*["events"] * 4)), p.noise_variance(rows("points", "points"))
+    assert events.tolist() == [2.25] * 4 and points.tolist() == [0.0625] * 2
+    assert events.strides == (0,) and points.strides == (0,)  # one kind: one value, not a row each
+    assert len(p.noise_variance(rows())) == 0
+
+
 def test_kalman_on_exact_points_at_constant_velocity_recovers_them():
     tracks = KalmanTracker().run(points(), None)
     assert tracks["t"].tolist() == pytest.approx(points()["t"].tolist())  # one sample per window centre
