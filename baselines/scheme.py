@@ -279,7 +279,7 @@ def prune(
         if i == 5 and isinstance(column, np.ndarray) and column.dtype == rows.dtype:
             # The last column read: gathered into the row indices themselves, which nothing reads
             # after it (one row-long array less at the peak, 54 MB on the largest test sequence).
-            gathered.append(_relabel(rows, column))
+            gathered.append(_take_in_place(rows, column))
         else:
             gathered.append(_take(column, rows))
         if isinstance(columns, list):
@@ -301,14 +301,6 @@ def _take(column, rows: np.ndarray) -> np.ndarray:
     out = np.empty(len(rows), np.result_type(head, tail))
     _take_two(head, tail, rows, out)
     return out
-
-
-def _masked(column, mask: np.ndarray) -> np.ndarray:
-    """column[mask] for a (N,) bool mask; a (head, tail) column as `_take` reads it."""
-    if not isinstance(column, tuple):
-        return column[mask]
-    head, tail = column
-    return np.concatenate([head[mask[: len(head)]], tail[mask[len(head) :]]])
 
 
 @numba.njit(cache=True)
@@ -394,12 +386,12 @@ def _in_window(cluster, window, window_of):
 
 
 @numba.njit(cache=True)
-def _relabel(cluster, new_label):
-    """``cluster[:] = new_label[cluster]`` in place (each entry read before it is written); returns
-    ``cluster``."""
-    for i in range(len(cluster)):
-        cluster[i] = new_label[cluster[i]]
-    return cluster
+def _take_in_place(index, values):
+    """``index[:] = values[index]`` in place (each entry read before it is written); returns
+    ``index``."""
+    for i in range(len(index)):
+        index[i] = values[index[i]]
+    return index
 
 
 @numba.njit(cache=True)
@@ -595,11 +587,14 @@ class EdgeRows:
         last = ~middle
         self._rows.append(ids[last], x[last], y[last], win[last])
 
-    def take(self) -> list[np.ndarray]:
-        """The kept rows' columns (cluster id, x, y, window) and the counts per cluster id (from 0;
-        may stop short of the largest id, or run past it with zeros), emptying the store."""
+    def take(self, n_ids: int) -> list[np.ndarray]:
+        """The kept rows' columns (cluster id, x, y, window) and the counts of cluster ids 0 ..
+        ``n_ids`` - 1, emptying the store."""
         self._settle(np.empty(0, np.int64))
-        counted, self._counted = self._counted, np.zeros(0, np.int64)
+        counted = np.zeros(n_ids, np.int64)
+        m = min(n_ids, len(self._counted))
+        counted[:m] = self._counted[:m]
+        self._counted = np.zeros(0, np.int64)
         return [*self._rows.take(), counted]
 
 
@@ -770,9 +765,9 @@ def surviving_clusters(
     np.maximum.at(last_w, cid, window)
 
     def position_in(window_of: np.ndarray) -> np.ndarray:  # median (x, y) of each cluster in one window
-        rows = _in_window(cid, window, window_of)
+        rows = np.flatnonzero(_in_window(cid, window, window_of))
         g = cid[rows]
-        return np.column_stack([group_median(g, _masked(x, rows), n), group_median(g, _masked(y, rows), n)])
+        return np.column_stack([group_median(g, _take(x, rows), n), group_median(g, _take(y, rows), n)])
 
     end_pos, start_pos = position_in(last_w), position_in(first_w)
     # Candidates: B starts in the window right after A ends, within stitch_px. One KD-tree query
@@ -802,7 +797,7 @@ def surviving_clusters(
             break
         root = nxt
     # The caller's ids are not read again: stitched in place.
-    merged = _relabel(cid, root) if own_ids and cid is cluster_id and cid.flags.writeable else root[cid]
+    merged = _take_in_place(cid, root) if own_ids and cid is cluster_id and cid.flags.writeable else root[cid]
     # Windows per merged cluster: distinct (cluster, window) pairs (np.unique of the pairs took a
     # quarter of this function's time).
     n_windows = _distinct_windows(merged, window, np.int64(window.min()), n)
@@ -887,8 +882,11 @@ class DetectionBook:
         positions that need no correction for the ON-event lead give the correction nothing to
         measure, so the ``-corr`` trackers leave them as they are."""
         points = self._points.take_columns()  # cluster id, t (us), x, y, weight, window
-        support = self._support.take()
         n_points = len(points[0])
+        if self.keep_events:
+            support = self._support.take()
+        else:  # the counts of every cluster id the points hold
+            support = self._support.take(int(points[0].max()) + 1 if n_points else 0)
         if self.keep_events:
             ids, t, x, y, win = support
             unlisted = None
@@ -897,12 +895,8 @@ class DetectionBook:
             # stitching, their positions in the first and last windows of each cluster: the book
             # kept those rows alone and counted the rest (`EdgeRows`). The events' time and
             # weight are read by nothing.
-            ids, x, y, win, counted = support
-            n_ids = int(points[0].max()) + 1 if n_points else 0
-            unlisted = np.zeros(n_ids, np.int64)
-            unlisted[: min(n_ids, len(counted))] = counted[:n_ids]
+            ids, x, y, win, unlisted = support
             t = np.broadcast_to(np.float64(0.0), (len(ids),))
-            del counted
         n = n_points + len(ids)
         # Pruning reads the ids, windows and positions of every row, but the time and weight only
         # of the rows it keeps: those two stay in their parts, not made into columns of the whole

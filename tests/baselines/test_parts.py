@@ -680,13 +680,12 @@ def test_edge_rows_keep_each_clusters_first_and_last_windows_and_count_the_middl
         ids = np.array(ids, np.int64)
         x = np.full(len(ids), w, np.uint16)
         store.append(w, ids, x, x + 10, np.array(starts), np.array(continued, np.int64))
-    ids, x, y, win, counted = store.take()
+    ids, x, y, win, counted = store.take(5)
     kept = sorted(zip(ids.tolist(), win.tolist(), strict=True))
     assert kept == [(0, 0), (0, 3), (1, 1), (2, 1), (2, 2), (3, 5)]
     assert (x == win).all() and (y == win + 10).all() and win.dtype == np.int32
-    # per id from 0, as long as the largest id counted (or longer, with zeros)
-    assert np.pad(counted, (0, 4))[:4].tolist() == [2 + 1, 0, 0, 0] and not counted[4:].any()
-    assert [len(c) for c in store.take()] == [0, 0, 0, 0, 0]  # taken: the store is empty
+    assert counted.tolist() == [2 + 1, 0, 0, 0, 0]  # per cluster id 0 .. 4
+    assert [len(c) for c in store.take(0)] == [0, 0, 0, 0, 0]  # taken: the store is empty
 
 
 @pytest.mark.parametrize("seed", range(3))
