@@ -12,11 +12,12 @@ from dataclasses import dataclass, fields
 import pandas as pd
 
 from stella_bench.data.events import EventStream
-from stella_bench.grid.plugins import Range, Tracker, measurements, param
+from stella_bench.grid.plugins import Range, Tracker, param
+from stella_bench.grid.shared import shared_table
 
 from .correction import correct_positions
 from .kalman import KalmanParams, KalmanTracker
-from .spline import SplineParams, spline_tracks
+from .spline import SplineParams, cluster_splines, spline_tracks
 
 __all__ = ["HybridParams", "HybridXkUks", "HybridXkUs", "HybridXksUks"]
 
@@ -62,21 +63,25 @@ class _Hybrid(Tracker):
 
 
 def _on_kalman(kalman: pd.DataFrame, sp: SplineParams) -> pd.DataFrame:
-    """A spline fitted to each track's Kalman positions, evaluated at the same window centres."""
-    return spline_tracks(kalman, sp)
+    """A spline fitted to each track's Kalman positions, evaluated at the same window centres: in
+    a grid run computed once for the four trackers that fit the same Kalman tracks
+    (`stella_bench.grid.shared`)."""
+    return shared_table("spline-kalman", sp.fit_params(), kalman, lambda: spline_tracks(kalman, sp))
 
 
 class HybridXkUs(_Hybrid):
     name = "hybrid-xk-us"
+    shared_tables = ("spline-clusters",)
     description = "Kalman positions, velocities from a spline on the raw cluster data"
 
     def _combine(self, clusters, kalman, sp):
-        raw = spline_tracks(measurements(clusters), sp)
+        raw = cluster_splines(clusters, sp)
         return kalman.assign(u=raw["u"].to_numpy(), v=raw["v"].to_numpy())
 
 
 class HybridXkUks(_Hybrid):
     name = "hybrid-xk-uks"
+    shared_tables = ("spline-kalman",)
     description = "Kalman positions, velocities from a spline fitted to the Kalman positions"
 
     def _combine(self, clusters, kalman, sp):
@@ -86,6 +91,7 @@ class HybridXkUks(_Hybrid):
 
 class HybridXksUks(_Hybrid):
     name = "hybrid-xks-uks"
+    shared_tables = ("spline-kalman",)
     description = "positions and velocities from a spline fitted to the Kalman positions"
 
     def _combine(self, clusters, kalman, sp):

@@ -34,10 +34,11 @@ from stella_bench.data.events import EventStream
 from stella_bench.data.schema import TRACK_COLUMNS, empty_table
 from stella_bench.data.track_parts import track_starts
 from stella_bench.grid.plugins import Range, Tracker, check_fields, measurements, param
+from stella_bench.grid.shared import shared_table
 
 from .correction import TrackerParams, correct_positions
 
-__all__ = ["SplineParams", "SplineTracker", "fit_axis", "spline_tracks", "window_centres"]
+__all__ = ["SplineParams", "SplineTracker", "cluster_splines", "fit_axis", "spline_tracks", "window_centres"]
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,12 @@ class SplineParams(TrackerParams):
     def __post_init__(self) -> None:
         super().__post_init__()
         check_fields(self, positive=("events_noise_scale",))
+
+    def fit_params(self) -> dict[str, float]:
+        """The fields `spline_tracks` reads (not the correction, applied after it): what a shared
+        fit is known by (`stella_bench.grid.shared`)."""
+        names = ("dt_s", "noise_events_px", "noise_points_px", "events_noise_scale")
+        return {k: getattr(self, k) for k in names}
 
     def sigma_px(self, events: bool) -> float:
         """The noise (std, px) the spline assumes for a cluster of events (``events``) or of points
@@ -186,14 +193,22 @@ def spline_tracks(table: pd.DataFrame, p: SplineParams) -> pd.DataFrame:
     return pd.DataFrame(dict(zip(("track_id", "t", "x", "y", "u", "v"), columns, strict=True)))
 
 
+def cluster_splines(clusters: pd.DataFrame, p: SplineParams) -> pd.DataFrame:
+    """`spline_tracks` of the clusters' measurements: in a grid run computed once for the four
+    trackers that fit them alike (`stella_bench.grid.shared`)."""
+    measured = measurements(clusters)
+    return shared_table("spline-clusters", p.fit_params(), measured, lambda: spline_tracks(measured, p))
+
+
 class SplineTracker(Tracker):
     name = "spline"
     description = "cubic smoothing spline per axis, smoothed to the measurement noise of the detection kind"
     Params = SplineParams
+    shared_tables = ("spline-clusters",)
 
     def _track(self, clusters: pd.DataFrame, events: EventStream | None) -> pd.DataFrame:
         p = self.params
         if len(clusters) == 0:
             return empty_table(TRACK_COLUMNS)
-        tracks = spline_tracks(measurements(clusters), p)
+        tracks = cluster_splines(clusters, p)
         return correct_positions(tracks, clusters, p.dt_s, p.beta) if p.correction else tracks

@@ -214,6 +214,9 @@ class Tracker(_Configured):
     """Cluster table in, track table out (`stella_bench.data.schema.TRACK_COLUMNS`)."""
 
     kind = "tracker"
+    #: The tables it may share with the detection's other trackers in a grid run
+    #: (`stella_bench.grid.shared`): the runner starts each table's first asker before the others.
+    shared_tables: tuple[str, ...] = ()
 
     def run(self, clusters: pd.DataFrame, events: EventStream | None = None) -> pd.DataFrame:
         """Turn each cluster into track samples; the result is validated before it is returned."""

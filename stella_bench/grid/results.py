@@ -7,6 +7,7 @@ Layout of a results folder::
     cells/<sequence>/<detector>+<tracker>-<key>/      tracks.npz, scores.npz, metrics.json, cell.json
     cells/<sequence>/<pipeline>+pipeline-<key>/       the same, of a pipeline (no detection)
     cells/<sequence>/<name>+external-<key>/           the same, of a submitted tracks file
+    .shared/<sequence>/<detector>-<key>/              while a run lasts: tables its trackers share
 
 Under ``run --keep scores`` a cell has no ``tracks.npz`` and a detection's folder is deleted once
 every cell that reads it is stored: a leaderboard reads only the scores.
@@ -65,6 +66,8 @@ __all__ = [
 
 STORE_FORMAT = 1
 STORE_FILE = "store.json"
+#: A run's tables shared by a detection's trackers (`stella_bench.grid.shared`), deleted with the run.
+SHARED_FOLDER = ".shared"
 #: Size, modification time and sha256 of each sequence file when this folder last hashed it.
 VERIFIED_FILE = "verified.json"
 #: A cell's outcome: scored, the plugin raised, it ran past the timeout, or its output failed the schema.
@@ -285,6 +288,14 @@ class ResultsStore:
     def detection_path(self, sequence: str, detector) -> Path:
         key = digest(self.detection_identity(sequence, detector))
         return self.root / "detections" / _safe(sequence) / f"{_safe(detector.label)}-{key}"
+
+    def shared_path(self, detection_path: Path) -> Path:
+        """Where a run keeps the tables its detection's trackers share (`stella_bench.grid.shared`)."""
+        return self.root / SHARED_FOLDER / detection_path.parent.name / detection_path.name
+
+    def remove_shared(self) -> None:
+        """Delete every shared table (a run's, or what a killed run left)."""
+        remove_folder(self.root / SHARED_FOLDER)
 
     def cell_identity(self, sequence: str, detector, tracker, scoring: dict[str, Any]) -> dict[str, Any]:
         return {

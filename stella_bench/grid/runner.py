@@ -238,7 +238,7 @@ def plan_grid(
         for det, det_trackers in _with_dataset_settings(dataset, entry, combos, table, settings is not None):
             det_path = store.detection_path(entry.name, det)
             det_needed = False
-            for trk in det_trackers:
+            for trk in _sharing_order(det_trackers):
                 cell_path = store.cell_path(entry.name, det, trk, scoring)
                 plan.cell_paths.append(cell_path)
                 if not force and _reusable(cell_path, CELL_FILE, keep_failed, verify, keep_tracks):
@@ -258,6 +258,7 @@ def plan_grid(
                         scoring,
                         replace=force or cell_path.exists(),  # a failed or damaged result goes
                         keep_tracks=keep_tracks,
+                        shared_path=str(store.shared_path(det_path)),
                     )
                 )
             if not det_needed:
@@ -277,6 +278,26 @@ def plan_grid(
                     )
                 )
     return plan
+
+
+def _sharing_order(trackers: list[PluginSpec]) -> list[PluginSpec]:
+    """A detection's trackers in the order its cells run: for each table some of them share
+    (`Tracker.shared_tables`, `stella_bench.grid.shared`), the first that asks for it, then those
+    that share none, then the others. The tables' first askers thus start together on different
+    workers, and the others find them stored rather than wait for them (stable otherwise: the
+    order changes no result)."""
+    claimed: set[str] = set()
+    first, alone, rest = [], [], []
+    for spec in trackers:
+        tables = set(getattr(TRACKERS.get(spec.name), "shared_tables", ()))
+        if not tables:
+            alone.append(spec)
+        elif tables - claimed:
+            claimed |= tables
+            first.append(spec)
+        else:
+            rest.append(spec)
+    return first + alone + rest
 
 
 def _with_dataset_settings(dataset, entry, combos, table, given):
@@ -449,9 +470,11 @@ def run_grid(
             readers[path] -= 1
             if readers[path] == 0:
                 remove_folder(Path(path))
+                remove_folder(plan.store.shared_path(Path(path)))
 
     with plan.store.lock():
         plan.store.remove_partial()
+        plan.store.remove_shared()  # a killed run's: made by code or data that may have changed since
         try:
             if executor == "local":
                 run_local(plan.detections, plan.cells, workers=workers, timeout_s=timeout_s, on_done=on_done)
@@ -467,6 +490,7 @@ def run_grid(
                 )
         finally:
             bar.close()
+            plan.store.remove_shared()
     for path in plan.cell_paths:
         cell = path / CELL_FILE
         statuses[read_json(cell)["status"] if cell.is_file() else "missing"] += 1

@@ -40,6 +40,7 @@ from stella_bench.grid.results import (
     write_json,
     write_table_npz,
 )
+from stella_bench.grid.shared import Ledger, sharing
 
 __all__ = [
     "DATA_STAGE",
@@ -99,6 +100,9 @@ class TrackTask:
     replace: bool = False
     #: Store the tracks (``run --keep all``); scores and metrics are always stored.
     keep_tracks: bool = True
+    #: The folder of the run's tables shared by this detection's trackers (`stella_bench.grid.shared`);
+    #: None: each cell computes its own.
+    shared_path: str | None = None
 
     @property
     def label(self) -> str:
@@ -174,6 +178,7 @@ class _Stage:
         self.rss_is_stage = _peak_rss_reset()
         self.start_rss_mb = _status_mb("VmRSS")  # what the worker held as the stage began
         self.wall0, self.cpu0 = time.perf_counter(), time.process_time()
+        self.shared: dict[str, float] = {}
         return self
 
     def __exit__(self, *exc) -> None:
@@ -181,9 +186,18 @@ class _Stage:
         self.cpu_s = time.process_time() - self.cpu0
         self.peak_rss_mb = _peak_rss_mb()
 
+    def charge(self, ledger: Ledger) -> None:
+        """Make the stage's times what it costs alone: the shared tables it read count with the
+        time their computation took, not the time spent waiting for and reading them."""
+        if ledger.n_read or ledger.n_computed:
+            self.shared = {"measured_wall_s": self.wall_s, "shared_wall_s": ledger.read_wall_s}
+            self.wall_s += ledger.wall_adjust_s
+            self.cpu_s += ledger.cpu_adjust_s
+
     def summary(self, n_in: int, what: str = "events") -> dict[str, Any]:
         """Timings, with the stage's input counted in ``what`` (``events``, ``track_rows``)."""
         return {
+            **self.shared,  # a stage that read shared tables: what it took, and what it was charged
             "wall_s": self.wall_s,
             "cpu_s": self.cpu_s,
             f"{what}_in": int(n_in),
@@ -409,10 +423,11 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
             stage = "loading"
             tracker = task.tracker.instantiate()
             stage = "tracking"
-            with _Stage() as timing:
+            with _Stage() as timing, sharing(task.shared_path) as ledger:
                 tracks = tracker.run(clusters, events)
                 if not isinstance(tracker, Tracker):  # our base class's run() validated already
                     tracks = checked_output("tracker", task.tracker.label, validate_tracks, tracks)
+            timing.charge(ledger)
             record["timing"]["tracking"] = timing.summary(len(events))
             record["n_cluster_rows"] = len(clusters)
             del clusters  # not needed to score: out of the scoring stage's memory
