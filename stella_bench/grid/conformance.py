@@ -10,7 +10,9 @@ the analytic route, so the expectations follow from the motion alone.
   ends), finds nothing in an empty stream, one cluster for one
   spot (it links across windows), two for two spots, and at most one in 3000 scattered events;
 - a tracker declares itself, returns no rows for no clusters, and follows one spot at 500 px/s:
-  the median position error along the path and the median velocity error within tolerances;
+  the median position error along the path and the median velocity error within tolerances; in a
+  grid cell, where the tables trackers share are computed once and read back, its tracks are the
+  same bit for bit;
 - a pipeline declares itself and its inputs, finds at most one track where no particle is, follows
   one spot at 500 px/s in one track within the same tolerances, and keeps two spots apart. It is
   given what it declares: the spot's ideal events and what the generator's high-speed camera
@@ -20,18 +22,22 @@ the analytic route, so the expectations follow from the motion alone.
 from __future__ import annotations
 
 import dataclasses
+import tempfile
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from stella_bench.data.events import EventStream
 from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table
 from stella_bench.grid.plugins import INPUTS, Detector, Pipeline, SequenceInput, Tracker
 from stella_bench.grid.search_space import declared_space
+from stella_bench.grid.shared import sharing
 
 __all__ = [
     "check_detector",
     "check_pipeline",
+    "check_sharing",
     "check_tracker",
     "ideal_events",
     "line_scene",
@@ -242,5 +248,22 @@ def check_tracker(
     assert len(tracker.run(empty_table(CLUSTER_COLUMNS), None)) == 0, "tracks from no clusters"
     speed = 500.0
     events = spot_events(10.0, 30.0, speed, 0.16)
-    tracks = tracker.run(detector.run(events), events)
+    clusters = detector.run(events)
+    tracks = tracker.run(clusters, events)
     _check_following(tracks, speed, position_tol_px, velocity_tol)
+    check_sharing(tracker, clusters, events, tracks)
+
+
+def check_sharing(tracker: Tracker, clusters, events, tracks) -> None:
+    """A tracker's tracks in a grid cell, where the tables it shares (`stella_bench.grid.shared`)
+    are computed by the first cell and read by the others, equal ``tracks``, its tracks of
+    ``clusters`` outside one, bit for bit."""
+    with tempfile.TemporaryDirectory() as folder:
+        for cell in ("computes", "reads"):
+            with sharing(folder):
+                again = tracker.run(clusters, events)
+            try:
+                pd.testing.assert_frame_equal(again, tracks, check_exact=True)
+            except AssertionError as exc:
+                message = f"the tracks of a grid cell that {cell} its shared tables differ: {exc}"
+                raise AssertionError(message) from None

@@ -294,8 +294,9 @@ class ResultsStore:
         return self.root / SHARED_FOLDER / detection_path.parent.name / detection_path.name
 
     def remove_shared(self) -> None:
-        """Delete every shared table (a run's, or what a killed run left)."""
-        remove_folder(self.root / SHARED_FOLDER)
+        """Delete every shared table (a run's, or what a killed run left: the next run clears it
+        when it starts, so a half-deleted folder is no risk)."""
+        shutil.rmtree(self.root / SHARED_FOLDER, ignore_errors=True)
 
     def cell_identity(self, sequence: str, detector, tracker, scoring: dict[str, Any]) -> dict[str, Any]:
         return {

@@ -7,7 +7,7 @@ import pytest
 
 from stella_bench.data.events import EventStream
 from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table
-from stella_bench.grid.conformance import check_pipeline, noise_events, spot_sequence
+from stella_bench.grid.conformance import check_pipeline, check_sharing, noise_events, spot_sequence
 from stella_bench.grid.plugins import INPUTS, Detector, Tracker
 from stella_bench.grid.registry import DETECTORS, PIPELINES, TRACKERS
 from stella_bench.grid.runner import available_names
@@ -108,6 +108,14 @@ def test_tracker_follows_the_spot(tracker, detector, spot_clusters, one_spot):
     assert np.median(error) < 0.5
     assert np.median(np.abs(tracks["u"][inside] - speed)) < 0.02 * speed
     assert np.median(np.abs(tracks["v"][inside])) < 0.02 * speed
+
+
+@pytest.mark.parametrize("name", TRACKERS.names())
+def test_tracker_gives_the_same_tracks_in_a_grid_cell_that_shares_its_tables(name, spot_clusters, one_spot):
+    events, _ = one_spot
+    tracker = TRACKERS.get(name)()
+    clusters = spot_clusters["dbscan"]
+    check_sharing(tracker, clusters, events, tracker.run(clusters, events))
 
 
 @pytest.mark.parametrize("name", TRACKERS.names())

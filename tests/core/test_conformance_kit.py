@@ -78,3 +78,24 @@ def test_the_kit_names_a_tuning_range_that_misses_the_default_or_breaks_the_plug
 
     with pytest.raises(AssertionError, match=says):
         check_detector(_with_eps_range(Range(low, high)))
+
+
+def test_the_kit_names_a_tracker_whose_shared_table_does_not_read_back_as_computed():
+    from stella_bench.baselines.kalman import KalmanTracker
+
+    from stella_bench.grid.shared import shared_table
+
+    class IndexedShare(KalmanTracker):
+        """Shares its tracks with an index of its own, which a stored table does not keep."""
+
+        name = "indexed-share"
+
+        def _track(self, clusters, events):
+            def compute():
+                tracks = super(IndexedShare, self)._track(clusters, events)
+                return tracks.set_axis(tracks.index + 10)
+
+            return shared_table("indexed", {}, clusters, compute)
+
+    with pytest.raises(AssertionError, match="a grid cell that reads its shared tables differ"):
+        check_tracker(IndexedShare, DbscanDetector(), correction=True)

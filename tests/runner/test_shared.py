@@ -149,6 +149,9 @@ def test_a_grid_that_shares_tables_stores_the_same_tracks_as_each_tracker_alone(
         resolve_names("tracker", SHARING, {}),
         split="test",
     )
+    stale = out / ".shared" / "seq_002" / "dbscan-0" / "spline-clusters-0.npz"  # a killed run's
+    stale.parent.mkdir(parents=True)
+    stale.write_bytes(b"not a table")
     assert run_grid(plan, workers=workers, progress=False) == {"ok": len(SHARING)}
     assert not (out / ".shared").exists()
     clusters = read_table_npz(next(out.glob("detections/*/*/clusters.npz")))
