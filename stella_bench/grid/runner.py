@@ -237,14 +237,18 @@ def plan_grid(
             )
         for det, det_trackers in _with_dataset_settings(dataset, entry, combos, table, settings is not None):
             det_path = store.detection_path(entry.name, det)
-            det_needed = False
+            pending = []
             for trk in _sharing_order(det_trackers):
                 cell_path = store.cell_path(entry.name, det, trk, scoring)
                 plan.cell_paths.append(cell_path)
                 if not force and _reusable(cell_path, CELL_FILE, keep_failed, verify, keep_tracks):
                     plan.n_cached_cells += 1
                     continue
-                det_needed = True
+                pending.append((trk, cell_path))
+            # A table only one of the cells to run asks for is not worth storing (a tuning trial's).
+            shared_path = str(store.shared_path(det_path)) if _share_tables([t for t, _ in pending]) else None
+            det_needed = bool(pending)
+            for trk, cell_path in pending:
                 plan.cells.append(
                     TrackTask(
                         str(dataset.path.resolve()),
@@ -258,7 +262,7 @@ def plan_grid(
                         scoring,
                         replace=force or cell_path.exists(),  # a failed or damaged result goes
                         keep_tracks=keep_tracks,
-                        shared_path=str(store.shared_path(det_path)),
+                        shared_path=shared_path,
                     )
                 )
             if not det_needed:
@@ -280,6 +284,16 @@ def plan_grid(
     return plan
 
 
+def _shared_tables(spec: PluginSpec) -> set[str]:
+    return set(getattr(TRACKERS.get(spec.name), "shared_tables", ()))
+
+
+def _share_tables(trackers: list[PluginSpec]) -> bool:
+    """Whether two of ``trackers`` declare a table in common (`Tracker.shared_tables`)."""
+    asked = Counter(table for spec in trackers for table in _shared_tables(spec))
+    return any(n > 1 for n in asked.values())
+
+
 def _sharing_order(trackers: list[PluginSpec]) -> list[PluginSpec]:
     """A detection's trackers in the order its cells run: for each table some of them share
     (`Tracker.shared_tables`, `stella_bench.grid.shared`), the first that asks for it, then those
@@ -289,7 +303,7 @@ def _sharing_order(trackers: list[PluginSpec]) -> list[PluginSpec]:
     claimed: set[str] = set()
     first, alone, rest = [], [], []
     for spec in trackers:
-        tables = set(getattr(TRACKERS.get(spec.name), "shared_tables", ()))
+        tables = _shared_tables(spec)
         if not tables:
             alone.append(spec)
         elif tables - claimed:

@@ -4,7 +4,7 @@ Four of the registered trackers fit the same smoothing splines to a detection's 
 (``spline``, ``spline-corr``, ``hybrid-xk-us``, ``hybrid-xk-us-corr``: the correction is applied
 after the fit) and four fit the same spline to the same Kalman positions (``hybrid-xk-uks``,
 ``hybrid-xks-uks`` and their ``-corr``). FITPACK's fits are most of those trackers' time; on the
-full abc board they were a quarter of all the grid's stage time. A tracker asks for such a
+full abc board the eight took 42.6 of the 131.3 min of stage time. A tracker asks for such a
 result with `shared_table`, naming it, the parameters it depends on and the table it is computed
 from; inside a grid cell (`sharing`, entered by the cell's task) the first cell that asks computes
 it and stores it beside the run's detection, and the detection's other cells that ask with equal
@@ -24,8 +24,9 @@ every cell of a sequence is charged its detection's time) instead of the time it
 for and reading it: `Ledger` holds both, and the cell's tracking record says how much of its time
 was computed by another cell (``shared_wall_s``). The run's own wall time is what it saves.
 
-Outside a grid cell (a tracker called from Python, the tuner's trials, the tests) nothing is
-stored: `shared_table` computes.
+Outside a grid cell (a tracker called from Python, the tests), and in a cell whose detection has
+no other cell to run that declares one of its tables (`Tracker.shared_tables`; a tuning trial
+runs one tracker), nothing is stored: `shared_table` computes.
 
 The tables live under the results folder's ``.shared/`` for the run only: `run_grid` clears it
 when it starts (a killed run's) and when it ends, and under ``--keep scores`` a detection's with

@@ -134,6 +134,23 @@ def test_each_tables_first_asker_runs_first_then_the_trackers_that_share_nothing
     ]
 
 
+def test_a_detection_shares_only_where_two_of_its_cells_to_run_declare_one_table(tiny_dataset, tmp_path):
+    def shared_paths(trackers, out):
+        plan = plan_grid(
+            tiny_dataset,
+            out,
+            resolve_names("detector", ["dbscan"], {}),
+            resolve_names("tracker", trackers, {}),
+        )
+        return {task.tracker.name: task.shared_path for task in plan.cells}
+
+    alone = shared_paths(["spline", "hybrid-xk-uks", "kalman"], tmp_path / "a")  # no table asked twice
+    assert set(alone.values()) == {None}
+    paired = shared_paths(["spline", "hybrid-xk-us", "kalman"], tmp_path / "b")
+    assert len(set(paired.values())) == 1 and None not in paired.values()
+    assert str(tmp_path / "b" / ".shared") in paired["kalman"]
+
+
 SHARING = ["spline", "spline-corr", "hybrid-xk-us", "hybrid-xk-uks", "hybrid-xks-uks", "kalman"]
 
 
