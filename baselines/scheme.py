@@ -885,16 +885,14 @@ class DetectionBook:
         n_points = len(points[0])
         if self.keep_events:
             support = self._support.take()
-        else:  # the counts of every cluster id the points hold
-            support = self._support.take(int(points[0].max()) + 1 if n_points else 0)
-        if self.keep_events:
             ids, t, x, y, win = support
             unlisted = None
         else:
             # Only the points go on, and pruning reads of the events only their count and, for the
             # stitching, their positions in the first and last windows of each cluster: the book
-            # kept those rows alone and counted the rest (`EdgeRows`). The events' time and
-            # weight are read by nothing.
+            # kept those rows alone and counted the rest (`EdgeRows`), for every cluster id the
+            # points hold. The events' time and weight are read by nothing.
+            support = self._support.take(int(points[0].max()) + 1 if n_points else 0)
             ids, x, y, win, unlisted = support
             t = np.broadcast_to(np.float64(0.0), (len(ids),))
         n = n_points + len(ids)
