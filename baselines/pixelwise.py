@@ -83,6 +83,7 @@ def _pixelwise_rows(keys, start, end, extended, min_pixels, dxs, dys, width, hei
     # The previous window's region pixels and their clusters, and its clusters' ids and centres.
     owned, owners = np.empty(0, np.int64), np.empty(0, np.int64)
     ids, cx, cy = np.empty(0, np.int64), np.empty(0), np.empty(0)
+    slot_of_id = np.full(1024, -1, np.int64)  # `_window_clusters`' scratch, one slot per cluster id
     for w in range(len(start)):
         active = _distinct(keys[extended[w] : end[w]], index)
         labels, n = _components(active, np.ones(len(active), np.bool_), dxs, dys, width, height, index)
@@ -100,9 +101,9 @@ def _pixelwise_rows(keys, start, end, extended, min_pixels, dxs, dys, width, hei
         cluster = _continued(region, before, pixels, width, n, ids, cx, cy)
         # Regions without overlap start one new cluster each; the window's clusters in the order of
         # np.unique over (continued id, or -1 - region): new ones first, by region descending.
-        local_keys = np.where(cluster >= 0, cluster, -1 - region)
-        unique = np.unique(local_keys)
-        local = np.searchsorted(unique, local_keys)
+        if len(slot_of_id) <= next_id:
+            slot_of_id = _grown(slot_of_id, next_id + 1)
+        unique, local = _window_clusters(cluster, region, n, slot_of_id)
         ids = np.empty(len(unique), np.int64)
         for j in range(len(unique)):
             if unique[j] >= 0:
@@ -125,6 +126,81 @@ def _pixelwise_rows(keys, start, end, extended, min_pixels, dxs, dys, width, hei
 
 
 @numba.njit(cache=True)
+def _window_clusters(cluster, region, n_labels, slot_of_id):
+    """A window's clusters and each pixel's among them: ``np.unique(keys)`` and
+    ``np.searchsorted(unique, keys)`` for ``keys = where(cluster >= 0, cluster, -1 - region)``.
+
+    Why not those: numba's np.unique sorts every pixel of the window (a few thousand) where only
+    its few hundred distinct keys need sorting; on a full abc sequence the window loop took 0.73 s
+    with them, 0.47 s so. The distinct keys are found by marking: a continued id in
+    ``slot_of_id`` (one slot per id so far, all -1, left so), a new region in a slot per label
+    (``n_labels``)."""
+    new_slot = np.full(n_labels, -1, np.int64)
+    distinct = np.empty(len(cluster), np.int64)
+    n = 0
+    for i in range(len(cluster)):
+        c = cluster[i]
+        if c >= 0:
+            if slot_of_id[c] < 0:
+                slot_of_id[c] = 0
+                distinct[n] = c
+                n += 1
+        elif new_slot[region[i]] < 0:
+            new_slot[region[i]] = 0
+            distinct[n] = -1 - region[i]
+            n += 1
+    unique = np.sort(distinct[:n])
+    for j in range(n):
+        if unique[j] >= 0:
+            slot_of_id[unique[j]] = j
+        else:
+            new_slot[-1 - unique[j]] = j
+    local = np.empty(len(cluster), np.int64)
+    for i in range(len(cluster)):
+        c = cluster[i]
+        local[i] = slot_of_id[c] if c >= 0 else new_slot[region[i]]
+    for j in range(n):
+        if unique[j] >= 0:
+            slot_of_id[unique[j]] = -1
+    return unique, local
+
+
+@numba.njit(cache=True)
+def _grown(slots, at_least):
+    """``slots`` (all -1) with room for at least ``at_least`` (doubled, so growing is rare)."""
+    return np.full(max(2 * len(slots), at_least), -1, np.int64)
+
+
+@numba.njit(cache=True)
+def _sorted_pairs(region, parent, n_labels):
+    """``np.sort((region << 32) | parent)`` for regions 0 .. n_labels - 1 and parents below 2**32.
+
+    Why not np.sort: a window's overlap holds a few thousand pixels but each region overlaps one
+    parent or a few, so a counting pass by region and an insertion sort within each region's run
+    (nearly always of equal keys) take a seventh of the time (0.12 against 0.016 ms for 4,000)."""
+    start = np.zeros(n_labels + 1, np.int64)
+    for r in region:
+        start[r + 1] += 1
+    for r in range(n_labels):
+        start[r + 1] += start[r]
+    out = np.empty(len(region), np.int64)
+    for i in range(len(region)):
+        r = region[i]
+        out[start[r]] = (np.int64(r) << 32) | parent[i]
+        start[r] += 1
+    lo = 0  # region r's run is now [start[r - 1], start[r])
+    for r in range(n_labels):
+        for i in range(lo + 1, start[r]):
+            v, j = out[i], i - 1
+            while j >= lo and out[j] > v:
+                out[j + 1] = out[j]
+                j -= 1
+            out[j + 1] = v
+        lo = start[r]
+    return out
+
+
+@numba.njit(cache=True)
 def _continued(region, before, pixels, width, n_labels, ids, cx, cy):
     """Per pixel of this window's regions, the previous cluster it continues, or -1.
 
@@ -138,7 +214,7 @@ def _continued(region, before, pixels, width, n_labels, ids, cx, cy):
     if len(overlap) == 0:
         return cluster
     # Distinct (region, previous cluster) pairs and their pixel counts, from one sort of packed keys.
-    packed = np.sort((region[overlap] << 32) | before[overlap])
+    packed = _sorted_pairs(region[overlap], before[overlap], n_labels)
     first = np.ones(len(packed), np.bool_)
     first[1:] = packed[1:] != packed[:-1]
     pairs = packed[first]

@@ -485,6 +485,41 @@ def test_pixelwise_continues_a_cluster_that_splits_in_its_largest_part():
     assert len({id_of[(1, x)] for x in range(6)} - {first}) == 1
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_a_windows_clusters_are_numpys_unique_keys_and_their_positions(seed):
+    # Per pixel, a continued cluster id (>= 0) or -1 (new: keyed -1 - region); the window's
+    # clusters must be np.unique's of those keys, in its order, and each pixel's its position.
+    from stella_bench.baselines.pixelwise import _window_clusters
+
+    rng = np.random.default_rng(seed)
+    n_pixels, n_labels, n_ids = [(0, 1, 1), (1, 1, 1), (40, 5, 30), (3000, 300, 5000)][seed]
+    region = rng.integers(0, n_labels, n_pixels)
+    continued = rng.integers(0, n_ids, n_labels)  # a region continues one cluster, or none (-1)
+    continued[rng.random(n_labels) < 0.3] = -1
+    cluster = continued[region]
+    split = rng.random(n_pixels) < 0.05  # a region split among several clusters, pixel by pixel
+    cluster[split] = rng.integers(0, n_ids, int(split.sum()))
+    keys = np.where(cluster >= 0, cluster, -1 - region)
+    slots = np.full(n_ids, -1, np.int64)
+    unique, local = _window_clusters(cluster, region, n_labels, slots)
+    np.testing.assert_array_equal(unique, np.unique(keys))
+    np.testing.assert_array_equal(local, np.searchsorted(np.unique(keys), keys))
+    assert (slots == -1).all()  # the scratch is left clear for the next window
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_overlaps_pairs_sort_as_numpy_sorts_their_packed_keys(seed):
+    from stella_bench.baselines.pixelwise import _sorted_pairs
+
+    rng = np.random.default_rng(seed)
+    n, n_labels = [(0, 1), (7, 3), (4000, 400)][seed]
+    region = rng.integers(0, n_labels, n)
+    parent = rng.integers(0, 2**31, n_labels)[region]  # mostly one parent a region, some several
+    several = rng.random(n) < 0.1
+    parent[several] = rng.integers(0, 2**31, int(several.sum()))
+    np.testing.assert_array_equal(_sorted_pairs(region, parent, n_labels), np.sort((region << 32) | parent))
+
+
 def test_pruning_counts_a_clusters_distinct_windows_whatever_the_row_order():
     # min_windows 3. Window by window: cluster 0 in windows 0, 1 (twice), 2 is kept, cluster 1 in
     # 1 and 2 dropped. Points first, then events (a DetectionBook's order, windows repeating):
