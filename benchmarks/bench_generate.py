@@ -100,8 +100,10 @@ def _hash_stored(digest, seq) -> int:
         digest.update(np.ascontiguousarray(getattr(events, name)).tobytes())
     del events
     rows = 0
-    for column in seq.ground_truth_columns:
-        values = seq.ground_truth([column])[column].to_numpy()
+    columns = getattr(seq, "ground_truth_columns", None)
+    whole = seq.ground_truth() if columns is None else None  # a revision that reads it only whole
+    for column in whole.columns if columns is None else columns:
+        values = (whole if columns is None else seq.ground_truth([column]))[column].to_numpy()
         digest.update(column.encode() + np.ascontiguousarray(values).tobytes())
         rows = len(values)
     return rows
@@ -218,8 +220,7 @@ def main() -> None:
     parser.add_argument("--frames", action="store_true", help="time `generate --frames` (frames stored)")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    print_machine()
-    if args.child:
+    if args.child:  # no machine line: the child may run an older revision, without `_machine`
         from stella_bench.generators.params import parse_set
 
         overrides = dict(parse_set(s) for s in args.set)
@@ -230,6 +231,7 @@ def main() -> None:
         print(json.dumps(result))
         return
 
+    print_machine()
     with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
         sides = {"this": sys.executable}
         if args.against_rev:
