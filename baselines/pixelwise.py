@@ -132,9 +132,9 @@ def _window_clusters(cluster, region, n_labels, slot_of_id):
 
     Why not those: numba's np.unique sorts every pixel of the window (a few thousand) where only
     its few hundred distinct keys need sorting; on a full abc sequence the window loop took 0.73 s
-    with them, 0.47 s so. The distinct keys are found by marking: a continued id in
-    ``slot_of_id`` (one slot per id so far, all -1, left so), a new region in a slot per label
-    (``n_labels``)."""
+    with them, 0.47 s so (0.44 s with `_sorted_pairs`). The distinct keys are found by marking: a
+    continued id in ``slot_of_id`` (one slot per id so far, all -1, left so), a new region in a
+    slot per label (``n_labels``)."""
     new_slot = np.full(n_labels, -1, np.int64)
     distinct = np.empty(len(cluster), np.int64)
     n = 0
@@ -177,7 +177,8 @@ def _sorted_pairs(region, parent, n_labels):
 
     Why not np.sort: a window's overlap holds a few thousand pixels but each region overlaps one
     parent or a few, so a counting pass by region and an insertion sort within each region's run
-    (nearly always of equal keys) take a seventh of the time (0.12 against 0.016 ms for 4,000)."""
+    (nearly always of equal keys) take a seventh of the time (0.016 against 0.12 ms for 4,000
+    keys)."""
     start = np.zeros(n_labels + 1, np.int64)
     for r in region:
         start[r + 1] += 1
