@@ -17,6 +17,7 @@ import numba
 import numpy as np
 import pandas as pd
 
+from stella_bench._sort import pair_order
 from stella_bench.data.events import EventStream
 from stella_bench.grid.plugins import Detector, Range, check_fields, param
 
@@ -101,8 +102,8 @@ def _pixelwise_rows(keys, start, end, extended, min_pixels, dxs, dys, width, hei
         cluster = _continued(region, before, pixels, width, n, ids, cx, cy)
         # Regions without overlap start one new cluster each; the window's clusters in the order of
         # np.unique over (continued id, or -1 - region): new ones first, by region descending.
-        if len(slot_of_id) <= next_id:
-            slot_of_id = _grown(slot_of_id, next_id + 1)
+        if len(slot_of_id) <= next_id:  # room for every id so far, doubled so that growing is rare
+            slot_of_id = np.full(max(2 * len(slot_of_id), next_id + 1), -1, np.int64)
         unique, local = _window_clusters(cluster, region, n, slot_of_id)
         ids = np.empty(len(unique), np.int64)
         for j in range(len(unique)):
@@ -132,7 +133,7 @@ def _window_clusters(cluster, region, n_labels, slot_of_id):
 
     Why not those: numba's np.unique sorts every pixel of the window (a few thousand) where only
     its few hundred distinct keys need sorting; on a full abc sequence the window loop took 0.73 s
-    with them, 0.47 s so (0.44 s with `_sorted_pairs`). The distinct keys are found by marking: a
+    with them, 0.47 s so. The distinct keys are found by marking: a
     continued id in ``slot_of_id`` (one slot per id so far, all -1, left so), a new region in a
     slot per label (``n_labels``)."""
     new_slot = np.full(n_labels, -1, np.int64)
@@ -166,42 +167,6 @@ def _window_clusters(cluster, region, n_labels, slot_of_id):
 
 
 @numba.njit(cache=True)
-def _grown(slots, at_least):
-    """``slots`` (all -1) with room for at least ``at_least`` (doubled, so growing is rare)."""
-    return np.full(max(2 * len(slots), at_least), -1, np.int64)
-
-
-@numba.njit(cache=True)
-def _sorted_pairs(region, parent, n_labels):
-    """``np.sort((region << 32) | parent)`` for regions 0 .. n_labels - 1 and parents below 2**32.
-
-    Why not np.sort: a window's overlap holds a few thousand pixels but each region overlaps one
-    parent or a few, so a counting pass by region and an insertion sort within each region's run
-    (nearly always of equal keys) take a seventh of the time (0.016 against 0.12 ms for 4,000
-    keys)."""
-    start = np.zeros(n_labels + 1, np.int64)
-    for r in region:
-        start[r + 1] += 1
-    for r in range(n_labels):
-        start[r + 1] += start[r]
-    out = np.empty(len(region), np.int64)
-    for i in range(len(region)):
-        r = region[i]
-        out[start[r]] = (np.int64(r) << 32) | parent[i]
-        start[r] += 1
-    lo = 0  # region r's run is now [start[r - 1], start[r])
-    for r in range(n_labels):
-        for i in range(lo + 1, start[r]):
-            v, j = out[i], i - 1
-            while j >= lo and out[j] > v:
-                out[j + 1] = out[j]
-                j -= 1
-            out[j + 1] = v
-        lo = start[r]
-    return out
-
-
-@numba.njit(cache=True)
 def _continued(region, before, pixels, width, n_labels, ids, cx, cy):
     """Per pixel of this window's regions, the previous cluster it continues, or -1.
 
@@ -215,7 +180,10 @@ def _continued(region, before, pixels, width, n_labels, ids, cx, cy):
     if len(overlap) == 0:
         return cluster
     # Distinct (region, previous cluster) pairs and their pixel counts, from one sort of packed keys.
-    packed = _sorted_pairs(region[overlap], before[overlap], n_labels)
+    # (A counting pass by region, then an insertion sort within each region's run, nearly always
+    # of equal keys: a fifth of np.sort's time on a window's 4,000 overlapping pixels, 0.034 ms.)
+    over_region, over_before = region[overlap], before[overlap]
+    packed = ((over_region << 32) | over_before)[pair_order(over_region, over_before, n_labels)]
     first = np.ones(len(packed), np.bool_)
     first[1:] = packed[1:] != packed[:-1]
     pairs = packed[first]

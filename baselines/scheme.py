@@ -12,6 +12,7 @@ import pandas as pd
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
+from stella_bench._sort import counting_order
 from stella_bench.data.events import EventStream
 from stella_bench.data.schema import CLUSTER_KINDS
 
@@ -341,21 +342,6 @@ def _rows_by_cluster(keep, new_ids, select, n):
 
 
 @numba.njit(cache=True)
-def _stable_order(ids, n):
-    """The permutation that sorts ``ids`` (ints 0 .. n-1) stably: np.argsort(ids, kind='stable')."""
-    start = np.zeros(n + 1, np.int64)
-    for i in range(len(ids)):
-        start[ids[i] + 1] += 1
-    for c in range(n):
-        start[c + 1] += start[c]
-    order = np.empty(len(ids), np.int64)
-    for i in range(len(ids)):
-        order[start[ids[i]]] = i
-        start[ids[i]] += 1
-    return order
-
-
-@numba.njit(cache=True)
 def _distinct_windows(cluster, window, lo, n):
     """Per cluster 0 .. n-1, the number of distinct windows among its rows (``window`` >= ``lo``)."""
     count = np.zeros(n, np.int64)
@@ -367,7 +353,7 @@ def _distinct_windows(cluster, window, lo, n):
                 count[cluster[i]] += 1
         return count
     seen_by = np.full(window.max() - lo + 1 if len(window) else 0, -1, np.int64)  # the last cluster to see it
-    for i in _stable_order(cluster, n):  # cluster by cluster
+    for i in counting_order(cluster, n)[0]:  # cluster by cluster
         c, w = cluster[i], window[i] - lo
         if seen_by[w] != c:
             seen_by[w] = c

@@ -28,9 +28,9 @@ from typing import ClassVar
 import numpy as np
 from numba import njit
 
+from stella_bench._sort import stable_argsort_pair
 from stella_bench.data.events import EventStream
 
-from ._sort import stable_argsort_pair
 from .params import Param
 from .stages import SensorStage
 

@@ -26,9 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from stella_bench._sort import counting_argsort
 from stella_bench.data.track_parts import whole_track_parts
 
-from ._sort import counting_argsort
 from .flow import AbcFlow
 from .optics import centred_peak_pixel, light_sheet, particle_sigma_px, spot_profile
 from .params import Param

@@ -507,19 +507,6 @@ def test_a_windows_clusters_are_numpys_unique_keys_and_their_positions(seed):
     assert (slots == -1).all()  # the scratch is left clear for the next window
 
 
-@pytest.mark.parametrize("seed", range(3))
-def test_the_overlaps_pairs_sort_as_numpy_sorts_their_packed_keys(seed):
-    from stella_bench.baselines.pixelwise import _sorted_pairs
-
-    rng = np.random.default_rng(seed)
-    n, n_labels = [(0, 1), (7, 3), (4000, 400)][seed]
-    region = rng.integers(0, n_labels, n)
-    parent = rng.integers(0, 2**31, n_labels)[region]  # mostly one parent a region, some several
-    several = rng.random(n) < 0.1
-    parent[several] = rng.integers(0, 2**31, int(several.sum()))
-    np.testing.assert_array_equal(_sorted_pairs(region, parent, n_labels), np.sort((region << 32) | parent))
-
-
 def test_pruning_counts_a_clusters_distinct_windows_whatever_the_row_order():
     # min_windows 3. Window by window: cluster 0 in windows 0, 1 (twice), 2 is kept, cluster 1 in
     # 1 and 2 dropped. Points first, then events (a DetectionBook's order, windows repeating):

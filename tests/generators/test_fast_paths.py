@@ -10,13 +10,13 @@ import pytest
 from scenes import line_scene
 from scipy.special import erf
 from stella_bench.generators import PixelArray, SensorConfig, frames_to_events, resolve_params
-from stella_bench.generators._sort import counting_argsort, stable_argsort_pair
 from stella_bench.generators.dvs import _respect_refractory, finish_events
 from stella_bench.generators.flow import AbcFlow
 from stella_bench.generators.render import SparseCanvas
 from stella_bench.generators.routes import AnalyticRoute, RenderedRoute, rendered_frames
 from stella_bench.generators.visibility import _sorted_by_cell
 
+from stella_bench._sort import counting_argsort, stable_argsort_pair
 from stella_bench.data.diagnostics import RowTimestampCounter
 
 

@@ -1,4 +1,5 @@
-"""Stable argsorts of small non-negative integer keys by counting sort, in numba.
+"""Stable argsorts of small non-negative integer keys by counting sort, in numba: the generator's
+track ids and grid cells, the baselines' cluster ids and a window's (region, cluster) pairs.
 
 numpy's stable sort of int64 keys is a timsort (radix sort only up to 16-bit types): about a
 second on the generator's millions of track ids or grid cells with no long runs, where one
@@ -13,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["counting_argsort", "stable_argsort_pair"]
+__all__ = ["counting_argsort", "counting_order", "pair_order", "stable_argsort_pair"]
 
 
 def counting_argsort(keys: np.ndarray, n_keys: int, *, return_starts: bool = False):
@@ -22,7 +23,7 @@ def counting_argsort(keys: np.ndarray, n_keys: int, *, return_starts: bool = Fal
 
     With ``return_starts``, also where each key's run begins in the sorted order: (n_keys + 1,)
     int64, ``np.searchsorted(keys[order], np.arange(n_keys + 1))``."""
-    order, starts = _counting(_checked(keys, n_keys), int(n_keys))
+    order, starts = counting_order(_checked(keys, n_keys), int(n_keys))
     return (order, starts) if return_starts else order
 
 
@@ -34,7 +35,7 @@ def stable_argsort_pair(primary: np.ndarray, secondary: np.ndarray, n_primary: i
     Fast when each primary value holds few entries and the input is nearly in primary order, as
     events by microsecond are (the counting pass then writes almost sequentially)."""
     primary = _checked(primary, n_primary)
-    return _counting_then_insertion(primary, np.ascontiguousarray(secondary, np.int64), int(n_primary))
+    return pair_order(primary, np.ascontiguousarray(secondary, np.int64), int(n_primary))
 
 
 def _checked(keys, n_keys):
@@ -45,8 +46,9 @@ def _checked(keys, n_keys):
 
 
 @njit(cache=True)
-def _counting(keys, n_keys):  # pragma: no cover - numba
-    """Stable counting sort: the order and each key's start in it (n_keys + 1,)."""
+def counting_order(keys, n_keys):  # pragma: no cover - numba
+    """`counting_argsort` compiled, for compiled callers (int64 ``keys`` in [0, n_keys), not
+    checked): the order and each key's start in it (n_keys + 1,)."""
     n = len(keys)
     start = np.zeros(n_keys + 1, np.int64)
     for i in range(n):
@@ -63,8 +65,10 @@ def _counting(keys, n_keys):  # pragma: no cover - numba
 
 
 @njit(cache=True)
-def _counting_then_insertion(primary, secondary, n_primary):  # pragma: no cover - numba
-    order, start = _counting(primary, n_primary)
+def pair_order(primary, secondary, n_primary):  # pragma: no cover - numba
+    """`stable_argsort_pair` compiled, for compiled callers (int64 arrays, ``primary`` in [0,
+    n_primary), not checked)."""
+    order, start = counting_order(primary, n_primary)
     for d in range(n_primary):  # stable insertion sort of each bucket by the secondary key
         for j in range(start[d] + 1, start[d + 1]):
             item = order[j]
