@@ -11,7 +11,7 @@ split (`stella_bench.reports.leaderboard`):
 3. how the direct detectors continue a cluster at the disc's speeds: kdtree's ball
    (``ball_extra_px``; the ball is centred on the cluster's last position, so it must reach as
    far as a particle moves in a window) and pixelwise's ``connectivity`` (a spot that crosses a
-   pixel faster than the 100 us refractory period leaves one event per pixel, a trail whose
+   pixel faster than the sensor's refractory period leaves few events per pixel, a trail whose
    pixels touch at corners);
 4. the ON-event correction's ``beta`` (the ``-corr`` trackers, `kalman-corr` measured).
 
@@ -22,7 +22,8 @@ A candidate of stages 1 and 2 earns a point for each detector and each Fig. 9 ta
 the smaller median MedAE_u/|U^|. Stage 3 takes, per detector, the value whose N_tracks/N_GT is
 nearest 1 (ties: smaller MedAE_xy), stage 4 the beta with the smallest median MedAE_xy over
 detectors. A candidate whose detections equal an earlier one's starts from a hard-linked copy of
-that one's results folder (its cells removed), so they are not computed again. Writes
+that one's results folder (its cells removed), so they are not computed again; stage 1 keeps only
+its scores and makes the chosen window's detections once more for the later stages. Writes
 ``benchmarks/results/disc_settings_*.csv`` and prints the chosen table (the disc presets carry
 it: `generators/presets.py`).
 
@@ -68,9 +69,10 @@ CORR = "kalman-corr"
 
 
 def scores(
-    data: Path, results: Path, settings: dict, trackers: list[str], detectors=DETECTORS
+    data: Path, results: Path, settings: dict, trackers: list[str], detectors=DETECTORS, keep="all"
 ) -> pd.DataFrame:
-    """``detectors`` with ``trackers`` under ``settings``, pooled over the val split."""
+    """``detectors`` with ``trackers`` under ``settings``, pooled over the val split; ``keep``
+    'scores' drops each detection once its cells are made (`plan_grid`)."""
     plan = plan_grid(
         data,
         results,
@@ -78,6 +80,7 @@ def scores(
         resolve_names("tracker", trackers, {}),
         split="val",
         settings=settings,
+        keep=keep,
     )
     run_grid(plan, workers=1, progress=False)
     board = build_leaderboard(results, split="val", n_boot=10)
@@ -129,11 +132,17 @@ def main() -> None:
     floats = lambda text: [float(v) for v in text.split(",")]  # noqa: E731
     folder = lambda name: args.out / name  # noqa: E731
 
+    # Stage 1 keeps only the scores: at generator 0.4.0's sensor one window's detections of
+    # disc-val take about 15 GB, and only the chosen window's are read again (made once more,
+    # with its tracks, as the base the later stages link to).
     rows = []
     for px in floats(args.px):
-        board = scores(args.data, folder(f"px{px:g}-c0.77"), disc_settings(px, ABC_C), ["kalman"])
+        board = scores(
+            args.data, folder(f"px{px:g}-scores"), disc_settings(px, ABC_C), ["kalman"], keep="scores"
+        )
         rows.append(board.assign(px=px, c=ABC_C, points=points(board)))
     (px,), _ = best(rows, ["px"])
+    scores(args.data, folder(f"px{px:g}-c0.77"), disc_settings(px, ABC_C), ["kalman"])
     for c in floats(args.c):
         results = reuse(folder(f"px{px:g}-c0.77"), folder(f"px{px:g}-c{c:g}"))
         board = scores(args.data, results, disc_settings(px, c), ["kalman"])
