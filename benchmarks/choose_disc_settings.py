@@ -23,7 +23,8 @@ the smaller median MedAE_u/|U^|. Stage 3 takes, per detector, the value whose N_
 nearest 1 (ties: smaller MedAE_xy), stage 4 the beta with the smallest median MedAE_xy over
 detectors. A candidate whose detections equal an earlier one's starts from a hard-linked copy of
 that one's results folder (its cells removed), so they are not computed again; stage 1 keeps only
-its scores and makes the chosen window's detections once more for the later stages. Writes
+its scores and makes the chosen window's detections once more for the later stages (stage 3's
+candidates keep only their scores too). Writes
 ``benchmarks/results/disc_settings_*.csv`` and prints the chosen table (the disc presets carry
 it: `generators/presets.py`).
 
@@ -133,7 +134,7 @@ def main() -> None:
     folder = lambda name: args.out / name  # noqa: E731
 
     # Stage 1 keeps only the scores: at generator 0.4.0's sensor one window's detections of
-    # disc-val take about 15 GB, and only the chosen window's are read again (made once more,
+    # disc-val take about 18 GB, and only the chosen window's are read again (made once more,
     # with its tracks, as the base the later stages link to).
     rows = []
     for px in floats(args.px):
@@ -159,7 +160,8 @@ def main() -> None:
         for value in values(args):
             given = {("detector", det): {name: value}}
             results = reuse(chosen, folder(f"px{px:g}-c{c:g}-{det}-{name}{value:g}"))
-            board = scores(args.data, results, disc_settings(px, c, given), ["kalman"], [det])
+            # Only scores: the chosen continuation is made again below with every detector.
+            board = scores(args.data, results, disc_settings(px, c, given), ["kalman"], [det], keep="scores")
             rows.append(board.assign(param=name, value=value))
     continued = pd.concat(rows, ignore_index=True)[["detector", "tracker", *SCORES, "param", "value"]]
     continued["n_off"] = (continued["n_tracks_over_n_gt"] - 1).abs()
