@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from stella_bench._memory import release_free_memory
+from stella_bench._memory import memory_limit_bytes, release_free_memory
 from stella_bench._progress import progress_bar
 from stella_bench._version import __version__
 from stella_bench._workers import children_ignore_interrupts, init_worker, stop_processes
@@ -58,6 +58,29 @@ def _plan(preset: str, params: dict, seed: int, frames: bool, sequence_overrides
     if sequence_overrides:  # a sweeping preset: what each sequence changes
         plan["sequence_overrides"] = list(sequence_overrides)
     return plan
+
+
+#: Bytes a ground-truth row takes at least while the scene is simulated: its position (3 float64)
+#: and its track id (int64). The table written later, the frames and the events take more.
+_ROW_BYTES = 32
+
+
+def _check_memory(sequence_params: list[dict]) -> None:
+    """Refuse, before anything is allocated, a sequence whose ground truth alone cannot fit in
+    this process's memory (`memory_limit_bytes`): one line with the estimate, the limit and the
+    parameters that set it. A lower bound, so a sequence that would fit is never refused."""
+    limit = memory_limit_bytes()
+    if limit is None:
+        return
+    for params in sequence_params:
+        scene = selected_stages(params)["scene"]
+        need = scene.ground_truth_rows(params) * _ROW_BYTES
+        if need > limit:
+            named = ", ".join(f"{name}={params[name]:g}" for name in scene.size_params)
+            raise ValueError(
+                f"a sequence's ground truth alone needs at least {need / 2**30:.3g} GiB, more than "
+                f"this machine's {limit / 2**30:.3g} GiB of memory; lower one of {named}"
+            )
 
 
 def _check_folder(out: Path, plan: dict[str, Any], force: bool) -> None:
@@ -262,6 +285,7 @@ def generate_dataset(
     sequence_overrides = [recipe.sequence_params(i) for i in range(n)] if recipe.sequence_overrides else []
     per_sequence = [resolve_params(recipe.overrides, o, overrides or {}) for o in sequence_overrides]
 
+    _check_memory(per_sequence or [params])
     out = Path(out)
     plan = _plan(preset, params, seed, frames, sequence_overrides)
 

@@ -257,12 +257,16 @@ class AbcScene(SceneStage):
     description = "tracer particles in the ABC-like vortex flow of the STELLA paper (eq. 2)"
     generator = "stella-bench.abc"
     params = ABC_PARAMS
+    size_params = ("n_particles", "n_particles_spread", "duration_s", "gt_rate_hz")
 
     def simulate(self, params: dict, rng: np.random.Generator) -> Scene:
         return simulate_scene(params, rng)
 
     def peak_velocity_px_s(self, scene: Scene, params: dict) -> float:
         return params["peak_velocity_px_s"]
+
+    def ground_truth_rows(self, params: dict) -> int:
+        return super().ground_truth_rows(params) * (params["n_particles"] + params["n_particles_spread"])
 
     def check(self, params: dict) -> None:
         super().check(params)

@@ -93,6 +93,15 @@ class SceneStage(Stage):
         """The data set's |U^| in px/s for this simulated scene."""
         raise NotImplementedError
 
+    #: The parameters that set `ground_truth_rows`, named when a sequence cannot fit in memory.
+    size_params: ClassVar[tuple[str, ...]] = ("duration_s", "gt_rate_hz")
+
+    def ground_truth_rows(self, params: dict[str, Any]) -> int:
+        """At least how many (sample, particle) rows this scene's ground truth holds: the generator
+        refuses a sequence whose rows cannot fit in memory before it allocates any. The default
+        counts one particle per sample."""
+        return int(params["duration_s"] * params["gt_rate_hz"]) + 1
+
     def after_readout(
         self, scene: Any, events: EventStream, params: dict[str, Any]
     ) -> tuple[EventStream, dict[str, int]]:

@@ -1,12 +1,33 @@
-"""The process's memory: freed heap pages handed back to the system between units of work."""
+"""The process's memory: how much it may hold, and freed heap pages handed back to the system
+between units of work."""
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
+import os
 import sys
 
-__all__ = ["release_free_memory"]
+__all__ = ["memory_limit_bytes", "release_free_memory"]
+
+
+def memory_limit_bytes() -> int | None:
+    """The most memory this process can hold, in bytes: the machine's physical memory, or the
+    address-space limit (``ulimit -v``, RLIMIT_AS) where that is lower; None where neither is
+    known (a system without sysconf)."""
+    limits = []
+    with contextlib.suppress(AttributeError, ValueError, OSError):
+        limits.append(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    try:
+        import resource
+
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+        if soft != resource.RLIM_INFINITY:
+            limits.append(soft)
+    except (ImportError, AttributeError, ValueError, OSError):
+        pass
+    return min(limits) if limits else None
 
 
 def release_free_memory() -> None:

@@ -1,5 +1,6 @@
 """Helpers for the fault tests: a command line run in a child process under a file-size limit (the
-portable stand-in for a full disk), a folder this process may not write, the processes of a tree."""
+portable stand-in for a full disk) or an address-space limit, a folder this process may not
+write, the processes of a tree."""
 
 from __future__ import annotations
 
@@ -24,6 +25,27 @@ def run_cli_with_file_limit(limit_bytes: int, *argv: str, timeout_s: float = 240
     """``stella-bench ARGV`` in a child process that cannot write files beyond ``limit_bytes``."""
     return subprocess.run(
         [sys.executable, "-c", _LIMITED, str(limit_bytes), *argv],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        check=False,
+    )
+
+
+# The same with RLIMIT_AS: the process's whole address space (what `ulimit -v` sets).
+_MEMORY_LIMITED = """
+import resource, sys
+limit = int(sys.argv[1])
+resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+from stella_bench.cli import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+def run_cli_with_memory_limit(limit_bytes: int, *argv: str, timeout_s: float = 240):
+    """``stella-bench ARGV`` in a child process whose address space may not exceed ``limit_bytes``."""
+    return subprocess.run(
+        [sys.executable, "-c", _MEMORY_LIMITED, str(limit_bytes), *argv],
         capture_output=True,
         text=True,
         timeout=timeout_s,

@@ -9,7 +9,7 @@ import sys
 import time
 
 import pytest
-from faults import alive, children, run_cli_with_file_limit, unwritable_folder
+from faults import alive, children, run_cli_with_file_limit, run_cli_with_memory_limit, unwritable_folder
 
 from stella_bench.cli import main
 
@@ -134,3 +134,23 @@ def test_ctrl_c_prints_one_line(tmp_path, settle_s):
     assert (tmp_path / "stderr").read_text() == "stella-bench: interrupted\n"
     assert not survivors
     assert not list((tmp_path / "g").glob(".*.part"))
+
+
+GIB = 2**30
+
+
+@pytest.mark.parametrize(
+    ("setting", "parameter"),
+    [("n_particles=1000000000", "n_particles"), ("duration_s=1e12", "duration_s")],
+)
+def test_a_sequence_too_large_for_memory_is_refused_before_allocating(tmp_path, setting, parameter):
+    # abc at 1e9 particles holds 20001 samples x 1e9 positions (3 float64) and track ids (int64):
+    # 640 TB; 1e12 s at 10 kHz holds 1e16 samples. Neither can fit, so nothing may be allocated,
+    # also under an 8 GiB address-space limit (`ulimit -v`), where the first array would fail.
+    out = tmp_path / "g"
+    proc = run_cli_with_memory_limit(8 * GIB, "generate", "abc-ci", "--out", str(out), "--set", setting)
+    assert proc.returncode == 2, proc.stderr
+    line = proc.stderr.strip()
+    assert "\n" not in line and "Traceback" not in proc.stderr, proc.stderr
+    assert parameter in line and "GiB" in line and "memory" in line, line
+    assert not out.exists()
