@@ -2,6 +2,6 @@
 
 import sys
 
-from stella_bench.cli import main
+from stella_bench.cli._console import main
 
 sys.exit(main())

@@ -9,7 +9,11 @@ from __future__ import annotations
 import errno as errno_codes
 import os
 
+#: What a command prints on stderr when Ctrl-C stops it (exit status 130).
+INTERRUPTED = "stella-bench: interrupted"
+
 __all__ = [
+    "INTERRUPTED",
     "USER_INPUT_ERRORS",
     "DataFileError",
     "InvalidOutputError",

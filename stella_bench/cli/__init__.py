@@ -6,6 +6,17 @@ summaries that ``info`` prints. Commands import the generators, metrics and base
 handlers, so the core never depends on them at import time.
 """
 
-from stella_bench.cli.app import build_parser, main
+from __future__ import annotations
+
+from typing import Any
 
 __all__ = ["build_parser", "main"]
+
+
+def __getattr__(name: str) -> Any:
+    # On first use, so that the console script (`_console`) loads before the command line does.
+    if name in __all__:
+        from stella_bench.cli import app
+
+        return getattr(app, name)
+    raise AttributeError(f"module 'stella_bench.cli' has no attribute {name!r}")

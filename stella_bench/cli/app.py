@@ -29,7 +29,7 @@ from stella_bench.cli.train import add_train_command
 from stella_bench.cli.tune import add_tune_command
 from stella_bench.data.dataset import verify_dataset
 from stella_bench.data.track_files import TrackExtentWarning
-from stella_bench.errors import USER_INPUT_ERRORS, os_error_line
+from stella_bench.errors import INTERRUPTED, USER_INPUT_ERRORS, os_error_line
 from stella_bench.grid.executors import EXECUTORS
 from stella_bench.grid.registry import METRICS, REGISTRIES
 from stella_bench.grid.results import json_safe
@@ -400,5 +400,22 @@ def _run(args: argparse.Namespace) -> int:
         print(f"stella-bench: error: {os_error_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("stella-bench: interrupted", file=sys.stderr)
+        print(INTERRUPTED, file=sys.stderr)
         return 130
+    except SystemError as exc:
+        # A Ctrl-C that lands while compiled code (numba's) calls back into Python surfaces as
+        # "SystemError: ... returned a result with an exception set", the KeyboardInterrupt its cause.
+        if not _caused_by_interrupt(exc):
+            raise
+        print(INTERRUPTED, file=sys.stderr)
+        return 130
+
+
+def _caused_by_interrupt(exc: BaseException) -> bool:
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
