@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from stella_bench.data.dataset import Dataset, SequenceEntry, open_dataset
-from stella_bench.data.track_files import read_tracks, warn_on_extent
+from stella_bench.data.track_files import check_time_base, read_tracks, warn_on_extent
 
 from .evaluate import evaluate
 
@@ -49,7 +49,8 @@ def score_tracks_file(
     """Read ``tracks_path`` and score it against the ground truth of one sequence.
 
     ``peak_velocity_px_s`` defaults to the sequence's ``peak_velocity_px_s`` attribute. A tracks
-    file reaching outside the sequence's sensor or time range raises `TrackExtentWarning`.
+    file reaching outside the sequence's sensor or time range raises `TrackExtentWarning`; one
+    timed in another unit than seconds is refused (`check_time_base`).
 
     Returns
     -------
@@ -73,6 +74,7 @@ def score_tracks_file(
                 raise ValueError(
                     f"sequence {entry.name!r} records no peak_velocity_px_s; give one explicitly"
                 )
+        check_time_base(loaded.tracks, seq.duration_s, str(tracks_path))
         problems = warn_on_extent(loaded.tracks, seq.width, seq.height, seq.duration_s)
     scores = evaluate(
         loaded.tracks,

@@ -6,11 +6,13 @@ import argparse
 import json
 import math
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
 from stella_bench.cli.help_format import DefaultsHelpFormatter
 from stella_bench.cli.options import add_execution_options, add_track_format_options, execution_options
+from stella_bench.data.track_files import TrackExtentWarning
 from stella_bench.errors import DataFileError
 from stella_bench.grid.plugin_spec import parse_plugin_sets
 from stella_bench.grid.runner import (
@@ -286,16 +288,23 @@ def _cmd_submit(args: argparse.Namespace) -> int:
     from stella_bench.grid.external import EXTERNAL, submit_tracks
 
     out = args.out or str(Path("stella-results") / Path(args.dataset).resolve().name)
-    cells = submit_tracks(
-        args.dataset,
-        args.tracks,
-        args.name,
-        out,
-        format=args.format,
-        fps=args.fps,
-        split=args.split,
-        progress=True,
-    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", TrackExtentWarning)  # every file's, after the progress bar
+        cells = submit_tracks(
+            args.dataset,
+            args.tracks,
+            args.name,
+            out,
+            format=args.format,
+            fps=args.fps,
+            split=args.split,
+            progress=True,
+        )
+    for warning in caught:
+        if issubclass(warning.category, TrackExtentWarning):
+            print(f"stella-bench: warning: {warning.message}", file=sys.stderr)
+        else:
+            warnings.warn_explicit(warning.message, warning.category, warning.filename, warning.lineno)
     print(f"scored {len(cells)} sequences of split {args.split} as {args.name}/{EXTERNAL} into {out}")
     print(f"next: stella-bench leaderboard {out} --out DIR --split {args.split}")
     return 0

@@ -43,6 +43,7 @@ __all__ = [
     "TRACK_SUFFIXES",
     "TrackExtentWarning",
     "TrackFile",
+    "check_time_base",
     "finite_difference_velocity",
     "read_tracks",
     "track_extent_problems",
@@ -65,6 +66,7 @@ _COLUMNS = [c.name for c in TRACK_COLUMNS]
 #: How far beyond the sensor's edge (px) a track may reach before `track_extent_problems` suspects
 #: another sensor size.
 EXTENT_MARGIN_PX = 1.0
+_TIME_SLACK_S = 0.5e-6
 
 
 class TrackExtentWarning(UserWarning):
@@ -285,7 +287,8 @@ def track_extent_problems(tracks: pd.DataFrame, width: int, height: int, duratio
             f"tracks reach x = {x.min():.1f} .. {x.max():.1f} px, y = {y.min():.1f} .. {y.max():.1f} px, "
             f"outside the {width} x {height} px sensor: are they for another sensor size?"
         )
-    if t.min() < 0 or t.max() > duration_s:
+    # Half a microsecond of slack: a ground truth's last instant k / rate rounds past duration_s.
+    if t.min() < -_TIME_SLACK_S or t.max() > duration_s + _TIME_SLACK_S:
         problems.append(
             f"tracks span t = {t.min():.6g} .. {t.max():.6g} s, outside the sequence's "
             f"0 .. {duration_s:g} s: are they for another sequence or time base?"
@@ -293,9 +296,36 @@ def track_extent_problems(tracks: pd.DataFrame, width: int, height: int, duratio
     return problems
 
 
-def warn_on_extent(tracks: pd.DataFrame, width: int, height: int, duration_s: float) -> list[str]:
-    """`track_extent_problems`, each also issued as a `TrackExtentWarning`."""
+def warn_on_extent(
+    tracks: pd.DataFrame, width: int, height: int, duration_s: float, where: str | None = None
+) -> list[str]:
+    """`track_extent_problems`, each also issued as a `TrackExtentWarning` (prefixed with
+    ``where``, the file, when given)."""
     problems = track_extent_problems(tracks, width, height, duration_s)
+    if where:
+        problems = [f"{where}: {problem}" for problem in problems]
     for problem in problems:
         warnings.warn(problem, TrackExtentWarning, stacklevel=2)
     return problems
+
+
+#: How many times the sequence's duration a track's latest time may be before the file is refused
+#: as timed in another unit (a few times: frame-number files whose rate is wrong stay warnings).
+TIME_BASE_FACTOR = 10.0
+
+
+def check_time_base(tracks: pd.DataFrame, duration_s: float, where: str) -> None:
+    """Refuse ``tracks`` timed in another unit than seconds (``ValueError``, one line naming
+    ``where`` and the likely unit): scoring resamples every track on a 1 ms grid, so times in
+    microseconds would ask for 10^6 times the memory (tens of GiB) and score nothing."""
+    if len(tracks) == 0 or duration_s <= 0:
+        return
+    t_max = float(np.nanmax(np.abs(tracks["t"].to_numpy(float))))
+    ratio = t_max / duration_s
+    if not ratio > TIME_BASE_FACTOR:
+        return
+    unit = "microseconds" if ratio > 3e4 else "milliseconds" if ratio > 300 else "another time base"
+    raise ValueError(
+        f"{where}: tracks reach t = {t_max:.6g} s, {ratio:.3g} times the sequence's {duration_s:g} s: "
+        f"are the times in {unit}? give t in seconds (or frame numbers with --fps)"
+    )

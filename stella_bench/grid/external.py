@@ -22,7 +22,7 @@ from typing import Any
 from stella_bench._progress import progress_bar
 from stella_bench._version import __version__
 from stella_bench.data.dataset import MANIFEST_NAME, open_dataset, sha256_file
-from stella_bench.data.track_files import TRACK_SUFFIXES, read_tracks
+from stella_bench.data.track_files import TRACK_SUFFIXES, check_time_base, read_tracks, warn_on_extent
 from stella_bench.grid.results import ResultsStore, commit_folder
 from stella_bench.grid.runner import DEFAULT_SCORING, split_entries
 from stella_bench.grid.tasks import write_cell_files
@@ -82,8 +82,9 @@ def submit_tracks(
     Raises
     ------
     ValueError
-        For a bad name, a missing or unreadable tracks file, or a sequence without ground truth
-        (one line naming it).
+        For a bad name, a missing or unreadable tracks file, tracks timed in another unit than
+        seconds (`check_time_base`), or a sequence without ground truth (one line naming it). A
+        file reaching outside the sensor or the time range issues a `TrackExtentWarning`.
     """
     from stella_bench.metrics import evaluate  # scoring is a subpackage: imported where it is used
 
@@ -101,10 +102,13 @@ def submit_tracks(
         tracks = read_tracks(path, format, fps=fps).tracks
         with dataset.open(entry) as seq:
             gt, peak = seq.ground_truth(), seq.attrs.get("peak_velocity_px_s")
+            sensor = (seq.width, seq.height, seq.duration_s)
         if gt is None or peak is None:
             raise ValueError(
                 f"{dataset.path / entry.file}: no ground truth (or peak velocity) to score against"
             )
+        check_time_base(tracks, sensor[2], str(path))
+        warn_on_extent(tracks, *sensor, where=str(path))  # as score-tracks does
         scores = evaluate(tracks, gt, peak_velocity_px_s=float(peak), **scoring)
         source = {"file": path.name, "sha256": sha256_file(path), "format": format}
         record = {

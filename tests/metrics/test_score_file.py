@@ -91,3 +91,17 @@ def test_invalid_gate_on_the_command_line_exits_2(scored_dataset, tmp_path, caps
     pred = write_tracks(tmp_path / "seq_a_t.csv", gt[["track_id", "t", "x", "y", "u", "v"]])
     assert main(["score-tracks", "--dataset", str(directory), "--tracks", str(pred), "--gate-px", "-1"]) == 2
     assert "gate_px must be > 0; got -1.0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("scale", "unit"), [(1e6, "microseconds"), (1e3, "milliseconds")])
+def test_tracks_timed_in_another_unit_are_refused_naming_it(scored_dataset, tmp_path, capsys, scale, unit):
+    # The truth's 50 ms in microseconds span 0 .. 49000: resampled at 1 ms that is 49 M instants
+    # per track. It is refused before any resampling, naming the likely unit, in one line.
+    directory, gt = scored_dataset
+    pred = gt[["track_id", "t", "x", "y", "u", "v"]].assign(t=gt["t"] * scale)
+    path = write_tracks(tmp_path / "seq_a_us.csv", pred)
+    with pytest.raises(ValueError, match=f"seq_a_us.csv: .*{unit}"):
+        score_tracks_file(directory, path)
+    assert main(["score-tracks", "--dataset", str(directory), "--tracks", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and unit in err and "seconds" in err

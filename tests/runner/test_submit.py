@@ -151,3 +151,36 @@ def test_a_sequence_file_changed_since_the_manifest_is_refused(tiny_dataset, per
     assert main(argv) == 2
     assert "seq_002.h5: does not match its sha256 in the manifest" in capsys.readouterr().err
     assert not list((tmp_path / "r").glob("cells/*/*"))
+
+
+def test_positions_outside_the_sensor_warn_as_score_tracks_does(tiny_dataset, perfect, tmp_path, capsys):
+    # Positions in micrometres (x 4.86 um a pixel) reach far beyond the sensor: the submission is
+    # scored (a user may mean it) but each such file is named in a warning.
+    path = perfect / "seq_001.csv"
+    table = pd.read_csv(path)
+    table.assign(x=table["x"] * 4.86, y=table["y"] * 4.86).to_csv(path, index=False)
+    argv = [
+        "submit",
+        str(tiny_dataset),
+        "--tracks",
+        str(perfect),
+        "--name",
+        "um",
+        "--out",
+        str(tmp_path / "r"),
+    ]
+    assert main([*argv, "--split", "all"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("warning") == 1 and "seq_001.csv: tracks reach x" in err and "another sensor size" in err
+
+
+def test_times_in_microseconds_are_refused_before_scoring(tiny_dataset, perfect, tmp_path, capsys):
+    path = perfect / "seq_002.csv"
+    table = pd.read_csv(path)
+    table.assign(t=table["t"] * 1e6).to_csv(path, index=False)
+    out = tmp_path / "r"
+    argv = ["submit", str(tiny_dataset), "--tracks", str(perfect), "--name", "us", "--out", str(out)]
+    assert main([*argv, "--split", "all"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "seq_002.csv" in err and "microseconds" in err
+    assert not out.exists()
