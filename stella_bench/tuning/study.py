@@ -110,6 +110,36 @@ def _open_storage(url: str):
     return optuna.storages.RDBStorage(url)
 
 
+@contextlib.contextmanager
+def _storage_errors(url: str) -> Iterator[None]:
+    """A storage that cannot be opened or read (an unknown URL scheme, a file that is not a
+    database or a journal) as one line naming ``--storage``, not SQLAlchemy's traceback."""
+    from sqlalchemy.exc import SQLAlchemyError
+
+    try:
+        yield
+    except (SQLAlchemyError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ValueError(f"--storage {url!r}: cannot open it: {reason}") from None
+
+
+def check_space_values(
+    space: dict[str, dict[str, Range]], plugins: dict[str, str], sets: dict[tuple[str, str], dict[str, Any]]
+) -> None:
+    """Refuse, before the first trial, a choice or a bound a parameter cannot take (each is
+    validated as ``--set`` validates a value), in one line naming it: otherwise every trial that
+    draws it fails, with the reason only in the study's storage."""
+    for kind, ranges in space.items():
+        fixed = sets.get((kind, plugins[kind]), {})
+        for name, r in sorted(ranges.items()):
+            values = r.choices if r.choices is not None else (r.low, r.high)
+            for value in values:
+                try:
+                    resolve_plugin(kind, plugins[kind], {**fixed, name: value})
+                except ValueError as exc:
+                    raise ValueError(f"--space: {kind}.{name} = {value!r}: {exc}") from None
+
+
 def plan_space(
     detector: str,
     tracker: str,
@@ -464,6 +494,7 @@ def tune(
     resolve_plugin("detector", detector, sets.get(("detector", detector), {}))  # bad names and sets fail here
     resolve_plugin("tracker", tracker, sets.get(("tracker", tracker), {}))
     space, follows = plan_space(detector, tracker, sets, space_file)
+    check_space_values(space, {"detector": detector, "tracker": tracker}, sets)
     dataset = open_dataset(dataset_dir)
     entries = split_entries(dataset, split)[:n_sequences]
     out = Path(out)
@@ -483,7 +514,7 @@ def tune(
     keep = "all" if keep_results else ("none" if space["detector"] else "detections")
     slot = _Slot(out)
     try:
-        with _file_lock(ask_lock):
+        with _file_lock(ask_lock), _storage_errors(url):
             study = _load_study(
                 _open_storage(url), name, parsed, setup, _defaults_in(space, detector, tracker)
             )

@@ -295,6 +295,11 @@ def test_the_test_split_is_never_read(tiny_dataset, tmp_path):
         (["--objective", "hotta"], None, "--objective: 'hotta' is not a registered metric"),
         (["--split", "test"], None, "invalid choice: 'test'"),
         (["--set", "tracker.kalman-rts.beta=1"], None, "'kalman-rts' is not the tracker being tuned"),
+        # A choice or a bound the parameter cannot take fails before the first trial, not in every one.
+        ([], {"detector": {"min_samples": {"choices": [3, 0]}}}, "--space: detector.min_samples = 0: "),
+        ([], {"detector": {"eps_px": {"low": -2, "high": 8}}}, "--space: detector.eps_px = -2: "),
+        ([], {"tracker": {"q_velocity": {"choices": ["fast"]}}}, "--space: tracker.q_velocity = 'fast': "),
+        (["--storage", "foo://bar"], None, "--storage 'foo://bar': cannot open it: "),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(tiny_dataset, tmp_path, capsys, extra, space, says):
@@ -337,3 +342,14 @@ def test_a_study_set_up_otherwise_is_refused(tiny_dataset, four_trials, tmp_path
     shutil.copytree(four_trials, out, ignore=shutil.ignore_patterns("results-*", ".slots"))
     with pytest.raises(ValueError, match="was set up with another objectives"):
         tune(tiny_dataset, out, **PAIR, trials=5, seed=5, objectives="medae_xy", progress=False)
+
+
+@pytest.mark.parametrize("name", ["random.db", "random.log"])
+def test_a_storage_file_of_random_bytes_is_one_line(tiny_dataset, tmp_path, capsys, name):
+    storage = tmp_path / name
+    storage.write_bytes(bytes(range(256)) * 16)
+    url = f"sqlite:///{storage}" if name.endswith(".db") else str(storage)
+    argv = ["tune", str(tiny_dataset), "--detector", "dbscan", "--tracker", "kalman", "--trials", "1"]
+    assert main([*argv, "--out", str(tmp_path / "t"), "--storage", url]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"stella-bench: error: --storage {url!r}: cannot open it: ")
