@@ -42,6 +42,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import Any, ClassVar, get_type_hints
@@ -123,6 +124,13 @@ def describe_params(params_cls: type) -> list[dict[str, Any]]:
     return rows
 
 
+def _is_non_finite_text(text: str) -> bool:
+    try:
+        return not math.isfinite(float(text))
+    except ValueError:
+        return False
+
+
 def _coerce(kind: str, owner: str, name: str, value: Any, expected: Any) -> Any:
     """Check ``value`` against the field's annotated type (float accepts int); name it on failure."""
     where = f"{kind} {owner!r} parameter {name!r}"
@@ -131,8 +139,12 @@ def _coerce(kind: str, owner: str, name: str, value: Any, expected: Any) -> Any:
             raise ValueError(f"{where} must be true or false; got {value!r}")
         return value
     if expected is float:
+        if isinstance(value, str) and _is_non_finite_text(value):  # --set's 'inf': a number, not finite
+            raise ValueError(f"{where} must be a finite number; got {value!r}")
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ValueError(f"{where} must be a number; got {value!r}")
+        if not math.isfinite(value):  # JSON's Infinity and NaN: every cell would fail on them
+            raise ValueError(f"{where} must be a finite number; got {value!r}")
         return float(value)
     if expected is int:
         if isinstance(value, bool) or not isinstance(value, int):

@@ -7,6 +7,7 @@ import json
 
 import pytest
 
+from stella_bench.cli import main
 from stella_bench.errors import DataFileError
 from stella_bench.grid.plugin_spec import resolve_plugin
 from stella_bench.tuning.params_file import (
@@ -118,3 +119,23 @@ def test_two_files_whose_rows_would_share_a_label_are_refused(tmp_path):
         tuned_pairs([a, b])
     assert "\n" not in str(info.value)
     assert len(tuned_pairs([a, a])) == 1  # the same file twice is one pair
+
+
+@pytest.mark.parametrize("value", [float("inf"), float("-inf"), float("nan")])
+def test_a_value_that_is_not_finite_is_refused_when_the_file_is_read(tiny_dataset, tmp_path, capsys, value):
+    # JSON's Infinity and NaN parse as floats; a Kalman noise of inf made every cell fail while
+    # `run` went on. The file is refused like `--set`, in one line naming it, before any work.
+    path = write_params_file(tmp_path / "p.json", _pair(q_velocity=value))
+    assert ("Infinity" if value == value else "NaN") in path.read_text()
+    with pytest.raises(ValueError, match=r"--params p\.json: .*'q_velocity' must be a finite number"):
+        tuned_specs(read_params_file(path))
+    out = tmp_path / "r"
+    assert main(["run", str(tiny_dataset), "--out", str(out), "--params", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "must be a finite number" in err and not out.exists()
+
+
+def test_a_set_of_inf_says_finite_not_a_number(tiny_dataset, tmp_path, capsys):
+    argv = ["run", str(tiny_dataset), "--out", str(tmp_path / "r"), "--detectors", "dbscan"]
+    assert main([*argv, "--trackers", "kalman", "--set", "tracker.kalman.q_velocity=inf"]) == 2
+    assert "'q_velocity' must be a finite number; got 'inf'" in capsys.readouterr().err
