@@ -20,6 +20,7 @@ from stella_bench.grid.runner import (
     SPLIT_CHOICES,
     check_run_options,
     data_faults,
+    failed_cells,
     plan_grid,
     resolve_names,
     run_grid,
@@ -109,6 +110,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _print_unfed(plan.unfed)
     statuses = run_grid(plan, progress=True, **execution_options(args))
     _print_statuses(statuses, Path(args.out))
+    for failure in failed_cells(plan):  # a plugin's: the other cells' numbers stand
+        print(f"stella-bench: warning: {failure}", file=sys.stderr)
     faults = data_faults(plan)
     for fault in faults:  # the data, not a plugin: the run's numbers would not mean anything
         print(f"stella-bench: error: {fault}", file=sys.stderr)

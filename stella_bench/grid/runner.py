@@ -22,6 +22,7 @@ from stella_bench._progress import progress_bar
 from stella_bench._validation import check_choice, check_count
 from stella_bench.data.dataset import open_dataset
 from stella_bench.data.schema import SPLITS
+from stella_bench.errors import DataFileError
 from stella_bench.grid.executors import check_executor, run_dask, run_local
 from stella_bench.grid.plugin_spec import PluginSpec, resolve_plugin
 from stella_bench.grid.plugins import INPUTS, missing_inputs
@@ -31,6 +32,7 @@ from stella_bench.grid.tasks import (
     CELL_FILE,
     DATA_STAGE,
     DETECTION_FILE,
+    PIPELINE,
     TRACKS_FILE,
     DetectTask,
     PipelineTask,
@@ -45,6 +47,7 @@ __all__ = [
     "available_names",
     "check_run_options",
     "data_faults",
+    "failed_cells",
     "plan_grid",
     "resolve_names",
     "run_grid",
@@ -194,6 +197,7 @@ def plan_grid(
     scoring = {**DEFAULT_SCORING, **(scoring or {})}
     dataset = open_dataset(dataset_dir)
     entries = split_entries(dataset, split)[:n_sequences]
+    _check_ground_truth(dataset, entries)
     combos = _detector_trackers(detectors, trackers, pairs)
     if not combos and not pipelines:
         raise ValueError("nothing to run: give detectors and trackers, or pipelines")
@@ -402,6 +406,51 @@ def _reusable(
     if record["status"] == "ok" and need_tracks and not (folder / TRACKS_FILE).is_file():
         return False
     return keep_failed or record["status"] == "ok"
+
+
+def _check_ground_truth(dataset, entries) -> None:
+    """Refuse, before any work, sequences without ground truth (an imported recording): every
+    cell is scored against it, so each would fail in scoring. One line naming the first file."""
+    missing = []
+    for entry in entries:
+        with dataset.open(entry) as seq:
+            if not seq.has_ground_truth:
+                missing.append(entry)
+    if missing:
+        more = (
+            f" (nor have {len(missing) - 1} more of the {len(entries)} sequences)" if len(missing) > 1 else ""
+        )
+        raise DataFileError(
+            dataset.file_path(missing[0]),
+            f"has no ground truth{more}: run scores every cell against it, so it cannot run on "
+            "this data set; `stella-bench show` draws its events",
+        )
+
+
+def failed_cells(plan: GridPlan) -> list[str]:
+    """One line per kind of failure among the plan's cells (the pair or pipeline and its reason,
+    as its cell.json records it), with how many sequences it failed on and one cell to read;
+    faults of the data set itself are `data_faults`'."""
+    kinds: dict[tuple[str, str], list[Path]] = {}
+    for path in plan.cell_paths:
+        cell = path / CELL_FILE
+        if not cell.is_file():
+            continue
+        record = read_json(cell)
+        error = record.get("error") or {}
+        if record.get("status") == "ok" or error.get("stage") == DATA_STAGE:
+            continue
+        tracker = record.get("tracker_label")
+        label = record.get("detector_label", "?") + (f" + {tracker}" if tracker != PIPELINE else "")
+        message = str(error.get("message") or "").strip().splitlines()
+        reason = ": ".join(str(p) for p in (error.get("type"), message[-1] if message else None) if p)
+        reason = f"{error.get('stage', 'the cell')}, {reason or record.get('status')}"
+        kinds.setdefault((label, reason), []).append(cell)
+    n = len(plan.sequences)
+    return [
+        f"{label} failed on {len(cells)} of {n} sequences: {reason} (see {cells[0]})"
+        for (label, reason), cells in kinds.items()
+    ]
 
 
 def data_faults(plan: GridPlan) -> list[str]:

@@ -235,3 +235,34 @@ def test_show_draws_a_results_folders_tracks_and_names_the_pairs_it_holds(tiny_d
     capsys.readouterr()
     assert main(["show", sequence, "--results", str(lean), "--pair", "dbscan/kalman", "--out", str(out)]) == 2
     assert "was run with --keep scores, so its tracks were not kept" in capsys.readouterr().err
+
+
+def test_run_on_data_without_ground_truth_is_refused_before_any_work(tmp_path, capsys):
+    # An imported recording has events and no truth: every cell would fail in scoring, so run
+    # says so at once (exit 2) and makes no results folder.
+    from builders import ATTRS, make_events
+
+    from stella_bench import Manifest, sequence_entry, write_manifest, write_sequence
+
+    data = tmp_path / "rec"
+    write_sequence(data / "rec_000.h5", make_events(), None, {**ATTRS, "split": "test"})
+    write_manifest(data, Manifest("rec", "import", "0", (sequence_entry(data, "rec_000.h5", "test"),)))
+    out = tmp_path / "r"
+    argv = ["run", str(data), "--out", str(out), "--detectors", "dbscan", "--trackers", "kalman"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "rec_000.h5" in err and "no ground truth" in err
+    assert not out.exists()
+
+
+def test_a_run_with_failed_cells_says_why_in_one_line_per_kind(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "r"
+    argv = ["run", str(tiny_dataset), "--out", str(out), "--split", "all", "--workers", "1"]
+    assert main([*argv, "--detectors", "dbscan", "--trackers", "kalman,grid_plugins:FailingTracker"]) == 0
+    captured = capsys.readouterr()
+    lines = [line for line in captured.err.splitlines() if "failed" in line]
+    assert "cells: 3 failed, 3 ok" in captured.out
+    # One line for the kind (the pair and its reason), not one per cell; it names a cell to read.
+    assert len(lines) == 1, captured.err
+    assert "dbscan + grid_plugins:FailingTracker failed on 3 of 3 sequences" in lines[0]
+    assert "RuntimeError: this tracker always fails" in lines[0] and "cell.json" in lines[0]
