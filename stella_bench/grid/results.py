@@ -35,6 +35,7 @@ import os
 import re
 import secrets
 import shutil
+import warnings
 import zipfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -51,12 +52,14 @@ from stella_bench.errors import DataFileError, write_failure
 __all__ = [
     "STATUSES",
     "ResultsStore",
+    "StoreRebuiltWarning",
     "commit_folder",
     "digest",
     "file_digests",
     "iter_cells",
     "json_safe",
     "read_json",
+    "read_store",
     "read_table_npz",
     "remove_folder",
     "stored_record",
@@ -109,6 +112,50 @@ def read_json(path: Path) -> Any:
         return json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DataFileError(path, f"cannot be read as JSON ({exc})") from None
+
+
+class StoreRebuiltWarning(UserWarning):
+    """A results folder's ``store.json`` was damaged and was rebuilt from its cells' records."""
+
+
+def _read_json_or_none(path: Path) -> Any:
+    try:
+        return read_json(path)
+    except DataFileError:
+        return None
+
+
+def read_store(root: str | os.PathLike) -> dict[str, Any]:
+    """A results folder's ``store.json``; where it is damaged (not JSON, not a store), what it
+    said rebuilt from the cells, each of which records its data set (`StoreRebuiltWarning`).
+
+    Raises
+    ------
+    DataFileError
+        When it is damaged and its cells do not name exactly one data set.
+    """
+    info = Path(root) / STORE_FILE
+    try:
+        held = read_json(info)
+        problem = "" if isinstance(held, dict) and isinstance(held.get("dataset"), dict) else "is not a store"
+    except DataFileError as exc:
+        held, problem = None, str(exc).removeprefix(f"{info}: ")
+    if not problem:
+        return held
+    named = set()
+    for cell in sorted(Path(root).glob("cells/*/*/cell.json")):
+        record = _read_json_or_none(cell)
+        dataset = record.get("dataset") if isinstance(record, dict) else None
+        if isinstance(dataset, dict) and isinstance(dataset.get("manifest_sha256"), str):
+            named.add((str(dataset.get("name")), dataset["manifest_sha256"]))
+    if len(named) != 1:
+        found = "no cell names its data set" if not named else f"its cells name {len(named)} data sets"
+        raise DataFileError(info, f"{problem}, and {found}: remove {root} or choose another --out")
+    name, sha256 = named.pop()
+    warnings.warn(
+        f"{info} {problem}; rebuilt from its cells (data set {name!r})", StoreRebuiltWarning, stacklevel=2
+    )
+    return {"format": STORE_FORMAT, "dataset": {"name": name, "manifest_sha256": sha256}}
 
 
 def _stamp(path: Path) -> dict[str, int]:
@@ -254,7 +301,7 @@ class ResultsStore:
             },
         }
         if info.is_file():
-            held = read_json(info).get("dataset", {})
+            held = read_store(self.root).get("dataset", {})
             if held.get("manifest_sha256") != self.manifest_sha256 and not force:
                 raise ValueError(
                     f"{self.root} holds results of data set {held.get('name')!r} "
@@ -264,7 +311,7 @@ class ResultsStore:
         elif self.root.is_dir() and any(p for p in self.root.iterdir() if not p.name.startswith(".")):
             raise ValueError(f"{self.root} is not empty and is not a results folder; choose another --out")
         self.root.mkdir(parents=True, exist_ok=True)
-        if not info.is_file() or read_json(info) != mine:
+        if not info.is_file() or _read_json_or_none(info) != mine:
             write_json(info, mine)
 
     @staticmethod
@@ -273,7 +320,7 @@ class ResultsStore:
         info = Path(root) / STORE_FILE
         if not info.is_file():
             raise DataFileError(root, f"is not a results folder (no {STORE_FILE})")
-        return read_json(info)
+        return read_store(root)
 
     # --- identities and paths -------------------------------------------------------------------
 

@@ -4,8 +4,10 @@ naming the file, and a full disk stops the run with the path."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
+import warnings
 
 import h5py
 import pytest
@@ -15,7 +17,7 @@ from stella_bench import open_dataset, sequence_entry
 from stella_bench.cli import main
 from stella_bench.data.dataset import Manifest, read_manifest, write_manifest
 from stella_bench.errors import DataFileError
-from stella_bench.grid.results import read_json
+from stella_bench.grid.results import StoreRebuiltWarning, read_json
 from stella_bench.grid.runner import StoredResultWarning, plan_grid, resolve_names, run_grid
 
 
@@ -175,3 +177,48 @@ def test_a_full_disk_during_run_stops_it_naming_the_path(tiny_dataset, tmp_path)
         and "cannot write: File too large" in last
     )
     assert not list(out.glob("*/*/.*.part"))
+
+
+@contextlib.contextmanager
+def _shown(category):
+    """``category`` shown (as the CLI prints warnings), not raised as the test suite's filter does."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", category)
+        yield
+
+
+@pytest.mark.parametrize("damage", [b"{not json", b"", b"\x00\xff" * 40])
+def test_a_damaged_store_json_is_rebuilt_from_the_cells(tiny_dataset, tmp_path, capsys, damage):
+    # Every cell records the data set it belongs to, so a damaged store.json costs nothing: run
+    # and leaderboard rebuild it from them (with a warning) and reuse every cell.
+    out = tmp_path / "r"
+    argv = ["run", str(tiny_dataset), "--out", str(out), "--detectors", "dbscan", "--trackers", "kalman"]
+    assert main([*argv, "--pipelines", "none"]) == 0
+    good = (out / "store.json").read_bytes()
+    (out / "store.json").write_bytes(damage)
+    capsys.readouterr()
+    with _shown(StoreRebuiltWarning):  # the CLI prints it as a warning line
+        assert main(["leaderboard", str(out), "--out", str(tmp_path / "b"), "--n-boot", "10"]) == 0
+        assert "store.json" in capsys.readouterr().err
+        assert main([*argv, "--pipelines", "none"]) == 0
+    captured = capsys.readouterr()
+    assert "0 to run" in captured.err and "; rebuilt from its cells" in captured.err
+    assert (out / "store.json").read_bytes() == good
+
+
+def test_a_damaged_store_json_of_another_data_set_is_still_refused(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "r"
+    argv = ["run", str(tiny_dataset), "--out", str(out), "--detectors", "dbscan", "--trackers", "kalman"]
+    assert main([*argv, "--pipelines", "none"]) == 0
+    for cell in out.glob("cells/*/*/cell.json"):  # cells of another data set
+        record = read_json(cell)
+        record["dataset"]["manifest_sha256"] = "0" * 64
+        cell.write_text(__import__("json").dumps(record))
+    (out / "store.json").write_text("{oops")
+    with _shown(StoreRebuiltWarning):
+        assert main([*argv, "--pipelines", "none"]) == 2
+    assert "holds results of data set" in capsys.readouterr().err
+    for cell in out.glob("cells/*/*/cell.json"):
+        cell.write_text("{}")  # and where no cell names one, the message says what to do
+    assert main([*argv, "--pipelines", "none"]) == 2
+    assert "no cell names its data set: remove" in capsys.readouterr().err
