@@ -187,6 +187,8 @@ def _print_dataset(d: dict[str, Any]) -> None:
     ]
     if d.get("settings"):
         rows.append(("settings", f"{d['settings']} (run, score, tune and the leaderboard use them)"))
+    # Reading every event of a large data set takes minutes; `verify` does, with the hashes.
+    rows.append(("checked", f"not here: `stella-bench verify {d['path']}` checks every file and event"))
     for label, value in rows:
         print(f"{label:<18}{value}")
     print()
@@ -219,7 +221,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     if problems:
         print(f"{len(problems)} problem(s) in {args.dataset}", file=sys.stderr)
         return 1
-    print(f"ok: every file in {args.dataset} matches its manifest sha256")
+    print(f"ok: every file in {args.dataset} matches its manifest sha256 and its events are valid")
     return 0
 
 
@@ -299,7 +301,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=_cmd_info)
 
-    p = sub.add_parser("verify", help="recompute every sha256 of a data set; exit 1 naming each bad file")
+    p = sub.add_parser(
+        "verify",
+        help="recompute every sha256 of a data set and check every event; exit 1 naming each bad file",
+    )
     p.add_argument("dataset", help="data set folder (holds manifest.json)")
     p.set_defaults(func=_cmd_verify)
 

@@ -238,10 +238,11 @@ def open_dataset(directory: str | os.PathLike) -> Dataset:
 
 @dataclass(frozen=True)
 class VerifyProblem:
-    """A sequence file that is missing, or whose sha256 differs from the manifest's."""
+    """A sequence file that is missing, whose sha256 differs from the manifest's, or whose events
+    `run` would refuse."""
 
     file: str
-    problem: str  # "missing" or "changed"
+    problem: str  # "missing", "changed" or "invalid"
     detail: str = ""
 
     def __str__(self) -> str:
@@ -249,7 +250,9 @@ class VerifyProblem:
 
 
 def verify_dataset(directory: str | os.PathLike, *, progress: bool = False) -> list[VerifyProblem]:
-    """Recompute the sha256 of every listed sequence file and compare it with the manifest.
+    """Recompute the sha256 of every listed sequence file and compare it with the manifest, and
+    check every event of each unchanged file as `run` reads them (inside the sensor, polarity
+    0/1, sorted by t).
 
     Parameters
     ----------
@@ -261,7 +264,7 @@ def verify_dataset(directory: str | os.PathLike, *, progress: bool = False) -> l
     Returns
     -------
     list of VerifyProblem
-        Empty when every file is present and unchanged.
+        Empty when every file is present, unchanged and valid ('missing', 'changed', 'invalid').
     """
     from stella_bench._progress import progress_bar
 
@@ -279,4 +282,10 @@ def verify_dataset(directory: str | os.PathLike, *, progress: bool = False) -> l
                 problems.append(
                     VerifyProblem(entry.file, "changed", f"sha256 {digest}, manifest {entry.sha256}")
                 )
+                continue
+            try:  # the file the manifest lists may itself be one that `run` refuses
+                with dataset.open(entry) as seq:
+                    seq.check_events()
+            except DataFileError as exc:
+                problems.append(VerifyProblem(entry.file, "invalid", str(exc).removeprefix(f"{path}: ")))
     return problems

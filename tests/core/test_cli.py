@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import subprocess
 import sys
@@ -162,3 +163,26 @@ def test_help_shows_each_default_once_and_none_that_is_not_there():
     score = sub.choices["score"].format_help()
     assert "(default: 1000)" in score  # a real default is shown
     assert score.count("stella-results/") == 1  # the help that names its default gets no second one
+
+
+def test_verify_checks_every_sequences_events_and_info_names_it(capsys, dataset_dir):
+    # A sequence unsorted in t when the manifest was written (its sha256 matches): `run` refuses
+    # it. `info DATASET` summarises without reading every event, and says that `verify` is the
+    # check; `verify` reads every event as the single-file `info` does.
+    import h5py
+
+    from stella_bench.data.dataset import read_manifest, sequence_entry, write_manifest
+
+    path = dataset_dir / "seq_001.h5"
+    with h5py.File(path, "r+") as f:
+        f["events/t"][...] = f["events/t"][...][::-1]
+    manifest = read_manifest(dataset_dir)
+    entries = tuple(
+        sequence_entry(dataset_dir, e.file, e.split) if e.file == path.name else e for e in manifest.sequences
+    )
+    write_manifest(dataset_dir, dataclasses.replace(manifest, sequences=entries))
+    status, out, _ = run(capsys, "info", str(dataset_dir))
+    assert status == 0 and f"stella-bench verify {dataset_dir}" in out
+    status, out, err = run(capsys, "verify", str(dataset_dir))
+    assert status == 1
+    assert "invalid: seq_001.h5" in out and "not sorted by t" in out and "1 problem(s)" in err
