@@ -29,7 +29,7 @@ def stored_tracks(results: str, sequence: str, pair: str) -> pd.DataFrame:
     from stella_bench.grid.tasks import TRACKS_FILE
     from stella_bench.reports.compare import parse_pair
 
-    detector, tracker = parse_pair(pair)
+    detector, tracker = parse_pair(pair, "--pair")
     cells = [c for c in iter_cells(results) if c["sequence"] == sequence]
     for cell in cells:
         if (cell["detector_label"], cell["tracker_label"]) == (detector, tracker):

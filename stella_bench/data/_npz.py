@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from stella_bench.data.schema import CLUSTER_KINDS
+from stella_bench.errors import DataFileError
 
 __all__ = ["TABLE_COLUMNS_KEY", "is_table_npz", "read_table_npz", "save_npz", "write_table_npz"]
 
@@ -57,14 +58,19 @@ def read_table_npz(path) -> pd.DataFrame:
     ``copy=False``: pandas would otherwise copy same-dtype columns into one block, which for a
     detection's clusters (4.7 M rows, 230 MB) cost 0.3-0.55 s a read and held the table twice;
     a grid reads its detection's clusters once per cell."""
-    with np.load(path, allow_pickle=False) as data:
-        columns = [str(c) for c in data[TABLE_COLUMNS_KEY]]
-        out = {}
-        for name in columns:
-            if name == "kind":
-                out[name] = pd.Categorical.from_codes(data["kind"], categories=CLUSTER_KINDS)
-            else:
-                out[name] = data[name]
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            columns = [str(c) for c in data[TABLE_COLUMNS_KEY]]
+            out = {}
+            for name in columns:
+                if name == "kind":
+                    out[name] = pd.Categorical.from_codes(data["kind"], categories=CLUSTER_KINDS)
+                else:
+                    out[name] = data[name]
+    except (KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise DataFileError(path, f"is not a table of stella-bench ({type(exc).__name__}: {exc})") from None
+    except ValueError as exc:  # numpy's refusal of a pickled (object) array among them
+        raise DataFileError(path, f"cannot be read safely: {exc}") from None
     return pd.DataFrame(out, columns=columns, copy=False)
 
 

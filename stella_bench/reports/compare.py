@@ -38,11 +38,11 @@ def split_size(dataset_dir: str | os.PathLike, split: str, n_sequences: int | No
     return len(entries[:n_sequences])
 
 
-def parse_pair(text: str) -> tuple[str, str]:
-    """``DETECTOR/TRACKER`` (names or module:Class) as a pair."""
+def parse_pair(text: str, option: str = "--baseline") -> tuple[str, str]:
+    """``DETECTOR/TRACKER`` (names or module:Class) as a pair; ``option`` names it in the error."""
     detector, sep, tracker = text.partition("/")
     if not sep or not detector or not tracker:
-        raise ValueError(f"--baseline must be DETECTOR/TRACKER; got {text!r}")
+        raise ValueError(f"{option} must be DETECTOR/TRACKER; got {text!r}")
     return detector, tracker
 
 

@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -235,6 +236,14 @@ def test_show_draws_a_results_folders_tracks_and_names_the_pairs_it_holds(tiny_d
     capsys.readouterr()
     assert main(["show", sequence, "--results", str(lean), "--pair", "dbscan/kalman", "--out", str(out)]) == 2
     assert "was run with --keep scores, so its tracks were not kept" in capsys.readouterr().err
+    show = ["show", sequence, "--results", str(results), "--out", str(out)]
+    assert main([*show, "--pair", "dbscan"]) == 2  # the option the user gave is the one named
+    assert "--pair must be DETECTOR/TRACKER; got 'dbscan'" in capsys.readouterr().err
+    (tracks,) = results.glob("cells/seq_002/dbscan+kalman-*/tracks.npz")
+    np.savez(tracks, columns=np.array(["x"]), x=np.array([object()], dtype=object))  # a pickle inside
+    assert main([*show, "--pair", "dbscan/kalman"]) == 2
+    err = capsys.readouterr().err
+    assert str(tracks) in err and err.count("\n") == 1
 
 
 def test_run_on_data_without_ground_truth_is_refused_before_any_work(tmp_path, capsys):
