@@ -75,7 +75,7 @@ def score_tracks_file(
                     f"sequence {entry.name!r} records no peak_velocity_px_s; give one explicitly"
                 )
         check_time_base(loaded.tracks, seq.duration_s, str(tracks_path))
-        problems = warn_on_extent(loaded.tracks, seq.width, seq.height, seq.duration_s)
+        problems = warn_on_extent(loaded.tracks, seq.width, seq.height, seq.duration_s, margin_px=gate_px)
     scores = evaluate(
         loaded.tracks,
         gt,

@@ -64,8 +64,11 @@ _SUFFIX_FORMAT = {
 TRACK_SUFFIXES: tuple[str, ...] = tuple(_SUFFIX_FORMAT)
 _COLUMNS = [c.name for c in TRACK_COLUMNS]
 #: How far beyond the sensor's edge (px) a track may reach before `track_extent_problems` suspects
-#: another sensor size.
-EXTENT_MARGIN_PX = 1.0
+#: another sensor size: the scoring's matching gate (`DEFAULT_SCORING`'s gate_px). A tracker reports
+#: a sample per window centre, extrapolated past its last measurement (pixelwise + kalman put a
+#: particle leaving abc-ci at 520 px/s 1.6 px beyond the edge), and a sample within the gate of the
+#: edge can still match a particle on the sensor; one beyond it matches nothing there.
+EXTENT_MARGIN_PX = 5.0
 _TIME_SLACK_S = 0.5e-6
 
 
@@ -270,18 +273,21 @@ def write_tracks(path: str | os.PathLike, tracks: pd.DataFrame, format: str = "a
     return path
 
 
-def track_extent_problems(tracks: pd.DataFrame, width: int, height: int, duration_s: float) -> list[str]:
+def track_extent_problems(
+    tracks: pd.DataFrame, width: int, height: int, duration_s: float, margin_px: float = EXTENT_MARGIN_PX
+) -> list[str]:
     """Reasons to suspect that ``tracks`` belong to another sensor or time range (empty if none).
 
-    The sensor spans -0.5 .. width - 0.5 px (pixel centres at integers). A particle at the edge is
-    located up to about a pixel beyond it (its image is cut; a filter overshoots), so only positions
-    more than `EXTENT_MARGIN_PX` outside count. Times must lie in [0, duration_s].
+    The sensor spans -0.5 .. width - 0.5 px (pixel centres at integers). Only positions more than
+    ``margin_px`` (the matching gate, `EXTENT_MARGIN_PX`) outside it count: a tracker extrapolates
+    past a particle's last measurement, and such a sample may still match. Times must lie in
+    [0, duration_s].
     """
     if len(tracks) == 0:
         return []
     problems = []
     x, y, t = (tracks[c].to_numpy() for c in ("x", "y", "t"))
-    low, margin = -0.5 - EXTENT_MARGIN_PX, EXTENT_MARGIN_PX - 0.5
+    low, margin = -0.5 - margin_px, margin_px - 0.5
     if x.min() < low or x.max() > width + margin or y.min() < low or y.max() > height + margin:
         problems.append(
             f"tracks reach x = {x.min():.1f} .. {x.max():.1f} px, y = {y.min():.1f} .. {y.max():.1f} px, "
@@ -297,11 +303,16 @@ def track_extent_problems(tracks: pd.DataFrame, width: int, height: int, duratio
 
 
 def warn_on_extent(
-    tracks: pd.DataFrame, width: int, height: int, duration_s: float, where: str | None = None
+    tracks: pd.DataFrame,
+    width: int,
+    height: int,
+    duration_s: float,
+    where: str | None = None,
+    margin_px: float = EXTENT_MARGIN_PX,
 ) -> list[str]:
     """`track_extent_problems`, each also issued as a `TrackExtentWarning` (prefixed with
     ``where``, the file, when given)."""
-    problems = track_extent_problems(tracks, width, height, duration_s)
+    problems = track_extent_problems(tracks, width, height, duration_s, margin_px)
     if where:
         problems = [f"{where}: {problem}" for problem in problems]
     for problem in problems:

@@ -108,7 +108,7 @@ def submit_tracks(
                 f"{dataset.path / entry.file}: no ground truth (or peak velocity) to score against"
             )
         check_time_base(tracks, sensor[2], str(path))
-        warn_on_extent(tracks, *sensor, where=str(path))  # as score-tracks does
+        warn_on_extent(tracks, *sensor, where=str(path), margin_px=scoring["gate_px"])  # as score-tracks does
         scores = evaluate(tracks, gt, peak_velocity_px_s=float(peak), **scoring)
         source = {"file": path.name, "sha256": sha256_file(path), "format": format}
         record = {

@@ -137,7 +137,11 @@ def test_a_missing_value_in_a_track_still_drops_its_row(tmp_path):
     assert read_tracks(path).n_dropped_nan == 2
 
 
-def test_a_track_a_fraction_of_a_pixel_beyond_the_edge_is_no_alarm():
+def test_a_track_within_the_matching_gate_of_the_edge_is_no_alarm():
+    # A tracker reports a sample per window centre, extrapolated from its last measurement: on
+    # abc-ci (seed 0) pixelwise + kalman put a particle leaving at 520 px/s at x = -2.1 px. A sample
+    # within the matching gate (5 px) of the sensor's edge can still match a particle on the
+    # sensor, so it is part of the score; only one beyond it points to another sensor size.
     import pandas as pd
 
     from stella_bench.data.track_files import track_extent_problems
@@ -147,7 +151,9 @@ def test_a_track_a_fraction_of_a_pixel_beyond_the_edge_is_no_alarm():
             {"track_id": [0, 0], "t": [0.0, 0.001], "x": x, "y": [5.0, 5.0], "u": 0.0, "v": 0.0}
         )
 
-    assert track_extent_problems(tracks([-0.6, 10.0]), 64, 48, 1.0) == []  # what dbscan + kalman gives
-    assert track_extent_problems(tracks([10.0, 64.4]), 64, 48, 1.0) == []
-    assert "outside the 64 x 48 px sensor" in track_extent_problems(tracks([-1.6, 10.0]), 64, 48, 1.0)[0]
-    assert "outside the 64 x 48 px sensor" in track_extent_problems(tracks([10.0, 64.6]), 64, 48, 1.0)[0]
+    assert track_extent_problems(tracks([-2.1, 10.0]), 64, 48, 1.0) == []  # what pixelwise + kalman gives
+    assert track_extent_problems(tracks([-5.4, 10.0]), 64, 48, 1.0) == []  # edge -0.5, gate 5
+    assert track_extent_problems(tracks([10.0, 68.4]), 64, 48, 1.0) == []
+    assert "outside the 64 x 48 px sensor" in track_extent_problems(tracks([-5.6, 10.0]), 64, 48, 1.0)[0]
+    assert "outside the 64 x 48 px sensor" in track_extent_problems(tracks([10.0, 68.6]), 64, 48, 1.0)[0]
+    assert track_extent_problems(tracks([10.0, 64.6]), 64, 48, 1.0, margin_px=1.0) != []  # a tighter gate
