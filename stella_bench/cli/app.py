@@ -10,6 +10,7 @@ generators and baselines) inside their handlers, so the core never depends on th
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import math
 import os
@@ -402,7 +403,10 @@ def _run(args: argparse.Namespace) -> int:
     except OSError as exc:  # a folder we may not write, a full disk: the path and the reason
         if os.environ.get("STELLA_BENCH_DEBUG"):
             raise
-        print(f"stella-bench: error: {os_error_line(exc)}", file=sys.stderr)
+        line = os_error_line(exc)
+        if exc.filename is None and exc.errno in _STREAM_ERRNOS and _stdout_failed():  # `list > /dev/full`
+            line = f"cannot write to standard output: {line}"
+        print(f"stella-bench: error: {line}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(INTERRUPTED, file=sys.stderr)
@@ -414,6 +418,23 @@ def _run(args: argparse.Namespace) -> int:
             raise
         print(INTERRUPTED, file=sys.stderr)
         return 130
+
+
+#: The errors of a write that names no file: standard output's (a full disk, a broken device).
+_STREAM_ERRNOS = frozenset({errno.ENOSPC, errno.EIO, errno.EFBIG, errno.EDQUOT})
+
+
+def _stdout_failed() -> bool:
+    """Whether standard output is what failed: it cannot take one more line (the probe costs a
+    blank line where it can, after a failure elsewhere). If so it is pointed at /dev/null, so that
+    the interpreter's last flush does not fail again."""
+    try:
+        sys.stdout.write("\n")
+        sys.stdout.flush()
+        return False
+    except OSError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return True
 
 
 def _caused_by_interrupt(exc: BaseException) -> bool:

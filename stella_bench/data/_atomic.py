@@ -32,6 +32,11 @@ def _fsync_path(path: Path, *, directory: bool = False) -> None:
         os.close(fd)
 
 
+def _on_target(exc: OSError, target: Path) -> OSError:
+    """``exc`` (raised on the temporary file) as the same error on ``target``."""
+    return type(exc)(exc.errno, exc.strerror or str(exc), os.fspath(target))
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success move it onto ``path``, else delete it.
@@ -50,6 +55,8 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
             break
         except FileExistsError:
             continue
+        except OSError as exc:  # the user named the target, not our temporary file
+            raise _on_target(exc, target) from None
     try:
         yield tmp
         _fsync_path(tmp)
@@ -59,6 +66,8 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         failure = write_failure(exc, target)
         if failure is not None:  # disk full: one line naming the file, not h5py's paragraphs
             raise failure from exc
+        if isinstance(exc, OSError) and exc.filename is not None and Path(os.fsdecode(exc.filename)) == tmp:
+            raise _on_target(exc, target) from exc
         raise
     _fsync_path(target.parent, directory=True)
 

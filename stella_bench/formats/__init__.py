@@ -297,7 +297,7 @@ def write_events(path: str | os.PathLike, events: EventStream, format: str = "au
         if fmt is None:
             raise ValueError(
                 f"cannot tell the output format from {path.name!r}; "
-                f"pass format= ({', '.join(WRITE_FORMATS[1:])})"
+                f"name it with --to ({', '.join(WRITE_FORMATS[1:])}; format= in Python)"
             )
     x, y, t, p = events.x, events.y, events.t, events.p
     if fmt in ("evt3", "evt2"):

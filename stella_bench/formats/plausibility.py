@@ -65,7 +65,7 @@ def check_stream(
         path,
         f"is not a plausible EVT {evt} stream: in its first {n_words:,} words, "
         f"{_counts(*anomalies, width, height)} ({so_far}); is it damaged, or another format "
-        "(pass format=/--from)?",
+        "(name it with --from; format= in Python)?",
     )
 
 

@@ -81,9 +81,18 @@ def iter_raw(
     path = Path(path)
     header = read_raw_header(path, width, height)
     evt = evt or header.evt
+    if evt is None:  # no '% evt' line: an empty or text file, or a RAW file without a header
+        size = "is empty" if path.stat().st_size == 0 else "has no EVT version in its header"
+        raise DataFileError(
+            path,
+            f"{size}; stella-bench reads EVT 2.0, 2.1 and 3.0 RAW files "
+            "(to read one without a header, name its version: --from evt3, evt2 or evt21; format= in Python)",
+        )
     if evt not in _WORD_BYTES:
         raise DataFileError(
-            path, f"has evt version {evt!r}; stella-bench reads EVT 2.0, 2.1 and 3.0 (pass format= to choose)"
+            path,
+            f"has evt version {evt!r}; stella-bench reads EVT 2.0, 2.1 and 3.0 "
+            "(--from evt3, evt2 or evt21 to choose; format= in Python)",
         )
     word = _WORD_BYTES[evt]
     chunk_bytes = max(word, chunk_bytes // word * word)

@@ -31,3 +31,12 @@ def test_temporary_is_hidden_beside_the_target_and_gets_normal_permissions(tmp_p
     umask = os.umask(0)
     os.umask(umask)
     assert target.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_a_target_that_cannot_be_created_is_named_not_the_temporary_file(tmp_path):
+    from faults import unwritable_folder
+
+    target = unwritable_folder(tmp_path).parent / "x.csv"
+    with pytest.raises(OSError) as info, atomic_path(target) as tmp:
+        tmp.write_text("never")
+    assert info.value.filename == str(target) and ".part" not in str(info.value)

@@ -3,7 +3,10 @@ vouch for is accepted quietly: the one-line, exit-2 cases of `info`, `convert` a
 
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
+import sys
 
 import h5py
 import numpy as np
@@ -157,3 +160,28 @@ def test_a_track_within_the_matching_gate_of_the_edge_is_no_alarm():
     assert "outside the 64 x 48 px sensor" in track_extent_problems(tracks([-5.6, 10.0]), 64, 48, 1.0)[0]
     assert "outside the 64 x 48 px sensor" in track_extent_problems(tracks([10.0, 68.6]), 64, 48, 1.0)[0]
     assert track_extent_problems(tracks([10.0, 64.6]), 64, 48, 1.0, margin_px=1.0) != []  # a tighter gate
+
+
+@pytest.mark.parametrize(
+    ("content", "says"), [(b"", "is empty"), (b"hello\n", "has no EVT version in its header")]
+)
+def test_an_empty_or_text_raw_file_says_what_it_lacks_and_the_option(tmp_path, capsys, content, says):
+    path = tmp_path / "x.raw"
+    path.write_bytes(content)
+    err = one_line_error(capsys, "info", str(path))
+    assert says in err and "--from evt3" in err and "None" not in err
+
+
+def test_an_output_format_that_cannot_be_told_names_the_option(tmp_path, capsys, sequence_path):
+    err = one_line_error(capsys, "convert", str(sequence_path), str(tmp_path / "out.xyz"))
+    assert "name it with --to" in err
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs Linux's /dev/full")
+def test_a_full_standard_output_is_named(tmp_path):
+    with open("/dev/full", "w") as full:
+        proc = subprocess.run(
+            [sys.executable, "-m", "stella_bench", "list"], stdout=full, stderr=subprocess.PIPE, text=True
+        )
+    assert proc.returncode == 2
+    assert proc.stderr == "stella-bench: error: cannot write to standard output: No space left on device\n"
