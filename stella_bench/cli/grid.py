@@ -336,6 +336,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     paths = write_leaderboard(results, board, split="all", sort=DEFAULT_SORT)
     print(Path(paths["md"]).read_text(), end="")
     _print_statuses(statuses, results)
+    for failure in failed_cells(plan):
+        print(f"stella-bench: warning: {failure}", file=sys.stderr)
     print(f"data set: {dataset}")
     for kind, path in paths.items():
         print(f"{kind}: {path}")
