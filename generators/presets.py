@@ -118,7 +118,7 @@ DISC_WINDOW_PX = 4.0
 DISC_JERK_C = 0.25
 DISC_BALL_EXTRA_PX = 8.0
 DISC_PIXELWISE_CONNECTIVITY = 8
-DISC_BETA = 0.0
+DISC_BETA = 1.2
 _CORR_TRACKERS = (
     "kalman-corr",
     "kalman-rts-corr",
