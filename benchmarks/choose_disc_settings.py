@@ -125,7 +125,7 @@ def main() -> None:
     ap.add_argument("--c", default="0.08,0.25,2.5", help="circular-jerk factors to try beside 0.77")
     ap.add_argument("--ball", default="6,8", help="kdtree ball_extra_px to try beside its 4, px")
     ap.add_argument("--connectivity", default="8", help="pixelwise connectivity to try beside its 4")
-    ap.add_argument("--beta", default="0,0.4,0.8", help="correction betas to try")
+    ap.add_argument("--beta", default="0,0.4,0.8,1.0,1.2,1.4,1.6,2.0", help="correction betas to try")
     args = ap.parse_args()
     preset = open_dataset(args.data).manifest.preset
     if preset != "disc-val":
