@@ -139,15 +139,15 @@ $(DISC_DATA)/manifest.json: | $(STAMP)
 $(DISC_VAL)/manifest.json: | $(STAMP)
 	$(BIN)/stella-bench generate disc-val --out $(DISC_VAL) --seed 1 --workers 2
 
-# The sweep that chose the disc's settings (about 45 min on one core): writes
+# The sweep that chose the disc's settings (about 50 min on one core at generator 0.4.0): writes
 # benchmarks/results/disc_settings_*.csv and prints the chosen table.
 disc-settings: $(DISC_VAL)/manifest.json
 	$(BIN)/python benchmarks/choose_disc_settings.py --data $(DISC_VAL) --out $(DISC_OUT)/settings
 
 # The disc leaderboard (leaderboards/disc/): dbscan, kdtree, image and pixelwise with the Kalman
 # trackers and the hybrids on the Kalman positions, on all 24 disc sequences (PI1-PI4 x 2.5-49.5
-# Hz): stage sums 31 min (about 20 min on 2 cores); it keeps only the scores (a full detection
-# cache took 21 GB). Left out
+# Hz): 20 min 35 s with one worker beside another run (generator 0.4.0, 2026-12-24); it keeps
+# only the scores (a full detection cache took 21 GB under 0.3.0's sensor, more now). Left out
 # (README, "Reproducing Fig. 9"): the trackers that fit splines to every event (spline,
 # hybrid-xk-us and their -corr twins: 22-64 s a cell on PI1 at 30-49.5 Hz, over 5 min on
 # kdtree's clusters at 49.5 Hz; PI3 and PI4 hold 3-8 times their events), and the learned
