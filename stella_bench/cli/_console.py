@@ -6,9 +6,9 @@ line itself (numpy, pandas, h5py, numba: about a second) is imported here, so th
 it loads ends as one during the command does, in one line and exit status 130, not in an import's
 traceback.
 
-A process interrupted this way may still end by the signal itself (the shell's status is 130
-either way): CPython (3.11) re-raises SIGINT at exit once a KeyboardInterrupt passed through
-code that an extension ran with ``PyRun_String``, even when the command caught it.
+A process interrupted this way may still end by the signal itself after that line (status -2;
+the shell's status is 130 either way): observed with CPython 3.11 on some Ctrl-Cs that the
+command caught, where the interpreter re-raises SIGINT at exit.
 """
 
 from __future__ import annotations
