@@ -9,48 +9,38 @@ import subprocess
 import sys
 from pathlib import Path
 
-# Runs the CLI with RLIMIT_FSIZE set: any write past the limit fails with EFBIG, as a full disk fails
-# with ENOSPC (SIGXFSZ ignored so the write returns the error instead of killing the process).
+# Runs the CLI under one resource limit (argv: the limit's name, its value, the command line).
+# RLIMIT_FSIZE: any write past the limit fails with EFBIG, as a full disk fails with ENOSPC
+# (SIGXFSZ ignored so the write returns the error instead of killing the process). RLIMIT_AS: the
+# process's whole address space, what `ulimit -v` sets.
 _LIMITED = """
 import resource, signal, sys
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-limit = int(sys.argv[1])
-resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+kind, limit = getattr(resource, sys.argv[1]), int(sys.argv[2])
+resource.setrlimit(kind, (limit, limit))
 from stella_bench.cli import main
-sys.exit(main(sys.argv[2:]))
+sys.exit(main(sys.argv[3:]))
 """
+
+
+def _run_cli_with_limit(kind: str, limit: int, argv: tuple[str, ...], timeout_s: float):
+    return subprocess.run(
+        [sys.executable, "-c", _LIMITED, kind, str(limit), *argv],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        check=False,
+    )
 
 
 def run_cli_with_file_limit(limit_bytes: int, *argv: str, timeout_s: float = 240):
     """``stella-bench ARGV`` in a child process that cannot write files beyond ``limit_bytes``."""
-    return subprocess.run(
-        [sys.executable, "-c", _LIMITED, str(limit_bytes), *argv],
-        capture_output=True,
-        text=True,
-        timeout=timeout_s,
-        check=False,
-    )
-
-
-# The same with RLIMIT_AS: the process's whole address space (what `ulimit -v` sets).
-_MEMORY_LIMITED = """
-import resource, sys
-limit = int(sys.argv[1])
-resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-from stella_bench.cli import main
-sys.exit(main(sys.argv[2:]))
-"""
+    return _run_cli_with_limit("RLIMIT_FSIZE", limit_bytes, argv, timeout_s)
 
 
 def run_cli_with_memory_limit(limit_bytes: int, *argv: str, timeout_s: float = 240):
     """``stella-bench ARGV`` in a child process whose address space may not exceed ``limit_bytes``."""
-    return subprocess.run(
-        [sys.executable, "-c", _MEMORY_LIMITED, str(limit_bytes), *argv],
-        capture_output=True,
-        text=True,
-        timeout=timeout_s,
-        check=False,
-    )
+    return _run_cli_with_limit("RLIMIT_AS", limit_bytes, argv, timeout_s)
 
 
 def unwritable_folder(tmp_path: Path) -> Path:
