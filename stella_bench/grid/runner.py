@@ -14,6 +14,7 @@ import json
 import os
 import warnings
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -427,18 +428,24 @@ def _check_ground_truth(dataset, entries) -> None:
         )
 
 
-def failed_cells(plan: GridPlan) -> list[str]:
-    """One line per kind of failure among the plan's cells (the pair or pipeline and its reason,
-    as its cell.json records it), with how many sequences it failed on and one cell to read;
-    faults of the data set itself are `data_faults`'."""
-    kinds: dict[tuple[str, str], list[Path]] = {}
+def _failed_records(plan: GridPlan) -> Iterator[tuple[Path, dict[str, Any], dict[str, Any]]]:
+    """(cell.json path, record, error) of each of the plan's stored cells that did not end ok."""
     for path in plan.cell_paths:
         cell = path / CELL_FILE
         if not cell.is_file():
             continue
         record = read_json(cell)
-        error = record.get("error") or {}
-        if record.get("status") == "ok" or error.get("stage") == DATA_STAGE:
+        if record.get("status") != "ok":
+            yield cell, record, record.get("error") or {}
+
+
+def failed_cells(plan: GridPlan) -> list[str]:
+    """One line per kind of failure among the plan's cells (the pair or pipeline and its reason,
+    as its cell.json records it), with how many sequences it failed on and one cell to read;
+    faults of the data set itself are `data_faults`'."""
+    kinds: dict[tuple[str, str], list[Path]] = {}
+    for cell, record, error in _failed_records(plan):
+        if error.get("stage") == DATA_STAGE:
             continue
         tracker = record.get("tracker_label")
         label = record.get("detector_label", "?") + (f" + {tracker}" if tracker != PIPELINE else "")
@@ -457,13 +464,8 @@ def data_faults(plan: GridPlan) -> list[str]:
     """The distinct errors of the plan's cells that came from reading the data set, not from a
     plugin (a file unreadable, unsorted, out of range): each names the file."""
     faults = []
-    for path in plan.cell_paths:
-        cell = path / CELL_FILE
-        if not cell.is_file():
-            continue
-        record = read_json(cell)
-        error = record.get("error") or {}
-        if record.get("status") != "ok" and error.get("stage") == DATA_STAGE:
+    for _, _, error in _failed_records(plan):
+        if error.get("stage") == DATA_STAGE:
             message = error.get("message") or error.get("type") or "unreadable"
             if message not in faults:
                 faults.append(message)
