@@ -300,8 +300,9 @@ class ResultsStore:
                 **{k: held_manifest[k] for k in ("generator", "generator_version") if k in held_manifest},
             },
         }
-        if info.is_file():
-            held = read_store(self.root).get("dataset", {})
+        stored = read_store(self.root) if info.is_file() else None
+        if stored is not None:
+            held = stored.get("dataset", {})
             if held.get("manifest_sha256") != self.manifest_sha256 and not force:
                 raise ValueError(
                     f"{self.root} holds results of data set {held.get('name')!r} "
@@ -311,7 +312,7 @@ class ResultsStore:
         elif self.root.is_dir() and any(p for p in self.root.iterdir() if not p.name.startswith(".")):
             raise ValueError(f"{self.root} is not empty and is not a results folder; choose another --out")
         self.root.mkdir(parents=True, exist_ok=True)
-        if not info.is_file() or _read_json_or_none(info) != mine:
+        if stored != mine:  # new, rebuilt from the cells, or of another generator version
             write_json(info, mine)
 
     @staticmethod
