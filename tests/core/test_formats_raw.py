@@ -260,7 +260,7 @@ def test_damaged_files_give_one_clear_error(tmp_path):
         detect_format(noise)
     headerless = tmp_path / "noise.raw"
     headerless.write_bytes(noise.read_bytes())
-    with pytest.raises(DataFileError, match="has no EVT version in its header; .*--from evt3"):
+    with pytest.raises(DataFileError, match=r"has no EVT version in its header; .*--from evt3"):
         read_events(headerless)
 
 
