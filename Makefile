@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stella-bench-installed
 
-.PHONY: demo test ai ci-leaderboard abc-leaderboard abc-tune abc-tune-pareto abc-tuned-leaderboard disc-settings disc-leaderboard weights lint bench clean-numba clean
+.PHONY: demo test check docs ai ci-leaderboard abc-leaderboard abc-tune abc-tune-pareto abc-tuned-leaderboard disc-settings disc-leaderboard weights lint bench clean-numba clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -15,9 +15,25 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@
 
-# One pytest worker per CPU (pytest-xdist): the suite takes about 6 min on 2 cores, 9 on one.
+# The whole suite, what CI runs: one pytest worker per CPU (pytest-xdist).
 test: $(STAMP)
 	$(BIN)/python -m pytest -n auto
+
+# The fast lane while developing: lint, then the tests not marked slow.
+check: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[test,dev]'
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/python -m pytest -n auto -m "not slow" -q
+
+# The documentation site into docs/_build/html, warnings as errors (its reference pages are
+# generated from the code at each build; its `>>>` examples run in `make test`).
+DOCS_STAMP := $(VENV)/.stella-bench-docs-installed
+$(DOCS_STAMP): pyproject.toml | $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[test,docs]'
+	touch $@
+docs: $(DOCS_STAMP)
+	$(BIN)/python -m sphinx -b html -W --keep-going -q docs docs/_build/html
 
 # The learned detectors' extra `ai` on PyTorch's CPU build (on Linux a plain `pip install torch`
 # takes a CUDA build of several GB). TORCH names what pip installs first: this project's machines
@@ -31,7 +47,8 @@ $(AI_STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test,ai]'
 	touch $(STAMP) $@
 
-demo: $(STAMP)
+# The demo with the learned detectors (the `ai` extra on PyTorch's CPU build).
+demo: $(AI_STAMP)
 	$(BIN)/stella-bench demo --out demo-output
 
 # The CI leaderboard: abc-ci (seed 0) with the paper's 700 Hz camera beside the event sensor (the
@@ -148,7 +165,7 @@ disc-settings: $(DISC_VAL)/manifest.json
 # trackers and the hybrids on the Kalman positions, on all 24 disc sequences (PI1-PI4 x 2.5-49.5
 # Hz): 20 min 35 s with one worker beside another run (generator 0.4.0, 2026-12-24); it keeps
 # only the scores (a full detection cache took 21 GB under 0.3.0's sensor, more now). Left out
-# (README, "Reproducing Fig. 9"): the trackers that fit splines to every event (spline,
+# (docs/results/paper.md, "Reproducing Fig. 9"): the trackers that fit splines to every event (spline,
 # hybrid-xk-us and their -corr twins: 22-64 s a cell on PI1 at 30-49.5 Hz, over 5 min on
 # kdtree's clusters at 49.5 Hz; PI3 and PI4 hold 3-8 times their events), and the learned
 # detectors, trained on abc.
@@ -177,4 +194,4 @@ clean-numba:
 	find . -path ./$(VENV) -prune -o \( -name '*.nbi' -o -name '*.nbc' \) -exec rm -f {} +
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis demo-output $(CI_OUT) $(ABC_OUT) $(DISC_OUT)
+	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis docs/_build docs/_generated demo-output $(CI_OUT) $(ABC_OUT) $(DISC_OUT)

@@ -48,7 +48,7 @@ STELLA_Q_PER_UPDATE = (2e-6, 1.0, 4e5)
 #: than STELLA gives them, which they prefer (4 abc sequences at lambda_z = 12 px: dbscan + kalman
 #: MedAE_u/|U^| 0.022 against 0.028; + kalman-rts 0.0084 against 0.0099); a point detector,
 #: measured once per 2 ms window, gets twice STELLA's noise per window, within a few percent of
-#: STELLA's scores on points (benchmarks/README.md, "Kalman process noise").
+#: STELLA's scores on points (benchmarks/results/2026-12-24-history.md, "Kalman process noise").
 Q_PER_SECOND = (2e-3, 1e3, 4e8)
 
 

@@ -26,7 +26,7 @@ one row per candidate and pair, with the candidate's data properties) and
 ``benchmarks/figures/calibration_illumination.png`` (seed 0 only). Work files
 stay in ``--out``; a rerun reuses them (generation resumes, stored cells are skipped). The
 committed CSVs were made with generator 0.3.0's sensor (a 100 us refractory period); at 0.4.0's
-25 us the chosen candidate's figures agree within 0.003 (docs/calibration.md).
+25 us the chosen candidate's figures agree within 0.003 (docs/datasets/calibration.md).
 """
 
 from __future__ import annotations

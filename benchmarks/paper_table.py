@@ -1,6 +1,6 @@
-"""The README's "Reproducing the paper" table from a leaderboard: one row per detector family and
-tracker family, each score as the range over the family's pairs (the ``-corr`` variants included),
-beside the paper's Fig. 7 envelope.
+"""The "Reproducing the paper" table (docs/results/paper.md) from a leaderboard: one row per
+detector family and tracker family, each score as the range over the family's pairs (the
+``-corr`` variants included), beside the paper's Fig. 7 envelope.
 
     python benchmarks/paper_table.py leaderboards/abc/leaderboard.csv
 

@@ -134,7 +134,7 @@ def _is_complete(path: Path, params: dict, seed: int, index: int) -> bool:
 
 #: Ground-truth rows made and written at a time (whole tracks): ~45 MB of a full abc sequence's
 #: 7 M-row, ~550 MB table, which is never held whole. A full sequence then peaks at ~930 MB
-#: instead of ~1.4 GB; parts of 2**20 rows peaked at ~1000 (benchmarks/README.md).
+#: instead of ~1.4 GB; parts of 2**20 rows peaked at ~1000 (benchmarks/results/2026-12-24-history.md).
 TRUTH_ROWS_PER_PART = 1 << 19
 
 

@@ -2,8 +2,8 @@
 
 ``abc`` is the STELLA paper's synthetic benchmark (142 sequences of 2 s at 1280 x 720 px, splits
 70/10/20, |U^| = 600 px/s, rendered 1 kHz frames), calibrated: lambda_z = 12 px, one period of
-eq. 2's z term over the 12 px periodic z domain (README, "Calibrating abc"), and its illumination
-(the common defaults: a 5 DN background, a light sheet of sigma 4 px; docs/calibration.md).
+eq. 2's z term over the 12 px periodic z domain (docs/datasets/calibrating-abc.md), and its illumination
+(the common defaults: a 5 DN background, a light sheet of sigma 4 px; docs/datasets/calibration.md).
 ``abc-literal`` keeps the paper's printed lambda_z = 0.3 +- 56e-6 px, a stress case whose in-plane
 velocity swings by +-A at 20-100 Hz; ``abc-scatter`` the illumination before its calibration.
 ``abc-analytic`` is ``abc`` through the exact sub-stepped route; ``abc-ci`` the same physics at a
@@ -81,7 +81,7 @@ _CI = {
 }
 
 #: Under the disc's bright LED light the photoreceptor is as fast as an EVK4 is reported under
-#: bright light (10-20 kHz): tau 10 us at 100 DN, a 16 kHz cutoff (docs/calibration.md).
+#: bright light (10-20 kHz): tau 10 us at 100 DN, a 16 kHz cutoff (docs/datasets/calibration.md).
 DISC_TAU_REF_US = 10.0
 # The rotating disc: EVK4 geometry, exact route, readout on, that photoreceptor, and the 20 DN
 # background its Fig. 9 reproduction was built on (abc's calibrated illumination is abc's: a
@@ -108,8 +108,8 @@ def _disc_sweep(rates_hz: tuple[float, ...]) -> tuple[dict[str, Any], ...]:
 _DISC_SWEEP = _disc_sweep(_DISC_RATES_HZ)
 
 #: The disc's recommended baseline settings (`stella_bench.grid.settings`), chosen on disc-val by
-#: `benchmarks/choose_disc_settings.py` (README, "Settings per data set"): a window in which a
-#: particle at |U^| moves DISC_WINDOW_PX, the Kalman noise of circular motion, the direct
+#: `benchmarks/choose_disc_settings.py` (docs/guide/run-and-score.md, "Settings per data set"): a
+#: window in which a particle at |U^| moves DISC_WINDOW_PX, the Kalman noise of circular motion, the direct
 #: detectors' continuation at the disc's speeds (kdtree's ball must reach as far as a particle
 #: moves in a window; pixelwise joins the corner-touching trail a spot faster than the refractory
 #: period leaves), and the ON-event correction's beta at the disc's speeds. Every disc preset

@@ -126,7 +126,7 @@ class ArbiterReadout(ReadoutStage):
         # The EVK4's row-wise loss sets in at about 400 events/us (reported for event-based PIV;
         # the IMX636's readout is designed for 1.066 G events/s, Finateu et al., ISSCC 2020).
         # 20 M events/s, used before, saturated the disc at 10 Hz, whose pixels fire 21 M
-        # events/s, unlike the paper's recordings (README, "The disc at 10 Hz").
+        # events/s, unlike the paper's recordings (docs/results/paper.md, "The disc at 10 Hz").
         Param("readout_rate_eps", float, 400e6, "events/s", "arbiter throughput", ">0"),
         Param("readout_queue_events", int, 4096, "events", "events that can wait; more are lost", ">0"),
     )

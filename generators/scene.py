@@ -129,7 +129,7 @@ class Scene:
         return float(speed[same].max()) if same.any() else 0.0
 
     def ground_truth(self, params: dict, can_fire) -> pd.DataFrame:
-        """The long-form ground-truth table (DESIGN.md section 3), sorted by (track_id, t).
+        """The long-form ground-truth table (docs/guide/data-format.md), sorted by (track_id, t).
 
         ``can_fire`` (the sensor's rule, `SensorStage.can_fire`) maps each sample's brightest-pixel
         irradiance above the background (DN) to the ``visible`` flag."""

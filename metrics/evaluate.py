@@ -227,7 +227,7 @@ def evaluate(
         prepared once by `truth_on_grid` for the same ``eval_dt_s`` (for many predictions of one
         sequence: the same scores without resampling the table each time).
     peak_velocity_px_s : float
-        The data set's peak velocity |U^| in px/s (divides MedAE_u into ``medae_u_rel``).
+        The data set's peak velocity ``|U^|`` in px/s (divides MedAE_u into ``medae_u_rel``).
     gate_px : float, default 5.0
         Pairs must be closer than this, in px (strictly).
     eval_dt_s : float, default 1e-3

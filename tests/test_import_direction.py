@@ -1,7 +1,7 @@
-"""DESIGN.md section 1: metrics never import baselines, baselines never import generators, and the
-core imports neither at module level (only the CLI, inside its command handlers). Inside the core,
-each folder imports only the floors below it (root, data, formats, grid, reports, cli), and no
-module imports itself round a circle."""
+"""docs/development.md ("What is here"): metrics never import baselines, baselines never import
+generators, and the core imports neither at module level (only the CLI, inside its command
+handlers). Inside the core, each folder imports only the floors below it (root, data, formats,
+grid, reports, cli), and no module imports itself round a circle."""
 
 import ast
 from pathlib import Path

@@ -24,7 +24,16 @@ PACKAGE_OF_FOLDER = {
 # What a wheel is built from: the project, without what running the suite writes into the tree
 # (numba's caches appear and vanish under __pycache__ while other tests run beside this one).
 _NOT_SOURCES = shutil.ignore_patterns(
-    ".git", ".venv", "__pycache__", "build", "*.egg-info", "ci-output", "demo-output", "abc-output"
+    ".git",
+    ".venv",
+    "__pycache__",
+    "build",
+    "_build",
+    "_generated",
+    "*.egg-info",
+    "ci-output",
+    "demo-output",
+    "abc-output",
 )
 
 
@@ -108,7 +117,10 @@ def test_license_and_citation_match_the_package():
     assert citation["cff-version"] == "1.2.0" and citation["license"] == "MIT"
     assert citation["version"] == __version__  # bumped with the package
     (paper,) = citation["references"]
-    assert paper["title"].startswith("STELLA: a modular framework")
+    assert paper["title"].startswith("STELLA: A modular framework")
+    authors = [a["family-names"] for a in paper["authors"]]
+    assert authors == ["Sachs", "Jung", "Kahl", "Willert", "Keuper", "Cierpka"]
+    assert paper["identifiers"][0]["value"] == "10.21203/rs.3.rs-8886185/v1"
 
 
 def test_no_benchmark_script_shadows_a_module_its_libraries_import():

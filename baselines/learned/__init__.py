@@ -5,7 +5,7 @@ extra ``ai`` (``pip install 'stella-bench[ai]'``).
 - `recurrent`: the RVT role, a convolutional GRU on event tensors, its state carried from window
   to window;
 - ``torchscript:PATH`` and ``onnx:PATH``: a user's exported model under the same input/output
-  contract (its docstring, and the README's "Learned detectors").
+  contract (its docstring, and docs/guide/learned.md).
 
 Only the modules that run a network import torch, and only inside functions: every class here
 loads without it, so ``stella-bench list`` can show these detectors as unavailable, with the

@@ -10,7 +10,12 @@ from stella_bench.errors import MissingExtraError
 
 __all__ = ["INSTALL_AI", "MissingExtraError", "require", "torch_threads", "unavailable_reason"]
 
-INSTALL_AI = "pip install 'stella-bench[ai]'"
+#: PyTorch's CPU build first: on Linux a plain `pip install torch` (which the extra would do) takes a
+#: CUDA build of several GB. In a checkout, `make ai` does both.
+INSTALL_AI = (
+    "pip install torch --index-url https://download.pytorch.org/whl/cpu && pip install 'stella-bench[ai]'"
+    " (in a checkout: make ai)"
+)
 
 
 def _missing(module: str) -> bool:

@@ -1,7 +1,7 @@
 """``torchscript:PATH`` and ``onnx:PATH``: a model trained elsewhere (the original RVT or MvHeatDET,
 say), scored in the benchmark's scheme (`detectors.PointsDetector`).
 
-The contract, per window of ``dt_s`` (the README's "Learned detectors"):
+The contract, per window of ``dt_s`` (docs/guide/learned.md):
 
 - **In**: float32 [1, n_bins, H, W], the whole sensor (H x W px, rows y, columns x): with
   ``representation='pseudo_frames'`` each plane is 1 where at least one event fell in its bin of

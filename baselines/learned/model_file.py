@@ -2,7 +2,8 @@
 
 Members: ``recipe`` (a JSON string: the network's architecture, its input, the training recipe,
 the data set and the validation history) and one float32 array per weight, named as in the
-network's ``state_dict``. No pickle (DESIGN.md 2): ``torch.save`` would pickle, so it is not used.
+network's ``state_dict``. No pickle (docs/guide/conventions.md): ``torch.save`` would pickle,
+so it is not used.
 The same weights give the same bytes (`stella_bench.data._npz.save_npz`).
 
 Beside ``MODEL.npz`` may lie ``MODEL.onnx`` (`export_path`): the network exported for

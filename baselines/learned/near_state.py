@@ -17,8 +17,8 @@ recall 0.9255 and a median error of 0.1755 px, this one 0.9269 and 0.1817 px. On
 0.3 s, without memory (``memory_windows`` 0: only the cells near this window's events) recall
 fell by 0.006, since a particle that sent no event in a window is still found from the state
 beside its last events; one window of memory (the default) keeps it, with 15 % of the cells
-active. On one core it runs 1.65-1.93 x the exact engine's windows/s (`benchmarks/README.md`, "The
-recurrent state near the events").
+active. On one core it runs 1.65-1.93 x the exact engine's windows/s
+(`benchmarks/results/2026-12-24-history.md`, "The recurrent state near the events").
 
 The computation per window, channels last (the state is [cells, hidden], not the dense
 engine's [1, hidden, rows, cols]): the f parts near the events (`sparse.SparseStack`, as

@@ -5,7 +5,8 @@ Both read ``n_bins`` input planes at full resolution (`inputs.planes`), fold eac
 convolution or pooling) and predict three maps on that grid: a particle-centre score and the
 (dx, dy) offset of the particle from each cell's centre, in px (CenterNet's head). The first
 convolution on the folded grid is ``stem`` x ``stem`` (3 in the shipped networks; 1 costs a
-ninth, at some cost in accuracy: `benchmarks/README.md`, "Learned detectors: the folded input").
+ninth, at some cost in accuracy: `benchmarks/results/2026-12-24-history.md`, "Learned detectors:
+the folded input").
 `HeatmapNet` sees one window;
 `RecurrentNet` carries a convolutional GRU state from window to window (RVT's idea: the state
 remembers where particles were and how they moved).

@@ -24,8 +24,8 @@ is the dense pass's; with fewer, the cells beyond keep an empty window's score (
 network 0.018 in the interior and at most 0.040 near the edges, far below the threshold of
 0.5). The detector computes 1 cell around the events (`detectors.HeatmapParams`): on 300 windows
 of `seq_000` (78 k detections) it gave the dense pass's detections, every one, and it computes
-82 M multiply-adds a window instead of 251 M for the whole reach (`benchmarks/README.md`, "The
-learned detectors near the events").
+82 M multiply-adds a window instead of 251 M for the whole reach
+(`benchmarks/results/2026-12-24-history.md`, "The learned detectors near the events").
 
 The products run on onnxruntime (`Products`), the gathering of the taps in numba (`_taps`).
 

@@ -2,7 +2,7 @@
 heatmap and sub-pixel offsets on the network's output grid.
 
 The output grid has a stride s: cell (i, j) covers pixels s i .. s i + s - 1 in x (and likewise
-in y), so its centre lies at x = s i + (s - 1) / 2 (pixel centres at integers, DESIGN.md 2).
+in y), so its centre lies at x = s i + (s - 1) / 2 (pixel centres at integers, docs/guide/conventions.md).
 """
 
 from __future__ import annotations

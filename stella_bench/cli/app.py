@@ -69,12 +69,14 @@ def _list_row(entry) -> dict[str, Any]:
     return row
 
 
-def _cmd_list(args: argparse.Namespace) -> int:
+def registered() -> dict[str, list[dict[str, Any]]]:
+    """Every registered component by plural (presets, detectors, ...), each a row with its name,
+    description and parameters, and ``generator_parameters``: what ``list --json`` prints and the
+    documentation's reference lists."""
     listing = {plural: [_list_row(e) for e in registry.entries()] for plural, registry in REGISTRIES.items()}
     from stella_bench.generators.params import catalogue
 
-    owners = catalogue()
-    parameters = [
+    listing["generator_parameters"] = [
         {
             "name": p.name,
             "group": owner,
@@ -82,12 +84,21 @@ def _cmd_list(args: argparse.Namespace) -> int:
             "unit": p.unit,
             "description": p.description,
         }
-        for owner, _, params in owners
+        for owner, _, params in catalogue()
         for p in params
     ]
+    return listing
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    listing = registered()
     if args.json:
-        print(json.dumps({**listing, "generator_parameters": parameters}, indent=2))
+        print(json.dumps(listing, indent=2))
         return 0
+    from stella_bench.generators.params import catalogue
+
+    owners = catalogue()
+    parameters = listing.pop("generator_parameters")
     for plural, rows in listing.items():
         print(f"{plural} ({len(rows)})")
         if not rows:

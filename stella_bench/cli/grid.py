@@ -21,6 +21,7 @@ from stella_bench.grid.runner import (
     check_run_options,
     data_faults,
     failed_cells,
+    left_out,
     plan_grid,
     resolve_names,
     run_grid,
@@ -31,6 +32,7 @@ from stella_bench.reports.leaderboard import (
     cross_cpu_tolerances,
     leaderboard_machines,
     machines_note,
+    markdown_table,
     write_leaderboard,
 )
 
@@ -78,6 +80,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     detectors = resolve_names("detector", args.detectors, sets)
     trackers = resolve_names("tracker", args.trackers, sets)
     pipelines = resolve_names("pipeline", args.pipelines, sets)
+    chosen = {"detector": args.detectors, "tracker": args.trackers, "pipeline": args.pipelines}
+    _print_left_out([kind for kind, names in chosen.items() if names == "all"])
     pairs = _tuned_pairs(args.params, {})
     _note_tuned_on(pairs, args.dataset, args.split)
     plan = plan_grid(
@@ -119,6 +123,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return 2
     print(f"next: stella-bench leaderboard {args.out} --out DIR --split {args.split}")
     return 0
+
+
+def _print_left_out(kinds: list[str]) -> None:
+    """One line per registered plugin that 'all' leaves out here, with the reason and its fix."""
+    for kind in kinds:
+        for name, reason in left_out(kind):
+            print(f"{kind} {name} left out: {reason}", file=sys.stderr)
 
 
 def _print_unfed(unfed: list[tuple[str, str, list[str]]]) -> None:
@@ -313,6 +324,14 @@ def _cmd_submit(args: argparse.Namespace) -> int:
     return 0
 
 
+def best_rows_markdown(board_csv: str | Path) -> str:
+    """The first (best) row of each detector of a written board, as its Markdown table."""
+    import pandas as pd
+
+    table = pd.read_csv(board_csv)  # sorted as the board is
+    return markdown_table(table.drop_duplicates("detector"))
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from stella_bench.generators.dataset_gen import generate_dataset
 
@@ -331,10 +350,13 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     detectors = resolve_names("detector", "all", {})
     trackers = resolve_names("tracker", "all", {})
     pipelines = resolve_names("pipeline", "all", {})
+    _print_left_out(["detector", "tracker", "pipeline"])
     plan = plan_grid(dataset, results, detectors, trackers, pipelines=pipelines, split="all")
+    _print_unfed(plan.unfed)
     statuses = run_grid(plan, workers=args.workers, timeout_s=600.0, progress=True)
     paths = write_leaderboard(results, board, split="all", sort=DEFAULT_SORT)
-    print(Path(paths["md"]).read_text(), end="")
+    print(f"The best row of each detector (the whole board: {paths['md']}):")
+    print(best_rows_markdown(paths["csv"]), end="")
     _print_statuses(statuses, results)
     for failure in failed_cells(plan):
         print(f"stella-bench: warning: {failure}", file=sys.stderr)

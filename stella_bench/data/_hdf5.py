@@ -10,7 +10,8 @@ Two codecs, each with HDF5's byte shuffle in front:
 - `SEQUENCE_COMPRESSION`, Zstandard level 1 (HDF5 filter 32015, from ``hdf5plugin``): the data
   sets' sequence files. A full ``abc`` sequence holds ~750 MB of mostly float64 columns whose
   mantissas do not compress; gzip spent 15 s of a 56 s generation on them, Zstandard 1.5 s for
-  a file 4 % larger, and it decompresses 2-3 x faster (benchmarks/README.md). Reading them needs
+  a file 4 % larger, and it decompresses 2-3 x faster (benchmarks/results/2026-12-24-history.md).
+  Reading them needs
   the filter: ``import hdf5plugin`` before h5py opens a file (this module does), or
   ``HDF5_PLUGIN_PATH=$(python -c "import hdf5plugin; print(hdf5plugin.PLUGIN_PATH)")`` for
   h5dump, MATLAB and other HDF5 tools.

@@ -1,6 +1,6 @@
 """The event stream: columnar arrays of DVS events with cheap time, polarity and region views.
 
-Conventions (DESIGN.md section 2): pixel (column i, row j) has its centre at (x, y) = (i, j),
+Conventions (docs/guide/conventions.md): pixel (column i, row j) has its centre at (x, y) = (i, j),
 0-based, x to the right, y down; ``t`` is int64 microseconds; ``p`` is 1 for ON (brighter) and 0
 for OFF; events are sorted by ``t`` (ties in any order).
 """
@@ -16,7 +16,7 @@ from stella_bench._validation import first_index
 
 __all__ = ["EventStream", "validate_event_arrays"]
 
-#: Storage dtype of each column (DESIGN.md section 3).
+#: Storage dtype of each column (docs/guide/data-format.md).
 EVENT_DTYPES: dict[str, np.dtype] = {
     "x": np.dtype(np.uint16),
     "y": np.dtype(np.uint16),

@@ -1,6 +1,6 @@
 """Column schemas of the long-form tables: predicted tracks, ground truth and detector clusters.
 
-One row per sample, as trackpy users know it (DESIGN.md section 3). Each column is declared once,
+One row per sample, as trackpy users know it (docs/guide/data-format.md). Each column is declared once,
 with its dtype and unit, and everything else (validation, empty tables, file columns, docs) reads
 the declaration. Tables may carry extra columns; the declared ones must be present and typed.
 """

@@ -1,6 +1,6 @@
 """Sequence files: one HDF5 file per sequence holding events, ground truth and optional frames.
 
-Layout (DESIGN.md section 4)::
+Layout (docs/guide/data-format.md)::
 
     /events/x  uint16   /events/y  uint16   /events/t  int64 (us)   /events/p  int8
     /events/ms_to_idx   uint64: index of the first event with t >= k ms, k = 0 .. K

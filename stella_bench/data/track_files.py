@@ -1,4 +1,4 @@
-"""Track files from any tracker, read into the long-form track table (DESIGN.md section 3).
+"""Track files from any tracker, read into the long-form track table (docs/guide/data-format.md).
 
 Formats:
 

@@ -9,7 +9,7 @@ followed by a tracker (frame-based PTV, end-to-end networks). Subclasses declare
 method, ``_detect``, ``_track`` or ``_run``; the public ``run`` validates what goes in and what
 comes out, so a plugin cannot hand the runner a malformed table.
 
-The contract between the two (the README's "Adding an algorithm" states the same):
+The contract between the two (docs/guide/plugins.md states the same):
 
 - **A detector links.** It windows the events, finds clusters in each window and links them
   across windows (STELLA's global clusters): one ``cluster_id`` per particle for every window in

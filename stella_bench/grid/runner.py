@@ -49,6 +49,7 @@ __all__ = [
     "check_run_options",
     "data_faults",
     "failed_cells",
+    "left_out",
     "plan_grid",
     "resolve_names",
     "run_grid",
@@ -81,6 +82,13 @@ def resolve_names(kind: str, names: str | list[str], sets: dict[tuple[str, str],
         if set_kind == kind and set_name not in names:
             raise ValueError(f"--set {kind}.{set_name}...: {set_name!r} is not among the {kind}s of this run")
     return specs
+
+
+def left_out(kind: str) -> list[tuple[str, str]]:
+    """The registered plugins of ``kind`` that 'all' leaves out here, each with why (a one-line
+    reason naming the command that installs what it lacks)."""
+    registry = {"detector": DETECTORS, "tracker": TRACKERS, "pipeline": PIPELINES}[kind]
+    return [(n, reason) for n in registry.names() if (reason := registry.unavailable(n)) is not None]
 
 
 def available_names(registry) -> list[str]:

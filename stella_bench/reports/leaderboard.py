@@ -4,7 +4,7 @@ Metrics are pooled exactly over the split's sequences (statistics summed, per-pa
 together, `stella_bench.metrics.pool`), and only for a pair whose every sequence is ``ok``: a pair
 that failed, timed out or returned invalid output on some sequence shows its status counts and no
 scores, since scores over the sequences it survived would not compare with the others. Beside the
-pooled value, MedAE_xy, MedAE_u/|U^| and t_covered get a 95 % bootstrap interval over sequences.
+pooled value, MedAE_xy, MedAE_u/``|U^|`` and t_covered get a 95 % bootstrap interval over sequences.
 
 Written from the stored results alone (no data set needed): ``leaderboard.csv`` (every column),
 ``leaderboard.json`` (rows plus column units and descriptions), ``leaderboard.md`` (the main

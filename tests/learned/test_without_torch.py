@@ -47,3 +47,22 @@ print(main(["run", {str(tmp_path / "d")!r}, "--out", {str(tmp_path / "r")!r}, "-
     error = out.stderr.strip().splitlines()[-1]
     assert error.startswith("stella-bench: error: detector 'heatmap' needs torch")
     assert "pip install 'stella-bench[ai]'" in error
+
+
+def test_a_run_of_all_names_each_plugin_it_leaves_out_and_the_cpu_build_that_fixes_it(tmp_path):
+    code = f"""
+from stella_bench.cli import main
+from stella_bench.generators.dataset_gen import generate_dataset
+small = {{"width_px": 64, "height_px": 48, "n_particles": 3, "n_particles_spread": 0, "duration_s": 0.02}}
+generate_dataset("abc-ci", {str(tmp_path / "d")!r}, seed=1, n_sequences=1, overrides=small, progress=False)
+print(main(["run", {str(tmp_path / "d")!r}, "--out", {str(tmp_path / "r")!r}, "--detectors", "all",
+    "--trackers", "kalman", "--pipelines", "none", "--split", "all"]))
+"""
+    out = run_python(code)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "0"
+    lines = [line for line in out.stderr.splitlines() if " left out: " in line]
+    assert sorted(line.split()[1] for line in lines) == ["heatmap", "recurrent"]
+    for line in lines:
+        assert line.startswith("detector ") and "needs torch" in line
+        assert "--index-url https://download.pytorch.org/whl/cpu" in line  # not the CUDA build
