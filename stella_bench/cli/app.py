@@ -213,6 +213,19 @@ def _print_dataset(d: dict[str, Any]) -> None:
         print(f"{s['name']:<24}{s['split']:<7}{s['n_events']:>14,}{s['duration_s']:>12.6g}{tracks:>11}")
 
 
+def _print_cell(c: dict[str, Any]) -> None:
+    method = c["detector"] if c["tracker"] in (None, "pipeline") else f"{c['detector']} + {c['tracker']}"
+    rows = [("cell", c["path"]), ("sequence", f"{c['sequence']} ({c['split']})"), ("method", method)]
+    rows += [("status", c["status"]), ("version", c["version"])]
+    if c["error"]:
+        rows += [("failed in", c["stage"]), ("error", c["error"])]
+    for label, value in rows:
+        print(f"{label:<18}{value}")
+    if c["plugin_traceback"]:
+        print()
+        print(c["plugin_traceback"].rstrip())
+
+
 def _cmd_info(args: argparse.Namespace) -> int:
     summary = describe_path(args.path)
     if args.json:
@@ -221,6 +234,8 @@ def _cmd_info(args: argparse.Namespace) -> int:
         _print_dataset(summary)
     elif summary["kind"] == "events":
         print_event_file(summary)
+    elif summary["kind"] == "cell":
+        _print_cell(summary)
     else:
         _print_sequence(summary)
     return 0
@@ -307,9 +322,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_list)
 
     p = sub.add_parser(
-        "info", help="sizes, duration, event count and rate, tracks and splits of a file or data set"
+        "info",
+        help="sizes, duration, event count and rate, tracks and splits of a file or data set; what a "
+        "results cell ran and, if it failed, its plugin's traceback",
     )
-    p.add_argument("path", help="a sequence file (.h5) or a data set folder")
+    p.add_argument(
+        "path", help="a sequence file (.h5), a data set folder, an event file or a results cell folder"
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=_cmd_info)
 

@@ -20,7 +20,7 @@ from stella_bench.grid.runner import (
     SPLIT_CHOICES,
     check_run_options,
     data_faults,
-    failed_cells,
+    failure_reports,
     left_out,
     plan_grid,
     resolve_names,
@@ -114,8 +114,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _print_unfed(plan.unfed)
     statuses = run_grid(plan, progress=True, **execution_options(args))
     _print_statuses(statuses, Path(args.out))
-    for failure in failed_cells(plan):  # a plugin's: the other cells' numbers stand
-        print(f"stella-bench: warning: {failure}", file=sys.stderr)
+    _print_failures(plan)  # a plugin's: the other cells' numbers stand
     faults = data_faults(plan)
     for fault in faults:  # the data, not a plugin: the run's numbers would not mean anything
         print(f"stella-bench: error: {fault}", file=sys.stderr)
@@ -123,6 +122,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return 2
     print(f"next: stella-bench leaderboard {args.out} --out DIR --split {args.split}")
     return 0
+
+
+def _print_failures(plan) -> None:
+    """One warning per kind of failed cell, then the plugin's own traceback in the first such cell
+    (indented; `stella-bench info CELL` prints it again later)."""
+    for line, plugin_traceback in failure_reports(plan):
+        print(f"stella-bench: warning: {line}", file=sys.stderr)
+        for text in plugin_traceback.rstrip().splitlines():
+            print(f"    {text}", file=sys.stderr)
 
 
 def _print_left_out(kinds: list[str]) -> None:
@@ -358,8 +366,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(f"The best row of each detector (the whole board: {paths['md']}):")
     print(best_rows_markdown(paths["csv"]), end="")
     _print_statuses(statuses, results)
-    for failure in failed_cells(plan):
-        print(f"stella-bench: warning: {failure}", file=sys.stderr)
+    _print_failures(plan)
     print(f"data set: {dataset}")
     for kind, path in paths.items():
         print(f"{kind}: {path}")

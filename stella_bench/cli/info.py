@@ -13,7 +13,33 @@ from stella_bench.data.schema import SPLITS
 from stella_bench.data.sequence import COMPONENT_KINDS, SequenceFile, open_sequence
 from stella_bench.errors import DataFileError
 
-__all__ = ["dataset_summary", "describe_path", "sequence_summary"]
+__all__ = ["cell_summary", "dataset_summary", "describe_path", "sequence_summary"]
+
+#: A grid cell's record (`stella_bench.grid.tasks.CELL_FILE`), named here so that `info` on a
+#: results folder's cell does not import the grid.
+CELL_FILE = "cell.json"
+
+
+def cell_summary(cell_dir: Path) -> dict[str, Any]:
+    """What one stored grid cell ran and how it ended: sequence, method, status, and for a failed
+    cell the stage, the error and the plugin's own traceback."""
+    import json
+
+    record = json.loads((cell_dir / CELL_FILE).read_text(encoding="utf-8"))
+    error = record.get("error") or {}
+    return {
+        "path": str(cell_dir),
+        "sequence": record.get("sequence"),
+        "split": record.get("split"),
+        "detector": record.get("detector_label"),
+        "tracker": record.get("tracker_label"),
+        "status": record.get("status"),
+        "version": record.get("version"),
+        "stage": error.get("stage"),
+        "error": ": ".join(str(p) for p in (error.get("type"), error.get("message")) if p) or None,
+        # Cells stored before it was recorded keep only the harness's traceback.
+        "plugin_traceback": error.get("plugin_traceback") or error.get("traceback"),
+    }
 
 
 def sequence_summary(seq: SequenceFile, *, check: bool = False) -> dict[str, Any]:
@@ -95,11 +121,14 @@ def dataset_summary(directory: str | os.PathLike) -> dict[str, Any]:
 
 
 def describe_path(path: str | os.PathLike) -> dict[str, Any]:
-    """`dataset_summary` for a data set folder (or its manifest), `sequence_summary` for a sequence
+    """`cell_summary` for a results folder's cell (or its cell.json), `dataset_summary` for a data
+    set folder (or its manifest), `sequence_summary` for a sequence
     file, `describe_event_file` for any other event file (RAW, DAT, CSV, NPZ, DSEC or Prophesee HDF5)."""
     path = Path(path)
-    if path.name == MANIFEST_NAME and path.is_file():
+    if path.name in (MANIFEST_NAME, CELL_FILE) and path.is_file():
         path = path.parent
+    if path.is_dir() and (path / CELL_FILE).is_file():
+        return {"kind": "cell", **cell_summary(path)}
     if path.is_dir():
         return {"kind": "dataset", **dataset_summary(path)}
     from stella_bench.formats import detect_format

@@ -49,6 +49,7 @@ __all__ = [
     "check_run_options",
     "data_faults",
     "failed_cells",
+    "failure_reports",
     "left_out",
     "plan_grid",
     "resolve_names",
@@ -451,7 +452,14 @@ def failed_cells(plan: GridPlan) -> list[str]:
     """One line per kind of failure among the plan's cells (the pair or pipeline and its reason,
     as its cell.json records it), with how many sequences it failed on and one cell to read;
     faults of the data set itself are `data_faults`'."""
+    return [line for line, _ in failure_reports(plan)]
+
+
+def failure_reports(plan: GridPlan) -> list[tuple[str, str]]:
+    """`failed_cells`' lines, each with the plugin's own traceback in the cell it names (its
+    cell.json's ``plugin_traceback``; '' for a cell that recorded none, such as a timeout)."""
     kinds: dict[tuple[str, str], list[Path]] = {}
+    tracebacks: dict[tuple[str, str], str] = {}
     for cell, record, error in _failed_records(plan):
         if error.get("stage") == DATA_STAGE:
             continue
@@ -461,10 +469,12 @@ def failed_cells(plan: GridPlan) -> list[str]:
         reason = ": ".join(str(p) for p in (error.get("type"), message[-1] if message else None) if p)
         reason = f"{error.get('stage', 'the cell')}, {reason or record.get('status')}"
         kinds.setdefault((label, reason), []).append(cell)
+        tracebacks.setdefault((label, reason), str(error.get("plugin_traceback") or ""))
     n = len(plan.sequences)
     return [
-        f"{label} failed on {len(cells)} of {n} sequences: {reason} (see {cells[0]})"
-        for (label, reason), cells in kinds.items()
+        (f"{label} failed on {len(cells)} of {n} sequences: {reason} (see {cells[0]})", tracebacks[kind])
+        for kind, cells in kinds.items()
+        for label, reason in [kind]
     ]
 
 

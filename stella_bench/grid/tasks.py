@@ -209,6 +209,24 @@ class _Stage:
         }
 
 
+#: The grid's own folder: a failed cell's frames in it are the harness's (executors, tasks, the
+#: plugin bases' validation), those after the last of them the plugin's.
+_GRID = Path(__file__).resolve().parent
+
+
+def plugin_traceback(exc: BaseException) -> str:
+    """The traceback of ``exc`` from the first frame after the grid's own (the plugin's code and
+    what it called), ending with the exception's line; only that line where the grid raised it
+    (an invalid output, a fault of the data)."""
+    frames = traceback.extract_tb(exc.__traceback__)
+    in_grid = [i for i, f in enumerate(frames) if Path(f.filename).resolve().is_relative_to(_GRID)]
+    own = frames[in_grid[-1] + 1 :] if in_grid else frames
+    head = ["Traceback (the plugin's frames, most recent call last):\n"] if own else []
+    lines = [*head, *traceback.format_list(own), *traceback.format_exception_only(type(exc), exc)]
+    text = "".join(lines)
+    return text if len(text) <= 4000 else "...\n" + text[-4000:]  # the end is where it failed
+
+
 def _error(exc: BaseException, stage: str) -> dict[str, str]:
     lines = traceback.format_exception(type(exc), exc, exc.__traceback__)
     return {
@@ -216,6 +234,7 @@ def _error(exc: BaseException, stage: str) -> dict[str, str]:
         "type": type(exc).__name__,
         "message": str(exc)[:2000],
         "traceback": "".join(lines[-12:])[-4000:],  # the end is where the plugin failed
+        "plugin_traceback": plugin_traceback(exc),
     }
 
 

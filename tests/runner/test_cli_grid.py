@@ -275,3 +275,20 @@ def test_a_run_with_failed_cells_says_why_in_one_line_per_kind(tiny_dataset, tmp
     assert len(lines) == 1, captured.err
     assert "dbscan + grid_plugins:FailingTracker failed on 3 of 3 sequences" in lines[0]
     assert "RuntimeError: this tracker always fails" in lines[0] and "cell.json" in lines[0]
+
+
+def test_a_failed_plugin_shows_its_own_traceback_once_and_info_shows_it_again(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "r"
+    argv = ["run", str(tiny_dataset), "--out", str(out), "--split", "all", "--workers", "1"]
+    assert main([*argv, "--detectors", "dbscan", "--trackers", "grid_plugins:FailingTracker"]) == 0
+    err = capsys.readouterr().err
+    # Once for the kind (three cells failed alike), with the plugin's frame and none of the grid's.
+    assert err.count("Traceback (the plugin's frames") == 1, err
+    assert 'grid_plugins.py", line' in err and "in _track" in err
+    assert "executors.py" not in err and "tasks.py" not in err
+    assert "    RuntimeError: this tracker always fails" in err
+    cell = next(out.glob("cells/*/dbscan+*/cell.json")).parent
+    assert main(["info", str(cell)]) == 0
+    shown = capsys.readouterr().out
+    assert "status            failed" in shown and "RuntimeError: this tracker always fails" in shown
+    assert "in _track" in shown and "executors.py" not in shown
