@@ -80,8 +80,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     detectors = resolve_names("detector", args.detectors, sets)
     trackers = resolve_names("tracker", args.trackers, sets)
     pipelines = resolve_names("pipeline", args.pipelines, sets)
-    chosen = {"detector": args.detectors, "tracker": args.trackers, "pipeline": args.pipelines}
-    _print_left_out([kind for kind, names in chosen.items() if names == "all"])
     pairs = _tuned_pairs(args.params, {})
     _note_tuned_on(pairs, args.dataset, args.split)
     plan = plan_grid(
@@ -111,6 +109,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"{len(plan.detections)} detections to run",
         file=sys.stderr,
     )
+    chosen = {"detector": args.detectors, "tracker": args.trackers, "pipeline": args.pipelines}
+    _print_left_out([kind for kind, names in chosen.items() if names == "all"])  # once the plan stands
     _print_unfed(plan.unfed)
     statuses = run_grid(plan, progress=True, **execution_options(args))
     _print_statuses(statuses, Path(args.out))
@@ -200,6 +200,7 @@ def _cmd_score(args: argparse.Namespace) -> int:
     from stella_bench.reports.columns import metric_specs
     from stella_bench.reports.compare import (
         MIN_SEQUENCES_FOR_INTERVALS,
+        better_metrics,
         check_fail_metrics,
         compare_pairs,
         split_size,
@@ -209,6 +210,16 @@ def _cmd_score(args: argparse.Namespace) -> int:
     check_run_options(**execution_options(args))
     fail = check_fail_metrics([m.strip() for m in (args.fail_if_worse or "").split(",") if m.strip()])
     out = args.out or str(Path("stella-results") / Path(args.dataset).resolve().name)
+    if args.split is None:  # not given: the test split, or every sequence of a data set that small
+        args.split = "test"
+        n_test = split_size(args.dataset, "test", args.sequences)
+        if n_test < MIN_SEQUENCES_FOR_INTERVALS <= split_size(args.dataset, "all", args.sequences):
+            args.split = "all"
+            print(
+                f"stella-bench: note: {args.dataset}'s test split holds {n_test} sequence"
+                f"{'s' * (n_test != 1)}, too few for intervals: scoring on --split all",
+                file=sys.stderr,
+            )
     n = split_size(args.dataset, args.split, args.sequences)
     if 0 < n < MIN_SEQUENCES_FOR_INTERVALS:
         few = (
@@ -247,15 +258,20 @@ def _cmd_score(args: argparse.Namespace) -> int:
     new_label, base_label = "/".join(comparison.new_pair), "/".join(comparison.baseline_pair)
     specs = metric_specs()
     worse = set(worse_metrics(comparison, list(specs)))
+    better = set(better_metrics(comparison, list(specs)))
     failed = [m for m in fail if m in worse]
     if args.json:
         print(json.dumps(_comparison_json(comparison, new_label, args.split, specs, worse, failed), indent=2))
         return 1 if failed else 0
     print(f"new: {new_label}; baseline: {base_label} ({comparison.baseline_reason})")
     print(f"split {args.split}, {comparison.n_sequences} sequences; [95 % bootstrap interval over sequences]")
-    print(f"{'metric':<20}{'new':>28}{'baseline':>28}{'new - baseline':>16}  intervals")
+    print(f"{'metric':<20}{'best':<9}{'new':>28}{'baseline':>28}{'new - baseline':>16}  intervals")
+    hidden = 0
     for name, spec in specs.items():
         a, b = comparison.new[name], comparison.baseline[name]
+        if not args.verbose and not _shown_by_default(spec, a, b):
+            hidden += 1
+            continue
         (alo, ahi), (blo, bhi) = comparison.intervals_new[name], comparison.intervals_baseline[name]
         left = f"{_fmt(a, spec.format)} [{_fmt(alo, spec.format)}, {_fmt(ahi, spec.format)}]"
         right = f"{_fmt(b, spec.format)} [{_fmt(blo, spec.format)}, {_fmt(bhi, spec.format)}]"
@@ -265,12 +281,31 @@ def _cmd_score(args: argparse.Namespace) -> int:
             if math.isnan(alo + ahi + blo + bhi)
             else ("overlap" if alo <= bhi and blo <= ahi else "apart")
         )
-        mark = "  WORSE" if name in worse else ""
-        print(f"{name:<20}{left:>28}{right:>28}{_fmt(diff, spec.format):>16}  {overlap}{mark}")
+        mark = "  WORSE" if name in worse else "  BETTER" if name in better else ""
+        best = _direction_word(spec)
+        print(f"{name:<20}{best:<9}{left:>28}{right:>28}{_fmt(diff, spec.format):>16}  {overlap}{mark}")
+    if hidden:
+        print(
+            f"({hidden} more: undefined on this data set, or with no better direction; --verbose shows them)"
+        )
     if failed:
         print(f"worse than the baseline beyond the intervals: {', '.join(failed)}", file=sys.stderr)
         return 1
     return 0
+
+
+def _shown_by_default(spec, new: Any, baseline: Any) -> bool:
+    """A metric `score` prints without --verbose: one with a better direction, defined for either
+    pair (the disc's ring scores are undefined on abc data)."""
+    directed = spec.higher_is_better is not None or spec.target is not None
+    defined = any(isinstance(v, int | float) and not math.isnan(v) for v in (new, baseline))
+    return directed and defined
+
+
+def _direction_word(spec) -> str:
+    if spec.higher_is_better is None:
+        return "-" if spec.target is None else f"near {spec.target:g}"
+    return "higher" if spec.higher_is_better else "lower"
 
 
 def _json_number(value: Any) -> Any:
@@ -373,8 +408,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_run_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--split", default="test", choices=SPLIT_CHOICES, help="sequences to run and pool")
+def _add_run_options(p: argparse.ArgumentParser, split_default: str | None = "test") -> None:
+    help_ = "sequences to run and pool" + (
+        "" if split_default else " (default: test, or all where test holds fewer than 3 sequences)"
+    )
+    p.add_argument("--split", default=split_default, choices=SPLIT_CHOICES, help=help_)
     p.add_argument("--sequences", type=int, help="only the first N sequences of the split")
     add_execution_options(p, timeout_help="seconds a detection or a cell may run (0: no limit)")
 
@@ -462,7 +500,10 @@ def add_grid_commands(sub) -> None:
     p.add_argument("--out", help="results folder (default: stella-results/<data set folder name>)")
     p.add_argument("--n-boot", type=int, default=1000, help="bootstrap resamples for the intervals")
     p.add_argument("--json", action="store_true", help="print the comparison as JSON (for CI)")
-    _add_run_options(p)
+    p.add_argument(
+        "--verbose", action="store_true", help="print every metric, the undefined and directionless too"
+    )
+    _add_run_options(p, split_default=None)
     p.set_defaults(func=_cmd_score)
 
     p = sub.add_parser(

@@ -23,13 +23,24 @@ from stella_bench.grid.tasks import PIPELINE
 from stella_bench.reports.columns import DEFAULT_SORT, metric_specs
 from stella_bench.reports.leaderboard import build_leaderboard, sort_key
 
-__all__ = ["DEFAULT_BASELINE", "Comparison", "compare_pairs", "parse_pair", "worse_metrics"]
+__all__ = [
+    "DEFAULT_BASELINE",
+    "Comparison",
+    "better_metrics",
+    "committed_best_pair",
+    "compare_pairs",
+    "parse_pair",
+    "worse_metrics",
+]
 
 #: STELLA's default pipeline, the baseline when a results folder has no leaderboard to pick from.
 DEFAULT_BASELINE = ("dbscan", "kalman")
 #: Fewer sequences than this give bootstrap intervals that collapse (one sequence: a point), so a
 #: difference "beyond the intervals" is noise: `--fail-if-worse` refuses to judge on them.
 MIN_SEQUENCES_FOR_INTERVALS = 3
+#: The committed leaderboards of a checkout (absent from an installed wheel): a data set that one
+#: of them was made from gets its best registered pair as the default baseline.
+COMMITTED_BOARDS = Path(__file__).resolve().parents[2] / "leaderboards"
 
 
 def split_size(dataset_dir: str | os.PathLike, split: str, n_sequences: int | None = None) -> int:
@@ -72,6 +83,46 @@ def best_registered_pair(
     if scored.empty:
         return None
     return str(scored["detector"].iloc[0]), str(scored["tracker"].iloc[0])
+
+
+def committed_best_pair(dataset_dir: str | os.PathLike, boards: Path | None = None):
+    """(pair, board file) of the best fully ``ok`` registered pair that can run here on a
+    committed leaderboard made from the same data set (its name and generator version), or None."""
+    import json
+
+    boards = COMMITTED_BOARDS if boards is None else boards
+    manifest = open_dataset(dataset_dir).manifest
+    generator = f"{manifest.generator} {manifest.generator_version}"
+    if not boards.is_dir():
+        return None
+    for board in sorted(boards.glob("**/leaderboard.json")):
+        meta = json.loads(board.read_text(encoding="utf-8"))
+        if meta.get("dataset") != manifest.name or meta.get("generator") != generator:
+            continue
+        for row in meta.get("rows", []):  # best first
+            detector, tracker = row.get("detector"), row.get("tracker")
+            ok = row.get("status") == "ok" and not row.get("tuning")
+            registered = detector in DETECTORS.names() and tracker in TRACKERS.names()
+            if ok and registered and DETECTORS.unavailable(detector) is None:
+                return (str(detector), str(tracker)), board
+    return None
+
+
+def default_baseline(results_dir: str | os.PathLike, dataset_dir, split: str) -> tuple[tuple[str, str], str]:
+    """The baseline when none is given, and why: the best registered pair stored in the results
+    folder, else that of a committed board of the same data set, else STELLA's default pipeline."""
+    best = best_registered_pair(results_dir, split)
+    if best is not None:
+        return best, f"the best registered pair by {DEFAULT_SORT} stored in {results_dir}"
+    committed = committed_best_pair(dataset_dir)
+    if committed is not None:
+        pair, board = committed
+        return pair, f"the best registered pair by {DEFAULT_SORT} on the committed board {board}"
+    return DEFAULT_BASELINE, (
+        f"STELLA's default pipeline: {results_dir} holds no results of registered pairs to pick "
+        "the best from, nor is there a committed board of this data set (pass --baseline D/T, or "
+        "--out the folder of an earlier run)"
+    )
 
 
 def _pair_scores(results_dir, split: str, detector: str, tracker: str, n_boot: int, sequences=None):
@@ -142,15 +193,7 @@ def compare_pairs(
     if baseline is not None:
         pair, reason = parse_pair(baseline), "given"
     else:
-        best = best_registered_pair(results_dir, split)
-        if best is not None:
-            pair, reason = best, f"the best registered pair by {DEFAULT_SORT} in {results_dir}"
-        else:
-            pair = DEFAULT_BASELINE
-            reason = (
-                f"STELLA's default pipeline: {results_dir} holds no results of registered pairs to pick "
-                "the best from (pass --baseline D/T, or --out the folder of an earlier run)"
-            )
+        pair, reason = default_baseline(results_dir, dataset_dir, split)
     runs = [([new_det], [new_trk], [])]
     base_labels = pair
     if pair[1] == PIPELINE:  # a pipeline's row: detector column = the pipeline
@@ -181,28 +224,38 @@ def compare_pairs(
     return Comparison(new, base, new_iv, base_iv, pair, reason, len(held), (new_det.label, new_trk.label))
 
 
+def verdict(comparison: Comparison, metric: str) -> str | None:
+    """'better' or 'worse' where the new pair's value is better or worse than the baseline's and
+    the two intervals are apart; None inside the sequences' spread, for an undefined value, and for
+    an informational metric (no better direction)."""
+    try:
+        how, target = sort_key(metric)
+    except ValueError:  # informational: neither better nor worse
+        return None
+    a, b = comparison.new[metric], comparison.baseline[metric]
+    (alo, ahi), (blo, bhi) = comparison.intervals_new[metric], comparison.intervals_baseline[metric]
+    if any(isinstance(v, float) and math.isnan(v) for v in (a, b)):
+        return None
+    if how == "desc":
+        apart, new_ahead = ahi < blo or alo > bhi, a > b
+    elif how == "asc":
+        apart, new_ahead = alo > bhi or ahi < blo, a < b
+    else:  # best at a target: nearer to it, and the intervals apart
+        apart, new_ahead = ahi < blo or alo > bhi, abs(a - target) < abs(b - target)
+    if not apart or a == b:
+        return None
+    return "better" if new_ahead else "worse"
+
+
 def worse_metrics(comparison: Comparison, metrics: list[str]) -> list[str]:
     """The named metrics on which the new pair is worse beyond both intervals (informational
     metrics, which have no better direction, are never worse)."""
-    worse = []
-    for m in metrics:
-        try:
-            how, target = sort_key(m)
-        except ValueError:  # informational: neither better nor worse
-            continue
-        a, b = comparison.new[m], comparison.baseline[m]
-        (alo, ahi), (blo, bhi) = comparison.intervals_new[m], comparison.intervals_baseline[m]
-        if any(isinstance(v, float) and math.isnan(v) for v in (a, b)):
-            continue
-        if how == "desc":
-            is_worse = a < b and ahi < blo
-        elif how == "asc":
-            is_worse = a > b and alo > bhi
-        else:  # best at a target: farther from it, and the intervals apart
-            is_worse = abs(a - target) > abs(b - target) and (ahi < blo or alo > bhi)
-        if is_worse:
-            worse.append(m)
-    return worse
+    return [m for m in metrics if verdict(comparison, m) == "worse"]
+
+
+def better_metrics(comparison: Comparison, metrics: list[str]) -> list[str]:
+    """The named metrics on which the new pair is better beyond both intervals."""
+    return [m for m in metrics if verdict(comparison, m) == "better"]
 
 
 def check_fail_metrics(names: list[str]) -> list[str]:

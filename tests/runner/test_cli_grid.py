@@ -77,6 +77,13 @@ def test_score_prints_both_pairs_and_fails_only_when_worse_beyond_the_intervals(
     printed = capsys.readouterr().out
     assert "new: dbscan/kalman-corr; baseline: dbscan/kalman (given)" in printed
     assert "medae_xy" in printed and "apart" in printed
+    # The corrected position is better beyond the intervals, and says so; each metric its direction.
+    (row,) = [line for line in printed.splitlines() if line.startswith("medae_xy ")]
+    assert row.split()[1] == "lower" and row.endswith("apart  BETTER")
+    # The disc's ring scores are undefined on abc data: shown only with --verbose.
+    assert "disc_speed_ratio" not in printed and "--verbose shows them" in printed
+    assert main([*base, *corrected, "--verbose"]) == 0
+    assert "disc_speed_ratio" in capsys.readouterr().out
     # The uncorrected Kalman leads the spot by its ON-event lead: worse beyond the intervals.
     plain = ["--detector", "dbscan", "--tracker", "kalman", "--baseline", "dbscan/kalman-corr"]
     assert main([*base, *plain, "--fail-if-worse", "medae_xy"]) == 1
@@ -93,7 +100,8 @@ def test_score_prints_both_pairs_and_fails_only_when_worse_beyond_the_intervals(
     assert lo <= report["new"]["metrics"]["medae_xy"]["value"] <= hi
 
 
-def test_score_on_too_few_sequences_says_so_and_will_not_judge(tiny_dataset, tmp_path, capsys):
+def test_score_on_too_few_sequences_says_so_and_will_not_judge(tiny_dataset, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr("stella_bench.reports.compare.COMMITTED_BOARDS", tmp_path / "no-boards")
     out = tmp_path / "r"
     one = ["score", str(tiny_dataset), "--out", str(out), "--split", "test", "--detector", "dbscan"]
     # One test sequence: every interval is a point, so --fail-if-worse refuses before any work.
@@ -292,3 +300,40 @@ def test_a_failed_plugin_shows_its_own_traceback_once_and_info_shows_it_again(ti
     shown = capsys.readouterr().out
     assert "status            failed" in shown and "RuntimeError: this tracker always fails" in shown
     assert "in _track" in shown and "executors.py" not in shown
+
+
+def test_score_without_a_split_pools_every_sequence_of_a_data_set_this_small(tiny_dataset, tmp_path, capsys):
+    args = ["score", str(tiny_dataset), "--out", str(tmp_path / "r"), "--detector", "dbscan"]
+    assert main([*args, "--tracker", "kalman-corr", "--baseline", "dbscan/kalman"]) == 0
+    captured = capsys.readouterr()
+    assert "test split holds 1 sequence, too few for intervals: scoring on --split all" in captured.err
+    assert "split all, 3 sequences" in captured.out
+    (row,) = [line for line in captured.out.splitlines() if line.startswith("medae_xy ")]
+    lo, hi = (float(v) for v in row.split("[")[1].split("]")[0].split(","))
+    assert lo < hi  # an interval over three sequences, not a point
+
+
+def test_the_default_baseline_is_the_best_registered_pair_of_a_committed_board_of_that_data(
+    tiny_dataset, tmp_path, monkeypatch
+):
+    from stella_bench.data.dataset import open_dataset
+    from stella_bench.grid.registry import DETECTORS
+    from stella_bench.reports.compare import committed_best_pair
+
+    manifest = open_dataset(tiny_dataset).manifest
+    board = tmp_path / "boards" / "tiny" / "leaderboard.json"
+    board.parent.mkdir(parents=True)
+    rows = [
+        {"detector": "mine:Thing", "tracker": "kalman", "status": "ok"},  # not registered
+        {"detector": "nope", "tracker": "kalman", "status": "ok"},  # registered, cannot run here
+        {"detector": "pixelwise", "tracker": "kalman-rts", "status": "failed"},
+        {"detector": "kdtree", "tracker": "kalman-rts", "status": "ok", "tuning": "tuned (val, 20 trials)"},
+        {"detector": "kdtree", "tracker": "spline", "status": "ok"},
+    ]
+    meta = {"dataset": manifest.name, "generator": f"{manifest.generator} {manifest.generator_version}"}
+    board.write_text(json.dumps({**meta, "rows": rows}))
+    monkeypatch.setattr(DETECTORS, "unavailable", lambda name: "no" if name == "nope" else None)
+    monkeypatch.setattr(DETECTORS, "names", lambda: ["nope", "pixelwise", "kdtree"])
+    assert committed_best_pair(tiny_dataset, tmp_path / "boards") == (("kdtree", "spline"), board)
+    board.write_text(json.dumps({**meta, "generator": "stella-bench.abc 0.0.1", "rows": rows}))
+    assert committed_best_pair(tiny_dataset, tmp_path / "boards") is None  # other data
