@@ -125,3 +125,22 @@ class InvalidPipeline(Pipeline):
     def _run(self, sequence):
         sequence.camera_frames(0, 1)
         return pd.DataFrame({"track_id": [0], "t": [np.nan], "x": [1.0], "y": [1.0], "u": [0.0], "v": [0.0]})
+
+
+#: Whether this process has called SlowFirstCallTracker yet (each worker process its own).
+_SLOW_FIRST_CALLED = []
+
+
+class SlowFirstCallTracker(Tracker):
+    """Spends 1 s on its first call in a process, as a numba loop compiling would."""
+
+    name = "slow-first-call"
+    Params = NoParams
+
+    def _track(self, clusters, events):
+        if not _SLOW_FIRST_CALLED:
+            _SLOW_FIRST_CALLED.append(True)
+            time.sleep(1.0)
+        from stella_bench.baselines.kalman import KalmanTracker
+
+        return KalmanTracker().run(clusters, events)

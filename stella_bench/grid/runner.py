@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import warnings
 from collections import Counter
 from collections.abc import Iterator
@@ -526,6 +527,14 @@ def run_grid(
         A task running longer is stopped and recorded as ``timeout``; None waits forever.
     """
     workers = check_run_options(executor=executor, workers=workers, scheduler=scheduler, timeout_s=timeout_s)
+    if plan.cells or plan.detections:
+        # Compiling the loops (a fresh install's first dbscan detection: 72 s) before the workers
+        # start: neither the stage timings nor the first ETA then hold it.
+        from stella_bench.grid.warmup import warm_plan
+
+        warm_s = warm_plan(plan.detections, plan.cells)
+        if progress and warm_s > 5.0:
+            print(f"plugins warmed up in {warm_s:.0f} s (compiling: in no timing)", file=sys.stderr)
     statuses: Counter = Counter()
     n_cells = len(plan.cell_paths)
     bar = progress_bar(

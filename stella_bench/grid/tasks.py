@@ -41,6 +41,7 @@ from stella_bench.grid.results import (
     write_table_npz,
 )
 from stella_bench.grid.shared import Ledger, sharing
+from stella_bench.grid.warmup import warm_detector, warm_tracker
 
 __all__ = [
     "DATA_STAGE",
@@ -266,6 +267,7 @@ def _run_detection(task: DetectTask) -> dict[str, Any]:
         n_events = len(events)
         stage = "loading"
         detector = task.detector.instantiate()
+        warmup_s = warm_detector(task.detector)  # compiling and first loads: not the stage's work
         stage = "detection"
         with _Stage() as timing:
             clusters = detector.run(events)
@@ -274,6 +276,8 @@ def _run_detection(task: DetectTask) -> dict[str, Any]:
         record.update(
             status="ok", timing=timing.summary(n_events), n_clusters=int(clusters["cluster_id"].nunique())
         )
+        if warmup_s is not None:
+            record["timing"]["warmup_s"] = warmup_s
     except Exception as exc:
         record.update(status=_status_of(exc), error=_error(exc, stage))
         clusters = None
@@ -441,6 +445,7 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
             events = kept.events
             stage = "loading"
             tracker = task.tracker.instantiate()
+            warmup_s = warm_tracker(task.tracker, task.detector)  # not the stage's work
             stage = "tracking"
             with _Stage() as timing, sharing(task.shared_path) as ledger:
                 tracks = tracker.run(clusters, events)
@@ -448,6 +453,8 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
                     tracks = checked_output("tracker", task.tracker.label, validate_tracks, tracks)
             timing.charge(ledger)
             record["timing"]["tracking"] = timing.summary(len(events))
+            if warmup_s is not None:
+                record["timing"]["tracking"]["warmup_s"] = warmup_s
             record["n_cluster_rows"] = len(clusters)
             del clusters  # not needed to score: out of the scoring stage's memory
             stage = DATA_STAGE
