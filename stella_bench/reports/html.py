@@ -7,8 +7,11 @@ marker = tracker family (filled, or hollow for its ``-corr`` variant); the Paret
 no other pair beats in both) is circled and joined. Each figure's title names the data set, the
 split and the date it was drawn.
 
-The page embeds the figures as base64 PNG and needs no server, script or network; every name that
-comes from a plugin or a data set is HTML-escaped.
+The page opens on the table (a click on a column's header sorts by it, ``#sort=COLUMN`` or
+``#sort=-COLUMN`` in the address too; the header stays on screen, wide tables scroll sideways), the
+figures below; a ``-corr`` row whose every shown value equals its plain twin's is folded into it.
+It embeds the figures as base64 PNG and needs no server or network; every name that comes from a
+plugin or a data set is HTML-escaped.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from stella_bench.reports.columns import (
     shows_input,
 )
 
-__all__ = ["figure_title", "pareto_front", "tracker_styles", "write_figures", "write_html"]
+__all__ = ["figure_title", "fold_corr_twins", "pareto_front", "tracker_styles", "write_figures", "write_html"]
 
 #: Few and distinct: one per tracker family; a family beyond these reuses them in order.
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
@@ -160,12 +163,46 @@ def write_figures(table: pd.DataFrame, out: Path, date: str | None = None) -> di
 
 _STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2em; color: #222; }
+div.board { overflow: auto; max-height: 85vh; max-width: 100%; border: 1px solid #ccc; }
 table { border-collapse: collapse; font-size: 13px; }
 th, td { border: 1px solid #ccc; padding: 3px 7px; text-align: right; white-space: nowrap; }
-th { background: #f3f3f3; } td.name { text-align: left; }
+th { background: #f3f3f3; position: sticky; top: 0; cursor: pointer; } td.name { text-align: left; }
+th[aria-sort="ascending"]::after { content: " \\25B2"; }
+th[aria-sort="descending"]::after { content: " \\25BC"; }
 tr.notok td { color: #a33; }
 figure { display: inline-block; margin: 1em 1em 0 0; }
 figcaption { font-size: 13px; max-width: 42em; }
+"""
+#: Sorts the table by a clicked header, or by ``#sort=COLUMN`` / ``#sort=-COLUMN`` on load: numbers
+#: as numbers (a value's interval ignored), words after them.
+_SCRIPT = """
+const table = document.getElementById("leaderboard");
+const heads = Array.from(table.tHead.rows[0].cells);
+function value(cell) {
+  const text = cell.textContent.trim().split("[")[0].trim();
+  const number = Number.parseFloat(text);
+  return Number.isNaN(number) ? text : number;
+}
+function sortBy(column, ascending) {
+  const body = table.tBodies[0];
+  const rows = Array.from(body.rows);
+  rows.sort((a, b) => {
+    const x = value(a.cells[column]), y = value(b.cells[column]);
+    if (typeof x !== typeof y) return typeof x === "number" ? -1 : 1;
+    const order = x < y ? -1 : x > y ? 1 : 0;
+    return ascending ? order : -order;
+  });
+  rows.forEach((row) => body.appendChild(row));
+  heads.forEach((h) => h.removeAttribute("aria-sort"));
+  heads[column].setAttribute("aria-sort", ascending ? "ascending" : "descending");
+}
+heads.forEach((th, column) => th.addEventListener("click", () =>
+  sortBy(column, th.getAttribute("aria-sort") !== "ascending")));
+const wanted = decodeURIComponent(location.hash).match(/^#sort=(-?)(.+)$/);
+if (wanted) {
+  const column = heads.findIndex((h) => h.dataset.column === wanted[2]);
+  if (column >= 0) sortBy(column, wanted[1] !== "-");
+}
 """
 _COLUMNS = (
     "medae_xy",
@@ -179,6 +216,39 @@ _COLUMNS = (
     "idf1",
     "isbi_jsc",
 )
+
+
+def fold_corr_twins(table: pd.DataFrame, columns: list[str]) -> pd.DataFrame:
+    """``table`` without each ``X-corr`` row whose ``columns`` all equal (NaN equal to NaN) those
+    of the row ``X`` of the same detector (a point detector's correction changes nothing); the
+    kept row's ``tracker`` reads ``X (= X-corr)``. Rows keep their order."""
+    key = ["detector", *(c for c in ("tuning", "input") if c in table.columns)]
+    records = table.to_dict("records")
+    index = {(*(r[k] for k in key), r["tracker"]): i for i, r in zip(table.index, records, strict=True)}
+    drop, rename = [], {}
+    for i, row in zip(table.index, records, strict=True):
+        tracker = str(row["tracker"])
+        if not tracker.endswith(_CORRECTED):
+            continue
+        twin = index.get((*(row[k] for k in key), tracker.removesuffix(_CORRECTED)))
+        if twin is None:
+            continue
+        same = all(
+            row[c] == table.at[twin, c] or (_isnan(row[c]) and _isnan(table.at[twin, c])) for c in columns
+        )
+        if same:
+            drop.append(i)
+            rename[twin] = f"{table.at[twin, 'tracker']} (= {tracker})"
+    folded = table.drop(index=drop)
+    if rename:
+        folded = folded.assign(
+            tracker=[rename.get(i, t) for i, t in zip(folded.index, folded["tracker"], strict=True)]
+        )
+    return folded
+
+
+def _isnan(value: Any) -> bool:
+    return isinstance(value, float) and math.isnan(value)
 
 
 def _cell(value: Any, fmt: str) -> str:
@@ -204,11 +274,14 @@ def write_html(
         "status",
         *shown,
     )
+    timing = ("detect_s_per_mevent", "track_s_per_mevent", "s_per_recorded_s")
     head = "".join(
-        f'<th title="{esc(docs[c]["description"])}">{esc(c)}</th>'
-        for c in (*names, "detect_s_per_mevent", "track_s_per_mevent", "s_per_recorded_s")
+        f'<th data-column="{esc(c)}" title="{esc(docs[c]["description"])}">{esc(c)}</th>'
+        for c in (*names, *timing)
     )
-    head = "<th>#</th>" + head
+    head = '<th data-column="rank">#</th>' + head
+    intervals = [f"{c}_{end}" for c in INTERVAL_METRICS if f"{c}_lo" in table.columns for end in ("lo", "hi")]
+    table = fold_corr_twins(table, [*shown, *intervals, "status"])
     rows = []
     for i, row in enumerate(table.to_dict("records"), 1):
         cells = [
@@ -264,11 +337,12 @@ def write_html(
 <p>{made_by}Split <b>{esc(str(meta["split"]))}</b>, sorted by <b>{esc(str(meta["sort"]))}</b>.
 Metrics pooled over the split's sequences (exact pooled medians); brackets: 95 % bootstrap interval
 over sequences ({int(meta["n_boot"])} resamples, seed {int(meta["seed"])}). Hover a column name for its
-definition.{timed_on}</p>
-{"".join(images)}
-<table id="leaderboard"><thead><tr>{head}</tr></thead><tbody>
+definition, click it to sort.{timed_on}</p>
+<div class="board"><table id="leaderboard"><thead><tr>{head}</tr></thead><tbody>
 {chr(10).join(rows)}
-</tbody></table>
+</tbody></table></div>
+{"".join(images)}
+<script>{_SCRIPT}</script>
 </body></html>
 """
     atomic_write_text(path, page)

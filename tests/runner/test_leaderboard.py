@@ -106,7 +106,9 @@ def test_names_from_plugins_and_data_sets_are_escaped(results, tmp_path, monkeyp
     (copy / "store.json").write_text(json.dumps(store))
     paths = write_leaderboard(copy, tmp_path / "lb", split="all", n_boot=10)
     page = paths["html"].read_text()
-    assert "<script>" not in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
+    # The page's one script is its own (the table's sorting); the data set's name is text.
+    assert page.count("<script>") == 1 and "<script>alert" not in page
+    assert "&lt;script&gt;alert(1)&lt;/script&gt;" in page
     assert "<script>" not in paths["md"].read_text()
 
 

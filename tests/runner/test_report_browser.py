@@ -56,3 +56,27 @@ def test_chromium_displays_the_table_and_the_figures(tiny_dataset, tmp_path):
     # Text and table rules are dark on white: the page is not blank below the figures either.
     dark = image.mean(axis=2) < 100
     assert dark[: image.shape[0] // 2].sum() > 500 and dark[image.shape[0] // 2 :].sum() > 500
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (Debian: apt-get install chromium)")
+def test_the_page_opens_on_its_table_and_sorts_it_from_the_address(tiny_dataset, tmp_path):
+    out = tmp_path / "r"
+    trackers = resolve_names("tracker", ["kalman", "kalman-rts", "spline"], {})
+    plan = plan_grid(tiny_dataset, out, resolve_names("detector", ["dbscan"], {}), trackers, split="all")
+    run_grid(plan, workers=2, progress=False)
+    page = write_leaderboard(out, tmp_path / "lb", split="all", n_boot=50)["html"]
+    dom = chromium(page, tmp_path, "--dump-dom").stdout
+    assert dom.index('id="leaderboard"') < dom.index("<figure>")  # the table first, the figures below
+    assert "position: sticky" in dom and 'class="board"' in dom
+
+    def order(address_suffix: str) -> list[float]:
+        command = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom"]
+        command += [f"--user-data-dir={tmp_path / 'profile'}", page.as_uri() + address_suffix]
+        shown = subprocess.run(command, capture_output=True, text=True, timeout=120).stdout
+        header = shown.split("<thead>")[1].split("</thead>")[0].split("<th")[1:]
+        column = next(i for i, h in enumerate(header) if 'data-column="medae_xy"' in h)
+        rows = shown.split("<tbody>")[1].split("</tbody>")[0].split("<tr")[1:]
+        return [float(r.split("<td")[column + 1].split(">", 1)[1].split("<")[0]) for r in rows]
+
+    up, down = order("#sort=medae_xy"), order("#sort=-medae_xy")
+    assert len(up) == 3 and up == sorted(up) and down == sorted(up, reverse=True)
