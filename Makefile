@@ -19,9 +19,14 @@ $(STAMP): pyproject.toml | $(BIN)/python
 test: $(STAMP)
 	$(BIN)/python -m pytest -n auto
 
-# The fast lane while developing: lint, then the tests not marked slow.
-check: $(STAMP)
+# ruff, once per change of pyproject.toml.
+DEV_STAMP := $(VENV)/.stella-bench-dev-installed
+$(DEV_STAMP): pyproject.toml | $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,dev]'
+	touch $@
+
+# The fast lane while developing (about 1.5 min on 2 cores): lint, then the tests not marked slow.
+check: $(DEV_STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -n auto -m "not slow" -q
@@ -175,8 +180,7 @@ disc-leaderboard: $(DISC_DATA)/manifest.json
 		--detectors dbscan,kdtree,image,pixelwise --trackers $(DISC_TRACKERS) --keep scores
 	$(BIN)/stella-bench leaderboard $(DISC_OUT)/results --out leaderboards/disc --split test
 
-lint: $(STAMP)
-	$(BIN)/python -m pip install --quiet -e '.[test,dev]'
+lint: $(DEV_STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 

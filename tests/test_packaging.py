@@ -123,6 +123,7 @@ def test_license_and_citation_match_the_package():
     assert paper["identifiers"][0]["value"] == "10.21203/rs.3.rs-8886185/v1"
 
 
+@pytest.mark.slow
 def test_no_benchmark_script_shadows_a_module_its_libraries_import():
     """A script runs with benchmarks/ first on sys.path, so a benchmarks/coverage.py was what numba's
     optional `import coverage` loaded, and every benchmark using numba died on import."""

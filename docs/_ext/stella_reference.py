@@ -123,7 +123,7 @@ def board_page(folder: str, title: str, about: str) -> str:
         if (board / f"{name}.png").exists()
     )
     return (
-        f"# {title}\n\n{about.capitalize()} (`leaderboards/{folder}/`). Click a column's header to "
+        f"# {title}\n\n{about[:1].upper()}{about[1:]} (`leaderboards/{folder}/`). Click a column's header to "
         f"sort by it.\n\n:::{{container}} stella-board\n{body}\n:::\n{figures}"
     )
 

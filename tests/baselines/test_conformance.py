@@ -138,6 +138,7 @@ def test_a_wrong_parameter_name_or_type_is_named(name):
         cls(dt_s=-1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", available_names(PIPELINES))
 def test_pipeline_passes_the_public_kit(name):
     """Declaration, nothing where no particle is, one spot followed in one track (0.5 px, 5 %),

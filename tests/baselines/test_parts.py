@@ -65,6 +65,7 @@ def clusters_table(rows):
     return df.assign(t=(df["window"] + 0.5) * 2e-3, weight=1.0, kind="events").drop(columns="n")
 
 
+@pytest.mark.slow
 def test_stitching_joins_an_end_to_the_next_windows_start_and_pruning_drops_small_clusters():
     table = clusters_table(
         [
@@ -288,6 +289,7 @@ def test_spline_recovers_a_parabolic_path_and_its_velocity_exactly():
     assert np.abs(tracks["v"] + 50).max() < 1e-6
 
 
+@pytest.mark.slow
 def test_spline_collapses_repeated_timestamps_to_their_median():
     from stella_bench.baselines.spline import fit_axis
 
@@ -541,6 +543,7 @@ def test_a_row_store_gives_the_same_rows_within_past_or_without_its_capacity():
         assert [len(c) for c in store.columns()] == [0, 0]  # taken: the store is empty
 
 
+@pytest.mark.slow
 def test_the_compiled_nearest_matching_pairs_as_the_numpy_one_does_ties_included():
     from stella_bench.baselines.scheme import match_nearest, match_nearest_compiled
 
@@ -556,6 +559,7 @@ def test_the_compiled_nearest_matching_pairs_as_the_numpy_one_does_ties_included
     assert [len(i) for i in empty] == [0, 0]
 
 
+@pytest.mark.slow
 def test_the_compiled_group_median_is_numpys_median_per_group():
     from stella_bench.baselines.scheme import median_by_group
 

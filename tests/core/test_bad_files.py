@@ -177,6 +177,7 @@ def test_an_output_format_that_cannot_be_told_names_the_option(tmp_path, capsys,
     assert "name it with --to" in err
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs Linux's /dev/full")
 def test_a_full_standard_output_is_named(tmp_path):
     with open("/dev/full", "w") as full:

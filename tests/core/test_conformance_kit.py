@@ -33,6 +33,7 @@ def test_the_kit_names_a_detector_that_does_not_link():
         check_detector(Unlinked)
 
 
+@pytest.mark.slow
 def test_the_kit_passes_the_trackpy_pipeline_and_names_one_that_fragments():
     from stella_bench.baselines.trackpy_ptv import TrackpyPipeline
 

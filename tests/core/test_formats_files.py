@@ -81,6 +81,7 @@ def test_stella_gui_npz_keys_and_other_polarity_conventions(tmp_path):
         read_events(tmp_path / "bad.csv")
 
 
+@pytest.mark.slow
 def test_convert_import_and_info_on_the_command_line(tmp_path, capsys):
     from stella_bench.cli import main
 

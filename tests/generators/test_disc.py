@@ -232,6 +232,7 @@ def test_the_marker_lines_events_are_removed_unless_kept_and_its_geometry_is_sto
     assert 0.96 * counts["none"] < counts["masked"] <= counts["none"]
 
 
+@pytest.mark.slow
 def test_a_disc_data_set_is_the_same_bytes_whatever_the_worker_count(tmp_path):
     from scenes import SMALL_DISC
     from stella_bench.generators.dataset_gen import generate_dataset

@@ -72,6 +72,7 @@ CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("rate_hz", "eccentricity_px", "extra", "bound_px"), CASES)
 def test_the_pivot_rate_rings_and_images_are_recovered(rate_hz, eccentricity_px, extra, bound_px):
     events, attrs, scene = cached_disc(rate_hz, eccentricity_px, **extra)
@@ -114,6 +115,7 @@ def test_the_pivot_rate_rings_and_images_are_recovered(rate_hz, eccentricity_px,
     assert np.allclose(speed, disc.r_px[gt["track_id"].to_numpy()] * disc.fit.omega)  # r omega exactly
 
 
+@pytest.mark.slow
 def test_a_disc_turning_the_other_way_has_a_negative_omega():
     events, _, scene = cached_disc(10.0, 3.0)
     mirrored = EventStream(events.x, 239 - events.y.astype(np.int64), events.t, events.p, 320, 240)
@@ -125,6 +127,7 @@ def test_a_disc_turning_the_other_way_has_a_negative_omega():
     assert len(disc.r_px) == len(scene.r_px)
 
 
+@pytest.mark.slow
 def test_events_lost_unevenly_across_the_disc_do_not_move_the_pivot():
     # Point events of a full-size disc (6 rings to 261.5 px, 10 Hz, one rotation) scattered by
     # 1 px about their images; a saturated readout loses events unevenly by row, which moves their
@@ -150,6 +153,7 @@ def test_events_lost_unevenly_across_the_disc_do_not_move_the_pivot():
     assert abs(fit.rate_hz / 10.0 - 1) < 1e-3
 
 
+@pytest.mark.slow
 def test_without_latency_in_the_pixels_the_ground_truth_needs_no_correction():
     events, _, scene = small_disc(10.0, 2.0, lowpass=False, refractory=False, readout=False)
     disc = estimate_disc(events)
@@ -160,6 +164,7 @@ def test_without_latency_in_the_pixels_the_ground_truth_needs_no_correction():
     assert np.median(np.hypot(fx - tx[true], fy - ty[true])) < 0.5
 
 
+@pytest.mark.slow
 def test_the_marker_line_is_found_and_masked_when_the_recording_keeps_it():
     events, _, scene = small_disc(10.0, 3.0, disc_keep_marker=True)
     disc = estimate_disc(events)
@@ -187,6 +192,7 @@ def test_a_recording_that_does_not_rotate_is_refused_with_the_best_estimate():
         estimate_disc(noise)
 
 
+@pytest.mark.slow
 def test_less_than_a_rotation_and_inseparable_rings_are_refused():
     events, _, _ = cached_disc(10.0, 3.0)
     with pytest.raises(DiscNotFoundError, match=r"covers 0\.5\d rotations; .* needs one full rotation"):
@@ -196,6 +202,7 @@ def test_less_than_a_rotation_and_inseparable_rings_are_refused():
     assert estimate_disc(events, rings=3).summary()["ring_counts"] == [8, 16, 24]
 
 
+@pytest.mark.slow
 def test_a_rate_hint_far_from_the_truth_warns_and_the_estimate_wins():
     events, _, _ = cached_disc(10.0, 3.0)
     disc = estimate_disc(events, rate_hint_hz=30.0)
@@ -206,6 +213,7 @@ def test_a_rate_hint_far_from_the_truth_warns_and_the_estimate_wins():
     assert not estimate_disc(events, rate_hint_hz=10.2).warnings
 
 
+@pytest.mark.slow
 def test_the_disc_gt_command_writes_a_scorable_data_set(tmp_path, capsys):
     events, attrs, _ = cached_disc(10.0, 3.0)
     recording = write_sequence(tmp_path / "disc.h5", events, None, {"duration_s": attrs["duration_s"]})

@@ -66,6 +66,7 @@ def test_abc_is_calibrated_and_abc_literal_keeps_the_printed_value():
     assert (literal["lambda_z_px"], literal["lambda_z_spread_px"]) == (0.3, 56e-6)
 
 
+@pytest.mark.slow
 def test_abc_literal_generates(tmp_path):
     manifest = generate_dataset("abc-literal", tmp_path / "lit", seed=0, overrides=TINY, progress=False)
     with open_dataset(manifest.parent).open(open_dataset(manifest.parent).sequences()[0]) as seq:
@@ -108,6 +109,7 @@ def test_each_data_set_names_the_generator_of_its_scene(tmp_path, capsys):
     assert "stella-bench.disc" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_same_seed_same_bytes_whatever_the_worker_count(tmp_path):
     one = generate_dataset("abc-ci", tmp_path / "w1", seed=1, overrides=TINY, progress=False).parent
     two = generate_dataset(

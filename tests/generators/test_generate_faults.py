@@ -143,6 +143,7 @@ GIB = 2**30
     ("setting", "parameter"),
     [("n_particles=1000000000", "n_particles"), ("duration_s=1e12", "duration_s")],
 )
+@pytest.mark.slow
 def test_a_sequence_too_large_for_memory_is_refused_before_allocating(tmp_path, setting, parameter):
     # abc at 1e9 particles holds 20001 samples x 1e9 positions (3 float64) and track ids (int64):
     # 640 TB; 1e12 s at 10 kHz holds 1e16 samples. Neither can fit, so nothing may be allocated,

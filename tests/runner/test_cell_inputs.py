@@ -82,6 +82,7 @@ def test_a_detection_keeps_its_events_for_the_cells_after_it_and_drops_the_kept_
         tasks._forget_inputs()
 
 
+@pytest.mark.slow
 def test_cells_scored_from_kept_inputs_give_the_scores_of_the_table(tiny_dataset, tmp_path):
     """Three trackers' cells of each sequence in one worker (all but the first score against the
     kept truth): every cell's metrics are those of its tracks scored against the table itself."""

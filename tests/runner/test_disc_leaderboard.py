@@ -32,6 +32,7 @@ def disc_results(tmp_path_factory):
     return root / "results"
 
 
+@pytest.mark.slow
 def test_the_disc_scores_and_the_ring_table_are_written(disc_results, tmp_path):
     paths = write_leaderboard(disc_results, tmp_path / "lb", split="all", n_boot=20)
     table = pd.read_csv(paths["csv"])

@@ -31,6 +31,7 @@ def results(tiny_dataset, tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_rows_pool_the_split_exactly_and_carry_intervals(results):
     table = build_leaderboard(results, split="all", n_boot=200)
     assert len(table) == 6

@@ -26,6 +26,7 @@ def camera_dataset(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_a_pipeline_is_a_row_beside_the_pairs_saying_what_it_read(camera_dataset, tmp_path):
     sets = {}
     plan = plan_grid(
@@ -66,6 +67,7 @@ def test_a_pipeline_is_a_row_beside_the_pairs_saying_what_it_read(camera_dataset
     assert record["timing"]["pipeline"]["frames_in"] == 42  # 60 ms at 700 Hz, 79.6 us exposures
 
 
+@pytest.mark.slow
 def test_a_board_of_event_pairs_only_reads_as_before(tiny_dataset, tmp_path):
     sets = {}
     plan = plan_grid(
@@ -98,6 +100,7 @@ def test_a_named_pipeline_the_data_cannot_feed_is_refused_and_all_leaves_it_out(
     assert len(plan.cells) == 3 and [u[1:] for u in plan.unfed] == [("trackpy", ["camera"])] * 3
 
 
+@pytest.mark.slow
 def test_run_with_pipelines_only_and_the_note_of_those_left_out(tiny_dataset, tmp_path, capsys):
     args = ["run", str(tiny_dataset), "--out", str(tmp_path / "r"), "--split", "all", "--detectors", "none"]
     assert main([*args, "--pipelines", "grid_plugins:LastEventPipeline", "--workers", "1"]) == 0
@@ -115,6 +118,7 @@ def test_run_with_pipelines_only_and_the_note_of_those_left_out(tiny_dataset, tm
     assert "pipeline trackpy left out of 3 sequences: it needs camera frames" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_failing_or_invalid_pipeline_is_recorded(camera_dataset, tmp_path):
     pipelines = resolve_names("pipeline", "grid_plugins:FailingPipeline,grid_plugins:InvalidPipeline", {})
     plan = plan_grid(camera_dataset, tmp_path / "r", [], [], pipelines=pipelines, split="all")
@@ -133,6 +137,7 @@ def test_set_reaches_a_pipeline_and_makes_its_own_cell(camera_dataset, tmp_path)
         resolve_names("pipeline", "trackpy", {("pipeline", "no-such"): {"a": 1}})
 
 
+@pytest.mark.slow
 def test_score_takes_a_pipeline_as_its_baseline(camera_dataset, tmp_path):
     from stella_bench.reports.compare import compare_pairs
 

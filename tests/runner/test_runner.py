@@ -23,6 +23,7 @@ def cells_by_tracker(out):
     return found
 
 
+@pytest.mark.slow
 def test_a_failing_hanging_invalid_or_crashing_plugin_never_stops_the_grid(tiny_dataset, tmp_path):
     trackers = specs(
         "tracker",
@@ -48,6 +49,7 @@ def test_a_failing_hanging_invalid_or_crashing_plugin_never_stops_the_grid(tiny_
     assert crashed["status"] == "failed" and "died" in crashed["error"]["message"]
 
 
+@pytest.mark.slow
 def test_a_failed_detection_marks_every_cell_of_it(tiny_dataset, tmp_path):
     plan = plan_grid(
         tiny_dataset,
@@ -61,6 +63,7 @@ def test_a_failed_detection_marks_every_cell_of_it(tiny_dataset, tmp_path):
         assert cells[0]["error"]["stage"] == "detection" and "always fails" in cells[0]["error"]["message"]
 
 
+@pytest.mark.slow
 def test_stored_results_are_skipped_and_detections_reused_and_force_redoes(tiny_dataset, tmp_path):
     det, out = specs("detector", ["dbscan"]), tmp_path / "r"
     plan = plan_grid(tiny_dataset, out, det, specs("tracker", ["kalman"]), split="all")
@@ -115,6 +118,7 @@ def test_a_results_folder_of_another_data_set_is_refused_unless_forced(tiny_data
         ResultsStore(tmp_path / "junk", tiny_dataset)
 
 
+@pytest.mark.slow
 def test_a_cell_stores_tracks_scores_metrics_and_timings(tiny_dataset, tmp_path):
     plan = plan_grid(
         tiny_dataset, tmp_path / "r", specs("detector", ["dbscan"]), specs("tracker", ["kalman"])
@@ -147,6 +151,7 @@ def test_bad_plugin_names_and_parameters_fail_before_any_work(tiny_dataset):
         specs("detector", ["dbscan"], {("detector", "kdtree"): {"eps_px": 3}})
 
 
+@pytest.mark.slow
 def test_an_edited_plugin_is_rerun_and_only_its_latest_results_are_read(tiny_dataset, tmp_path, monkeypatch):
     from stella_bench.reports.leaderboard import build_leaderboard
 
@@ -194,6 +199,7 @@ def _cell_files(out):
     return found
 
 
+@pytest.mark.slow
 def test_keep_scores_stores_no_tracks_and_deletes_each_detection_with_the_same_scores(tiny_dataset, tmp_path):
     from stella_bench.cli.show import stored_tracks
 

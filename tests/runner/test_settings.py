@@ -109,6 +109,7 @@ def test_settings_read_as_text():
     )
 
 
+@pytest.mark.slow
 def test_a_run_uses_the_data_sets_settings_per_sequence_and_the_board_says_so(
     tiny_dataset, tmp_path, monkeypatch
 ):
@@ -149,6 +150,7 @@ def test_info_names_a_data_sets_settings(tiny_dataset, monkeypatch, capsys):
     assert "settings          detector (every one): dt_s = 4 px / |U^|" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_a_given_table_replaces_the_presets_and_says_so(tiny_dataset, tmp_path, monkeypatch):
     # A sweep that chooses settings runs candidate tables on a data set whose preset has its own.
     preset_table = {"detector": {"*": {"dt_s": 0.004}}}

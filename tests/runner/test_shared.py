@@ -154,6 +154,7 @@ def test_a_detection_shares_only_where_two_of_its_cells_to_run_declare_one_table
 SHARING = ["spline", "spline-corr", "hybrid-xk-us", "hybrid-xk-uks", "hybrid-xks-uks", "kalman"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("workers", [1, 2])
 def test_a_grid_that_shares_tables_stores_the_same_tracks_as_each_tracker_alone(
     tiny_dataset, tmp_path, workers

@@ -31,6 +31,7 @@ def plan(dataset, out, tracker="kalman", **kw):
     )
 
 
+@pytest.mark.slow
 def test_a_failed_cell_runs_again_unless_kept(tiny_dataset, tmp_path, monkeypatch):
     flag = tmp_path / "fault"
     flag.write_text("")
@@ -47,6 +48,7 @@ def test_a_failed_cell_runs_again_unless_kept(tiny_dataset, tmp_path, monkeypatc
     assert run_grid(again, workers=1, progress=False) == {"ok": 1}
 
 
+@pytest.mark.slow
 def test_a_damaged_stored_cell_runs_again_with_a_warning(tiny_dataset, tmp_path):
     out = tmp_path / "r"
     run_grid(plan(tiny_dataset, out), workers=1, progress=False)
@@ -83,6 +85,7 @@ def test_same_size_damage_with_the_old_time_is_found_by_verify(tiny_dataset, tmp
         assert plan(tiny_dataset, out, verify=True).n_cached_cells == 0
 
 
+@pytest.mark.slow
 def test_a_damaged_stored_detection_runs_again(tiny_dataset, tmp_path):
     out = tmp_path / "r"
     run_grid(plan(tiny_dataset, out), workers=1, progress=False)
@@ -101,6 +104,7 @@ def _copy(dataset, tmp_path):
     return copy
 
 
+@pytest.mark.slow
 def test_a_sequence_that_no_longer_matches_its_manifest_is_refused(tiny_dataset, tmp_path, capsys):
     ds = _copy(tiny_dataset, tmp_path)
     out = tmp_path / "r"
@@ -137,6 +141,7 @@ def _invalid_but_listed(dataset, tmp_path):
     return ds, ds / test.file, saved
 
 
+@pytest.mark.slow
 def test_a_fault_of_the_data_makes_run_exit_2_naming_the_file(tiny_dataset, tmp_path, capsys):
     ds, seq, saved = _invalid_but_listed(tiny_dataset, tmp_path)
     out = tmp_path / "r"
@@ -187,6 +192,7 @@ def _shown(category):
         yield
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", [b"{not json", b"", b"\x00\xff" * 40])
 def test_a_damaged_store_json_is_rebuilt_from_the_cells(tiny_dataset, tmp_path, capsys, damage):
     # Every cell records the data set it belongs to, so a damaged store.json costs nothing: run
@@ -206,6 +212,7 @@ def test_a_damaged_store_json_is_rebuilt_from_the_cells(tiny_dataset, tmp_path, 
     assert (out / "store.json").read_bytes() == good
 
 
+@pytest.mark.slow
 def test_a_damaged_store_json_of_another_data_set_is_still_refused(tiny_dataset, tmp_path, capsys):
     out = tmp_path / "r"
     argv = ["run", str(tiny_dataset), "--out", str(out), "--detectors", "dbscan", "--trackers", "kalman"]

@@ -50,6 +50,7 @@ def test_a_submission_is_a_leaderboard_row_that_scores_the_truth_perfectly(
     assert cell["kind"] == "external" and cell["detector"]["source"]["file"] == "seq_000.csv"
 
 
+@pytest.mark.slow
 def test_score_takes_a_submission_as_its_baseline(tiny_dataset, perfect, tmp_path, capsys):
     results = tmp_path / "r"
     assert (

@@ -9,6 +9,7 @@ from stella_bench.grid.runner import plan_grid, resolve_names, run_grid
 from stella_bench.grid.warmup import spot_stream
 
 
+@pytest.mark.slow
 def test_a_first_call_s_cost_is_recorded_apart_from_the_stage(tiny_dataset, tmp_path):
     detectors = resolve_names("detector", "dbscan", {})
     trackers = resolve_names("tracker", "grid_plugins:SlowFirstCallTracker", {})

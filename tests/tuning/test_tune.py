@@ -51,6 +51,7 @@ def four_trials(tiny_dataset, tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_a_study_is_seeded_and_a_rerun_adds_only_the_missing_trials(tiny_dataset, four_trials, tmp_path):
     out = tmp_path / "b"
     tune(tiny_dataset, out, **PAIR, trials=2, seed=5, run_options=RUN, progress=False)
@@ -83,6 +84,7 @@ def test_a_study_is_seeded_and_a_rerun_adds_only_the_missing_trials(tiny_dataset
     assert len(list((tmp_path / "c" / "results-0").glob("cells/*/*"))) == 2
 
 
+@pytest.mark.slow
 def test_the_params_file_holds_the_best_trial_and_runs_as_a_tuned_row(
     tiny_dataset, four_trials, tmp_path, capsys
 ):
@@ -114,6 +116,7 @@ def test_the_params_file_holds_the_best_trial_and_runs_as_a_tuned_row(
     )
 
 
+@pytest.mark.slow
 def test_score_takes_a_params_file(tiny_dataset, four_trials, tmp_path, capsys):
     params = str(four_trials / "params.json")
     argv = ["score", str(tiny_dataset), "--params", params, "--baseline", "dbscan/kalman", "--split", "all"]
@@ -143,6 +146,7 @@ def _tune_command(dataset, out, trials: int, *extra: str) -> list[str]:
     ]
 
 
+@pytest.mark.slow
 def test_a_trial_killed_while_it_was_being_asked_is_drawn_again_whole(tiny_dataset, four_trials, tmp_path):
     # SIGKILL can land while `ask` writes a new trial's parameters one by one: a RUNNING trial with
     # no owner and only some of them. Running those again, the rest drawn anew, changed the study
@@ -157,6 +161,7 @@ def test_a_trial_killed_while_it_was_being_asked_is_drawn_again_whole(tiny_datas
     assert load(out).user_attrs["stella_bench_stale_trials"] == [half.number]
 
 
+@pytest.mark.slow
 def test_a_study_killed_with_sigkill_resumes_to_the_same_trials(tiny_dataset, four_trials, tmp_path):
     out = tmp_path / "killed"
     proc = subprocess.Popen(
@@ -198,6 +203,7 @@ def _has_study(out: Path) -> bool:
         return False
 
 
+@pytest.mark.slow
 def test_two_processes_on_one_storage_share_the_trials_without_duplicates(tiny_dataset, tmp_path):
     out = tmp_path / "shared"
     procs = [
@@ -241,6 +247,7 @@ class Breaks(Detector):
 '''
 
 
+@pytest.mark.slow
 def test_failing_trials_are_recorded_and_a_third_party_range_is_tuned(
     tiny_dataset, tmp_path, monkeypatch, capsys
 ):
@@ -267,6 +274,7 @@ def _kalman_ranges() -> list[str]:
     return list(declared_space(TRACKERS.get("kalman").Params))
 
 
+@pytest.mark.slow
 def test_the_test_split_is_never_read(tiny_dataset, tmp_path):
     data = tmp_path / "data"
     shutil.copytree(tiny_dataset, data)
