@@ -92,8 +92,8 @@ weights: $(ABC_DATA)/manifest.json ai
 # The abc leaderboard, on demand (not part of CI): every registered pair on the test split of the
 # whole abc preset (seed 0; 142 sequences, 100 train / 14 val / 28 test: seq_114..seq_141, none of
 # them in the weights' training data), written to leaderboards/abc/ and checked against the
-# committed leaderboard.csv as in ci-leaderboard. The preset takes 10-25 min to generate on 2 cores
-# and 40 GB; the run 1 h 19 min on 2 cores (2026-12-20), its results 8.5 GB (--keep scores: each cell's
+# committed leaderboard.csv as in ci-leaderboard. The preset takes about 26 min to generate on 2 cores
+# and 45 GB (generator 0.4.0); the run about 3 h on 2 cores, its results 11 GB (--keep scores: each cell's
 # scores, no tracks, each detection deleted once its cells are stored). A rerun reuses every stored
 # cell.
 ABC_FULL := $(ABC_OUT)/abc
