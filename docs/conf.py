@@ -37,7 +37,7 @@ napoleon_numpy_docstring = True
 
 html_theme = "pydata_sphinx_theme"
 html_title = f"stella-bench {release}"
-html_static_path = ["_static"]
+html_static_path = ["_static", "_generated/static"]  # the latter: sortable.js, written at build
 html_css_files = ["boards.css"]
 html_js_files = ["sortable.js"]
 html_theme_options = {"navigation_with_keys": False, "show_toc_level": 2}

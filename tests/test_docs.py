@@ -113,4 +113,4 @@ def test_every_committed_board_has_a_page():
     }
     assert folders == {folder for _, folder, _, _ in reference.BOARDS}
     page = reference.board_page("ci", "CI", "the CI board")
-    assert "stella-board" in page and "| recurrent | kalman-rts |" in page
+    assert "{container} board" in page and "| recurrent | kalman-rts |" in page

@@ -27,28 +27,26 @@ BOARDS = (
 )
 
 
-def _parser():
-    from stella_bench.cli.app import build_parser
+def _subparsers(parser):
+    import argparse
 
-    return build_parser()
+    return next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
 
 
 def subcommands() -> dict[str, object]:
     """Each ``stella-bench`` subcommand's parser, by name, in the parser's order."""
-    import argparse
+    from stella_bench.cli.app import build_parser
 
-    parser = _parser()
-    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    return dict(action.choices.items())
+    return dict(_subparsers(build_parser()).choices.items())
 
 
 def cli_page() -> str:
     """The command-line reference: every subcommand's help as ``--help`` prints it."""
-    import argparse
+    from stella_bench.cli.app import build_parser
 
     os.environ["COLUMNS"] = "100"  # the same wrapping on every machine
-    parser = _parser()
-    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    parser = build_parser()
+    action = _subparsers(parser)
     helps = {choice.dest: choice.help for choice in action._choices_actions}
     parts = [
         "# Command line\n",
@@ -56,7 +54,7 @@ def cli_page() -> str:
         "Bad input ends with one line naming the file or parameter and exit status 2.\n",
         "```text\n" + parser.format_help() + "```\n",
     ]
-    for name, sub in subcommands().items():
+    for name, sub in action.choices.items():
         parts.append(f"## `{name}`\n\n{helps.get(name, '')}\n\n```text\n{sub.format_help()}```\n")
     return "\n".join(parts)
 
@@ -124,7 +122,7 @@ def board_page(folder: str, title: str, about: str) -> str:
     )
     return (
         f"# {title}\n\n{about[:1].upper()}{about[1:]} (`leaderboards/{folder}/`). Click a column's header to "
-        f"sort by it.\n\n:::{{container}} stella-board\n{body}\n:::\n{figures}"
+        f"sort by it.\n\n:::{{container}} board\n{body}\n:::\n{figures}"
     )
 
 
@@ -134,7 +132,10 @@ def _write(path: Path, text: str) -> None:
         path.write_text(text, encoding="utf-8")
 
 
-def write_pages(_app=None) -> None:
+def write_pages(_app=None, _config=None) -> None:
+    from stella_bench.reports.html import SORT_SCRIPT
+
+    _write(GENERATED / "static" / "sortable.js", SORT_SCRIPT)  # the HTML board's own sorting
     _write(GENERATED / "cli.md", cli_page())
     _write(GENERATED / "registry.md", registry_page())
     for page, folder, title, about in BOARDS:
@@ -142,5 +143,5 @@ def write_pages(_app=None) -> None:
 
 
 def setup(app):
-    app.connect("builder-inited", write_pages)
+    app.connect("config-inited", write_pages)  # before the builder checks html_static_path
     return {"parallel_read_safe": True, "parallel_write_safe": True}

@@ -12,12 +12,9 @@ from stella_bench.data.dataset import MANIFEST_NAME, open_dataset
 from stella_bench.data.schema import SPLITS
 from stella_bench.data.sequence import COMPONENT_KINDS, SequenceFile, open_sequence
 from stella_bench.errors import DataFileError
+from stella_bench.grid.tasks import CELL_FILE
 
 __all__ = ["cell_summary", "dataset_summary", "describe_path", "sequence_summary"]
-
-#: A grid cell's record (`stella_bench.grid.tasks.CELL_FILE`), named here so that `info` on a
-#: results folder's cell does not import the grid.
-CELL_FILE = "cell.json"
 
 
 def cell_summary(cell_dir: Path) -> dict[str, Any]:

@@ -49,7 +49,6 @@ __all__ = [
     "available_names",
     "check_run_options",
     "data_faults",
-    "failed_cells",
     "failure_reports",
     "left_out",
     "plan_grid",
@@ -449,16 +448,11 @@ def _failed_records(plan: GridPlan) -> Iterator[tuple[Path, dict[str, Any], dict
             yield cell, record, record.get("error") or {}
 
 
-def failed_cells(plan: GridPlan) -> list[str]:
-    """One line per kind of failure among the plan's cells (the pair or pipeline and its reason,
-    as its cell.json records it), with how many sequences it failed on and one cell to read;
-    faults of the data set itself are `data_faults`'."""
-    return [line for line, _ in failure_reports(plan)]
-
-
 def failure_reports(plan: GridPlan) -> list[tuple[str, str]]:
-    """`failed_cells`' lines, each with the plugin's own traceback in the cell it names (its
-    cell.json's ``plugin_traceback``; '' for a cell that recorded none, such as a timeout)."""
+    """One line per kind of failure among the plan's cells (the pair or pipeline and its reason,
+    as its cell.json records it), with how many sequences it failed on and one cell to read, each
+    with the plugin's own traceback in that cell (its ``plugin_traceback``; '' for a cell that
+    recorded none, such as a timeout). Faults of the data set itself are `data_faults`'."""
     kinds: dict[tuple[str, str], list[Path]] = {}
     tracebacks: dict[tuple[str, str], str] = {}
     for cell, record, error in _failed_records(plan):
@@ -473,9 +467,11 @@ def failure_reports(plan: GridPlan) -> list[tuple[str, str]]:
         tracebacks.setdefault((label, reason), str(error.get("plugin_traceback") or ""))
     n = len(plan.sequences)
     return [
-        (f"{label} failed on {len(cells)} of {n} sequences: {reason} (see {cells[0]})", tracebacks[kind])
-        for kind, cells in kinds.items()
-        for label, reason in [kind]
+        (
+            f"{label} failed on {len(cells)} of {n} sequences: {reason} (see {cells[0]})",
+            tracebacks[label, reason],
+        )
+        for (label, reason), cells in kinds.items()
     ]
 
 

@@ -236,14 +236,15 @@ def verdict(comparison: Comparison, metric: str) -> str | None:
     (alo, ahi), (blo, bhi) = comparison.intervals_new[metric], comparison.intervals_baseline[metric]
     if any(isinstance(v, float) and math.isnan(v) for v in (a, b)):
         return None
-    if how == "desc":
-        apart, new_ahead = ahi < blo or alo > bhi, a > b
-    elif how == "asc":
-        apart, new_ahead = alo > bhi or ahi < blo, a < b
-    else:  # best at a target: nearer to it, and the intervals apart
-        apart, new_ahead = ahi < blo or alo > bhi, abs(a - target) < abs(b - target)
+    apart = ahi < blo or alo > bhi
     if not apart or a == b:
         return None
+    if how == "desc":
+        new_ahead = a > b
+    elif how == "asc":
+        new_ahead = a < b
+    else:  # best at a target: nearer to it
+        new_ahead = abs(a - target) < abs(b - target)
     return "better" if new_ahead else "worse"
 
 

@@ -37,7 +37,15 @@ from stella_bench.reports.columns import (
     shows_input,
 )
 
-__all__ = ["figure_title", "fold_corr_twins", "pareto_front", "tracker_styles", "write_figures", "write_html"]
+__all__ = [
+    "SORT_SCRIPT",
+    "figure_title",
+    "fold_corr_twins",
+    "pareto_front",
+    "tracker_styles",
+    "write_figures",
+    "write_html",
+]
 
 #: Few and distinct: one per tracker family; a family beyond these reuses them in order.
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
@@ -173,36 +181,44 @@ tr.notok td { color: #a33; }
 figure { display: inline-block; margin: 1em 1em 0 0; }
 figcaption { font-size: 13px; max-width: 42em; }
 """
-#: Sorts the table by a clicked header, or by ``#sort=COLUMN`` / ``#sort=-COLUMN`` on load: numbers
-#: as numbers (a value's interval ignored), words after them.
-_SCRIPT = """
-const table = document.getElementById("leaderboard");
-const heads = Array.from(table.tHead.rows[0].cells);
-function value(cell) {
-  const text = cell.textContent.trim().split("[")[0].trim();
-  const number = Number.parseFloat(text);
-  return Number.isNaN(number) ? text : number;
-}
-function sortBy(column, ascending) {
-  const body = table.tBodies[0];
-  const rows = Array.from(body.rows);
-  rows.sort((a, b) => {
-    const x = value(a.cells[column]), y = value(b.cells[column]);
-    if (typeof x !== typeof y) return typeof x === "number" ? -1 : 1;
-    const order = x < y ? -1 : x > y ? 1 : 0;
-    return ascending ? order : -order;
-  });
-  rows.forEach((row) => body.appendChild(row));
-  heads.forEach((h) => h.removeAttribute("aria-sort"));
-  heads[column].setAttribute("aria-sort", ascending ? "ascending" : "descending");
-}
-heads.forEach((th, column) => th.addEventListener("click", () =>
-  sortBy(column, th.getAttribute("aria-sort") !== "ascending")));
-const wanted = decodeURIComponent(location.hash).match(/^#sort=(-?)(.+)$/);
-if (wanted) {
-  const column = heads.findIndex((h) => h.dataset.column === wanted[2]);
-  if (column >= 0) sortBy(column, wanted[1] !== "-");
-}
+#: Sorts every table inside a ``div.board`` (this page's, and the documentation's board pages,
+#: which load it as ``sortable.js``) by a clicked header, or by ``#sort=COLUMN`` / ``#sort=-COLUMN``
+#: on load (a header's ``data-column``, else its text): numbers as numbers (a value's interval
+#: ignored), words after them.
+SORT_SCRIPT = """(function () {
+  function value(cell) {
+    const text = cell.textContent.trim().split("[")[0].trim();
+    const number = Number.parseFloat(text);
+    return Number.isNaN(number) ? text : number;
+  }
+  function sortBy(table, column, ascending) {
+    const body = table.tBodies[0];
+    const rows = Array.from(body.rows);
+    rows.sort((a, b) => {
+      const x = value(a.cells[column]), y = value(b.cells[column]);
+      if (typeof x !== typeof y) return typeof x === "number" ? -1 : 1;
+      const order = x < y ? -1 : x > y ? 1 : 0;
+      return ascending ? order : -order;
+    });
+    rows.forEach((row) => body.appendChild(row));
+    const heads = Array.from(table.tHead.rows[0].cells);
+    heads.forEach((h) => h.removeAttribute("aria-sort"));
+    heads[column].setAttribute("aria-sort", ascending ? "ascending" : "descending");
+  }
+  function init() {
+    const wanted = decodeURIComponent(location.hash).match(/^#sort=(-?)(.+)$/);
+    for (const table of document.querySelectorAll("div.board table")) {
+      const heads = Array.from(table.tHead.rows[0].cells);
+      heads.forEach((th, column) => th.addEventListener("click", () =>
+        sortBy(table, column, th.getAttribute("aria-sort") !== "ascending")));
+      const named = (h) => (h.dataset.column || h.textContent.trim()) === (wanted && wanted[2]);
+      const column = wanted ? heads.findIndex(named) : -1;
+      if (column >= 0) sortBy(table, column, wanted[1] !== "-");
+    }
+  }
+  if (document.readyState === "loading") document.addEventListener("DOMContentLoaded", init);
+  else init();
+})();
 """
 _COLUMNS = (
     "medae_xy",
@@ -342,7 +358,7 @@ definition, click it to sort.{timed_on}</p>
 {chr(10).join(rows)}
 </tbody></table></div>
 {"".join(images)}
-<script>{_SCRIPT}</script>
+<script>{SORT_SCRIPT}</script>
 </body></html>
 """
     atomic_write_text(path, page)
