@@ -44,7 +44,10 @@ class TrackerParams:
         "shift positions against the motion by beta sigma_perp (paper eq. 1; event clusters only)",
         search=Range(choices=(False, True)),
     )
-    beta: float = param(0.8, "", "factor of the position correction", search=Range(0.0, 2.0))
+    # 1.2, not STELLA's 0.8: the least MedAE_xy of the direct detectors on abc's and the disc's
+    # val splits at the calibrated sensor, whose ON events lead a particle further
+    # (benchmarks/choose_abc_beta.py, docs/datasets/calibration.md).
+    beta: float = param(1.2, "", "factor of the position correction", search=Range(0.0, 2.0))
 
     def __post_init__(self) -> None:
         check_fields(self, positive=("dt_s", "noise_events_px", "noise_points_px"), non_negative=("beta",))

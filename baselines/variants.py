@@ -1,7 +1,7 @@
 """Registered variants of the trackers with the paper's position correction switched on.
 
 STELLA leaves the correction off; on event-based clusters it removes most of the ON-event lead
-(the spot case of the tests: about 1.3 px down to 0.5 px for every tracker), so each tracker has
+(the spot case of the tests: about 1.3 px down to 0.05-0.10 px), so each tracker has
 a ``-corr`` twin whose only change is that default.
 """
 

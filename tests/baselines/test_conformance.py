@@ -73,23 +73,14 @@ def test_crossing_spots_do_not_merge_into_one_track(name, crossing_spots):
         assert horizontal[idx].all() or vertical[idx].all()
 
 
-# With beta = 0.8 (STELLA's value) the correction removes about two thirds of the ON-event lead
-# of this sensor model (1.3 px for this spot). The smoothers (spline, kalman-rts) estimate the
-# centroid of all of a window's events and keep a residual of 0.51-0.52 px on event clusters, just
-# above the issue's 0.5 px; the forward Kalman filter lags a little and lands at 0.46 px. Reported,
-# not hidden: strict, so a better correction makes these cases fail until the marks are removed.
-SMOOTHER_ON_EVENTS = pytest.mark.xfail(
-    reason="residual ON-event lead 0.51-0.52 px after the beta = 0.8 correction", strict=True
-)
-EVENT_DETECTORS = ("dbscan", "kdtree", "pixelwise")
-SMOOTHERS = ("spline", "kalman-rts", "spline-corr", "kalman-rts-corr")
-
-
+# ON events lead this spot by about 1.3 px. With the default beta (1.2) the correction leaves
+# 0.05 px (Kalman, hybrids) to 0.10 px (the smoothers, which estimate the centroid of all of a
+# window's events) on the event detectors' clusters; with STELLA's 0.8 the smoothers kept
+# 0.51-0.52 px, above this test's 0.5 px.
 def _tracker_cases():
     for detector in RUNNABLE:
         for tracker in TRACKERS.names():
-            marks = [SMOOTHER_ON_EVENTS] if tracker in SMOOTHERS and detector in EVENT_DETECTORS else []
-            yield pytest.param(tracker, detector, marks=marks, id=f"{detector}-{tracker}")
+            yield pytest.param(tracker, detector, id=f"{detector}-{tracker}")
 
 
 @pytest.mark.parametrize(("tracker", "detector"), list(_tracker_cases()))
