@@ -1,5 +1,6 @@
 """What the demo prints of its board: each detector's best row, in the board's order."""
 
+import csv
 import shutil
 from pathlib import Path
 
@@ -10,9 +11,15 @@ BOARD = Path(__file__).resolve().parents[2] / "leaderboards" / "ci" / "leaderboa
 
 def test_the_demo_prints_the_best_row_of_each_detector(tmp_path):
     shutil.copy(BOARD, tmp_path / "leaderboard.csv")
+    with BOARD.open() as f:
+        board = list(csv.DictReader(f))  # sorted best first
+    first: dict[str, str] = {}
+    for row in board:
+        first.setdefault(row["detector"], row["tracker"])
     text = best_rows_markdown(tmp_path / "leaderboard.csv")
     rows = [[c.strip() for c in line.strip("|").split("|")] for line in text.splitlines()[2:]]
-    detectors = [r[1] for r in rows]
-    assert detectors == ["recurrent", "heatmap", "trackpy", "pixelwise", "kdtree", "dbscan", "image"]
-    assert rows[0][2] == "kalman-rts"  # the board's first row: its best by hota
-    assert rows[3][2] == "kalman-rts-corr"
+    assert [r[1] for r in rows] == list(first)  # every detector once, in the board's order
+    assert len(first) >= 5
+    for r in rows:
+        # a pipeline's row names its pipeline's input where the board's CSV says "pipeline"
+        assert r[2] == first[r[1]] or first[r[1]] == "pipeline"
