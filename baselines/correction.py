@@ -15,7 +15,7 @@ import numba
 import numpy as np
 import pandas as pd
 
-from stella_bench.grid.plugins import Range, check_fields, param
+from stella_bench.plugins import Range, check_fields, param
 
 __all__ = ["TrackerParams", "correct_positions", "perpendicular_spread"]
 

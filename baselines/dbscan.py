@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from stella_bench.data.events import EventStream
-from stella_bench.grid.plugins import Detector, Range, check_fields, param
+from stella_bench.plugins import Detector, Range, check_fields, param
 
 from .pixel_grid import _dbscan, disc_offsets
 from .scheme import (

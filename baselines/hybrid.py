@@ -12,8 +12,8 @@ from dataclasses import dataclass, fields
 import pandas as pd
 
 from stella_bench.data.events import EventStream
-from stella_bench.grid.plugins import Range, Tracker, param
 from stella_bench.grid.shared import shared_table
+from stella_bench.plugins import Range, Tracker, param
 
 from .correction import correct_positions
 from .kalman import KalmanParams, KalmanTracker

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import pandas as pd
 
 from stella_bench.data.events import EventStream
-from stella_bench.grid.plugins import Detector, Range, check_fields, param
+from stella_bench.plugins import Detector, Range, check_fields, param
 
 from .dbscan import SchemeParams
 from .pixel_grid import PixelGrid

@@ -35,7 +35,7 @@ import pandas as pd
 from stella_bench.data.events import EventStream
 from stella_bench.data.schema import TRACK_COLUMNS, empty_table
 from stella_bench.data.track_parts import track_starts
-from stella_bench.grid.plugins import Range, Tracker, check_fields, measurements, param
+from stella_bench.plugins import Range, Tracker, check_fields, measurements, param
 
 from .correction import TrackerParams, correct_positions
 

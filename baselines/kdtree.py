@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from stella_bench.data.events import EventStream
-from stella_bench.grid.plugins import Detector, Range, check_fields, param
+from stella_bench.plugins import Detector, Range, check_fields, param
 
 from .dbscan import DbscanParams, distinct_pixels, pixel_medians, window_dbscan
 from .pixel_grid import _claim, disc_offsets

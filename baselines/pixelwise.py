@@ -19,7 +19,7 @@ import pandas as pd
 
 from stella_bench._sort import pair_order
 from stella_bench.data.events import EventStream
-from stella_bench.grid.plugins import Detector, Range, check_fields, param
+from stella_bench.plugins import Detector, Range, check_fields, param
 
 from .dbscan import SchemeParams
 from .pixel_grid import EIGHT, FOUR, _components, _distinct, _values_at

@@ -34,7 +34,7 @@ import pandas as pd
 
 from stella_bench.data.schema import TRACK_COLUMNS, empty_table
 from stella_bench.data.track_files import finite_difference_velocity
-from stella_bench.grid.plugins import Pipeline, SequenceInput, check_fields, param
+from stella_bench.plugins import Pipeline, SequenceInput, check_fields, param
 
 __all__ = ["TrackpyParams", "TrackpyPipeline", "frame_rate_hz", "quiet_trackpy"]
 

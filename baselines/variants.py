@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from stella_bench.grid.plugins import Tracker, param
+from stella_bench.plugins import Tracker, param
 
 from .hybrid import HybridXksUks, HybridXkUks, HybridXkUs
 from .kalman import KalmanRtsTracker, KalmanTracker

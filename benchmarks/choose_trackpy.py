@@ -32,8 +32,8 @@ import pandas as pd
 from stella_bench.baselines.trackpy_ptv import TrackpyPipeline, frame_rate_hz, quiet_trackpy
 
 from stella_bench.data.dataset import open_dataset
-from stella_bench.grid.plugins import SequenceInput
 from stella_bench.grid.runner import DEFAULT_SCORING
+from stella_bench.plugins import SequenceInput
 
 DIAMETERS_PX = (5, 7, 9)
 MINMASSES = (25.0, 50.0, 100.0, 200.0)

@@ -27,6 +27,7 @@ a third-party package does (pyproject.toml), so a new scene is one module plus o
 from __future__ import annotations
 
 import warnings
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -62,7 +63,9 @@ class Stage:
     """A generator component: its kind, name, one-line description and parameters.
 
     Subclasses set the class attributes; the registry holds the class (or an instance) and
-    `stage` returns an instance.
+    `stage` returns an instance. Each kind's base (`SceneStage`, `RouteStage`, `SensorStage`,
+    `CameraStage`, `ReadoutStage`) declares its methods abstract: a component that leaves one out
+    is refused when it is built, naming the method.
     """
 
     kind: ClassVar[str] = ""
@@ -77,7 +80,7 @@ class Stage:
         """Refuse parameter combinations this component cannot run (``ValueError``, one line)."""
 
 
-class SceneStage(Stage):
+class SceneStage(Stage, ABC):
     """What moves: particle motion and the ground truth."""
 
     kind = "scene"
@@ -86,12 +89,14 @@ class SceneStage(Stage):
     #: Routes that can follow this scene (None: any).
     routes: ClassVar[tuple[str, ...] | None] = None
 
+    @abstractmethod
     def simulate(self, params: dict[str, Any], rng: np.random.Generator) -> Any:
-        raise NotImplementedError
+        """The scene's motion for one sequence: an object with ``spots_at``, ``fastest_px_s``,
+        ``ground_truth(params, can_fire)`` and ``draws`` (`stella_bench.generators.scenes`)."""
 
+    @abstractmethod
     def peak_velocity_px_s(self, scene: Any, params: dict[str, Any]) -> float:
         """The data set's |U^| in px/s for this simulated scene."""
-        raise NotImplementedError
 
     #: The parameters that set `ground_truth_rows`, named when a sequence cannot fit in memory.
     size_params: ClassVar[tuple[str, ...]] = ("duration_s", "gt_rate_hz")
@@ -115,13 +120,14 @@ class SceneStage(Stage):
             )
 
 
-class RouteStage(Stage):
+class RouteStage(Stage, ABC):
     """How irradiance reaches the sensor: rendered frames, analytic sub-steps."""
 
     kind = "route"
     #: Whether ``events`` can also return the frames it rendered (``--frames``).
     keeps_frames: ClassVar[bool] = False
 
+    @abstractmethod
     def events(
         self,
         scene: Any,
@@ -134,45 +140,44 @@ class RouteStage(Stage):
     ) -> tuple[EventStream, np.ndarray | None]:
         """The events of ``scene`` through ``sensor`` (a `SensorStage.build` result), and the
         rendered frames when ``frames`` is asked and the route keeps them (else None)."""
-        raise NotImplementedError
 
 
-class SensorStage(Stage):
+class SensorStage(Stage, ABC):
     """The pixel model."""
 
     kind = "sensor"
 
+    @abstractmethod
     def build(self, params: dict[str, Any]) -> Any:
         """The configured sensor: ``start(irradiance0, rng)`` returns pixels that a route feeds
         (``feed(t0_us, t1_us, idx, irradiance)``, ``pending``) and then ``finish(duration_us, rng)``."""
-        raise NotImplementedError
 
+    @abstractmethod
     def can_fire(self, params: dict[str, Any]) -> Callable[[np.ndarray], np.ndarray]:
         """The rule a scene's ground truth uses: from a spot's brightest-pixel irradiance above the
         background (DN), whether it can trigger an event at all (bool per spot)."""
-        raise NotImplementedError
 
 
-class CameraStage(Stage):
+class CameraStage(Stage, ABC):
     """A frame camera watching the same scene beside the event sensor (the conventional-PTV
     reference): frames integrated over each exposure, with their mid-exposure times."""
 
     kind = "camera"
 
+    @abstractmethod
     def record(self, scene: Any, params: dict[str, Any], rng: np.random.Generator) -> Any:
         """The camera's recording of ``scene`` (a `stella_bench.generators.camera.CameraRecording`),
         or None for no camera. ``rng`` is the camera's own stream: the events do not depend on it."""
-        raise NotImplementedError
 
 
-class ReadoutStage(Stage):
+class ReadoutStage(Stage, ABC):
     """Between pixel and file."""
 
     kind = "readout"
 
+    @abstractmethod
     def read(self, events: EventStream, params: dict[str, Any]) -> tuple[EventStream, dict[str, int]]:
         """The events as read out, with counts of what was lost or moved (file attributes)."""
-        raise NotImplementedError
 
 
 SCENES = Registry("scene", "stella_bench.scenes")

@@ -4,7 +4,8 @@ The core is in floors, each importing only those below it: `data` (the event str
 schemas, sequence and data set files), `formats` (event files in and out), `grid` (plugins,
 registries, runner, results), `reports` (leaderboards) and `cli`. Physics lives in
 `stella_bench.generators`, scoring in `stella_bench.metrics`, algorithms in `stella_bench.baselines`.
-The names below are the public API; a plugin needs only `Detector` or `Tracker` and `param`.
+The names below are the public API; a plugin imports from `stella_bench.plugins` and tests itself
+with `stella_bench.testing`.
 
 They load on first use (PEP 562, as scikit-image loads its submodules), so that ``import
 stella_bench`` and the command line's first line run before numpy, pandas and h5py are imported:

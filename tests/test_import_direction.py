@@ -91,7 +91,9 @@ def core_modules() -> dict[str, Path]:
 
 def test_each_core_folder_imports_only_the_floors_below_it():
     rank = {floor: i for i, floor in enumerate(CORE_FLOORS)}
-    exempt = {"stella_bench", "stella_bench.__main__"}  # the public names, and `python -m`
+    # The public names (the package's, the plugin author's, the conformance kit's) gather what
+    # lies on every floor; `python -m` runs the CLI.
+    exempt = {"stella_bench", "stella_bench.plugins", "stella_bench.testing", "stella_bench.__main__"}
     for module, path in core_modules().items():
         if module in exempt:
             continue
@@ -157,3 +159,14 @@ def test_the_generator_reaches_its_stages_only_through_their_registries():
         path = ROOT / "generators" / f"{name}.py"
         hits = generator_modules_imported(path) & set(GENERATOR_STAGES)
         assert not hits, f"{path.relative_to(ROOT)} imports the stage modules {sorted(hits)}"
+
+
+def test_no_core_module_imports_the_public_facades():
+    """`stella_bench.plugins` and `stella_bench.testing` are for code outside the core; a core module
+    importing them would stand on a floor above its own."""
+    facades = ("stella_bench.plugins", "stella_bench.testing")
+    for module, path in core_modules().items():
+        if module in facades:
+            continue
+        hits = {n for n in all_imports(path) if n in facades}
+        assert not hits, f"{path.relative_to(ROOT)} imports {hits}"

@@ -85,3 +85,69 @@ def test_generators_names_are_frozen():
             "stage",
         ]
     )
+
+
+def test_the_plugin_authors_names_are_frozen():
+    from stella_bench import plugins
+
+    assert sorted(plugins.__all__) == sorted(
+        [
+            "CLUSTER_COLUMNS",
+            "INPUTS",
+            "TRACK_COLUMNS",
+            "Detector",
+            "EventStream",
+            "Pipeline",
+            "Range",
+            "SequenceInput",
+            "Tracker",
+            "check_fields",
+            "empty_table",
+            "measurements",
+            "param",
+        ]
+    )
+    assert all(hasattr(plugins, name) for name in plugins.__all__)
+
+
+def test_the_conformance_kits_names_are_frozen():
+    from stella_bench import testing
+
+    assert sorted(testing.__all__) == sorted(
+        [
+            "check_detector",
+            "check_pipeline",
+            "check_sharing",
+            "check_tracker",
+            "ideal_events",
+            "line_scene",
+            "noise_events",
+            "spot_events",
+            "spot_sequence",
+        ]
+    )
+    assert all(hasattr(testing, name) for name in testing.__all__)
+
+
+def test_the_bases_declare_the_optional_hooks_with_their_defaults():
+    from dataclasses import dataclass
+
+    from stella_bench.plugins import CLUSTER_COLUMNS, Detector, Pipeline, Tracker, empty_table
+
+    @dataclass(frozen=True)
+    class NoParams:
+        pass
+
+    class Plain(Detector):
+        name = "plain"
+        Params = NoParams
+
+        def _detect(self, events):
+            return empty_table(CLUSTER_COLUMNS)
+
+    for base in (Plain, Tracker, Pipeline):
+        assert base.unavailable_reason() is None
+        assert base.cross_cpu_rtol == 0.0
+    assert Plain().fingerprint() is None
+    assert Plain.corrects_lead is False and Plain.train is None
+    assert Tracker.shared_tables == () and Pipeline.inputs == ("events",)

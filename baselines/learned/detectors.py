@@ -31,7 +31,7 @@ import pandas as pd
 from scipy.spatial import cKDTree
 
 from stella_bench.data.events import EventStream
-from stella_bench.grid.plugins import Detector, Range, check_fields, param
+from stella_bench.plugins import Detector, Range, check_fields, param
 
 from ..dbscan import SchemeParams
 from ..scheme import DetectionBook, scheme_windows

@@ -32,7 +32,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from stella_bench.grid.plugins import check_fields, param
+from stella_bench.plugins import check_fields, param
 
 from .decode import decode_heatmap
 from .detectors import LearnedParams, PointsDetector

@@ -192,11 +192,33 @@ class _Configured(ABC):
         """The parameters with defaults and units (what ``stella-bench list`` prints)."""
         return describe_params(cls.Params)
 
+    # Optional hooks: a plugin overrides what applies to it.
+
+    @classmethod
+    def unavailable_reason(cls) -> str | None:
+        """Why the plugin cannot run on this machine (a missing optional dependency: one line
+        with the command that installs it), or None. ``list`` shows it, ``--detectors all`` and
+        ``demo`` leave such a plugin out and say why."""
+        return None
+
+    def fingerprint(self) -> str | None:
+        """What identifies this instance beyond its parameters, part of its results' key (a
+        learned detector: its weights' sha256, so retraining makes new results), or None."""
+        return None
+
 
 class Detector(_Configured):
     """Events in, cluster table out (`stella_bench.data.schema.CLUSTER_COLUMNS`)."""
 
     kind = "detector"
+    #: Whether its positions already sit on the particle rather than ahead of it with the ON
+    #: events (a detector trained on the ground truth); the conformance kit then runs the
+    #: trackers without the position correction.
+    corrects_lead: ClassVar[bool] = False
+    #: A detector that learns overrides this with a classmethod ``train(dataset_dir, out, *,
+    #: recipe=None, progress=True, restart=False)`` and gives ``recipe(settings)`` and
+    #: ``training_settings()`` beside it: ``stella-bench train`` calls them. None: it does not learn.
+    train: ClassVar[Callable[..., Any] | None] = None
 
     def run(self, events: EventStream) -> pd.DataFrame:
         """Detect clusters in ``events``; the result is validated before it is returned."""

@@ -90,7 +90,7 @@ def test_tracker_follows_the_spot(tracker, detector, spot_clusters, one_spot):
     # ON events lead the spot, and so do positions taken from them (the image detector's regions
     # too): the correction is on, using the events every detector keeps with its clusters. A
     # detector trained on the ground truth (`corrects_lead`) has learnt that lead already.
-    options = {"correction": not getattr(DETECTORS.get(detector), "corrects_lead", False)}
+    options = {"correction": not DETECTORS.get(detector).corrects_lead}
     tracks = TRACKERS.get(tracker)(**options).run(clusters, events)
     x_true = 10.0 + speed * tracks["t"]
     inside = (x_true > 20) & (x_true < 80)  # away from where the spot enters and leaves

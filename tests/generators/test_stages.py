@@ -74,6 +74,12 @@ class Clash(SensorStage):
     name = "clash"
     params = (Param("frame_rate_hz", float, 1.0, "Hz", "collides with the rendered route's"),)
 
+    def build(self, params):
+        raise AssertionError("never built: its parameter is refused first")
+
+    def can_fire(self, params):
+        raise AssertionError("never built: its parameter is refused first")
+
 
 PRESETS = {
     "line-tiny": Preset(
@@ -254,3 +260,21 @@ def test_a_data_set_in_the_old_flat_layout_is_kept_and_resumed(tmp_path):
         assert "disc_rate_hz" in old.params and old.params["readout"] is False
         assert "disc_rate_hz" not in new.params and new.params["readout"] == "none"
         assert old.params["lambda_z_px"] == new.params["lambda_z_px"] == 12.0
+
+
+def test_a_stage_that_leaves_out_its_method_is_refused_when_built():
+    from stella_bench.generators.stages import ReadoutStage
+
+    class Forgetful(ReadoutStage):
+        name = "forgetful"
+
+    with pytest.raises(TypeError, match="read"):
+        Forgetful()
+
+
+def test_every_built_in_stage_implements_its_kinds_methods():
+    from stella_bench.generators.stages import CAMERAS, READOUTS, ROUTES, SENSORS
+
+    for registry in (SCENES, ROUTES, SENSORS, READOUTS, CAMERAS):
+        for name in registry.names():
+            assert stage(registry.kind, name).name  # an abstract method left out raises TypeError

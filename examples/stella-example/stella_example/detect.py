@@ -1,6 +1,6 @@
 """A detector: connected pixels of each time window, linked across windows by nearest neighbour.
 
-The contract (stella_bench/grid/plugins.py): a detector returns clusters that are already linked,
+The contract (the plugin guide): a detector returns clusters that are already linked,
 one ``cluster_id`` per particle over every window in which it was seen. Here each window of
 ``dt_s`` gives blobs (pixels that fired within one pixel of each other, events of both
 polarities, so that the ON events' lead and the OFF events' lag cancel in the centroid), and a
@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 from scipy import ndimage
 
-from stella_bench import Detector, param
+from stella_bench.plugins import Detector, param
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """A tracker: each cluster's positions smoothed by a centred moving average, velocity by gradient.
 
-The contract (stella_bench/grid/plugins.py): a tracker may assume a validated cluster table in
-which every ``cluster_id`` is one particle's chain; it smooths along each chain and never joins
+The contract (the plugin guide): a tracker may assume a validated cluster table in which every
+ ``cluster_id`` is one particle's chain; it smooths along each chain and never joins
 two. Event rows (``kind`` 'events', from detectors that keep a cluster's events) are first
 averaged per ``dt_s`` window, so this tracker runs on any detector's clusters.
 """
@@ -13,8 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from stella_bench import Tracker, param
-from stella_bench.grid.plugins import measurements
+from stella_bench.plugins import Tracker, measurements, param
 
 
 @dataclass(frozen=True)

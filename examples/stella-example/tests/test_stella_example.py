@@ -6,8 +6,8 @@ from pathlib import Path
 
 from stella_example import SmoothGradient, WindowCentroid
 
-from stella_bench.grid.conformance import check_detector, check_tracker
 from stella_bench.grid.registry import load_object
+from stella_bench.testing import check_detector, check_tracker
 
 
 def test_the_detector_meets_the_contract():
