@@ -185,7 +185,7 @@ def test_a_given_table_replaces_the_presets_and_says_so(tiny_dataset, tmp_path, 
 
 
 def test_the_disc_presets_share_their_settings_and_abcs_carry_none():
-    # abc's leaderboards run at the plugins' own (STELLA's) defaults; every disc data set, val,
+    # abc's leaderboards run at the plugins' own defaults; every disc data set, val,
     # test and CI alike, at the settings chosen on disc-val.
     tables = {name: PRESETS.get(name).settings for name in PRESETS.names()}
     assert all(not table for name, table in tables.items() if name.startswith("abc"))
