@@ -92,7 +92,7 @@ class SceneStage(Stage, ABC):
     @abstractmethod
     def simulate(self, params: dict[str, Any], rng: np.random.Generator) -> Any:
         """The scene's motion for one sequence: an object with ``spots_at``, ``fastest_px_s``,
-        ``ground_truth(params, can_fire)`` and ``draws`` (`stella_bench.generators.scenes`)."""
+        ``ground_truth(params, can_fire)`` and ``draws`` (`stella_bench.generators.scene.Scene`)."""
 
     @abstractmethod
     def peak_velocity_px_s(self, scene: Any, params: dict[str, Any]) -> float:
