@@ -9,7 +9,8 @@ split and the date it was drawn.
 
 The page opens on the table (a click on a column's header sorts by it, ``#sort=COLUMN`` or
 ``#sort=-COLUMN`` in the address too; the header stays on screen, wide tables scroll sideways), the
-figures below; a ``-corr`` row whose every shown value equals its plain twin's is folded into it.
+figures below; a ``-corr`` row whose status, metrics and intervals all equal its plain twin's is
+folded into it (its timings, which never repeat, are not compared).
 It embeds the figures as base64 PNG and needs no server or network; every name that comes from a
 plugin or a data set is HTML-escaped.
 """
