@@ -16,11 +16,11 @@ from stella_bench.grid.tasks import CLUSTERS_FILE, TRACKS_FILE
 
 
 def stored_tracks(results: Path, sequence: str, pair: str) -> pd.DataFrame:
-    """The track table of the current ok cell of ``pair`` ("detector+tracker") on ``sequence``."""
-    detector, _, tracker = pair.partition("+")
-    wanted = (sequence, detector, tracker, "ok")
+    """The track table of the current ok cell of ``pair`` (its method label, "detector+tracker")
+    on ``sequence``."""
+    wanted = (sequence, pair, "ok")
     for cell in iter_cells(results):
-        if (cell["sequence"], cell["detector_label"], cell["tracker_label"], cell.get("status")) == wanted:
+        if (cell["sequence"], cell["method"]["method"], cell.get("status")) == wanted:
             path = Path(cell["path"]) / TRACKS_FILE
             if not path.is_file():
                 raise SystemExit(f"{path.parent}: no tracks kept (--keep scores); rerun with --keep all")

@@ -39,6 +39,15 @@ from _timing import print_machine  # noqa: E402
 STAGES = ("detection", "tracking", "scoring")
 
 
+def _stages(cell: dict) -> tuple[str, str]:
+    """A cell record's (method label, detector label), of this revision's form or an older one's
+    (this process does not import stella-bench: the revisions' records are read as JSON)."""
+    method = cell.get("method")
+    if isinstance(method, dict):
+        return method["method"], method["detector"]
+    return f"{cell['detector_label']}+{cell['tracker_label']}", cell["detector_label"]
+
+
 def warm_up_data(out: Path) -> Path:
     """A small data set (one `abc-ci` sequence) to run each side's grid on once before timing.
 
@@ -87,20 +96,19 @@ def run_once(
     subprocess.run(command, check=True, capture_output=True, text=True, cwd=tempfile.gettempdir(), env=env)
     wall = time.perf_counter() - start
     cells = [json.loads(p.read_text()) for p in sorted(out.glob("cells/*/*/cell.json"))]
+    label = {id(c): _stages(c)[0] for c in cells}
     detections = {json.dumps(c["detector"], sort_keys=True): c["timing"]["detection"] for c in cells}
     sums = {"detection": sum(d["wall_s"] for d in detections.values())}
     rss = {"detection": max(d["peak_rss_mb"] for d in detections.values())}
     for stage in STAGES[1:]:
         sums[stage] = sum(c["timing"][stage]["wall_s"] for c in cells)
         rss[stage] = max(c["timing"][stage]["peak_rss_mb"] for c in cells)
-    metrics = {f"{c['detector_label']}+{c['tracker_label']}": c["metrics"] for c in cells}
+    metrics = {label[id(c)]: c["metrics"] for c in cells}
     # Per pair, detect + track (s): what one pipeline costs a user on this sequence.
     pipeline = {
-        f"{c['detector_label']}+{c['tracker_label']}": c["timing"]["detection"]["wall_s"]
-        + c["timing"]["tracking"]["wall_s"]
-        for c in cells
+        label[id(c)]: c["timing"]["detection"]["wall_s"] + c["timing"]["tracking"]["wall_s"] for c in cells
     }
-    by_detector = {c["detector_label"]: c["timing"]["detection"]["wall_s"] for c in cells}
+    by_detector = {_stages(c)[1]: c["timing"]["detection"]["wall_s"] for c in cells}
     return {
         "wall_s": wall,
         "detection_s": by_detector,

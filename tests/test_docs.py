@@ -54,14 +54,15 @@ def _readme_board_rows():
 def test_the_readme_board_is_the_committed_ci_board():
     with (ROOT / "leaderboards/ci/leaderboard.csv").open() as f:
         rows = list(csv.DictReader(f))
-    best: dict[str, dict] = {}
+    best: dict[str, dict] = {}  # each detector's best row, and each pipeline's own
     for row in sorted(rows, key=lambda r: -float(r["hota"])):
-        best.setdefault(row["detector"], row)
+        best.setdefault(row["detector"] or row["method"], row)
     shown = _readme_board_rows()
-    assert [r[0] for r in shown] == list(best)  # every detector, in the board's order
-    for detector, tracker, *values in shown:
-        row = best[detector]
-        assert tracker == row["tracker"] or row["tracker"] == "pipeline"
+    assert [r[0] for r in shown] == [r["method"] for r in best.values()]  # in the board's order
+    by_method = {r["method"]: r for r in best.values()}
+    for method, text_input, *values in shown:
+        row = by_method[method]
+        assert text_input == row["input"]
         for text, column in zip(
             values, ("medae_xy", "medae_u_rel", "t_covered", "n_tracks_over_n_gt", "hota"), strict=True
         ):
@@ -113,4 +114,4 @@ def test_every_committed_board_has_a_page():
     }
     assert folders == {folder for _, folder, _, _ in reference.BOARDS}
     page = reference.board_page("ci", "CI", "the CI board")
-    assert "{container} board" in page and "| recurrent | kalman-rts |" in page
+    assert "{container} board" in page and "| recurrent+kalman-rts | chain |" in page

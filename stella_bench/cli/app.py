@@ -214,7 +214,7 @@ def _print_dataset(d: dict[str, Any]) -> None:
 
 
 def _print_cell(c: dict[str, Any]) -> None:
-    method = c["detector"] if c["tracker"] in (None, "pipeline") else f"{c['detector']} + {c['tracker']}"
+    method = f"{c['method']} ({c['method_kind']})" if c["method"] else "unknown"
     rows = [("cell", c["path"]), ("sequence", f"{c['sequence']} ({c['split']})"), ("method", method)]
     rows += [("status", c["status"]), ("version", c["version"])]
     if c["error"]:

@@ -155,15 +155,17 @@ def _print_unfed(unfed: list[tuple[str, str, list[str]]]) -> None:
 def _cmd_leaderboard(args: argparse.Namespace) -> int:
     import pandas as pd
 
+    from stella_bench.reports.leaderboard import read_board
+
     reference = None
     if args.check:  # read first: the check file may be the one about to be rewritten
         if not Path(args.check).is_file():
             raise FileNotFoundError(f"{args.check}: no such file to check against")
         try:
-            reference = pd.read_csv(args.check)
+            reference = read_board(args.check)  # one written before methods were recorded: as today's
         except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
             raise DataFileError(args.check, f"is not a leaderboard CSV ({exc})") from None
-        missing = [c for c in ("dataset", "split", "detector", "tracker") if c not in reference.columns]
+        missing = [c for c in ("dataset", "split", "method") if c not in reference.columns]
         if missing:
             raise DataFileError(args.check, f"is not a leaderboard CSV (no column {missing[0]!r})")
         committed_machines = leaderboard_machines(Path(args.check).with_suffix(".json"))
@@ -173,7 +175,7 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
         print(f"{kind}: {path}")
     if reference is not None:
         tolerances = cross_cpu_tolerances(reference)
-        problems = compare_deterministic(pd.read_csv(paths["csv"]), reference, plugin_rtol=tolerances)
+        problems = compare_deterministic(read_board(paths["csv"]), reference, plugin_rtol=tolerances)
         note = machines_note(committed_machines, leaderboard_machines(paths["json"]))
         if note:
             print(note, file=sys.stderr)
@@ -255,7 +257,7 @@ def _cmd_score(args: argparse.Namespace) -> int:
         run_options=execution_options(args),
         progress=True,
     )
-    new_label, base_label = "/".join(comparison.new_pair), "/".join(comparison.baseline_pair)
+    new_label, base_label = comparison.new_method.label, comparison.baseline_method.label
     specs = metric_specs()
     worse = set(worse_metrics(comparison, list(specs)))
     better = set(better_metrics(comparison, list(specs)))
@@ -328,9 +330,10 @@ def _comparison_json(comparison, new_label: str, split: str, specs, worse, faile
         }
 
     return {
-        "new": {"pair": new_label, "metrics": side(comparison.new, comparison.intervals_new)},
+        "new": {"method": new_label, "metrics": side(comparison.new, comparison.intervals_new)},
         "baseline": {
-            "pair": "/".join(comparison.baseline_pair),
+            "method": comparison.baseline_method.label,
+            "kind": comparison.baseline_method.kind,
             "reason": comparison.baseline_reason,
             "metrics": side(comparison.baseline, comparison.intervals_baseline),
         },
@@ -342,7 +345,7 @@ def _comparison_json(comparison, new_label: str, split: str, specs, worse, faile
 
 
 def _cmd_submit(args: argparse.Namespace) -> int:
-    from stella_bench.grid.external import EXTERNAL, submit_tracks
+    from stella_bench.grid.external import submit_tracks
 
     out = args.out or str(Path("stella-results") / Path(args.dataset).resolve().name)
     with warnings.catch_warnings(record=True) as caught:
@@ -362,17 +365,17 @@ def _cmd_submit(args: argparse.Namespace) -> int:
             print(f"stella-bench: warning: {warning.message}", file=sys.stderr)
         else:
             warnings.warn_explicit(warning.message, warning.category, warning.filename, warning.lineno)
-    print(f"scored {len(cells)} sequences of split {args.split} as {args.name}/{EXTERNAL} into {out}")
+    print(f"scored {len(cells)} sequences of split {args.split} as the submission {args.name} into {out}")
     print(f"next: stella-bench leaderboard {out} --out DIR --split {args.split}")
     return 0
 
 
 def best_rows_markdown(board_csv: str | Path) -> str:
-    """The first (best) row of each detector of a written board, as its Markdown table."""
-    import pandas as pd
+    """The first (best) row of each detector, pipeline and submission of a written board, as its
+    Markdown table."""
+    from stella_bench.reports.leaderboard import best_of_each, read_board
 
-    table = pd.read_csv(board_csv)  # sorted as the board is
-    return markdown_table(table.drop_duplicates("detector"))
+    return markdown_table(best_of_each(read_board(board_csv)))  # sorted as the board is
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -493,8 +496,8 @@ def add_grid_commands(sub) -> None:
     )
     p.add_argument(
         "--baseline",
-        metavar="DETECTOR/TRACKER",
-        help="a pair, PIPELINE/pipeline or NAME/external (default: the best registered pair stored)",
+        metavar="METHOD",
+        help="DETECTOR+TRACKER, a pipeline or a submission's name (default: the best registered pair stored)",
     )
     p.add_argument("--fail-if-worse", metavar="METRIC,...", help="exit 1 if one is worse beyond its interval")
     p.add_argument("--out", help="results folder (default: stella-results/<data set folder name>)")
@@ -517,7 +520,9 @@ def add_grid_commands(sub) -> None:
         required=True,
         help="folder of tracks files, one per sequence: <sequence>.csv|parquet|h5|npz",
     )
-    p.add_argument("--name", required=True, help="the row's label (its tracker column reads 'external')")
+    p.add_argument(
+        "--name", required=True, help="the row's method label (kind 'submission'; no '/' or '+' in it)"
+    )
     p.add_argument("--out", help="results folder (default: stella-results/<data set folder name>)")
     add_track_format_options(p)
     p.add_argument("--split", default="test", choices=SPLIT_CHOICES, help="sequences submitted")

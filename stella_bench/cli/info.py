@@ -12,6 +12,7 @@ from stella_bench.data.dataset import MANIFEST_NAME, open_dataset
 from stella_bench.data.schema import SPLITS
 from stella_bench.data.sequence import COMPONENT_KINDS, SequenceFile, open_sequence
 from stella_bench.errors import DataFileError
+from stella_bench.grid.method import Method
 from stella_bench.grid.tasks import CELL_FILE
 
 __all__ = ["cell_summary", "dataset_summary", "describe_path", "sequence_summary"]
@@ -24,12 +25,16 @@ def cell_summary(cell_dir: Path) -> dict[str, Any]:
 
     record = json.loads((cell_dir / CELL_FILE).read_text(encoding="utf-8"))
     error = record.get("error") or {}
+    try:
+        method = Method.from_record(record).columns()
+    except ValueError:  # too damaged to name one: said as unknown
+        method = {"method": None, "kind": None}
     return {
         "path": str(cell_dir),
         "sequence": record.get("sequence"),
         "split": record.get("split"),
-        "detector": record.get("detector_label"),
-        "tracker": record.get("tracker_label"),
+        "method": method["method"],
+        "method_kind": method["kind"],
         "status": record.get("status"),
         "version": record.get("version"),
         "stage": error.get("stage"),

@@ -17,34 +17,35 @@ __all__ = ["add_show_command", "stored_tracks"]
 _SUFFIXES = (".png", ".mp4")
 
 
-def stored_tracks(results: str, sequence: str, pair: str) -> pd.DataFrame:
-    """The tracks a results folder holds for ``sequence`` and ``pair`` (DETECTOR/TRACKER labels).
+def stored_tracks(results: str, sequence: str, method: str) -> pd.DataFrame:
+    """The tracks a results folder holds for ``sequence`` and ``method`` (its label:
+    ``DETECTOR+TRACKER``, a pipeline's or a submission's name).
 
     Raises
     ------
     ValueError
-        Naming the pairs the folder holds for that sequence when ``pair`` is not among them.
+        Naming the methods the folder holds for that sequence when ``method`` is not among them.
     """
     from stella_bench.grid.results import iter_cells, read_table_npz
     from stella_bench.grid.tasks import TRACKS_FILE
-    from stella_bench.reports.compare import parse_pair
+    from stella_bench.reports.compare import parse_method
 
-    detector, tracker = parse_pair(pair, "--pair")
+    label = parse_method(method, "--method").label
     cells = [c for c in iter_cells(results) if c["sequence"] == sequence]
     for cell in cells:
-        if (cell["detector_label"], cell["tracker_label"]) == (detector, tracker):
+        if cell["method"]["method"] == label:
             if cell["status"] != "ok":
-                raise ValueError(f"{results}: {pair} on {sequence} is {cell['status']}, it has no tracks")
+                raise ValueError(f"{results}: {label} on {sequence} is {cell['status']}, it has no tracks")
             path = Path(cell["path"]) / TRACKS_FILE
             if not path.is_file():
                 raise ValueError(
-                    f"{results}: {pair} on {sequence} was run with --keep scores, so its tracks were not "
+                    f"{results}: {label} on {sequence} was run with --keep scores, so its tracks were not "
                     "kept; run it again with --keep all"
                 )
             return read_table_npz(path)
-    held = sorted({f"{c['detector_label']}/{c['tracker_label']}" for c in cells})
+    held = sorted({c["method"]["method"] for c in cells})
     raise ValueError(
-        f"{results} holds no {pair} for sequence {sequence!r}; it holds "
+        f"{results} holds no {label} for sequence {sequence!r}; it holds "
         f"{', '.join(held[:12]) + (' ...' if len(held) > 12 else '') if held else 'nothing for it'}"
     )
 
@@ -57,11 +58,11 @@ def _cmd_show(args: argparse.Namespace) -> int:
     if out.suffix.lower() not in _SUFFIXES:
         raise ValueError(f"--out must end in .png or .mp4; got {args.out!r}")
     if args.tracks and args.results:
-        raise ValueError("give --tracks FILE or --results DIR --pair D/T, not both")
+        raise ValueError("give --tracks FILE or --results DIR --method METHOD, not both")
     if args.frame_us < 1:
         raise ValueError(f"--frame-us must be >= 1 us; got {args.frame_us}")
-    if bool(args.results) != bool(args.pair):
-        raise ValueError("--results and --pair go together: --results DIR --pair DETECTOR/TRACKER")
+    if bool(args.results) != bool(args.method):
+        raise ValueError("--results and --method go together: --results DIR --method DETECTOR+TRACKER")
     with open_sequence(args.sequence) as seq:
         end_us = round(seq.duration_s * 1e6)
         t0 = args.t0
@@ -75,7 +76,7 @@ def _cmd_show(args: argparse.Namespace) -> int:
     if args.tracks:
         tracks, label = read_tracks(args.tracks, args.format, fps=args.fps).tracks, Path(args.tracks).name
     elif args.results:
-        tracks, label = stored_tracks(args.results, name, args.pair), args.pair
+        tracks, label = stored_tracks(args.results, name, args.method), args.method
     t0_s, t1_s = t0 * 1e-6, t1 * 1e-6
     if out.suffix.lower() == ".png":
 
@@ -106,8 +107,14 @@ def add_show_command(sub: Any) -> None:
     p.add_argument("--out", required=True, help="picture to write: FILE.png, or FILE.mp4 for a movie")
     p.add_argument("--tracks", help="a tracks file to draw (any format score-tracks reads)")
     add_track_format_options(p, what="--tracks")
-    p.add_argument("--results", help="a results folder of `run`: draw the tracks of --pair")
-    p.add_argument("--pair", metavar="DETECTOR/TRACKER", help="the pair whose stored tracks are drawn")
+    p.add_argument("--results", help="a results folder of `run`: draw the tracks of --method")
+    p.add_argument(
+        "--method",
+        "--pair",  # its name before methods had kinds
+        dest="method",
+        metavar="METHOD",
+        help="the method whose stored tracks are drawn: DETECTOR+TRACKER, a pipeline or a submission",
+    )
     p.add_argument("--t0", type=int, default=0, help="start of the span, us")
     p.add_argument("--t1", type=int, help="end of the span (exclusive), us (default: t0 + 50 ms)")
     p.add_argument("--frame-us", type=int, default=2000, help="events per movie frame, us (mp4 only)")

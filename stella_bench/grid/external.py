@@ -3,10 +3,10 @@
 A researcher whose tracker is not a Python plugin (a MATLAB pipeline, STELLA's GUI, trackpy)
 exports one tracks file per sequence, named after the sequence (``seq_012.csv``, ``seq_012.npz``,
 any format `stella_bench.data.track_files.read_tracks` reads), and `submit_tracks` scores each
-exactly as `run` scores a cell (same metrics, same scoring options) and stores it as a cell of
-kind ``external``: detector label = the submission's name, tracker label ``external``. The
-leaderboard pools and bootstraps those cells like any others, and `score --baseline
-NAME/external` compares a plugin with them.
+exactly as `run` scores a cell (same metrics, same scoring options) and stores it as a cell of a
+method of kind ``submission`` named by the submission (`stella_bench.grid.method`). The
+leaderboard pools and bootstraps those cells like any others, and `score --baseline NAME`
+compares a plugin with them.
 
 A cell's path derives from the data set, the sequence, the name, the tracks file's sha256 and the
 scoring, so submitting a changed file makes a new cell, and the leaderboard reads the newest.
@@ -23,14 +23,12 @@ from stella_bench._progress import progress_bar
 from stella_bench._version import __version__
 from stella_bench.data.dataset import MANIFEST_NAME, open_dataset, sha256_file
 from stella_bench.data.track_files import TRACK_SUFFIXES, check_time_base, read_tracks, warn_on_extent
+from stella_bench.grid.method import Method
 from stella_bench.grid.results import ResultsStore, commit_folder
 from stella_bench.grid.runner import DEFAULT_SCORING, split_entries
 from stella_bench.grid.tasks import write_cell_files
 
-__all__ = ["EXTERNAL", "find_track_files", "submit_tracks"]
-
-#: The tracker label of every submitted cell (the detector label is the submission's name).
-EXTERNAL = "external"
+__all__ = ["find_track_files", "submit_tracks"]
 
 
 def find_track_files(tracks_dir: str | os.PathLike, sequences: list[str]) -> dict[str, Path]:
@@ -74,7 +72,8 @@ def submit_tracks(
     scoring: dict[str, Any] | None = None,
     progress: bool = False,
 ) -> list[Path]:
-    """Score one tracks file per sequence of ``split`` and store each as an ``external`` cell.
+    """Score one tracks file per sequence of ``split`` and store each as a cell of the submission
+    ``name`` (a method of kind ``submission``, `stella_bench.grid.method`).
 
     Every file is read and scored before anything is written, so a bad file leaves the results
     folder as it was. Returns the cell folders.
@@ -88,8 +87,8 @@ def submit_tracks(
     """
     from stella_bench.metrics import evaluate  # scoring is a subpackage: imported where it is used
 
-    if not isinstance(name, str) or not name.strip() or "/" in name or name == EXTERNAL:
-        raise ValueError(f"--name must be a non-empty label without '/' (not {EXTERNAL!r}); got {name!r}")
+    if not isinstance(name, str) or not name.strip() or "/" in name or "+" in name:
+        raise ValueError(f"--name must be a non-empty label without '/' or '+'; got {name!r}")
     scoring = {**DEFAULT_SCORING, **(scoring or {})}
     dataset = open_dataset(dataset_dir)
     entries = split_entries(dataset, split)
@@ -112,14 +111,12 @@ def submit_tracks(
         scores = evaluate(tracks, gt, peak_velocity_px_s=float(peak), **scoring)
         source = {"file": path.name, "sha256": sha256_file(path), "format": format}
         record = {
-            "kind": "external",
+            "kind": "cell",
             "dataset": ds,
             "sequence": entry.name,
             "split": entry.split,
-            "detector": {"name": name, "kind": "external", "source": source},
-            "detector_label": name,
-            "tracker": {"name": EXTERNAL, "kind": "external"},
-            "tracker_label": EXTERNAL,
+            "method": Method.submission(name).record(),
+            "submission": {"name": name, "source": source},
             "scoring": scoring,
             "version": __version__,
             "status": "ok",
@@ -140,7 +137,7 @@ def submit_tracks(
     store.check_sequences(dataset, entries, progress=progress)
     written = []
     for identity, record, tracks, scores in scored:
-        folder = store.external_cell_path(record["sequence"], name, identity)
+        folder = store.cell_path(record["sequence"], Method.submission(name), identity)
         write = functools.partial(write_cell_files, record=record, tracks=tracks, scores=scores)
         commit_folder(folder, write, replace=True)
         written.append(folder)

@@ -4,10 +4,11 @@ Layout of a results folder::
 
     store.json                                        the data set the results belong to
     detections/<sequence>/<detector>-<key>/           clusters.npz, detection.json
-    cells/<sequence>/<detector>+<tracker>-<key>/      tracks.npz, scores.npz, metrics.json, cell.json
-    cells/<sequence>/<pipeline>+pipeline-<key>/       the same, of a pipeline (no detection)
-    cells/<sequence>/<name>+external-<key>/           the same, of a submitted tracks file
+    cells/<sequence>/<method>-<key>/                  tracks.npz, scores.npz, metrics.json, cell.json
     .shared/<sequence>/<detector>-<key>/              while a run lasts: tables its trackers share
+
+A cell's folder is named by its method (`stella_bench.grid.method`): ``<detector>+<tracker>`` for
+a chain (``+<filter>...`` after), the pipeline's label, or the submission's name.
 
 Under ``run --keep scores`` a cell has no ``tracks.npz`` and a detection's folder is deleted once
 every cell that reads it is stored: a leaderboard reads only the scores.
@@ -48,6 +49,7 @@ from stella_bench.data._atomic import _fsync_path, atomic_write_text
 from stella_bench.data._npz import read_table_npz, write_table_npz
 from stella_bench.data.dataset import MANIFEST_NAME, sha256_file
 from stella_bench.errors import DataFileError, write_failure
+from stella_bench.grid.method import Method
 
 __all__ = [
     "STATUSES",
@@ -76,6 +78,8 @@ VERIFIED_FILE = "verified.json"
 #: A cell's outcome: scored, the plugin raised, it ran past the timeout, or its output failed the schema.
 STATUSES = ("ok", "failed", "timeout", "invalid")
 _LABEL_CHARS = re.compile(r"[^A-Za-z0-9._=,\[\]-]+")
+#: What a pipeline's and a submission's cell folder names ended in before methods were recorded.
+_LEGACY_SUFFIXES = {"pipeline": "pipeline", "submission": "external"}
 
 
 def digest(identity: dict[str, Any]) -> str:
@@ -347,18 +351,15 @@ class ResultsStore:
         shutil.rmtree(self.root / SHARED_FOLDER, ignore_errors=True)
 
     def cell_identity(self, sequence: str, detector, tracker, scoring: dict[str, Any]) -> dict[str, Any]:
+        """What produced a chain's cell: its detection's identity, its tracker and the scoring."""
         return {
             **self.detection_identity(sequence, detector),
             "tracker": tracker.identity(),
             "scoring": scoring,
         }
 
-    def cell_path(self, sequence: str, detector, tracker, scoring: dict[str, Any]) -> Path:
-        key = digest(self.cell_identity(sequence, detector, tracker, scoring))
-        name = f"{_safe(detector.label)}+{_safe(tracker.label)}-{key}"
-        return self.root / "cells" / _safe(sequence) / name
-
     def pipeline_cell_identity(self, sequence: str, pipeline, scoring: dict[str, Any]) -> dict[str, Any]:
+        """What produced a pipeline's cell (`stella_bench.grid.tasks.PipelineTask`)."""
         return {
             "dataset": self.manifest_sha256,
             "sequence": sequence,
@@ -367,14 +368,21 @@ class ResultsStore:
             "version": __version__,
         }
 
-    def pipeline_cell_path(self, sequence: str, pipeline, scoring: dict[str, Any]) -> Path:
-        """Where a pipeline's cell (`stella_bench.grid.tasks.PipelineTask`) of ``sequence`` is stored."""
-        key = digest(self.pipeline_cell_identity(sequence, pipeline, scoring))
-        return self.root / "cells" / _safe(sequence) / f"{_safe(pipeline.label)}+pipeline-{key}"
+    def cell_path(self, sequence: str, method: Method, identity: dict[str, Any]) -> Path:
+        """Where the cell of ``method`` on ``sequence`` is stored: ``cells/<sequence>/<stages>-<key>``,
+        the method's stage labels joined by '+' and the key of its ``identity`` (what produced it).
 
-    def external_cell_path(self, sequence: str, name: str, identity: dict[str, Any]) -> Path:
-        """Where a submitted result (`stella_bench.grid.external`) of ``sequence`` is stored."""
-        return self.root / "cells" / _safe(sequence) / f"{_safe(name)}+external-{digest(identity)}"
+        A pipeline's or submission's cell stored before methods were recorded
+        (``<label>+pipeline-<key>``, ``<name>+external-<key>``) is moved to this name here, so a
+        run reuses it (its key is the same: the identity did not change)."""
+        name = f"{'+'.join(_safe(s) for s in method.stages)}-{digest(identity)}"
+        path = self.root / "cells" / _safe(sequence) / name
+        if method.kind in _LEGACY_SUFFIXES and not path.exists():
+            stages, key = name.rsplit("-", 1)
+            legacy = path.parent / f"{stages}+{_LEGACY_SUFFIXES[method.kind]}-{key}"
+            with contextlib.suppress(FileNotFoundError):  # none stored: nothing to move
+                os.rename(legacy, path)
+        return path
 
     # --- the data it reads ----------------------------------------------------------------------
 
@@ -444,10 +452,11 @@ class ResultsStore:
 
 
 def iter_cells(root: str | os.PathLike) -> Iterator[dict[str, Any]]:
-    """The ``cell.json`` of every current cell under ``root``, with ``path`` added, in a stable order.
+    """The ``cell.json`` of every current cell under ``root``, with ``path`` added and its
+    ``method`` in today's form (`Method.from_record`), in a stable order.
 
     Current: of the folder's data set and of this stella-bench version (older versions' results
-    are not comparable and are skipped), and, where several cells share a sequence, plugin labels
+    are not comparable and are skipped), and, where several cells share a sequence, method
     and scoring (a plugin's source was edited, so its key changed), the one written last."""
     info = ResultsStore.open_existing(root)
     sha = info["dataset"]["manifest_sha256"]
@@ -457,12 +466,8 @@ def iter_cells(root: str | os.PathLike) -> Iterator[dict[str, Any]]:
         if cell.get("dataset", {}).get("manifest_sha256") != sha or cell.get("version") != __version__:
             continue
         cell["path"] = str(path.parent)
-        slot = (
-            cell["sequence"],
-            cell["detector_label"],
-            cell["tracker_label"],
-            json.dumps(cell.get("scoring"), sort_keys=True),
-        )
+        cell["method"] = Method.from_record(cell).record()  # a record of either form, read alike
+        slot = (cell["sequence"], cell["method"]["method"], json.dumps(cell.get("scoring"), sort_keys=True))
         stamp = (path.stat().st_mtime_ns, str(path))
         if slot not in latest or stamp > latest[slot][:2]:
             latest[slot] = (*stamp, cell)

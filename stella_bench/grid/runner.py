@@ -26,6 +26,7 @@ from stella_bench.data.dataset import open_dataset
 from stella_bench.data.schema import SPLITS
 from stella_bench.errors import DataFileError
 from stella_bench.grid.executors import check_executor, run_dask, run_local
+from stella_bench.grid.method import Method
 from stella_bench.grid.plugin_spec import PluginSpec, resolve_plugin
 from stella_bench.grid.plugins import INPUTS, missing_inputs
 from stella_bench.grid.registry import DETECTORS, PIPELINES, TRACKERS
@@ -34,7 +35,6 @@ from stella_bench.grid.tasks import (
     CELL_FILE,
     DATA_STAGE,
     DETECTION_FILE,
-    PIPELINE,
     TRACKS_FILE,
     DetectTask,
     PipelineTask,
@@ -230,30 +230,26 @@ def plan_grid(
     plan = GridPlan(store, [], [], [], sequences=[e.name for e in entries], unfed=unfed, keep=keep)
     keep_tracks = keep == "all"
     for entry in entries:
+        where = {"dataset_dir": str(dataset.path.resolve()), "dataset": ds, "sequence": entry.name}
+        where["split"] = entry.split
+        cell_options = {"scoring": scoring, "keep_tracks": keep_tracks}
         for spec in fed[entry.name]:
-            cell_path = store.pipeline_cell_path(entry.name, spec, scoring)
+            identity = store.pipeline_cell_identity(entry.name, spec, scoring)
+            cell_path = store.cell_path(entry.name, Method.pipeline(spec.label), identity)
             plan.cell_paths.append(cell_path)
             if not force and _reusable(cell_path, CELL_FILE, keep_failed, verify, keep_tracks):
                 plan.n_cached_cells += 1
                 continue
+            replace = force or cell_path.exists()
             plan.cells.append(
-                PipelineTask(
-                    str(dataset.path.resolve()),
-                    ds,
-                    entry.name,
-                    entry.split,
-                    spec,
-                    str(cell_path),
-                    scoring,
-                    replace=force or cell_path.exists(),
-                    keep_tracks=keep_tracks,
-                )
+                PipelineTask(**where, path=str(cell_path), replace=replace, pipeline=spec, **cell_options)
             )
         for det, det_trackers in _with_dataset_settings(dataset, entry, combos, table, settings is not None):
             det_path = store.detection_path(entry.name, det)
             pending = []
             for trk in _sharing_order(det_trackers):
-                cell_path = store.cell_path(entry.name, det, trk, scoring)
+                identity = store.cell_identity(entry.name, det, trk, scoring)
+                cell_path = store.cell_path(entry.name, Method.chain(det.label, trk.label), identity)
                 plan.cell_paths.append(cell_path)
                 if not force and _reusable(cell_path, CELL_FILE, keep_failed, verify, keep_tracks):
                     plan.n_cached_cells += 1
@@ -261,40 +257,26 @@ def plan_grid(
                 pending.append((trk, cell_path))
             # A table only one of the cells to run asks for is not worth storing (a tuning trial's).
             shared_path = str(store.shared_path(det_path)) if _share_tables([t for t, _ in pending]) else None
-            det_needed = bool(pending)
             for trk, cell_path in pending:
                 plan.cells.append(
                     TrackTask(
-                        str(dataset.path.resolve()),
-                        ds,
-                        entry.name,
-                        entry.split,
-                        det,
-                        trk,
-                        str(det_path),
-                        str(cell_path),
-                        scoring,
+                        **where,
+                        path=str(cell_path),
                         replace=force or cell_path.exists(),  # a failed or damaged result goes
-                        keep_tracks=keep_tracks,
+                        detector=det,
+                        tracker=trk,
+                        detection_path=str(det_path),
                         shared_path=shared_path,
+                        **cell_options,
                     )
                 )
-            if not det_needed:
+            if not pending:
                 continue
             if not force and _reusable(det_path, DETECTION_FILE, keep_failed, verify):
                 plan.n_cached_detections += 1
             else:
-                plan.detections.append(
-                    DetectTask(
-                        str(dataset.path.resolve()),
-                        ds,
-                        entry.name,
-                        entry.split,
-                        det,
-                        str(det_path),
-                        replace=force or det_path.exists(),
-                    )
-                )
+                replace = force or det_path.exists()
+                plan.detections.append(DetectTask(**where, path=str(det_path), replace=replace, detector=det))
     return plan
 
 
@@ -449,7 +431,7 @@ def _failed_records(plan: GridPlan) -> Iterator[tuple[Path, dict[str, Any], dict
 
 
 def failure_reports(plan: GridPlan) -> list[tuple[str, str]]:
-    """One line per kind of failure among the plan's cells (the pair or pipeline and its reason,
+    """One line per kind of failure among the plan's cells (the method and its reason,
     as its cell.json records it), with how many sequences it failed on and one cell to read, each
     with the plugin's own traceback in that cell (its ``plugin_traceback``; '' for a cell that
     recorded none, such as a timeout). Faults of the data set itself are `data_faults`'."""
@@ -458,8 +440,7 @@ def failure_reports(plan: GridPlan) -> list[tuple[str, str]]:
     for cell, record, error in _failed_records(plan):
         if error.get("stage") == DATA_STAGE:
             continue
-        tracker = record.get("tracker_label")
-        label = record.get("detector_label", "?") + (f" + {tracker}" if tracker != PIPELINE else "")
+        label = _method_label(record)
         message = str(error.get("message") or "").strip().splitlines()
         reason = ": ".join(str(p) for p in (error.get("type"), message[-1] if message else None) if p)
         reason = f"{error.get('stage', 'the cell')}, {reason or record.get('status')}"
@@ -473,6 +454,14 @@ def failure_reports(plan: GridPlan) -> list[tuple[str, str]]:
         )
         for (label, reason), cells in kinds.items()
     ]
+
+
+def _method_label(record: dict[str, Any]) -> str:
+    """A stored cell's method label, '?' for a record too damaged to name one."""
+    try:
+        return Method.from_record(record).label
+    except ValueError:
+        return "?"
 
 
 def data_faults(plan: GridPlan) -> list[str]:

@@ -15,6 +15,7 @@ import os
 import resource
 import time
 import traceback
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,7 @@ from stella_bench.data.schema import SCORED_GROUND_TRUTH_COLUMNS, validate_clust
 from stella_bench.data.sequence import flat_params
 from stella_bench.data.track_parts import track_starts, whole_track_parts
 from stella_bench.errors import DataFileError, InvalidOutputError
+from stella_bench.grid.method import Method
 from stella_bench.grid.plugin_spec import PluginSpec
 from stella_bench.grid.plugins import Detector, Pipeline, SequenceInput, Tracker, checked_output
 from stella_bench.grid.results import (
@@ -46,8 +48,10 @@ from stella_bench.grid.warmup import warm_detector, warm_tracker
 __all__ = [
     "DATA_STAGE",
     "PIPELINE",
+    "CellTask",
     "DetectTask",
     "PipelineTask",
+    "SequenceTask",
     "TrackTask",
     "execute",
     "input_label",
@@ -64,70 +68,77 @@ SCORES_FILE = "scores.npz"
 #: The stage of an error raised while reading the data set (not a plugin's fault): `run` reports
 #: such a failure and exits non-zero, naming the file.
 DATA_STAGE = "data"
-#: The tracker label of a pipeline's cell (the detector label is the pipeline's).
+#: The stage name of a pipeline's work in a cell's timing and error records.
 PIPELINE = "pipeline"
 
 
-@dataclass(frozen=True)
-class DetectTask:
-    """Run ``detector`` on ``sequence`` of the data set; store the clusters at ``path``."""
+@dataclass(frozen=True, kw_only=True)
+class SequenceTask:
+    """What every task names: the data set, one of its sequences, and where its result is stored."""
 
     dataset_dir: str
     dataset: dict[str, str]  # name, manifest_sha256
     sequence: str
     split: str
-    detector: PluginSpec
     path: str
+    #: Replace a result stored at ``path`` (a failed or damaged one, or under ``run --force``).
     replace: bool = False
+
+
+@dataclass(frozen=True, kw_only=True)
+class DetectTask(SequenceTask):
+    """Run ``detector`` on ``sequence`` of the data set; store the clusters at ``path``."""
+
+    detector: PluginSpec
 
     @property
     def label(self) -> str:
         return f"{self.sequence}: detect {self.detector.label}"
 
 
-@dataclass(frozen=True)
-class TrackTask:
+@dataclass(frozen=True, kw_only=True)
+class CellTask(SequenceTask, ABC):
+    """A task that makes a cell: one method's tracks on one sequence, scored and stored at ``path``."""
+
+    scoring: dict[str, Any] = field(default_factory=dict)
+    #: Store the tracks (``run --keep all``); scores and metrics are always stored.
+    keep_tracks: bool = True
+
+    @property
+    @abstractmethod
+    def method(self) -> Method:
+        """The method whose cell this task makes."""
+
+    @property
+    def label(self) -> str:
+        return f"{self.sequence}: {self.method.label}"
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrackTask(CellTask):
     """Run ``tracker`` on the detection stored at ``detection_path``, score it, store the cell."""
 
-    dataset_dir: str
-    dataset: dict[str, str]
-    sequence: str
-    split: str
     detector: PluginSpec
     tracker: PluginSpec
     detection_path: str
-    path: str
-    scoring: dict[str, Any] = field(default_factory=dict)
-    replace: bool = False
-    #: Store the tracks (``run --keep all``); scores and metrics are always stored.
-    keep_tracks: bool = True
     #: The folder of the run's tables shared by this detection's trackers (`stella_bench.grid.shared`);
     #: None: each cell computes its own.
     shared_path: str | None = None
 
     @property
-    def label(self) -> str:
-        return f"{self.sequence}: {self.detector.label} + {self.tracker.label}"
+    def method(self) -> Method:
+        return Method.chain(self.detector.label, self.tracker.label)
 
 
-@dataclass(frozen=True)
-class PipelineTask:
+@dataclass(frozen=True, kw_only=True)
+class PipelineTask(CellTask):
     """Run ``pipeline`` on ``sequence`` of the data set, score its tracks, store the cell."""
 
-    dataset_dir: str
-    dataset: dict[str, str]
-    sequence: str
-    split: str
     pipeline: PluginSpec
-    path: str
-    scoring: dict[str, Any] = field(default_factory=dict)
-    replace: bool = False
-    #: Store the tracks (``run --keep all``); scores and metrics are always stored.
-    keep_tracks: bool = True
 
     @property
-    def label(self) -> str:
-        return f"{self.sequence}: {self.pipeline.label} ({PIPELINE})"
+    def method(self) -> Method:
+        return Method.pipeline(self.pipeline.label)
 
 
 def input_label(inputs, camera_attrs: dict[str, Any]) -> str:
@@ -243,16 +254,38 @@ def _status_of(exc: BaseException) -> str:
     return "invalid" if isinstance(exc, InvalidOutputError) else "failed"
 
 
-def _detection_record(task: DetectTask | TrackTask) -> dict[str, Any]:
-    """What identifies a detection (a cell adds its tracker and scoring to it)."""
+def _sequence_record(task: SequenceTask, kind: str) -> dict[str, Any]:
+    """What every stored record names: its kind ('detection' or 'cell'), data set and sequence."""
     return {
-        "kind": "detection",
+        "kind": kind,
         "dataset": task.dataset,
         "sequence": task.sequence,
         "split": task.split,
+        "version": __version__,
+    }
+
+
+def _detection_record(task: DetectTask) -> dict[str, Any]:
+    """What identifies a detection."""
+    return {
+        **_sequence_record(task, "detection"),
         "detector": task.detector.to_dict(),
         "detector_label": task.detector.label,
-        "version": __version__,
+    }
+
+
+def _cell_record(task: CellTask) -> dict[str, Any]:
+    """What a cell's record starts with: its method, the stages' parameters and the scoring."""
+    stages = (
+        {"pipeline": task.pipeline.to_dict(), "input": input_label(task.pipeline.inputs, {})}
+        if isinstance(task, PipelineTask)
+        else {"detector": task.detector.to_dict(), "tracker": task.tracker.to_dict()}
+    )
+    return {
+        **_sequence_record(task, "cell"),
+        "method": task.method.record(),
+        **stages,
+        "scoring": task.scoring,
     }
 
 
@@ -293,16 +326,6 @@ def _run_detection(task: DetectTask) -> dict[str, Any]:
     return {"status": record["status"]}
 
 
-def _cell_record(task: TrackTask) -> dict[str, Any]:
-    return {
-        **_detection_record(task),
-        "kind": "cell",
-        "tracker": task.tracker.to_dict(),
-        "tracker_label": task.tracker.label,
-        "scoring": task.scoring,
-    }
-
-
 def _rotation_rate_hz(attrs: dict[str, Any]) -> float | None:
     """A disc sequence's rotation rate in Hz (generated, or fitted by disc-gt); None for others."""
     params = flat_params(attrs.get("params") or {})
@@ -340,7 +363,7 @@ class _KeptSequence:
 _kept: list[_KeptSequence] = []
 
 
-def _kept_sequence(task: DetectTask | TrackTask, record: dict[str, Any]) -> _KeptSequence:
+def _kept_sequence(task: SequenceTask, record: dict[str, Any]) -> _KeptSequence:
     """The task's sequence: read, or kept from the worker's previous task; ``record`` (a cell's)
     gets the extras.
 
@@ -474,21 +497,6 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
     return {"status": record["status"]}
 
 
-def _pipeline_record(task: PipelineTask) -> dict[str, Any]:
-    return {
-        "kind": "pipeline",
-        "dataset": task.dataset,
-        "sequence": task.sequence,
-        "split": task.split,
-        "pipeline": task.pipeline.to_dict(),
-        "detector_label": task.pipeline.label,
-        "tracker_label": PIPELINE,
-        "input": input_label(task.pipeline.inputs, {}),  # the camera's settings once it is read
-        "scoring": task.scoring,
-        "version": __version__,
-    }
-
-
 def _score(task, tracks, gt, peak):
     """The sequence's scores of ``tracks`` (ValueError where it cannot be scored)."""
     from stella_bench.metrics import evaluate  # scoring is a subpackage: imported where it is used
@@ -502,7 +510,7 @@ def _score(task, tracks, gt, peak):
 
 def _run_pipeline(task: PipelineTask) -> dict[str, Any]:
     _forget_inputs()
-    record = _pipeline_record(task)
+    record = _cell_record(task)  # its input: the camera's settings once it is read
     record["timing"] = {}
     record["events_in"] = 0
     tracks = scores = None
@@ -586,7 +594,7 @@ def load_scores(folder: str | os.PathLike):
     return SequenceScores(metrics=metrics, stats=stats, errors=errors)
 
 
-def execute(task: DetectTask | TrackTask | PipelineTask) -> dict[str, Any]:
+def execute(task: SequenceTask) -> dict[str, Any]:
     """Run one task and store its result; returns ``{"status": ...}``."""
     if isinstance(task, DetectTask):
         return _run_detection(task)
@@ -595,19 +603,17 @@ def execute(task: DetectTask | TrackTask | PipelineTask) -> dict[str, Any]:
     return _run_cell(task)
 
 
-def record_timeout(task: DetectTask | TrackTask | PipelineTask, timeout_s: float, note: str = "") -> None:
+def record_timeout(task: SequenceTask, timeout_s: float, note: str = "") -> None:
     """Store ``timeout`` (or, with ``note``, ``failed``) as the task's result when the executor had
     to stop it: past its time limit, or its worker died."""
     status = "failed" if note else "timeout"
     message = note or f"ran longer than the timeout of {timeout_s:g} s and was stopped"
     stage = {DetectTask: "detection", TrackTask: "tracking", PipelineTask: PIPELINE}[type(task)]
     error = {"stage": stage, "type": status, "message": message}
-    if isinstance(task, PipelineTask):
-        record = {**_pipeline_record(task), "status": status, "error": error, "timing": {}}
-        commit_folder(Path(task.path), lambda f: write_json(f / CELL_FILE, record), replace=True)
-    elif isinstance(task, DetectTask):
+    if isinstance(task, DetectTask):
         record = {**_detection_record(task), "status": status, "error": error, "events_in": 0}
-        commit_folder(Path(task.path), lambda f: write_json(f / DETECTION_FILE, record), replace=True)
+        name = DETECTION_FILE
     else:
         record = {**_cell_record(task), "status": status, "error": error, "timing": {}}
-        commit_folder(Path(task.path), lambda f: write_json(f / CELL_FILE, record), replace=True)
+        name = CELL_FILE
+    commit_folder(Path(task.path), lambda f: write_json(f / name, record), replace=True)

@@ -34,7 +34,9 @@ TIMING_COLUMNS = (
     "s_per_recorded_s",
     "peak_rss_mb",
 )
-IDENTITY_COLUMNS = ("dataset", "split", "detector", "tracker")
+#: What keys a row: the data set, the split and the method's label (`stella_bench.grid.method`);
+#: the method's kind and stages follow them (`METHOD_COLUMNS`).
+IDENTITY_COLUMNS = ("dataset", "split", "method")
 #: Columns of the Markdown table, in order.
 MARKDOWN_METRICS = ("medae_xy", "medae_u_rel", "t_covered", "n_tracks_over_n_gt", "hota", "idf1", "mota")
 #: Added to the Markdown table of a disc data set (ground truth with rings).
@@ -71,11 +73,27 @@ def column_docs() -> dict[str, dict[str, str]]:
     docs = {
         "dataset": {"unit": "", "description": "data set name (from its manifest)"},
         "split": {"unit": "", "description": "the sequences pooled"},
-        "detector": {"unit": "", "description": "detector name, with any overridden parameters"},
+        "method": {
+            "unit": "",
+            "description": "what made the tracks: a chain's stages joined by '+' (DETECTOR+TRACKER, then "
+            "any filters), a pipeline's name, or a submission's name",
+        },
+        "kind": {
+            "unit": "",
+            "description": "'chain' (detector, tracker, filters), 'pipeline' (one plugin from sequence to "
+            "tracks) or 'submission' (a tracks file per sequence, scored by `stella-bench submit`)",
+        },
+        "detector": {
+            "unit": "",
+            "description": "a chain's detector, with any overridden parameters; empty for other kinds",
+        },
         "tracker": {
             "unit": "",
-            "description": "tracker name, with any overridden parameters ('pipeline': a sequence-to-tracks "
-            "method; 'external': a submitted tracks file)",
+            "description": "a chain's tracker, with any overridden parameters; empty for other kinds",
+        },
+        "filters": {
+            "unit": "",
+            "description": "a chain's track filters after its tracker, joined by '+'; empty for none",
         },
         "tuning": {
             "unit": "",

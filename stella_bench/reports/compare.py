@@ -1,9 +1,11 @@
-"""Score a new detector x tracker pair against a registered baseline on the same data.
+"""Score a new detector x tracker pair against a baseline method on the same data.
 
-Both pairs run through the same grid machinery (cached results are reused), are pooled over the
-same sequences, and get bootstrap intervals over sequences for every metric. A metric counts as
-worse only when the new pair's value is worse than the baseline's and the two intervals do not
-overlap: a difference inside the sequences' own spread is not evidence.
+The baseline is a method (`stella_bench.grid.method`): a registered pair, a pipeline, or a
+submission stored in the results folder. Both run through the same grid machinery (cached results
+are reused), are pooled over the same sequences, and get bootstrap intervals over sequences for
+every metric. A metric counts as worse only when the new pair's value is worse than the
+baseline's and the two intervals do not overlap: a difference inside the sequences' own spread is
+not evidence.
 """
 
 from __future__ import annotations
@@ -15,11 +17,10 @@ from pathlib import Path
 from typing import Any
 
 from stella_bench.data.dataset import open_dataset
-from stella_bench.grid.external import EXTERNAL
-from stella_bench.grid.registry import DETECTORS, TRACKERS
+from stella_bench.grid.method import STAGE_SEPARATOR, Method
+from stella_bench.grid.registry import DETECTORS, PIPELINES, TRACKERS
 from stella_bench.grid.results import iter_cells
 from stella_bench.grid.runner import data_faults, plan_grid, resolve_names, run_grid
-from stella_bench.grid.tasks import PIPELINE
 from stella_bench.reports.columns import DEFAULT_SORT, metric_specs
 from stella_bench.reports.leaderboard import build_leaderboard, sort_key
 
@@ -29,6 +30,7 @@ __all__ = [
     "better_metrics",
     "committed_best_pair",
     "compare_pairs",
+    "parse_method",
     "parse_pair",
     "worse_metrics",
 ]
@@ -50,11 +52,43 @@ def split_size(dataset_dir: str | os.PathLike, split: str, n_sequences: int | No
 
 
 def parse_pair(text: str, option: str = "--baseline") -> tuple[str, str]:
-    """``DETECTOR/TRACKER`` (names or module:Class) as a pair; ``option`` names it in the error."""
-    detector, sep, tracker = text.partition("/")
-    if not sep or not detector or not tracker:
-        raise ValueError(f"{option} must be DETECTOR/TRACKER; got {text!r}")
-    return detector, tracker
+    """``DETECTOR+TRACKER`` (or ``DETECTOR/TRACKER``; names or module:Class) as a pair;
+    ``option`` names it in the error."""
+    method = parse_method(text, option)
+    if method.kind != "chain" or method.filters:
+        raise ValueError(f"{option} must be DETECTOR+TRACKER; got {text!r}")
+    return method.detector, method.tracker
+
+
+#: What older versions wrote after a slash in place of a method's kind (``trackpy/pipeline``).
+_LEGACY_KINDS = {"pipeline": "pipeline", "external": "submission"}
+
+
+def parse_method(text: str, option: str = "--baseline") -> Method:
+    """A method named on the command line: ``DETECTOR+TRACKER`` (a chain), a registered
+    pipeline's name, or else a submission's name. The older ``DETECTOR/TRACKER``,
+    ``PIPELINE/pipeline`` and ``NAME/external`` are read too. ``option`` names it in the error."""
+    text = text.strip() if isinstance(text, str) else ""
+    first, slash, second = text.partition("/")
+    if slash:
+        if not first or not second:
+            raise ValueError(
+                f"{option} must be DETECTOR+TRACKER, a pipeline or a submission's name; got {text!r}"
+            )
+        if second in _LEGACY_KINDS:
+            return Method(_LEGACY_KINDS[second], first)
+        return Method.chain(first, second)
+    detector, plus, rest = text.partition(STAGE_SEPARATOR)
+    if plus:
+        stages = rest.split(STAGE_SEPARATOR)
+        if not detector or not all(stages):
+            raise ValueError(f"{option} must be DETECTOR+TRACKER; got {text!r}")
+        return Method.chain(detector, stages[0], stages[1:])
+    if not text:
+        raise ValueError(
+            f"{option} must be DETECTOR+TRACKER, a pipeline or a submission's name; got {text!r}"
+        )
+    return Method.pipeline(text) if text in PIPELINES.names() else Method.submission(text)
 
 
 @dataclass
@@ -65,10 +99,11 @@ class Comparison:
     baseline: dict[str, Any]
     intervals_new: dict[str, tuple[float, float]]
     intervals_baseline: dict[str, tuple[float, float]]
-    baseline_pair: tuple[str, str]
+    baseline_method: Method
     baseline_reason: str
     n_sequences: int
-    new_pair: tuple[str, str] = ("", "")  # the new pair's labels (``pixelwise[tuned]``, ...)
+    #: The new pair, by its stages' labels (``pixelwise[tuned]+kalman``, ...).
+    new_method: Method | None = None
 
 
 def best_registered_pair(
@@ -78,7 +113,11 @@ def best_registered_pair(
     if not (Path(results_dir) / "store.json").is_file() or not any(iter_cells(results_dir)):
         return None
     table = build_leaderboard(results_dir, split=split, sort=sort, n_boot=1)
-    registered = table["detector"].isin(DETECTORS.names()) & table["tracker"].isin(TRACKERS.names())
+    registered = (
+        (table["kind"] == "chain")
+        & table["detector"].isin(DETECTORS.names())
+        & table["tracker"].isin(TRACKERS.names())
+    )
     scored = table[registered & (table["status"] == "ok") & table[sort].notna()]
     if scored.empty:
         return None
@@ -101,32 +140,33 @@ def committed_best_pair(dataset_dir: str | os.PathLike, boards: Path | None = No
             continue
         for row in meta.get("rows", []):  # best first
             detector, tracker = row.get("detector"), row.get("tracker")
-            ok = row.get("status") == "ok" and not row.get("tuning")
+            ok = row.get("status") == "ok" and not row.get("tuning") and row.get("kind", "chain") == "chain"
             registered = detector in DETECTORS.names() and tracker in TRACKERS.names()
             if ok and registered and DETECTORS.unavailable(detector) is None:
                 return (str(detector), str(tracker)), board
     return None
 
 
-def default_baseline(results_dir: str | os.PathLike, dataset_dir, split: str) -> tuple[tuple[str, str], str]:
+def default_baseline(results_dir: str | os.PathLike, dataset_dir, split: str) -> tuple[Method, str]:
     """The baseline when none is given, and why: the best registered pair stored in the results
     folder, else that of a committed board of the same data set, else STELLA's default pipeline."""
     best = best_registered_pair(results_dir, split)
     if best is not None:
-        return best, f"the best registered pair by {DEFAULT_SORT} stored in {results_dir}"
+        return Method.chain(*best), f"the best registered pair by {DEFAULT_SORT} stored in {results_dir}"
     committed = committed_best_pair(dataset_dir)
     if committed is not None:
         pair, board = committed
-        return pair, f"the best registered pair by {DEFAULT_SORT} on the committed board {board}"
-    return DEFAULT_BASELINE, (
+        why = f"the best registered pair by {DEFAULT_SORT} on the committed board {board}"
+        return Method.chain(*pair), why
+    return Method.chain(*DEFAULT_BASELINE), (
         f"STELLA's default pipeline: {results_dir} holds no results of registered pairs to pick "
-        "the best from, nor is there a committed board of this data set (pass --baseline D/T, or "
+        "the best from, nor is there a committed board of this data set (pass --baseline D+T, or "
         "--out the folder of an earlier run)"
     )
 
 
-def _pair_scores(results_dir, split: str, detector: str, tracker: str, n_boot: int, sequences=None):
-    """Pooled metrics, intervals and the sequences of the stored cells labelled detector/tracker
+def _method_scores(results_dir, split: str, label: str, n_boot: int, sequences=None):
+    """Pooled metrics, intervals and the sequences of the stored cells of the method ``label``
     (only those of ``sequences`` when given; each of them must be there)."""
     from stella_bench.grid.tasks import load_scores
     from stella_bench.metrics import pool
@@ -135,8 +175,7 @@ def _pair_scores(results_dir, split: str, detector: str, tracker: str, n_boot: i
     cells = [
         c
         for c in iter_cells(results_dir)
-        if c["detector_label"] == detector
-        and c["tracker_label"] == tracker
+        if c["method"]["method"] == label
         and (split == "all" or c["split"] == split)
         and (sequences is None or c["sequence"] in sequences)
     ]
@@ -144,13 +183,13 @@ def _pair_scores(results_dir, split: str, detector: str, tracker: str, n_boot: i
     lacking = sorted(set(sequences or ()) - held)
     if not cells or lacking:
         which = f"sequence {lacking[0]} (of {len(lacking)})" if lacking else f"split {split!r}"
-        raise ValueError(f"{results_dir} holds no results of {detector}/{tracker} on {which}")
+        raise ValueError(f"{results_dir} holds no results of {label} on {which}")
     bad = [c for c in cells if c["status"] != "ok"]
     if bad:
         first = bad[0]
         error = (first.get("error") or {}).get("message", "")
         raise ValueError(
-            f"{detector}/{tracker} is {first['status']} on {len(bad)} of {len(cells)} sequences "
+            f"{label} is {first['status']} on {len(bad)} of {len(cells)} sequences "
             f"(first: {first['sequence']}: {error}); see {first['path']}"
         )
     scores = [load_scores(c["path"]) for c in sorted(cells, key=lambda c: c["sequence"])]
@@ -191,19 +230,21 @@ def compare_pairs(
             "tracker", [tracker], {k: v for k, v in sets.items() if k == ("tracker", tracker)}
         )[0]
     if baseline is not None:
-        pair, reason = parse_pair(baseline), "given"
+        method, reason = parse_method(baseline), "given"
     else:
-        pair, reason = default_baseline(results_dir, dataset_dir, split)
+        method, reason = default_baseline(results_dir, dataset_dir, split)
     runs = [([new_det], [new_trk], [])]
-    base_labels = pair
-    if pair[1] == PIPELINE:  # a pipeline's row: detector column = the pipeline
-        spec = resolve_names("pipeline", [pair[0]], {})[0]
+    if method.kind == "pipeline":
+        spec = resolve_names("pipeline", [method.label], {})[0]
         runs.append(([], [], [spec]))
-        base_labels = (spec.label, PIPELINE)
-    elif pair[1] != EXTERNAL:  # a submitted row (`stella-bench submit`) is read, not run
-        det, trk = resolve_names("detector", [pair[0]], {})[0], resolve_names("tracker", [pair[1]], {})[0]
+        method = Method.pipeline(spec.label)
+    elif method.kind == "chain":  # a submission (`stella-bench submit`) is read, not run
+        if method.filters:
+            raise ValueError(f"--baseline {method.label}: a chain with filters cannot be run here yet")
+        det = resolve_names("detector", [method.detector], {})[0]
+        trk = resolve_names("tracker", [method.tracker], {})[0]
         runs.append(([det], [trk], []))
-        base_labels = (det.label, trk.label)
+        method = Method.chain(det.label, trk.label)
     for dets, trks, pipes in runs:
         plan = plan_grid(
             dataset_dir,
@@ -219,9 +260,10 @@ def compare_pairs(
         faults = data_faults(plan)
         if faults:  # the data, not the plugin: no comparison on it means anything
             raise ValueError("; ".join(faults))
-    new, new_iv, held = _pair_scores(results_dir, split, new_det.label, new_trk.label, n_boot)
-    base, base_iv, _ = _pair_scores(results_dir, split, *base_labels, n_boot, sequences=held)
-    return Comparison(new, base, new_iv, base_iv, pair, reason, len(held), (new_det.label, new_trk.label))
+    new_method = Method.chain(new_det.label, new_trk.label)
+    new, new_iv, held = _method_scores(results_dir, split, new_method.label, n_boot)
+    base, base_iv, _ = _method_scores(results_dir, split, method.label, n_boot, sequences=held)
+    return Comparison(new, base, new_iv, base_iv, method, reason, len(held), new_method)
 
 
 def verdict(comparison: Comparison, metric: str) -> str | None:

@@ -107,17 +107,21 @@ def _figure_png(table: pd.DataFrame, figure: str, date: str) -> bytes:
     import matplotlib.pyplot as plt
 
     x_col, y_col, x_label, y_label = FIGURES[figure]
-    detectors = sorted(table["detector"].unique())
-    trackers = sorted(table["tracker"].unique())
+    # A chain's colour is its detector's and its marker its tracker's; a pipeline or submission
+    # gets a colour of its own name and the marker of its kind.
+    colour_of = [str(d or m) for d, m in zip(table["detector"], table["method"], strict=True)]
+    marker_of = [str(t or k) for t, k in zip(table["tracker"], table["kind"], strict=True)]
+    detectors = sorted(set(colour_of))
+    trackers = sorted(set(marker_of))
     styles = tracker_styles(trackers)
     colours = plt.get_cmap("tab10")
     fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=110)
     x, y = table[x_col].to_numpy(float), table[y_col].to_numpy(float)
-    for i, row in enumerate(table.itertuples(index=False)):
+    for i in range(len(table)):
         if not (math.isfinite(x[i]) and math.isfinite(y[i])):
             continue
-        colour = colours(detectors.index(row.detector) % 10)
-        marker, filled = styles[row.tracker]
+        colour = colours(detectors.index(colour_of[i]) % 10)
+        marker, filled = styles[marker_of[i]]
         ax.scatter(
             x[i],
             y[i],
@@ -236,16 +240,17 @@ _COLUMNS = (
 
 
 def fold_corr_twins(table: pd.DataFrame, columns: list[str]) -> pd.DataFrame:
-    """``table`` without each ``X-corr`` row whose ``columns`` all equal (NaN equal to NaN) those
-    of the row ``X`` of the same detector (a point detector's correction changes nothing); the
-    kept row's ``tracker`` reads ``X (= X-corr)``. Rows keep their order."""
-    key = ["detector", *(c for c in ("tuning", "input") if c in table.columns)]
+    """``table`` without each chain with tracker ``X-corr`` whose ``columns`` all equal (NaN equal
+    to NaN) those of the chain with tracker ``X`` and the same other stages (a point detector's
+    correction changes nothing); the kept row's ``method`` reads ``D+X (= X-corr)``. Rows keep
+    their order."""
+    key = ["detector", "filters", *(c for c in ("tuning", "input") if c in table.columns)]
     records = table.to_dict("records")
     index = {(*(r[k] for k in key), r["tracker"]): i for i, r in zip(table.index, records, strict=True)}
     drop, rename = [], {}
     for i, row in zip(table.index, records, strict=True):
         tracker = str(row["tracker"])
-        if not tracker.endswith(_CORRECTED):
+        if row["kind"] != "chain" or not tracker.endswith(_CORRECTED):
             continue
         twin = index.get((*(row[k] for k in key), tracker.removesuffix(_CORRECTED)))
         if twin is None:
@@ -255,11 +260,11 @@ def fold_corr_twins(table: pd.DataFrame, columns: list[str]) -> pd.DataFrame:
         )
         if same:
             drop.append(i)
-            rename[twin] = f"{table.at[twin, 'tracker']} (= {tracker})"
+            rename[twin] = f"{table.at[twin, 'method']} (= {tracker})"
     folded = table.drop(index=drop)
     if rename:
         folded = folded.assign(
-            tracker=[rename.get(i, t) for i, t in zip(folded.index, folded["tracker"], strict=True)]
+            method=[rename.get(i, m) for i, m in zip(folded.index, folded["method"], strict=True)]
         )
     return folded
 
@@ -283,9 +288,10 @@ def write_html(
     shown = [*_COLUMNS, *(m for m in DISC_MARKDOWN_METRICS if m in table.columns)]
     with_input = shows_input(table)
     with_tuning = "tuning" in table.columns
+    with_kind = bool((table["kind"] != "chain").any())
     names = (
-        "detector",
-        "tracker",
+        "method",
+        *(["kind"] if with_kind else []),
         *(["tuning"] if with_tuning else []),
         *(["input"] if with_input else []),
         "status",
@@ -303,8 +309,8 @@ def write_html(
     for i, row in enumerate(table.to_dict("records"), 1):
         cells = [
             f"<td>{i}</td>",
-            f'<td class="name">{esc(str(row["detector"]))}</td>',
-            f'<td class="name">{esc(str(row["tracker"]))}</td>',
+            f'<td class="name">{esc(str(row["method"]))}</td>',
+            *([f'<td class="name">{esc(str(row["kind"]))}</td>'] if with_kind else []),
             *([f'<td class="name">{esc(str(row["tuning"] or "default"))}</td>'] if with_tuning else []),
             *([f'<td class="name">{esc(str(row["input"]))}</td>'] if with_input else []),
             f'<td class="name" title="{esc(str(row["error"]))}">{esc(str(row["status"]))}</td>',

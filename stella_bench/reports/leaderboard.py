@@ -1,4 +1,4 @@
-"""Leaderboards from a results folder: one row per data set x detector x tracker.
+"""Leaderboards from a results folder: one row per data set x method (`stella_bench.grid.method`).
 
 Metrics are pooled exactly over the split's sequences (statistics summed, per-pair errors taken
 together, `stella_bench.metrics.pool`), and only for a pair whose every sequence is ``ok``: a pair
@@ -27,6 +27,7 @@ import pandas as pd
 from stella_bench._machine import describe
 from stella_bench._validation import check_choice
 from stella_bench.data._atomic import atomic_path, atomic_write_text
+from stella_bench.grid.method import METHOD_COLUMNS, Method, upgrade_board
 from stella_bench.grid.plugin_spec import base_name, tuning_text
 from stella_bench.grid.registry import DETECTORS, TRACKERS
 from stella_bench.grid.results import STATUSES, ResultsStore, iter_cells
@@ -47,11 +48,13 @@ from stella_bench.reports.html import write_figures, write_html
 
 __all__ = [
     "CROSS_CPU_COUNT_SLACK",
+    "best_of_each",
     "build_leaderboard",
     "compare_deterministic",
     "cross_cpu_tolerances",
     "leaderboard_machines",
     "machines_note",
+    "read_board",
     "sort_key",
     "write_leaderboard",
 ]
@@ -78,9 +81,7 @@ def _sorted(table: pd.DataFrame, metric: str) -> pd.DataFrame:
     how, target = sort_key(metric)
     value = table[metric].astype(float)
     key = {"desc": -value, "asc": value, "target": (value - (target or 0.0)).abs()}[how]
-    order = np.lexsort(
-        (table["tracker"].to_numpy(), table["detector"].to_numpy(), key.fillna(np.inf).to_numpy())
-    )
+    order = np.lexsort((table["method"].to_numpy(), key.fillna(np.inf).to_numpy()))
     return table.iloc[order].reset_index(drop=True)
 
 
@@ -118,21 +119,20 @@ def build_leaderboard(
     check_choice("split", split, ("train", "val", "test", "all"))
     sort_key(sort)
     info = ResultsStore.open_existing(results_dir)
-    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    groups: dict[Method, list[dict]] = defaultdict(list)
     for cell in iter_cells(results_dir):
         if split == "all" or cell["split"] == split:
-            groups[(cell["detector_label"], cell["tracker_label"])].append(cell)
+            groups[Method.from_record(cell)].append(cell)
     specs = metric_specs()
     metric_names = list(specs)
     rows, ring_tables, rate_rows = [], [], []
-    for (detector, tracker), cells in sorted(groups.items()):
+    for method, cells in sorted(groups.items(), key=lambda item: item[0].label):
         cells = sorted(cells, key=lambda c: c["sequence"])
         counts = {s: sum(c["status"] == s for c in cells) for s in STATUSES}
         row: dict[str, Any] = {
             "dataset": info["dataset"]["name"],
             "split": split,
-            "detector": detector,
-            "tracker": tracker,
+            **method.columns(),
             "input": _input_text(cells),
             "n_sequences": len(cells),
             **{f"n_{s}": counts[s] for s in STATUSES},
@@ -147,8 +147,8 @@ def build_leaderboard(
             row.update(pool(scores))
             rings = disc_ring_table(pool_stats(scores))
             if len(rings):
-                ring_tables.append(rings.assign(detector=detector, tracker=tracker))
-            rate_rows += _rate_rows(detector, tracker, cells, scores)
+                ring_tables.append(rings.assign(**method.columns()))
+            rate_rows += _rate_rows(method, cells, scores)
             for m, (lo, hi) in bootstrap_intervals(
                 scores, metrics=INTERVAL_METRICS, n_boot=n_boot, seed=seed
             ).items():
@@ -157,6 +157,7 @@ def build_leaderboard(
         rows.append(row)
     columns = [
         *IDENTITY_COLUMNS,
+        *(c for c in METHOD_COLUMNS if c not in IDENTITY_COLUMNS),
         "tuning",
         "input",
         "n_sequences",
@@ -190,7 +191,7 @@ def build_leaderboard(
     if ring_tables:
         per_ring = pd.concat(ring_tables, ignore_index=True)
         table.attrs["disc_rings"] = per_ring[
-            ["detector", "tracker", "ring", "n_pairs", "speed_ratio", "speed_spread"]
+            [*METHOD_COLUMNS, "ring", "n_pairs", "speed_ratio", "speed_spread"]
         ]
     return table
 
@@ -238,7 +239,7 @@ def _input_text(cells: list[dict]) -> str:
     return "; ".join(seen)
 
 
-def _rate_rows(detector: str, tracker: str, cells: list[dict], scores: list) -> list[dict[str, Any]]:
+def _rate_rows(method: Method, cells: list[dict], scores: list) -> list[dict[str, Any]]:
     """One row per rotation rate of a disc data set's sequences, scores pooled over that rate."""
     from stella_bench.metrics import pool
 
@@ -251,8 +252,7 @@ def _rate_rows(detector: str, tracker: str, cells: list[dict], scores: list) -> 
         pooled = pool(by_rate[rate])
         rows.append(
             {
-                "detector": detector,
-                "tracker": tracker,
+                **method.columns(),
                 "rate_hz": rate,
                 "n_sequences": len(by_rate[rate]),
                 **{m: pooled[m] for m in RATE_METRICS},
@@ -323,16 +323,31 @@ def _timing_columns(cells: list[dict]) -> dict[str, float]:
     }
 
 
+def read_board(path: str | os.PathLike) -> pd.DataFrame:
+    """A written ``leaderboard.csv`` as its table: a board written before methods were recorded in
+    today's columns (`upgrade_board`), and the stage columns a method lacks as '' (not NaN)."""
+    table = upgrade_board(pd.read_csv(path))
+    present = [c for c in METHOD_COLUMNS if c in table.columns]
+    return table.astype({c: object for c in present}).fillna({c: "" for c in present})
+
+
+def best_of_each(table: pd.DataFrame) -> pd.DataFrame:
+    """The first (best, in a sorted board) row of each detector, and of each pipeline and submission."""
+    own = table["detector"].where(table["kind"] == "chain", table["method"])
+    return table[~own.duplicated()]
+
+
 def markdown_table(table: pd.DataFrame, sort: str = DEFAULT_SORT) -> str:
     """The main columns as a Markdown table, intervals in brackets."""
     specs = metric_specs()
     shown = [*MARKDOWN_METRICS, *(m for m in DISC_MARKDOWN_METRICS if m in table.columns)]
     with_input = shows_input(table)
     with_tuning = "tuning" in table.columns
+    with_kind = _shows_kind(table)
     head = [
         "#",
-        "detector",
-        "tracker",
+        "method",
+        *(["kind"] if with_kind else []),
         *(["tuning"] if with_tuning else []),
         *(["input"] if with_input else []),
     ]
@@ -340,7 +355,8 @@ def markdown_table(table: pd.DataFrame, sort: str = DEFAULT_SORT) -> str:
     head += ["det s/M ev", "trk s/M ev", "s/s recorded"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for i, row in enumerate(table.to_dict("records"), 1):
-        cells = [str(i), _md(row["detector"]), _md(row["tracker"])]
+        cells = [str(i), _md(row["method"])]
+        cells += [_md(row["kind"])] if with_kind else []
         cells += [_md(row["tuning"] or "default")] if with_tuning else []
         cells += [_md(row["input"])] if with_input else []
         cells.append(_md(row["status"]))
@@ -359,16 +375,21 @@ def markdown_table(table: pd.DataFrame, sort: str = DEFAULT_SORT) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _shows_kind(table: pd.DataFrame) -> bool:
+    """Whether the Markdown table shows the ``kind`` column: where some row is not a chain."""
+    return "kind" in table.columns and bool((table["kind"] != "chain").any())
+
+
 def _rates_markdown(table: pd.DataFrame) -> str:
     """A disc data set's scores at each rotation rate, as a second Markdown table."""
     rates = table.attrs.get("disc_rates")
     if rates is None or rates.empty:
         return ""
     specs = metric_specs()
-    head = ["detector", "tracker", "rate/Hz", "sequences", *RATE_METRICS]
+    head = ["method", "rate/Hz", "sequences", *RATE_METRICS]
     lines = ["", "## By rotation rate", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in rates.to_dict("records"):
-        cells = [_md(row["detector"]), _md(row["tracker"]), f"{row['rate_hz']:g}", str(row["n_sequences"])]
+        cells = [_md(row["method"]), f"{row['rate_hz']:g}", str(row["n_sequences"])]
         cells += [format_metric(row[m], specs[m].format) for m in RATE_METRICS]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
@@ -472,7 +493,10 @@ def compare_deterministic(
 
     ``plugin_rtol`` maps ``('detector', name)`` or ``('tracker', name)`` to a wider tolerance for
     that plugin's rows (its ``cross_cpu_rtol``: results that round differently on another CPU);
-    their count metrics may also differ by `CROSS_CPU_COUNT_SLACK` units."""
+    their count metrics may also differ by `CROSS_CPU_COUNT_SLACK` units. A ``reference`` written
+    before methods were recorded is compared in today's columns (`upgrade_board`); an empty cell
+    equals a missing one (a CSV reads both as NaN)."""
+    current, reference = (upgrade_board(t).replace({"": np.nan}) for t in (current, reference))
     plugin_rtol = dict(plugin_rtol or {})
     counts = {name for name, spec in metric_specs().items() if spec.format == "d"}
     skip = set(TIMING_COLUMNS)
@@ -485,19 +509,19 @@ def compare_deterministic(
         problems.append(f"columns differ: {sorted(set(columns_a) ^ set(columns_b))}")
         return problems
     key = list(IDENTITY_COLUMNS)
-    a, b = current.set_index(key), reference.set_index(key)
+    a, b = current.set_index(key, drop=False), reference.set_index(key, drop=False)
     for row in sorted(set(a.index) ^ set(b.index)):
         problems.append(
             f"row {'/'.join(map(str, row))} is only in the "
             f"{'new' if row in a.index else 'committed'} leaderboard"
         )
     for row in sorted(set(a.index) & set(b.index)):
-        named = dict(zip(key, row, strict=True))
-        row_rtol = max(
-            rtol,
-            plugin_rtol.get(("detector", base_name(named["detector"])), 0.0),
-            plugin_rtol.get(("tracker", base_name(named["tracker"])), 0.0),
-        )
+        widened = [
+            plugin_rtol.get((kind, base_name(str(a.at[row, kind]))), 0.0)
+            for kind in ("detector", "tracker")
+            if kind in a.columns and not pd.isna(a.at[row, kind])
+        ]
+        row_rtol = max([rtol, *widened])
         for column in columns_a:
             if column in key:
                 continue

@@ -105,7 +105,7 @@ def test_show_draws_a_tracks_file_and_refuses_bad_input_in_one_line(sequence, tm
     for argv, message in (
         (["--out", str(tmp_path / "p.gif")], "--out must end in .png or .mp4; got"),
         (["--out", str(out), "--t0", "40000", "--t1", "30000"], "--t0 and --t1 must satisfy 0 <= t0 < t1"),
-        (["--out", str(out), "--results", str(tmp_path)], "--results and --pair go together"),
+        (["--out", str(out), "--results", str(tmp_path)], "--results and --method go together"),
     ):
         assert main(["show", str(sequence), *argv]) == 2
         err = capsys.readouterr().err

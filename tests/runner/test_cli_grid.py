@@ -72,10 +72,10 @@ def test_score_prints_both_pairs_and_fails_only_when_worse_beyond_the_intervals(
     tiny_dataset, tmp_path, capsys
 ):
     base = ["score", str(tiny_dataset), "--out", str(tmp_path / "r"), "--split", "all", "--workers", "2"]
-    corrected = ["--detector", "dbscan", "--tracker", "kalman-corr", "--baseline", "dbscan/kalman"]
+    corrected = ["--detector", "dbscan", "--tracker", "kalman-corr", "--baseline", "dbscan+kalman"]
     assert main([*base, *corrected, "--fail-if-worse", "medae_xy"]) == 0
     printed = capsys.readouterr().out
-    assert "new: dbscan/kalman-corr; baseline: dbscan/kalman (given)" in printed
+    assert "new: dbscan+kalman-corr; baseline: dbscan+kalman (given)" in printed
     assert "medae_xy" in printed and "apart" in printed
     # The corrected position is better beyond the intervals, and says so; each metric its direction.
     (row,) = [line for line in printed.splitlines() if line.startswith("medae_xy ")]
@@ -85,6 +85,7 @@ def test_score_prints_both_pairs_and_fails_only_when_worse_beyond_the_intervals(
     assert main([*base, *corrected, "--verbose"]) == 0
     assert "disc_speed_ratio" in capsys.readouterr().out
     # The uncorrected Kalman leads the spot by its ON-event lead: worse beyond the intervals.
+    # The older DETECTOR/TRACKER form still names a pair.
     plain = ["--detector", "dbscan", "--tracker", "kalman", "--baseline", "dbscan/kalman-corr"]
     assert main([*base, *plain, "--fail-if-worse", "medae_xy"]) == 1
     assert "worse than the baseline beyond the intervals: medae_xy" in capsys.readouterr().err
@@ -95,7 +96,8 @@ def test_score_prints_both_pairs_and_fails_only_when_worse_beyond_the_intervals(
     assert main([*base, *plain, "--fail-if-worse", "medae_xy", "--json"]) == 1
     report = json.loads(capsys.readouterr().out)
     assert report["failed"] == ["medae_xy"] and report["n_sequences"] == 3
-    assert report["baseline"]["pair"] == "dbscan/kalman-corr" and report["baseline"]["reason"] == "given"
+    assert report["baseline"]["method"] == "dbscan+kalman-corr" and report["baseline"]["kind"] == "chain"
+    assert report["baseline"]["reason"] == "given" and report["new"]["method"] == "dbscan+kalman"
     lo, hi = report["new"]["metrics"]["medae_xy"]["interval"]
     assert lo <= report["new"]["metrics"]["medae_xy"]["value"] <= hi
 
@@ -114,7 +116,7 @@ def test_score_on_too_few_sequences_says_so_and_will_not_judge(tiny_dataset, tmp
     assert main([*one, "--tracker", "kalman-corr"]) == 0
     captured = capsys.readouterr()
     assert "note: split 'test' of" in captured.err and "compare on --split all" in captured.err
-    assert f"baseline: dbscan/kalman (STELLA's default pipeline: {out} holds no results" in captured.out
+    assert f"baseline: dbscan+kalman (STELLA's default pipeline: {out} holds no results" in captured.out
 
 
 @pytest.mark.parametrize(
@@ -231,22 +233,23 @@ def test_show_draws_a_results_folders_tracks_and_names_the_pairs_it_holds(tiny_d
     sequence = str(tiny_dataset / "seq_002.h5")  # the test split's one sequence
     out = tmp_path / "s.png"
     assert (
-        main(["show", sequence, "--results", str(results), "--pair", "dbscan/kalman", "--out", str(out)]) == 0
+        main(["show", sequence, "--results", str(results), "--method", "dbscan+kalman", "--out", str(out)])
+        == 0
     )
     assert out.is_file()
     capsys.readouterr()
     assert (
         main(["show", sequence, "--results", str(results), "--pair", "kdtree/kalman", "--out", str(out)]) == 2
     )
-    assert "holds no kdtree/kalman for sequence 'seq_002'; it holds dbscan/kalman" in capsys.readouterr().err
+    assert "holds no kdtree+kalman for sequence 'seq_002'; it holds dbscan+kalman" in capsys.readouterr().err
     lean = tmp_path / "lean"
     assert main([*run[:2], "--out", str(lean), *run[4:], "--workers", "1", "--keep", "scores"]) == 0
     capsys.readouterr()
     assert main(["show", sequence, "--results", str(lean), "--pair", "dbscan/kalman", "--out", str(out)]) == 2
     assert "was run with --keep scores, so its tracks were not kept" in capsys.readouterr().err
     show = ["show", sequence, "--results", str(results), "--out", str(out)]
-    assert main([*show, "--pair", "dbscan"]) == 2  # the option the user gave is the one named
-    assert "--pair must be DETECTOR/TRACKER; got 'dbscan'" in capsys.readouterr().err
+    assert main([*show, "--method", "dbscan+"]) == 2
+    assert "--method must be DETECTOR+TRACKER; got 'dbscan+'" in capsys.readouterr().err
     (tracks,) = results.glob("cells/seq_002/dbscan+kalman-*/tracks.npz")
     np.savez(tracks, columns=np.array(["x"]), x=np.array([object()], dtype=object))  # a pickle inside
     assert main([*show, "--pair", "dbscan/kalman"]) == 2
@@ -281,7 +284,7 @@ def test_a_run_with_failed_cells_says_why_in_one_line_per_kind(tiny_dataset, tmp
     assert "cells: 3 failed, 3 ok" in captured.out
     # One line for the kind (the pair and its reason), not one per cell; it names a cell to read.
     assert len(lines) == 1, captured.err
-    assert "dbscan + grid_plugins:FailingTracker failed on 3 of 3 sequences" in lines[0]
+    assert "dbscan+grid_plugins:FailingTracker failed on 3 of 3 sequences" in lines[0]
     assert "RuntimeError: this tracker always fails" in lines[0] and "cell.json" in lines[0]
 
 
@@ -304,7 +307,7 @@ def test_a_failed_plugin_shows_its_own_traceback_once_and_info_shows_it_again(ti
 
 def test_score_without_a_split_pools_every_sequence_of_a_data_set_this_small(tiny_dataset, tmp_path, capsys):
     args = ["score", str(tiny_dataset), "--out", str(tmp_path / "r"), "--detector", "dbscan"]
-    assert main([*args, "--tracker", "kalman-corr", "--baseline", "dbscan/kalman"]) == 0
+    assert main([*args, "--tracker", "kalman-corr", "--baseline", "dbscan+kalman"]) == 0
     captured = capsys.readouterr()
     assert "test split holds 1 sequence, too few for intervals: scoring on --split all" in captured.err
     assert "split all, 3 sequences" in captured.out

@@ -51,9 +51,7 @@ def test_the_disc_scores_and_the_ring_table_are_written(disc_results, tmp_path):
     assert rates["rate_hz"].tolist() == [2.5, 5.0, 2.5, 5.0] and set(rates["n_sequences"]) == {1}
     for cell in iter_cells(disc_results):
         row = rates[
-            (rates["detector"] == cell["detector_label"])
-            & (rates["tracker"] == cell["tracker_label"])
-            & (rates["rate_hz"] == cell["disc_rate_hz"])
+            (rates["method"] == cell["method"]["method"]) & (rates["rate_hz"] == cell["disc_rate_hz"])
         ]
         assert row["medae_xy"].item() == pytest.approx(cell["metrics"]["medae_xy"], rel=1e-6)
     assert "## By rotation rate" in paths["md"].read_text()

@@ -14,7 +14,12 @@ from stella_bench.metrics import pool
 from stella_bench.grid.runner import plan_grid, resolve_names, run_grid
 from stella_bench.grid.tasks import load_scores
 from stella_bench.reports.html import pareto_front
-from stella_bench.reports.leaderboard import build_leaderboard, compare_deterministic, write_leaderboard
+from stella_bench.reports.leaderboard import (
+    build_leaderboard,
+    compare_deterministic,
+    read_board,
+    write_leaderboard,
+)
 
 
 @pytest.fixture(scope="module")
@@ -121,9 +126,23 @@ def test_comparison_ignores_timings_and_reports_any_metric_change(results):
     moved = table.copy()
     moved.loc[0, "hota"] += 1e-6
     (problem,) = compare_deterministic(moved, table)
-    assert problem.startswith(f"abc-ci/all/{table.loc[0, 'detector']}/{table.loc[0, 'tracker']}: hota")
+    assert problem.startswith(f"abc-ci/all/{table.loc[0, 'method']}: hota")
     fewer = table.iloc[1:]
     assert "only in the committed leaderboard" in compare_deterministic(fewer, table)[0]
+
+
+def test_a_board_written_before_methods_were_recorded_checks_against_todays(results, tmp_path):
+    table = build_leaderboard(results, split="all", n_boot=20)
+    path = tmp_path / "committed.csv"
+    # The older columns: no method, kind or filters; detector and tracker keyed each row.
+    older = table.drop(columns=["method", "kind", "filters"])
+    older.to_csv(path, index=False)
+    assert compare_deterministic(table, read_board(path)) == []
+    moved = older.copy()
+    moved.loc[0, "hota"] += 1e-6
+    moved.to_csv(path, index=False)
+    (problem,) = compare_deterministic(table, read_board(path))
+    assert problem.startswith(f"abc-ci/all/{table.loc[0, 'method']}: hota")
 
 
 def test_a_plugins_cross_cpu_tolerance_widens_only_its_own_rows(results):
@@ -135,7 +154,7 @@ def test_a_plugins_cross_cpu_tolerance_widens_only_its_own_rows(results):
     moved.loc[[0, other], "hota"] *= 1 + 1e-5  # a relative 1e-5 on both rows
     wide = {("detector", first): 1e-4}
     (problem,) = compare_deterministic(moved, table, plugin_rtol=wide)
-    assert problem.startswith(f"abc-ci/all/{second}/")  # the other row is still held to 1e-9
+    assert problem.startswith(f"abc-ci/all/{second}+")  # the other row is still held to 1e-9
     moved.loc[0, "hota"] = table.loc[0, "hota"] * (1 + 1e-3)  # beyond the row's own tolerance
     assert len(compare_deterministic(moved, table, plugin_rtol=wide)) == 2
 

@@ -4,11 +4,16 @@ import math
 
 import pandas as pd
 
+from stella_bench.grid.method import Method
 from stella_bench.reports.html import fold_corr_twins
 
 
 def _table(rows):
-    return pd.DataFrame(rows, columns=["detector", "tracker", "medae_xy", "hota", "status"])
+    """Chains (detector, tracker, values...) as board rows, with their method columns."""
+    records = [
+        {**Method.chain(d, t).columns(), "medae_xy": x, "hota": h, "status": s} for d, t, x, h, s in rows
+    ]
+    return pd.DataFrame(records)
 
 
 def test_an_identical_corr_twin_is_folded_and_a_different_one_kept():
@@ -23,15 +28,27 @@ def test_an_identical_corr_twin_is_folded_and_a_different_one_kept():
         ]
     )
     folded = fold_corr_twins(table, ["medae_xy", "hota", "status"])
-    assert folded["tracker"].tolist() == [
-        "kalman (= kalman-corr)",
-        "kalman-corr",
-        "kalman",
-        "spline (= spline-corr)",
+    assert folded["method"].tolist() == [
+        "recurrent+kalman (= kalman-corr)",
+        "dbscan+kalman-corr",
+        "dbscan+kalman",
+        "image+spline (= spline-corr)",
     ]
-    assert folded["detector"].tolist() == ["recurrent", "dbscan", "dbscan", "image"]
+
+
+def test_a_pipeline_is_never_folded():
+    table = pd.concat(
+        [
+            _table([("dbscan", "kalman", 0.3, 0.8, "ok")]),
+            pd.DataFrame([Method.pipeline("trackpy-corr").columns()]),
+        ]
+    )
+    assert fold_corr_twins(table, ["medae_xy", "hota"])["method"].tolist() == [
+        "dbscan+kalman",
+        "trackpy-corr",
+    ]
 
 
 def test_a_corr_row_without_its_plain_twin_stays():
     table = _table([("pixelwise", "kalman-rts-corr", 0.4, 0.8, "ok")])
-    assert fold_corr_twins(table, ["medae_xy", "hota"])["tracker"].tolist() == ["kalman-rts-corr"]
+    assert fold_corr_twins(table, ["medae_xy", "hota"])["method"].tolist() == ["pixelwise+kalman-rts-corr"]

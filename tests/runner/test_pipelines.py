@@ -13,6 +13,7 @@ from stella_bench.baselines.trackpy_ptv import TrackpyPipeline
 from stella_bench.generators.dataset_gen import generate_dataset
 
 from stella_bench.cli import main
+from stella_bench.grid.method import Method
 from stella_bench.grid.results import iter_cells, read_json
 from stella_bench.grid.runner import plan_grid, resolve_names, run_grid
 from stella_bench.reports.leaderboard import build_leaderboard, markdown_table
@@ -40,30 +41,46 @@ def test_a_pipeline_is_a_row_beside_the_pairs_saying_what_it_read(camera_dataset
     # Per sequence: one pair's cell and two pipelines' cells; one detection (pipelines need none).
     assert len(plan.cell_paths) == 9 and len(plan.detections) == 3 and not plan.unfed
     assert run_grid(plan, workers=2, progress=False) == {"ok": 9}
-    cells = {(c["detector_label"], c["tracker_label"]) for c in iter_cells(tmp_path / "r")}
+    cells = {c["method"]["method"]: c["method"]["kind"] for c in iter_cells(tmp_path / "r")}
     assert cells == {
-        ("dbscan", "kalman"),
-        ("trackpy", "pipeline"),
-        ("grid_plugins:LastEventPipeline", "pipeline"),
+        "dbscan+kalman": "chain",
+        "trackpy": "pipeline",
+        "grid_plugins:LastEventPipeline": "pipeline",
     }
-    table = build_leaderboard(tmp_path / "r", split="all", n_boot=50).set_index(["detector", "tracker"])
-    assert table.at[("trackpy", "pipeline"), "input"] == "frames 700 Hz, 79.6 us"
-    assert table.at[("grid_plugins:LastEventPipeline", "pipeline"), "input"] == "events"
-    assert table.at[("dbscan", "kalman"), "input"] == "events"
+    table = build_leaderboard(tmp_path / "r", split="all", n_boot=50)
+    # A pipeline's row names it in the method column; no stage column holds a stand-in for it.
+    rows = table.set_index("method")[["kind", "detector", "tracker", "filters"]].to_dict("index")
+    assert rows["trackpy"] == {"kind": "pipeline", "detector": "", "tracker": "", "filters": ""}
+    assert rows["dbscan+kalman"] == {
+        "kind": "chain",
+        "detector": "dbscan",
+        "tracker": "kalman",
+        "filters": "",
+    }
+    table = table.set_index("method")
+    assert table.at["trackpy", "input"] == "frames 700 Hz, 79.6 us"
+    assert table.at["grid_plugins:LastEventPipeline", "input"] == "events"
+    assert table.at["dbscan+kalman", "input"] == "events"
     # trackpy on the camera frames finds particles, to a fraction of a pixel.
-    assert (
-        table.at[("trackpy", "pipeline"), "medae_xy"] < 0.2
-        and table.at[("trackpy", "pipeline"), "n_pairs"] > 0
-    )
-    assert "| input |" in markdown_table(table.reset_index())
+    assert table.at["trackpy", "medae_xy"] < 0.2 and table.at["trackpy", "n_pairs"] > 0
+    markdown = markdown_table(table.reset_index())
+    assert "| input |" in markdown and "| kind |" in markdown
     # Speed: a pipeline's wall time per second of recording; it has no detection and tracking split.
-    for row in [("trackpy", "pipeline"), ("dbscan", "kalman")]:
+    for row in ["trackpy", "dbscan+kalman"]:
         assert table.at[row, "s_per_recorded_s"] > 0
-    assert math.isnan(table.at[("trackpy", "pipeline"), "detect_s_per_mevent"])
-    assert table.at[("dbscan", "kalman"), "detect_s_per_mevent"] > 0
-    record = read_json(next((tmp_path / "r" / "cells").glob("*/trackpy+pipeline-*/cell.json")))
+    assert math.isnan(table.at["trackpy", "detect_s_per_mevent"])
+    assert table.at["dbscan+kalman", "detect_s_per_mevent"] > 0
+    record = read_json(next((tmp_path / "r" / "cells").glob("*/trackpy-*/cell.json")))
     # The effective parameters, defaults included, are what the cell's identity is made of.
-    assert record["kind"] == "pipeline" and record["pipeline"]["params"] == asdict(TrackpyPipeline().params)
+    assert record["method"] == {
+        "method": "trackpy",
+        "kind": "pipeline",
+        "detector": "",
+        "tracker": "",
+        "filters": [],
+    }
+    assert "tracker_label" not in record and "detector_label" not in record
+    assert record["kind"] == "cell" and record["pipeline"]["params"] == asdict(TrackpyPipeline().params)
     assert record["timing"]["pipeline"]["frames_in"] == 42  # 60 ms at 700 Hz, 79.6 us exposures
 
 
@@ -123,7 +140,7 @@ def test_a_failing_or_invalid_pipeline_is_recorded(camera_dataset, tmp_path):
     pipelines = resolve_names("pipeline", "grid_plugins:FailingPipeline,grid_plugins:InvalidPipeline", {})
     plan = plan_grid(camera_dataset, tmp_path / "r", [], [], pipelines=pipelines, split="all")
     assert run_grid(plan, workers=2, progress=False) == {"failed": 3, "invalid": 3}
-    errors = {c["detector_label"]: c["error"] for c in iter_cells(tmp_path / "r")}
+    errors = {c["method"]["method"]: c["error"] for c in iter_cells(tmp_path / "r")}
     assert errors["grid_plugins:FailingPipeline"]["stage"] == "pipeline"
     assert "this pipeline always fails" in errors["grid_plugins:FailingPipeline"]["message"]
     assert "returned an invalid table" in errors["grid_plugins:InvalidPipeline"]["message"]
@@ -147,11 +164,11 @@ def test_score_takes_a_pipeline_as_its_baseline(camera_dataset, tmp_path):
         results,
         "dbscan",
         "kalman",
-        baseline="trackpy/pipeline",
+        baseline="trackpy",
         split="all",
         n_boot=20,
         progress=False,
     )
-    assert comparison.baseline_pair == ("trackpy", "pipeline") and comparison.n_sequences == 3
-    row = build_leaderboard(results, split="all", n_boot=20).set_index(["detector", "tracker"])
-    assert comparison.baseline["medae_xy"] == row.at[("trackpy", "pipeline"), "medae_xy"]
+    assert comparison.baseline_method == Method.pipeline("trackpy") and comparison.n_sequences == 3
+    row = build_leaderboard(results, split="all", n_boot=20).set_index("method")
+    assert comparison.baseline["medae_xy"] == row.at["trackpy", "medae_xy"]

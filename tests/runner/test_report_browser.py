@@ -43,7 +43,7 @@ def test_chromium_displays_the_table_and_the_figures(tiny_dataset, tmp_path):
     page = write_leaderboard(out, tmp_path / "lb", split="all", n_boot=50)["html"]
     dom = chromium(page, tmp_path, "--dump-dom").stdout
     assert dom.count("<tr class") + dom.count("<tr data-rank") == 2  # the two pairs
-    assert '<td class="name">dbscan</td>' in dom and '<td class="name">image</td>' in dom
+    assert '<td class="name">dbscan+kalman</td>' in dom and '<td class="name">image+kalman</td>' in dom
     assert dom.count('src="data:image/png;base64,') == 2
     shot = tmp_path / "shot.png"
     chromium(page, tmp_path, f"--screenshot={shot}", "--window-size=1400,1500", "--hide-scrollbars")

@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from stella_bench.grid.results import ResultsStore, read_json
+from stella_bench.grid.method import Method
+from stella_bench.grid.results import ResultsStore, digest, read_json
 from stella_bench.grid.runner import plan_grid, resolve_names, run_grid
 from stella_bench.grid.tasks import load_scores
 
@@ -19,7 +20,7 @@ def cells_by_tracker(out):
     found = {}
     for path in sorted(out.glob("cells/*/*/cell.json")):
         cell = read_json(path)
-        found.setdefault(cell["tracker_label"], []).append(cell)
+        found.setdefault(cell["method"]["tracker"], []).append(cell)
     return found
 
 
@@ -86,19 +87,42 @@ def test_a_result_path_follows_from_what_produced_it(tiny_dataset, tmp_path, mon
     store = ResultsStore(tmp_path / "r", tiny_dataset)
     dbscan, kalman = specs("detector", ["dbscan"])[0], specs("tracker", ["kalman"])[0]
     scoring = {"gate_px": 5.0}
-    path = store.cell_path("seq_000", dbscan, kalman, scoring)
-    assert path == store.cell_path("seq_000", specs("detector", ["dbscan"])[0], kalman, scoring)
+
+    def chain_path(sequence, det, trk, scoring):
+        identity = store.cell_identity(sequence, det, trk, scoring)
+        return store.cell_path(sequence, Method.chain(det.label, trk.label), identity)
+
+    path = chain_path("seq_000", dbscan, kalman, scoring)
+    assert path == chain_path("seq_000", specs("detector", ["dbscan"])[0], kalman, scoring)
+    assert path.parent.name == "seq_000" and path.name.startswith("dbscan+kalman-")
     changed = specs("detector", ["dbscan"], {("detector", "dbscan"): {"eps_px": 5}})[0]
     assert changed.label == "dbscan[eps_px=5.0]"
     others = {
-        store.cell_path("seq_001", dbscan, kalman, scoring),
-        store.cell_path("seq_000", changed, kalman, scoring),
-        store.cell_path("seq_000", dbscan, specs("tracker", ["spline"])[0], scoring),
-        store.cell_path("seq_000", dbscan, kalman, {"gate_px": 3.0}),
+        chain_path("seq_001", dbscan, kalman, scoring),
+        chain_path("seq_000", changed, kalman, scoring),
+        chain_path("seq_000", dbscan, specs("tracker", ["spline"])[0], scoring),
+        chain_path("seq_000", dbscan, kalman, {"gate_px": 3.0}),
     }
     monkeypatch.setattr("stella_bench.grid.results.__version__", "99.0")
-    others.add(store.cell_path("seq_000", dbscan, kalman, scoring))
+    others.add(chain_path("seq_000", dbscan, kalman, scoring))
     assert path not in others and len(others) == 5
+    # A pipeline's cell is named by the pipeline alone, its key from the same identity as before.
+    trackpy = specs("pipeline", ["trackpy"])[0]
+    identity = store.pipeline_cell_identity("seq_000", trackpy, scoring)
+    pipeline_path = store.cell_path("seq_000", Method.pipeline(trackpy.label), identity)
+    assert pipeline_path.name == f"trackpy-{digest(identity)}"
+
+
+def test_a_pipeline_cell_stored_under_its_older_name_is_moved_and_reused(tiny_dataset, tmp_path):
+    store = ResultsStore(tmp_path / "r", tiny_dataset)
+    trackpy = specs("pipeline", ["trackpy"])[0]
+    identity = store.pipeline_cell_identity("seq_000", trackpy, {})
+    older = tmp_path / "r" / "cells" / "seq_000" / f"trackpy+pipeline-{digest(identity)}"
+    older.mkdir(parents=True)
+    (older / "cell.json").write_text("{}")
+    path = store.cell_path("seq_000", Method.pipeline("trackpy"), identity)
+    assert path.name == f"trackpy-{digest(identity)}" and (path / "cell.json").read_text() == "{}"
+    assert not older.exists()
 
 
 def test_a_results_folder_of_another_data_set_is_refused_unless_forced(tiny_dataset, tmp_path):
@@ -191,7 +215,7 @@ def _cell_files(out):
     found = {}
     for path in sorted(out.glob("cells/*/*/cell.json")):
         cell = read_json(path)
-        found[cell["sequence"], cell["tracker_label"]] = (
+        found[cell["sequence"], cell["method"]["tracker"]] = (
             {p.name for p in path.parent.iterdir()},
             read_json(path.parent / "metrics.json"),
             (path.parent / "scores.npz").read_bytes(),
@@ -222,7 +246,7 @@ def test_keep_scores_stores_no_tracks_and_deletes_each_detection_with_the_same_s
     full = plan_grid(tiny_dataset, scores_only, det, trk, split="all")
     assert (len(full.cells), len(full.detections), full.n_cached_cells) == (6, 3, 0)
     with pytest.raises(ValueError, match=r"--keep scores, so its tracks were not kept"):
-        stored_tracks(str(scores_only), "seq_000", "dbscan/kalman")
+        stored_tracks(str(scores_only), "seq_000", "dbscan+kalman")
     with pytest.raises(ValueError, match=r"keep.*'everything'"):
         plan_grid(tiny_dataset, tmp_path / "x", det, trk, keep="everything")
 
@@ -230,9 +254,10 @@ def test_keep_scores_stores_no_tracks_and_deletes_each_detection_with_the_same_s
 def _task(kind, name, detection=None):
     from stella_bench.grid.tasks import DetectTask, TrackTask
 
+    where = {"dataset_dir": "d", "dataset": {}, "sequence": "s", "split": "test", "path": name}
     if kind == "detect":
-        return DetectTask("d", {}, "s", "test", None, name)
-    return TrackTask("d", {}, "s", "test", None, None, detection, name)
+        return DetectTask(**where, detector=None)
+    return TrackTask(**where, detector=None, tracker=None, detection_path=detection)
 
 
 def test_a_detections_cells_run_before_the_next_detection():

@@ -124,7 +124,7 @@ def test_a_run_uses_the_data_sets_settings_per_sequence_and_the_board_says_so(
     assert len(plan.cell_paths) == 3
     for path in plan.cell_paths:
         cell = read_json(path / "cell.json")
-        assert cell["detector_label"] == "dbscan" and cell["tracker_label"] == "kalman"
+        assert cell["method"]["detector"] == "dbscan" and cell["method"]["tracker"] == "kalman"
         from stella_bench import open_dataset
 
         with open_dataset(tiny_dataset).open(cell["sequence"]) as seq:

@@ -178,7 +178,7 @@ def test_a_grid_that_shares_tables_stores_the_same_tracks_as_each_tracker_alone(
     readers = 0
     for path in out.glob("cells/*/*/cell.json"):
         cell = read_json(path)
-        name = cell["tracker_label"]
+        name = cell["method"]["tracker"]
         alone = resolve_plugin("tracker", name).instantiate().run(clusters, events)  # outside a grid
         assert len(alone) > 0, name
         pd.testing.assert_frame_equal(read_table_npz(path.parent / "tracks.npz"), alone, check_exact=True)

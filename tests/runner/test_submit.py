@@ -1,6 +1,6 @@
 """Results from outside as leaderboard rows: `stella-bench submit` scores one tracks file per
 sequence (our CSV, STELLA's GUI npz, a trackpy CSV) into a results folder, and `leaderboard` and
-`score --baseline NAME/external` treat them like any pair."""
+`score --baseline NAME` treat them like any pair."""
 
 from __future__ import annotations
 
@@ -39,15 +39,17 @@ def test_a_submission_is_a_leaderboard_row_that_scores_the_truth_perfectly(
     results, board = tmp_path / "r", tmp_path / "board"
     submit = ["submit", str(tiny_dataset), "--tracks", str(perfect), "--name", "truth", "--out", str(results)]
     assert main([*submit, "--split", "all"]) == 0
-    assert "scored 3 sequences of split all as truth/external" in capsys.readouterr().out
+    assert "scored 3 sequences of split all as the submission truth" in capsys.readouterr().out
     assert main(["leaderboard", str(results), "--out", str(board), "--split", "all"]) == 0
-    table = pd.read_csv(board / "leaderboard.csv")
-    (row,) = table[(table["detector"] == "truth") & (table["tracker"] == "external")].to_dict("records")
+    table = pd.read_csv(board / "leaderboard.csv", keep_default_na=False)
+    (row,) = table[table["method"] == "truth"].to_dict("records")
+    # A submission is a method of its own kind: no stage column holds a stand-in for it.
+    assert (row["kind"], row["detector"], row["tracker"], row["filters"]) == ("submission", "", "", "")
     # The ground truth's own positions: zero error, every visible instant covered, one track each.
     assert row["n_ok"] == 3 and row["medae_xy"] == 0.0 and row["medae_u"] == 0.0
     assert row["t_covered"] == 1.0 and row["medae_xy_lo"] == row["medae_xy_hi"] == 0.0
-    (cell,) = [read_json(p) for p in results.glob("cells/seq_000/truth+external-*/cell.json")]
-    assert cell["kind"] == "external" and cell["detector"]["source"]["file"] == "seq_000.csv"
+    (cell,) = [read_json(p) for p in results.glob("cells/seq_000/truth-*/cell.json")]
+    assert cell["method"]["kind"] == "submission" and cell["submission"]["source"]["file"] == "seq_000.csv"
 
 
 @pytest.mark.slow
@@ -72,14 +74,10 @@ def test_score_takes_a_submission_as_its_baseline(tiny_dataset, perfect, tmp_pat
     )
     capsys.readouterr()
     score = ["score", str(tiny_dataset), "--out", str(results), "--split", "all", "--workers", "1"]
-    assert (
-        main(
-            [*score, "--detector", "dbscan", "--tracker", "kalman", "--baseline", "truth/external", "--json"]
-        )
-        == 0
-    )
+    assert main([*score, "--detector", "dbscan", "--tracker", "kalman", "--baseline", "truth", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["baseline"]["pair"] == "truth/external" and report["n_sequences"] == 3
+    assert report["baseline"]["method"] == "truth" and report["baseline"]["kind"] == "submission"
+    assert report["n_sequences"] == 3
     assert report["baseline"]["metrics"]["medae_xy"]["value"] == 0.0
     assert report["new"]["metrics"]["medae_xy"]["value"] > 0.0  # dbscan/kalman, worse than the truth
     assert "medae_xy" in report["worse"]

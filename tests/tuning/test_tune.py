@@ -111,20 +111,18 @@ def test_the_params_file_holds_the_best_trial_and_runs_as_a_tuned_row(
     assert table.loc["dbscan", "tuning"] == ""
     # Run on the tuning split itself, the tuned row scores what its trial scored.
     assert table.loc["dbscan[tuned]", "hota"] == pytest.approx(reference[best][2][0])
-    assert (
-        "| dbscan[tuned] | kalman[tuned] | tuned (val, 4 trials) |" in (board / "leaderboard.md").read_text()
-    )
+    assert "| dbscan[tuned]+kalman[tuned] | tuned (val, 4 trials) |" in (board / "leaderboard.md").read_text()
 
 
 @pytest.mark.slow
 def test_score_takes_a_params_file(tiny_dataset, four_trials, tmp_path, capsys):
     params = str(four_trials / "params.json")
-    argv = ["score", str(tiny_dataset), "--params", params, "--baseline", "dbscan/kalman", "--split", "all"]
+    argv = ["score", str(tiny_dataset), "--params", params, "--baseline", "dbscan+kalman", "--split", "all"]
     argv += ["--out", str(tmp_path / "r"), "--workers", "1", "--n-boot", "10", "--json"]
     assert main(argv) == 0
     comparison = json.loads(capsys.readouterr().out)
-    assert comparison["new"]["pair"] == "dbscan[tuned]/kalman[tuned]"
-    assert comparison["baseline"]["pair"] == "dbscan/kalman"
+    assert comparison["new"]["method"] == "dbscan[tuned]+kalman[tuned]"
+    assert comparison["baseline"]["method"] == "dbscan+kalman"
     assert main([*argv, "--detector", "dbscan"]) == 2
     assert "give it without --detector and --tracker" in capsys.readouterr().err
 
