@@ -58,7 +58,9 @@ demo: $(AI_STAMP)
 
 # The CI leaderboard: abc-ci (seed 0) with the paper's 700 Hz camera beside the event sensor (the
 # camera draws from its own random stream: the events are those of plain abc-ci), every registered
-# pair and pipeline (trackpy on the camera frames), all three sequences, written to leaderboards/ci/. (No abc-ci sequence is in the learned detectors' training data: their weights
+# pair and pipeline (trackpy on the camera frames), and the best conventional and learned chains
+# with the track filters (track-quality, then uod after it), all three sequences, written to
+# leaderboards/ci/. (No abc-ci sequence is in the learned detectors' training data: their weights
 # come from abc's train split, another preset.) Every metric must equal the committed
 # leaderboard.csv (timings excepted; the learned detectors' rows within a relative 1e-3, as their
 # convolutions round differently on another CPU); a change that moves a score fails here until the
@@ -71,6 +73,12 @@ ci-leaderboard: $(STAMP)
 	cp leaderboards/ci/leaderboard.json $(CI_OUT)/committed.json  # its machines, which --check names
 	$(BIN)/stella-bench generate abc-ci --out $(CI_OUT)/abc-ci --seed 0 --set camera=paper-700
 	$(BIN)/stella-bench run $(CI_OUT)/abc-ci --out $(CI_OUT)/results --split all
+	for filters in track-quality track-quality,uod; do \
+	  $(BIN)/stella-bench run $(CI_OUT)/abc-ci --out $(CI_OUT)/results --split all --detectors pixelwise \
+	    --trackers kalman-rts-corr --pipelines none --filters $$filters && \
+	  $(BIN)/stella-bench run $(CI_OUT)/abc-ci --out $(CI_OUT)/results --split all --detectors recurrent \
+	    --trackers kalman-rts --pipelines none --filters $$filters || exit 1; \
+	done
 	$(BIN)/stella-bench leaderboard $(CI_OUT)/results --out leaderboards/ci --split all --check $(CI_OUT)/committed.csv
 
 # The abc data set of the learned detectors' weights and of the abc leaderboard: abc's first 48

@@ -1,9 +1,10 @@
-"""The plugin author's API: everything a detector, tracker or pipeline of another package imports.
+"""The plugin author's API: everything a detector, tracker, filter or pipeline of another package
+imports.
 
 The names here are the public line (frozen by ``tests/test_public_api.py``); the modules behind
 them (`stella_bench.grid.plugins`, `stella_bench.data`) may move without a plugin noticing.
 
-- the bases `Detector`, `Tracker` and `Pipeline`, with `SequenceInput` (what a pipeline sees of
+- the bases `Detector`, `Tracker`, `Filter` and `Pipeline`, with `SequenceInput` (what a pipeline sees of
   a sequence) and `INPUTS` (what it may declare it reads); each base declares its optional hooks
   with their defaults (``unavailable_reason``, ``fingerprint``, ``corrects_lead``, ``train``,
   ``shared_tables``, ``cross_cpu_rtol``);
@@ -39,6 +40,7 @@ from stella_bench.data.schema import CLUSTER_COLUMNS, TRACK_COLUMNS, empty_table
 from stella_bench.grid.plugins import (
     INPUTS,
     Detector,
+    Filter,
     Pipeline,
     SequenceInput,
     Tracker,
@@ -54,6 +56,7 @@ __all__ = [
     "TRACK_COLUMNS",
     "Detector",
     "EventStream",
+    "Filter",
     "Pipeline",
     "Range",
     "SequenceInput",

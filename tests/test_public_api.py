@@ -97,6 +97,7 @@ def test_the_plugin_authors_names_are_frozen():
             "TRACK_COLUMNS",
             "Detector",
             "EventStream",
+            "Filter",
             "Pipeline",
             "Range",
             "SequenceInput",
@@ -116,6 +117,7 @@ def test_the_conformance_kits_names_are_frozen():
     assert sorted(testing.__all__) == sorted(
         [
             "check_detector",
+            "check_filter",
             "check_pipeline",
             "check_sharing",
             "check_tracker",
@@ -124,6 +126,7 @@ def test_the_conformance_kits_names_are_frozen():
             "noise_events",
             "spot_events",
             "spot_sequence",
+            "uniform_tracks",
         ]
     )
     assert all(hasattr(testing, name) for name in testing.__all__)
@@ -132,7 +135,7 @@ def test_the_conformance_kits_names_are_frozen():
 def test_the_bases_declare_the_optional_hooks_with_their_defaults():
     from dataclasses import dataclass
 
-    from stella_bench.plugins import CLUSTER_COLUMNS, Detector, Pipeline, Tracker, empty_table
+    from stella_bench.plugins import CLUSTER_COLUMNS, Detector, Filter, Pipeline, Tracker, empty_table
 
     @dataclass(frozen=True)
     class NoParams:
@@ -145,7 +148,7 @@ def test_the_bases_declare_the_optional_hooks_with_their_defaults():
         def _detect(self, events):
             return empty_table(CLUSTER_COLUMNS)
 
-    for base in (Plain, Tracker, Pipeline):
+    for base in (Plain, Tracker, Filter, Pipeline):
         assert base.unavailable_reason() is None
         assert base.cross_cpu_rtol == 0.0
     assert Plain().fingerprint() is None

@@ -80,6 +80,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     detectors = resolve_names("detector", args.detectors, sets)
     trackers = resolve_names("tracker", args.trackers, sets)
     pipelines = resolve_names("pipeline", args.pipelines, sets)
+    filters = resolve_names("filter", args.filters, sets)
     pairs = _tuned_pairs(args.params, {})
     _note_tuned_on(pairs, args.dataset, args.split)
     plan = plan_grid(
@@ -89,6 +90,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         trackers,
         pipelines=pipelines,
         pairs=pairs,
+        filter_chains=[(), tuple(filters)] if filters else [()],
         require_inputs=args.pipelines not in ("all", "none"),  # named: the user expects them to run
         split=args.split,
         n_sequences=args.sequences,
@@ -99,6 +101,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         keep=args.keep,
     )
     ran = [f"{_count(len(detectors), 'detector')} x {_count(len(trackers), 'tracker')}"]
+    if filters:
+        ran[0] += f" x (unfiltered, {'+'.join(f.label for f in filters)})"
     if pipelines:
         ran.append(_count(len(pipelines), "pipeline"))
     if pairs:
@@ -243,6 +247,7 @@ def _cmd_score(args: argparse.Namespace) -> int:
         args.detector, args.tracker = tuned[0].name, tuned[1].name
     elif not (args.detector and args.tracker):
         raise ValueError("score needs --detector and --tracker, or --params FILE (a tuned configuration)")
+    filters = resolve_names("filter", args.filters, sets)
     comparison = compare_pairs(
         args.dataset,
         out,
@@ -251,6 +256,7 @@ def _cmd_score(args: argparse.Namespace) -> int:
         baseline=args.baseline,
         sets=sets,
         tuned=tuned,
+        filters=filters,
         split=args.split,
         n_sequences=args.sequences,
         n_boot=args.n_boot,
@@ -441,6 +447,12 @@ def add_grid_commands(sub) -> None:
         "module:Class, or all (those the data can feed), or none",
     )
     p.add_argument(
+        "--filters",
+        default="none",
+        help="track filters (track-quality, uod): comma-separated names or module:Class, applied in "
+        "that order after each pair's tracker, as a method beside the unfiltered pair; or none",
+    )
+    p.add_argument(
         "--force", action="store_true", help="redo stored results; take over another data set's folder"
     )
     p.add_argument(
@@ -498,6 +510,11 @@ def add_grid_commands(sub) -> None:
         "--baseline",
         metavar="METHOD",
         help="DETECTOR+TRACKER, a pipeline or a submission's name (default: the best registered pair stored)",
+    )
+    p.add_argument(
+        "--filters",
+        default="none",
+        help="track filters run after the new pair's tracker, in order (comma-separated names), or none",
     )
     p.add_argument("--fail-if-worse", metavar="METRIC,...", help="exit 1 if one is worse beyond its interval")
     p.add_argument("--out", help="results folder (default: stella-results/<data set folder name>)")

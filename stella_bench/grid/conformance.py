@@ -1,4 +1,5 @@
-"""The conformance kit: what every detector and tracker must do, as checks a plugin's own tests call.
+"""The conformance kit: what every detector, tracker, filter and pipeline must do, as checks a
+plugin's own tests call.
 
 ``check_detector(MyDetector)`` and ``check_tracker(MyTracker, MyDetector())`` raise
 ``AssertionError`` with a message naming what failed. The streams are exact: spots moving at
@@ -13,6 +14,9 @@ the analytic route, so the expectations follow from the motion alone.
   the median position error along the path and the median velocity error within tolerances; in a
   grid cell, where the tables trackers share are computed once and read back, its tracks are the
   same bit for bit;
+- a filter declares itself, returns no rows for no tracks, keeps every sample of a field of
+  particles in uniform motion (a grid of 50 at 200 px/s, sampled every ms), and returns rows of its
+  input only, unchanged;
 - a pipeline declares itself and its inputs, finds at most one track where no particle is, follows
   one spot at 500 px/s in one track within the same tolerances, and keeps two spots apart. It is
   given what it declares: the spot's ideal events and what the generator's high-speed camera
@@ -29,13 +33,14 @@ import numpy as np
 import pandas as pd
 
 from stella_bench.data.events import EventStream
-from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table
-from stella_bench.grid.plugins import INPUTS, Detector, Pipeline, SequenceInput, Tracker
+from stella_bench.data.schema import CLUSTER_COLUMNS, TRACK_COLUMNS, empty_table
+from stella_bench.grid.plugins import INPUTS, Detector, Filter, Pipeline, SequenceInput, Tracker
 from stella_bench.grid.search_space import declared_space
 from stella_bench.grid.shared import sharing
 
 __all__ = [
     "check_detector",
+    "check_filter",
     "check_pipeline",
     "check_sharing",
     "check_tracker",
@@ -44,6 +49,7 @@ __all__ = [
     "noise_events",
     "spot_events",
     "spot_sequence",
+    "uniform_tracks",
 ]
 
 WIDTH_PX, HEIGHT_PX = 128, 64
@@ -275,3 +281,51 @@ def check_sharing(tracker: Tracker, clusters, events, tracks) -> None:
             except AssertionError as exc:
                 message = f"the tracks of a grid cell that {cell} its shared tables differ: {exc}"
                 raise AssertionError(message) from None
+
+
+def uniform_tracks(
+    n_x: int = 10,
+    n_y: int = 5,
+    *,
+    spacing_px: float = 20.0,
+    u_px_s: float = 200.0,
+    v_px_s: float = 50.0,
+    n_samples: int = 21,
+    dt_s: float = 1e-3,
+) -> pd.DataFrame:
+    """Tracks (`TRACK_COLUMNS`) of a grid of ``n_x`` x ``n_y`` particles ``spacing_px`` apart, all
+    moving at (``u_px_s``, ``v_px_s``), each sampled every ``dt_s`` with exact positions: a field in
+    which no sample is an outlier of any kind."""
+    t = np.arange(n_samples) * dt_s
+    parts = []
+    for k, (i, j) in enumerate(np.ndindex(n_x, n_y)):
+        x0, y0 = 10.0 + i * spacing_px, 10.0 + j * spacing_px
+        parts.append(
+            pd.DataFrame(
+                {"track_id": k, "t": t, "x": x0 + u_px_s * t, "y": y0 + v_px_s * t, "u": u_px_s, "v": v_px_s}
+            )
+        )
+    table = pd.concat(parts, ignore_index=True)
+    return table.astype({c.name: c.dtype for c in TRACK_COLUMNS})
+
+
+def check_filter(cls: type[Filter], **params: Any) -> None:
+    """Check a filter class (with ``params``) against the contract: it declares itself, returns no
+    rows for no tracks, keeps every sample of `uniform_tracks`, and returns rows of its input only,
+    each unchanged (a filter removes; it never moves a sample or adds one)."""
+    _check_declaration(cls, Filter, "filter")
+    flt = cls(**params)
+    assert len(flt.run(empty_table(TRACK_COLUMNS))) == 0, "tracks from no tracks"
+    clean = uniform_tracks()
+    kept = flt.run(clean)
+    assert len(kept) == len(clean), (
+        f"{len(clean) - len(kept)} of {len(clean)} samples of uniform motion removed"
+    )
+    odd = clean.copy()
+    odd.loc[odd.index[len(odd) // 2], "u"] += 1000.0  # one sample far off: whatever it does with it
+    out = flt.run(odd)
+    assert out.index.isin(odd.index).all(), "rows that are not the input's"
+    try:
+        pd.testing.assert_frame_equal(out, odd.loc[out.index])
+    except AssertionError as exc:
+        raise AssertionError(f"a kept sample was changed: {exc}") from None

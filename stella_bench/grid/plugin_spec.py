@@ -1,5 +1,5 @@
-"""A detector, tracker or pipeline as the runner sees it: name, parameter overrides, resolved parameters and
-identity (what a result's path is derived from).
+"""A detector, tracker, filter or pipeline as the runner sees it: name, parameter overrides,
+resolved parameters and identity (what a result's path is derived from).
 
 A registered name or a ``module:Class`` string is resolved once, in the process that plans the
 grid, so that a bad name, a class without ``run`` or a bad parameter fails before any work starts.
@@ -18,11 +18,11 @@ from pathlib import Path
 from typing import Any
 
 from stella_bench.grid.plugins import INPUTS
-from stella_bench.grid.registry import DETECTORS, PIPELINES, TRACKERS
+from stella_bench.grid.registry import DETECTORS, FILTERS, PIPELINES, TRACKERS
 
 __all__ = ["PluginSpec", "base_name", "parse_plugin_sets", "parse_value", "resolve_plugin", "tuning_text"]
 
-_REGISTRIES = {"detector": DETECTORS, "tracker": TRACKERS, "pipeline": PIPELINES}
+_REGISTRIES = {"detector": DETECTORS, "tracker": TRACKERS, "filter": FILTERS, "pipeline": PIPELINES}
 
 
 def parse_value(text: str) -> Any:
@@ -35,8 +35,8 @@ def parse_value(text: str) -> Any:
 
 
 def parse_plugin_sets(items: list[str] | None) -> dict[tuple[str, str], dict[str, Any]]:
-    """``detector.NAME.param=value`` / ``tracker.NAME.param=value`` / ``pipeline.NAME.param=value``
-    options, by (kind, name).
+    """``detector.NAME.param=value`` / ``tracker.NAME.param=value`` / ``filter.NAME.param=value`` /
+    ``pipeline.NAME.param=value`` options, by (kind, name).
 
     NAME may itself contain dots or a ``module:Class``; the parameter is the text after the last
     dot before ``=``."""
@@ -47,8 +47,8 @@ def parse_plugin_sets(items: list[str] | None) -> dict[tuple[str, str], dict[str
         name, dot, param = rest.rpartition(".")
         if not sep or kind not in _REGISTRIES or not dot or not name or not param:
             raise ValueError(
-                f"--set {item!r}: expected detector.NAME.param=value, tracker.NAME.param=value or "
-                "pipeline.NAME.param=value"
+                f"--set {item!r}: expected detector.NAME.param=value, tracker.NAME.param=value, "
+                "filter.NAME.param=value or pipeline.NAME.param=value"
             )
         out.setdefault((kind, name), {})[param] = parse_value(value)
     return out
@@ -97,12 +97,12 @@ def _source_sha256(obj: Any) -> str | None:
 
 @dataclass(frozen=True)
 class PluginSpec:
-    """A configured detector, tracker or pipeline.
+    """A configured detector, tracker, filter or pipeline.
 
     Attributes
     ----------
     kind : str
-        'detector', 'tracker' or 'pipeline'.
+        'detector', 'tracker', 'filter' or 'pipeline'.
     name : str
         The registered name, or ``module:Class``.
     overrides : dict

@@ -1,4 +1,4 @@
-"""The plugin interface: detectors, trackers and pipelines, configured by a parameter dataclass.
+"""The plugin interface: detectors, trackers, filters and pipelines, configured by a parameter dataclass.
 
 A detector turns an `EventStream` into a cluster table (the whole time-stepping scheme: windows,
 local clusters, matching to global clusters); a tracker turns a cluster table into a track
@@ -6,7 +6,7 @@ table; a pipeline turns a whole sequence (its events, its camera frames, or both
 `SequenceInput`, never its ground truth) into a track table, for methods that are not a detector
 followed by a tracker (frame-based PTV, end-to-end networks). Subclasses declare ``name``, a
 ``Params`` dataclass whose fields carry a unit and a one-line meaning (`param`), and implement one
-method, ``_detect``, ``_track`` or ``_run``; the public ``run`` validates what goes in and what
+method, ``_detect``, ``_track``, ``_filter`` or ``_run``; the public ``run`` validates what goes in and what
 comes out, so a plugin cannot hand the runner a malformed table.
 
 The contract between the two (docs/guide/plugins.md states the same):
@@ -20,6 +20,8 @@ The contract between the two (docs/guide/plugins.md states the same):
   positions and velocities along each chain and returns tracks (`TRACK_COLUMNS`). The built-in
   trackers never join two clusters, so a detector that gives each window's cluster a new id
   gets one-sample tracks from every one of them: linking belongs in the detector.
+- **A filter validates.** It takes a tracker's tracks (and may read the detector's clusters) and
+  returns the tracks it keeps: samples or whole tracks it judges unreliable are removed.
 - **A pipeline does both.** It declares the ``inputs`` it reads ('events', 'camera') and returns
   tracks (`TRACK_COLUMNS`) with one ``track_id`` per particle; the runner gives it only sequences
   that hold those inputs.
@@ -58,6 +60,7 @@ from stella_bench.grid.search_space import Range
 __all__ = [
     "INPUTS",
     "Detector",
+    "Filter",
     "Pipeline",
     "Range",
     "SequenceInput",
@@ -260,6 +263,29 @@ class Tracker(_Configured):
     @abstractmethod
     def _track(self, clusters: pd.DataFrame, events: EventStream | None) -> pd.DataFrame:
         """The tracker's own work (``clusters`` may be empty)."""
+
+
+class Filter(_Configured):
+    """Track table in, track table out: a validation step after a chain's tracker.
+
+    A filter removes what it judges unreliable, samples or whole tracks, as STELLA's validation
+    step does; it may read the chain's detections (``clusters``, the detector's table) and returns
+    tracks (`TRACK_COLUMNS`). It runs only where a method names it (``run --filters``), so a
+    chain without filters is the tracker's output unchanged.
+    """
+
+    kind = "filter"
+
+    def run(self, tracks: pd.DataFrame, clusters: pd.DataFrame | None = None) -> pd.DataFrame:
+        """Filter ``tracks``; the result is validated before it is returned."""
+        validate_tracks(tracks)
+        if len(tracks) == 0:
+            return tracks
+        return checked_output("filter", self.name, validate_tracks, self._filter(tracks, clusters))
+
+    @abstractmethod
+    def _filter(self, tracks: pd.DataFrame, clusters: pd.DataFrame | None) -> pd.DataFrame:
+        """The filter's own work, on a non-empty track table."""
 
 
 #: What a pipeline may read from a sequence, and how a sequence gets it.

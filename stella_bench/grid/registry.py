@@ -22,6 +22,7 @@ from typing import Any
 
 __all__ = [
     "DETECTORS",
+    "FILTERS",
     "METRICS",
     "PIPELINES",
     "PRESETS",
@@ -243,6 +244,8 @@ class Registry:
 PRESETS = Registry("preset", "stella_bench.presets", suites=True)
 DETECTORS = Registry("detector", "stella_bench.detectors", scheme_group="stella_bench.detector_schemes")
 TRACKERS = Registry("tracker", "stella_bench.trackers")
+#: Validation steps after a chain's tracker (`plugins.Filter`).
+FILTERS = Registry("filter", "stella_bench.filters")
 #: Sequence-to-tracks methods that are not a detector + tracker pair (`plugins.Pipeline`).
 PIPELINES = Registry("pipeline", "stella_bench.pipelines")
 METRICS = Registry("metric", "stella_bench.metrics", suites=True)
@@ -252,6 +255,7 @@ REGISTRIES: dict[str, Registry] = {
     "presets": PRESETS,
     "detectors": DETECTORS,
     "trackers": TRACKERS,
+    "filters": FILTERS,
     "pipelines": PIPELINES,
     "metrics": METRICS,
 }

@@ -350,13 +350,19 @@ class ResultsStore:
         when it starts, so a half-deleted folder is no risk)."""
         shutil.rmtree(self.root / SHARED_FOLDER, ignore_errors=True)
 
-    def cell_identity(self, sequence: str, detector, tracker, scoring: dict[str, Any]) -> dict[str, Any]:
-        """What produced a chain's cell: its detection's identity, its tracker and the scoring."""
-        return {
+    def cell_identity(
+        self, sequence: str, detector, tracker, scoring: dict[str, Any], filters=()
+    ) -> dict[str, Any]:
+        """What produced a chain's cell: its detection's identity, its tracker, its filters (only
+        where it has any: a chain without keeps the key it always had) and the scoring."""
+        identity = {
             **self.detection_identity(sequence, detector),
             "tracker": tracker.identity(),
             "scoring": scoring,
         }
+        if filters:
+            identity["filters"] = [f.identity() for f in filters]
+        return identity
 
     def pipeline_cell_identity(self, sequence: str, pipeline, scoring: dict[str, Any]) -> dict[str, Any]:
         """What produced a pipeline's cell (`stella_bench.grid.tasks.PipelineTask`)."""

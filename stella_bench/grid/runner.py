@@ -29,7 +29,7 @@ from stella_bench.grid.executors import check_executor, run_dask, run_local
 from stella_bench.grid.method import Method
 from stella_bench.grid.plugin_spec import PluginSpec, resolve_plugin
 from stella_bench.grid.plugins import INPUTS, missing_inputs
-from stella_bench.grid.registry import DETECTORS, PIPELINES, TRACKERS
+from stella_bench.grid.registry import DETECTORS, FILTERS, PIPELINES, TRACKERS
 from stella_bench.grid.results import ResultsStore, read_json, remove_folder, stored_record
 from stella_bench.grid.tasks import (
     CELL_FILE,
@@ -68,7 +68,7 @@ def resolve_names(kind: str, names: str | list[str], sets: dict[tuple[str, str],
     """Plugin specs for ``names`` ('all', 'none', a comma-separated string or a list) with their
     ``--set`` overrides. A ``--set`` for a plugin that is not in the run is refused (a typo would
     otherwise silently run the defaults)."""
-    registry = {"detector": DETECTORS, "tracker": TRACKERS, "pipeline": PIPELINES}[kind]
+    registry = _registry(kind)
     if isinstance(names, str):
         if names == "all":
             names = available_names(registry)
@@ -85,10 +85,14 @@ def resolve_names(kind: str, names: str | list[str], sets: dict[tuple[str, str],
     return specs
 
 
+def _registry(kind: str):
+    return {"detector": DETECTORS, "tracker": TRACKERS, "filter": FILTERS, "pipeline": PIPELINES}[kind]
+
+
 def left_out(kind: str) -> list[tuple[str, str]]:
     """The registered plugins of ``kind`` that 'all' leaves out here, each with why (a one-line
     reason naming the command that installs what it lacks)."""
-    registry = {"detector": DETECTORS, "tracker": TRACKERS, "pipeline": PIPELINES}[kind]
+    registry = _registry(kind)
     return [(n, reason) for n in registry.names() if (reason := registry.unavailable(n)) is not None]
 
 
@@ -143,6 +147,7 @@ def plan_grid(
     *,
     pipelines: list[PluginSpec] = (),
     pairs: list[tuple[PluginSpec, PluginSpec]] = (),
+    filter_chains: list[tuple[PluginSpec, ...]] = ((),),
     require_inputs: bool = False,
     split: str = "test",
     n_sequences: int | None = None,
@@ -167,6 +172,10 @@ def plan_grid(
     pairs : list of (detector, tracker) PluginSpec
         Pairs run beside the grid (a tuned configuration: its detector's parameters were tuned
         with that tracker alone).
+    filter_chains : list of tuples of PluginSpec
+        The filters each pair runs with after its tracker, one method per tuple (each from
+        `resolve_names`, applied in order); the default, one empty tuple, runs each pair
+        unfiltered. ``run --filters A,B`` gives ``[(), (A, B)]``: the pair alone and filtered.
     require_inputs : bool
         Refuse (rather than leave out, listed in ``GridPlan.unfed``) a pipeline on a sequence that
         lacks its inputs: for pipelines the user named.
@@ -209,6 +218,9 @@ def plan_grid(
     entries = split_entries(dataset, split)[:n_sequences]
     _check_ground_truth(dataset, entries)
     combos = _detector_trackers(detectors, trackers, pairs)
+    chains = [tuple(chain) for chain in filter_chains]
+    if not chains:
+        raise ValueError("filter_chains must hold at least one chain of filters (an empty one: none)")
     if not combos and not pipelines:
         raise ValueError("nothing to run: give detectors and trackers, or pipelines")
     fed, unfed = _feed_pipelines(dataset, entries, pipelines, require_inputs)
@@ -248,16 +260,19 @@ def plan_grid(
             det_path = store.detection_path(entry.name, det)
             pending = []
             for trk in _sharing_order(det_trackers):
-                identity = store.cell_identity(entry.name, det, trk, scoring)
-                cell_path = store.cell_path(entry.name, Method.chain(det.label, trk.label), identity)
-                plan.cell_paths.append(cell_path)
-                if not force and _reusable(cell_path, CELL_FILE, keep_failed, verify, keep_tracks):
-                    plan.n_cached_cells += 1
-                    continue
-                pending.append((trk, cell_path))
+                for chain in chains:
+                    identity = store.cell_identity(entry.name, det, trk, scoring, chain)
+                    method = Method.chain(det.label, trk.label, [f.label for f in chain])
+                    cell_path = store.cell_path(entry.name, method, identity)
+                    plan.cell_paths.append(cell_path)
+                    if not force and _reusable(cell_path, CELL_FILE, keep_failed, verify, keep_tracks):
+                        plan.n_cached_cells += 1
+                        continue
+                    pending.append((trk, chain, cell_path))
             # A table only one of the cells to run asks for is not worth storing (a tuning trial's).
-            shared_path = str(store.shared_path(det_path)) if _share_tables([t for t, _ in pending]) else None
-            for trk, cell_path in pending:
+            shares = _share_tables([t for t, *_ in pending])
+            shared_path = str(store.shared_path(det_path)) if shares else None
+            for trk, chain, cell_path in pending:
                 plan.cells.append(
                     TrackTask(
                         **where,
@@ -266,6 +281,7 @@ def plan_grid(
                         detector=det,
                         tracker=trk,
                         detection_path=str(det_path),
+                        filters=chain,
                         shared_path=shared_path,
                         **cell_options,
                     )

@@ -1,7 +1,8 @@
 """The units of work of a grid run and what a worker does with each.
 
 A `DetectTask` runs one detector on one sequence and stores its cluster table; a `TrackTask` runs
-one tracker on a stored detection, scores the tracks against the ground truth and stores the cell;
+one tracker on a stored detection (then the chain's filters, if it has any), scores the tracks
+against the ground truth and stores the cell;
 a `PipelineTask` runs one pipeline on one sequence, scores its tracks and stores the cell (it
 needs no detection). All are plain data (picklable, executor-independent): the local process pool
 and a Dask cluster run the same `execute`. A plugin's exception, a schema failure of its output or (set by the
@@ -33,7 +34,7 @@ from stella_bench.data.track_parts import track_starts, whole_track_parts
 from stella_bench.errors import DataFileError, InvalidOutputError
 from stella_bench.grid.method import Method
 from stella_bench.grid.plugin_spec import PluginSpec
-from stella_bench.grid.plugins import Detector, Pipeline, SequenceInput, Tracker, checked_output
+from stella_bench.grid.plugins import Detector, Filter, Pipeline, SequenceInput, Tracker, checked_output
 from stella_bench.grid.results import (
     commit_folder,
     file_digests,
@@ -116,18 +117,21 @@ class CellTask(SequenceTask, ABC):
 
 @dataclass(frozen=True, kw_only=True)
 class TrackTask(CellTask):
-    """Run ``tracker`` on the detection stored at ``detection_path``, score it, store the cell."""
+    """Run ``tracker`` on the detection stored at ``detection_path``, then its ``filters`` in
+    order, score the tracks, store the cell."""
 
     detector: PluginSpec
     tracker: PluginSpec
     detection_path: str
+    #: The chain's filters after its tracker (`stella_bench.grid.plugins.Filter`), in order.
+    filters: tuple[PluginSpec, ...] = ()
     #: The folder of the run's tables shared by this detection's trackers (`stella_bench.grid.shared`);
     #: None: each cell computes its own.
     shared_path: str | None = None
 
     @property
     def method(self) -> Method:
-        return Method.chain(self.detector.label, self.tracker.label)
+        return Method.chain(self.detector.label, self.tracker.label, [f.label for f in self.filters])
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -279,7 +283,11 @@ def _cell_record(task: CellTask) -> dict[str, Any]:
     stages = (
         {"pipeline": task.pipeline.to_dict(), "input": input_label(task.pipeline.inputs, {})}
         if isinstance(task, PipelineTask)
-        else {"detector": task.detector.to_dict(), "tracker": task.tracker.to_dict()}
+        else {
+            "detector": task.detector.to_dict(),
+            "tracker": task.tracker.to_dict(),
+            **({"filters": [f.to_dict() for f in task.filters]} if task.filters else {}),
+        }
     )
     return {
         **_sequence_record(task, "cell"),
@@ -479,6 +487,16 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
             if warmup_s is not None:
                 record["timing"]["tracking"]["warmup_s"] = warmup_s
             record["n_cluster_rows"] = len(clusters)
+            if task.filters:
+                stage = "filtering"
+                filters = [spec.instantiate() for spec in task.filters]
+                n_in = len(tracks)
+                with _Stage() as timing:
+                    for spec, flt in zip(task.filters, filters, strict=True):
+                        tracks = flt.run(tracks, clusters)
+                        if not isinstance(flt, Filter):  # our base class's run() validated already
+                            tracks = checked_output("filter", spec.label, validate_tracks, tracks)
+                record["timing"]["filtering"] = timing.summary(n_in, "track_rows")
             del clusters  # not needed to score: out of the scoring stage's memory
             stage = DATA_STAGE
             dt = _eval_dt_s(task)

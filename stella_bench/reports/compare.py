@@ -205,6 +205,7 @@ def compare_pairs(
     baseline: str | None = None,
     sets: dict | None = None,
     tuned: tuple | None = None,
+    filters: list | None = None,
     split: str = "test",
     n_sequences: int | None = None,
     n_boot: int = 1000,
@@ -215,10 +216,13 @@ def compare_pairs(
 
     ``tuned`` is the new pair's (detector, tracker) specs when they come from a tuned params file
     (`stella_bench.tuning.params_file.tuned_specs`, ``--set`` applied): then ``detector`` and
-    ``tracker`` are their names and ``sets`` is not used again."""
+    ``tracker`` are their names and ``sets`` is not used again. ``filters`` (specs from
+    `resolve_names`) run after the new pair's tracker: the new method is that chain."""
     sets = sets or {}
+    filters = tuple(filters or ())
+    filter_names = {("filter", f.name) for f in filters}
     for kind, name in sets:
-        if (kind, name) not in (("detector", detector), ("tracker", tracker)):
+        if (kind, name) not in (("detector", detector), ("tracker", tracker), *filter_names):
             raise ValueError(f"--set {kind}.{name}...: {name!r} is not the {kind} being scored")
     if tuned is not None:
         new_det, new_trk = tuned
@@ -233,25 +237,25 @@ def compare_pairs(
         method, reason = parse_method(baseline), "given"
     else:
         method, reason = default_baseline(results_dir, dataset_dir, split)
-    runs = [([new_det], [new_trk], [])]
+    runs = [([new_det], [new_trk], [], filters)]
     if method.kind == "pipeline":
         spec = resolve_names("pipeline", [method.label], {})[0]
-        runs.append(([], [], [spec]))
+        runs.append(([], [], [spec], ()))
         method = Method.pipeline(spec.label)
     elif method.kind == "chain":  # a submission (`stella-bench submit`) is read, not run
-        if method.filters:
-            raise ValueError(f"--baseline {method.label}: a chain with filters cannot be run here yet")
         det = resolve_names("detector", [method.detector], {})[0]
         trk = resolve_names("tracker", [method.tracker], {})[0]
-        runs.append(([det], [trk], []))
-        method = Method.chain(det.label, trk.label)
-    for dets, trks, pipes in runs:
+        base_filters = tuple(resolve_names("filter", list(method.filters), {})) if method.filters else ()
+        runs.append(([det], [trk], [], base_filters))
+        method = Method.chain(det.label, trk.label, [f.label for f in base_filters])
+    for dets, trks, pipes, chain in runs:
         plan = plan_grid(
             dataset_dir,
             results_dir,
             dets,
             trks,
             pipelines=pipes,
+            filter_chains=[chain],
             require_inputs=True,
             split=split,
             n_sequences=n_sequences,
@@ -260,7 +264,7 @@ def compare_pairs(
         faults = data_faults(plan)
         if faults:  # the data, not the plugin: no comparison on it means anything
             raise ValueError("; ".join(faults))
-    new_method = Method.chain(new_det.label, new_trk.label)
+    new_method = Method.chain(new_det.label, new_trk.label, [f.label for f in filters])
     new, new_iv, held = _method_scores(results_dir, split, new_method.label, n_boot)
     base, base_iv, _ = _method_scores(results_dir, split, method.label, n_boot, sequences=held)
     return Comparison(new, base, new_iv, base_iv, method, reason, len(held), new_method)

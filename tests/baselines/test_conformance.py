@@ -1,4 +1,5 @@
-"""One kit every registered detector, tracker and pipeline runs (the registry is the list of cases)."""
+"""One kit every registered detector, tracker, filter and pipeline runs (the registry is the list of
+cases)."""
 
 import dataclasses
 
@@ -7,9 +8,15 @@ import pytest
 
 from stella_bench.data.events import EventStream
 from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table
-from stella_bench.grid.conformance import check_pipeline, check_sharing, noise_events, spot_sequence
+from stella_bench.grid.conformance import (
+    check_filter,
+    check_pipeline,
+    check_sharing,
+    noise_events,
+    spot_sequence,
+)
 from stella_bench.grid.plugins import INPUTS, Detector, Tracker
-from stella_bench.grid.registry import DETECTORS, PIPELINES, TRACKERS
+from stella_bench.grid.registry import DETECTORS, FILTERS, PIPELINES, TRACKERS
 from stella_bench.grid.runner import available_names
 
 from .conftest import HEIGHT, WIDTH
@@ -147,3 +154,14 @@ def test_pipeline_names_a_wrong_parameter_and_a_missing_input(name):
         sequence = spot_sequence(10.0, 30.0, 500.0, 0.02, inputs=lacking)
         with pytest.raises(ValueError, match=rf"pipeline '{name}' needs .* sequence 'spots' lacks it"):
             cls().run(sequence)
+
+
+def test_filters_are_registered():
+    assert {"track-quality", "uod"} <= set(FILTERS.names())
+
+
+@pytest.mark.parametrize("name", FILTERS.names())
+def test_filter_passes_the_public_kit(name):
+    """Declaration, no rows from no tracks, a field in uniform motion kept whole, rows of its input
+    only and unchanged."""
+    check_filter(FILTERS.get(name))

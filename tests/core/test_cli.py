@@ -28,7 +28,7 @@ def test_version(capsys):
 def test_list_shows_every_registry(capsys):
     status, out, _ = run(capsys, "list")
     assert status == 0
-    for section in ("presets", "detectors", "trackers", "pipelines", "metrics"):
+    for section in ("presets", "detectors", "trackers", "filters", "pipelines", "metrics"):
         assert section in out
     assert "generator parameters" in out and "threshold_on" in out
     assert "[reads: camera]" in out  # a pipeline says what it reads
@@ -38,6 +38,7 @@ def test_list_shows_every_registry(capsys):
         "presets",
         "detectors",
         "trackers",
+        "filters",
         "pipelines",
         "metrics",
         "generator_parameters",

@@ -39,6 +39,10 @@ def test_ctrl_c_while_the_command_line_loads_is_one_line(tmp_path, delay_s):
         os.kill(proc.pid, signal.SIGINT)
         status = proc.wait(timeout=60)
     text = (tmp_path / "err").read_text()
+    if text.startswith("Fatal Python error: init_import_site"):
+        # On a loaded machine the signal can come while the interpreter itself still starts (its
+        # `site` module), before any of this project's code runs: CPython's own message, not ours.
+        pytest.skip("SIGINT arrived before the interpreter had started")
     assert "Traceback" not in text, text
     # -SIGINT: CPython's own re-raise at exit (stella_bench.cli._console), or a signal that came after
     # the command had finished, while the interpreter shut down; a shell shows 130 for both.

@@ -77,8 +77,8 @@ def test_entry_points_are_found_lazily_and_a_broken_one_is_reported(tmp_path, mo
     sys.modules.pop("plug_pkg", None)
 
 
-def test_the_five_registries_exist():
-    assert list(REGISTRIES) == ["presets", "detectors", "trackers", "pipelines", "metrics"]
+def test_the_six_registries_exist():
+    assert list(REGISTRIES) == ["presets", "detectors", "trackers", "filters", "pipelines", "metrics"]
     assert all(r.group == f"stella_bench.{name}" for name, r in REGISTRIES.items())
 
 

@@ -1,0 +1,106 @@
+"""Filters in the grid: `run --filters` adds each pair's filtered chain beside the unfiltered one,
+as a method of its own (its label, its `filters` column, its cell), and leaves the unfiltered
+cells as they were."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+
+from stella_bench.cli import main
+from stella_bench.grid.method import Method
+from stella_bench.grid.results import iter_cells, read_json
+from stella_bench.grid.runner import plan_grid, resolve_names, run_grid
+from stella_bench.grid.tasks import TRACKS_FILE
+from stella_bench.reports.leaderboard import build_leaderboard
+
+
+@pytest.mark.slow
+def test_a_filtered_chain_is_a_method_of_its_own_beside_the_unfiltered_one(tiny_dataset, tmp_path):
+    det, trk = resolve_names("detector", "dbscan", {}), resolve_names("tracker", "kalman", {})
+    plain = plan_grid(tiny_dataset, tmp_path / "r", det, trk, split="all")
+    run_grid(plain, workers=1, progress=False)
+    before = {p: p.stat().st_mtime_ns for p in plain.cell_paths}
+    filters = resolve_names("filter", "track-quality,uod", {("filter", "track-quality"): {"min_samples": 30}})
+    plan = plan_grid(tiny_dataset, tmp_path / "r", det, trk, filter_chains=[(), tuple(filters)], split="all")
+    # The unfiltered cells are reused; each sequence gets one filtered cell and no new detection.
+    assert plan.n_cached_cells == 3 and len(plan.cells) == 3 and not plan.detections
+    assert run_grid(plan, workers=1, progress=False) == {"ok": 6}  # every cell of the plan, stored ones too
+    assert {p: p.stat().st_mtime_ns for p in plain.cell_paths} == before
+    label = "dbscan+kalman+track-quality[min_samples=30]+uod"
+    methods = {c["method"]["method"] for c in iter_cells(tmp_path / "r")}
+    assert methods == {"dbscan+kalman", label}
+    (cell,) = [
+        c for c in iter_cells(tmp_path / "r") if c["method"]["method"] == label and c["sequence"] == "seq_000"
+    ]
+    assert (
+        cell["method"] == Method.chain("dbscan", "kalman", ["track-quality[min_samples=30]", "uod"]).record()
+    )
+    assert [f["name"] for f in cell["filters"]] == ["track-quality", "uod"]
+    assert cell["timing"]["filtering"]["track_rows_in"] >= cell["n_track_rows"]
+    # The filtered tracks are rows of the unfiltered ones: a filter removes, it never moves a sample.
+    (plain_cell,) = [
+        c
+        for c in iter_cells(tmp_path / "r")
+        if c["method"]["method"] == "dbscan+kalman" and c["sequence"] == "seq_000"
+    ]
+    from stella_bench.grid.results import read_table_npz
+
+    full = read_table_npz(f"{plain_cell['path']}/{TRACKS_FILE}")
+    kept = read_table_npz(f"{cell['path']}/{TRACKS_FILE}")
+    assert 0 < len(kept) < len(full)
+    merged = kept.merge(full, on=["track_id", "t"], suffixes=("", "_full"), how="left", validate="1:1")
+    for c in ("x", "y", "u", "v"):
+        assert (merged[c] == merged[f"{c}_full"]).all()
+    table = build_leaderboard(tmp_path / "r", split="all", n_boot=10).set_index("method")
+    assert table.at[label, "filters"] == "track-quality[min_samples=30]+uod"
+    assert table.at[label, "detector"] == "dbscan" and table.at[label, "tracker"] == "kalman"
+    assert table.at["dbscan+kalman", "filters"] == ""
+    assert table.at[label, "n_tracks_over_n_gt"] < table.at["dbscan+kalman", "n_tracks_over_n_gt"]
+
+
+def test_run_filters_names_an_unknown_filter_in_one_line(tiny_dataset, tmp_path, capsys):
+    args = [
+        "run",
+        str(tiny_dataset),
+        "--out",
+        str(tmp_path / "r"),
+        "--detectors",
+        "dbscan",
+        "--trackers",
+        "kalman",
+    ]
+    assert main([*args, "--filters", "no-such"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown filter 'no-such'; valid: track-quality, uod" in err[0]
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.slow
+def test_run_and_score_take_filters(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "r"
+    args = ["run", str(tiny_dataset), "--out", str(out), "--split", "all", "--workers", "1"]
+    assert main([*args, "--detectors", "dbscan", "--trackers", "kalman", "--filters", "track-quality"]) == 0
+    assert "cells: 6 ok" in capsys.readouterr().out
+    board = tmp_path / "board"
+    assert main(["leaderboard", str(out), "--out", str(board), "--split", "all", "--n-boot", "10"]) == 0
+    table = pd.read_csv(board / "leaderboard.csv", keep_default_na=False)
+    assert sorted(table["method"]) == ["dbscan+kalman", "dbscan+kalman+track-quality"]
+    score = [
+        "score",
+        str(tiny_dataset),
+        "--out",
+        str(out),
+        "--split",
+        "all",
+        "--workers",
+        "1",
+        "--n-boot",
+        "10",
+    ]
+    score += ["--detector", "dbscan", "--tracker", "kalman", "--filters", "track-quality"]
+    assert main([*score, "--baseline", "dbscan+kalman"]) == 0
+    assert "new: dbscan+kalman+track-quality; baseline: dbscan+kalman (given)" in capsys.readouterr().out
+    assert (
+        read_json(next(out.glob("cells/seq_000/dbscan+kalman+track-quality-*/cell.json")))["status"] == "ok"
+    )
