@@ -15,7 +15,7 @@ from stella_bench.generators.stages import SCENES
 
 from stella_bench.cli import main
 from stella_bench.data.sequence import flat_params, open_sequence
-from stella_bench.grid.tasks import _rotation_rate_hz
+from stella_bench.grid.tasks.cache import rotation_rate_hz as _rotation_rate_hz
 
 # A scene in a package of its own: one spot crossing the sensor along x at a constant speed (its own
 # parameter), plus a preset that uses it and a sensor whose parameter collides with a route's.

@@ -15,15 +15,16 @@ from stella_bench.data.dataset import open_dataset
 from stella_bench.data.schema import SCORED_GROUND_TRUTH_COLUMNS
 from stella_bench.data.track_parts import track_starts, whole_track_parts
 from stella_bench.grid import tasks
+from stella_bench.grid.tasks.cache import CACHE
 
 
 @pytest.fixture
 def dataset(tiny_dataset, tmp_path):
     copy = tmp_path / "abc-tiny"
     shutil.copytree(tiny_dataset, copy)
-    tasks._forget_inputs()
+    CACHE.forget()
     yield copy
-    tasks._forget_inputs()
+    CACHE.forget()
 
 
 def cell(dataset, name):
@@ -33,12 +34,12 @@ def cell(dataset, name):
 def test_the_next_cell_of_a_sequence_reuses_its_inputs_and_another_sequence_reads_its_own(dataset):
     first, second = (e.name for e in open_dataset(dataset).sequences()[:2])
     record_a, record_b = {}, {}
-    kept = tasks._kept_sequence(cell(dataset, first), record_a)
+    kept = CACHE.sequence(cell(dataset, first), record_a)
     kept.truth = "prepared"  # what the first cell's scoring leaves
-    again = tasks._kept_sequence(cell(dataset, first), record_b)
+    again = CACHE.sequence(cell(dataset, first), record_b)
     assert again is kept and again.truth == "prepared"
     assert record_a == record_b and "duration_s" in record_a  # the extras reach every record
-    other = tasks._kept_sequence(cell(dataset, second), {})
+    other = CACHE.sequence(cell(dataset, second), {})
     assert other.truth is None
     with open_dataset(dataset).open(second) as seq:
         assert len(other.events) == seq.n_events
@@ -47,13 +48,13 @@ def test_the_next_cell_of_a_sequence_reuses_its_inputs_and_another_sequence_read
 
 def test_a_rewritten_file_is_read_again(dataset):
     first, second = (e.name for e in open_dataset(dataset).sequences()[:2])
-    kept = tasks._kept_sequence(cell(dataset, first), {})
+    kept = CACHE.sequence(cell(dataset, first), {})
     # The first sequence's file replaced by the second's: its size and time change.
     folder = open_dataset(dataset)
     shutil.copyfile(folder.file_path(second), folder.file_path(first))
     stat = os.stat(folder.file_path(first))
     os.utime(folder.file_path(first), ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))
-    reread = tasks._kept_sequence(cell(dataset, first), {})
+    reread = CACHE.sequence(cell(dataset, first), {})
     assert reread is not kept
     with folder.open(second) as seq:
         assert len(reread.events) == seq.n_events != len(kept.events)
@@ -67,19 +68,19 @@ def test_a_detection_keeps_its_events_for_the_cells_after_it_and_drops_the_kept_
     plan = plan_grid(tiny_dataset, tmp_path / "r", detectors, trackers, split="all")
     first, second = plan.detections[:2]
     assert first.sequence != second.sequence
-    tasks._forget_inputs()
+    CACHE.forget()
     try:
-        before = tasks._kept_sequence(cell(tiny_dataset, first.sequence), {})
+        before = CACHE.sequence(cell(tiny_dataset, first.sequence), {})
         before.truth = "prepared"  # a cell of this sequence scored before the detection
         assert tasks.execute(first)["status"] == "ok"
-        assert tasks._kept == [before] and before.truth is None  # events reused, truth dropped
-        assert tasks._kept_sequence(cell(tiny_dataset, first.sequence), {}) is before  # cells read nothing
+        assert CACHE.held is before and before.truth is None  # events reused, truth dropped
+        assert CACHE.sequence(cell(tiny_dataset, first.sequence), {}) is before  # cells read nothing
         assert tasks.execute(second)["status"] == "ok"
-        (kept,) = tasks._kept
+        kept = CACHE.held
         with open_dataset(tiny_dataset).open(second.sequence) as seq:
             assert kept is not before and len(kept.events) == seq.n_events  # one sequence at a time
     finally:
-        tasks._forget_inputs()
+        CACHE.forget()
 
 
 @pytest.mark.slow
@@ -120,8 +121,8 @@ def test_the_truth_read_in_parts_is_the_truth_of_the_whole_table(dataset, monkey
     with open_dataset(dataset).open(name) as seq:
         gt = seq.ground_truth([c for c in seq.ground_truth_columns if c in SCORED_GROUND_TRUTH_COLUMNS])
     whole = truth_on_grid(gt, 1e-3)
-    monkeypatch.setattr(tasks, "GROUND_TRUTH_PART_ROWS", len(gt) // 7)  # several parts
-    parts = tasks._truth_on_grid_of(cell(dataset, name), 1e-3)
+    monkeypatch.setattr(tasks.cache, "GROUND_TRUTH_PART_ROWS", len(gt) // 7)  # several parts
+    parts = tasks.cache.truth_on_grid_of(cell(dataset, name), 1e-3)
     for name in ("track", "k", "x", "y", "u", "v", "track_ids"):
         np.testing.assert_array_equal(getattr(parts.samples, name), getattr(whole.samples, name))
     np.testing.assert_array_equal(parts.ring, whole.ring)
