@@ -104,3 +104,70 @@ def test_run_and_score_take_filters(tiny_dataset, tmp_path, capsys):
     assert (
         read_json(next(out.glob("cells/seq_000/dbscan+kalman+track-quality-*/cell.json")))["status"] == "ok"
     )
+
+
+THROWAWAY = """
+from dataclasses import dataclass
+
+from stella_bench.plugins import Filter, Range, param
+
+
+@dataclass(frozen=True)
+class EveryOtherParams:
+    keep_every: int = param(2, "", "keep one sample of this many", search=Range(1, 4))
+
+
+class EveryOther(Filter):
+    name = "every-other"
+    description = "keeps every n-th sample of each track"
+    Params = EveryOtherParams
+
+    def _filter(self, tracks, clusters):
+        order = tracks.groupby("track_id").cumcount()
+        return tracks[(order % self.params.keep_every == 0).to_numpy()]
+"""
+
+
+@pytest.fixture
+def throwaway_filter(tmp_path, monkeypatch):
+    """A filter in a package of its own, registered by its entry point (the registry rescanned,
+    and restored afterwards)."""
+    import importlib
+    import textwrap
+
+    from stella_bench.grid.registry import FILTERS
+
+    (tmp_path / "throwaway_filter.py").write_text(textwrap.dedent(THROWAWAY))
+    dist = tmp_path / "throwaway_filter-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: throwaway-filter\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text(
+        "[stella_bench.filters]\nevery-other = throwaway_filter:EveryOther\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.invalidate_caches()
+    monkeypatch.setattr(FILTERS, "_entries", {})
+    monkeypatch.setattr(FILTERS, "_scanned", False)
+    return tmp_path
+
+
+def test_a_filter_from_its_own_package_is_listed_passes_the_kit_and_runs(
+    throwaway_filter, tiny_dataset, tmp_path, capsys
+):
+    from stella_bench.grid.registry import FILTERS
+    from stella_bench.testing import check_filter
+
+    assert main(["list"]) == 0
+    listing = capsys.readouterr().out
+    assert "every-other" in listing and "keep_every" in listing
+    assert "track-quality" in listing and "min_duration_s" in listing and "uod" in listing
+    with pytest.raises(AssertionError, match="samples of uniform motion removed"):
+        check_filter(FILTERS.get("every-other"))  # it removes good samples: the kit says so
+    check_filter(FILTERS.get("every-other"), keep_every=1)
+    out = tmp_path / "r"
+    run = ["run", str(tiny_dataset), "--out", str(out), "--split", "all", "--workers", "1"]
+    assert main([*run, "--detectors", "dbscan", "--trackers", "kalman", "--filters", "every-other"]) == 0
+    cells = {c["method"]["method"]: c for c in iter_cells(out) if c["sequence"] == "seq_000"}
+    assert set(cells) == {"dbscan+kalman", "dbscan+kalman+every-other"}
+    full, half = (cells[m]["n_track_rows"] for m in ("dbscan+kalman", "dbscan+kalman+every-other"))
+    assert half < full and half >= full // 2
