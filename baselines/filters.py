@@ -35,7 +35,7 @@ from scipy.spatial import cKDTree
 
 from stella_bench.plugins import Filter, Range, check_fields, param
 
-__all__ = ["NeighbourhoodFilter", "TrackQualityFilter", "sample_steps", "uod_residuals"]
+__all__ = ["UOD_CHUNK_SAMPLES", "NeighbourhoodFilter", "TrackQualityFilter", "sample_steps", "uod_residuals"]
 
 
 def sample_steps(tracks: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
@@ -132,6 +132,12 @@ class TrackQualityFilter(Filter):
         return kept[long_enough.to_numpy()]
 
 
+#: Samples judged at a time by `uod_residuals`: its memory is this times the neighbours' samples of
+#: one (each neighbour track's samples within the window), not the whole table's pairs at once
+#: (232,000 samples of a dense disc sequence held 7.1 GB that way).
+UOD_CHUNK_SAMPLES = 4096
+
+
 def uod_residuals(
     tracks: pd.DataFrame, *, radius_px: float, window_s: float, eps_px_s: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -140,33 +146,37 @@ def uod_residuals(
     has none.
 
     ``radius_px`` (px) and ``window_s`` (s) bound the neighbourhood, ``eps_px_s`` (px/s) is the
-    residual's floor."""
+    residual's floor. Samples are judged `UOD_CHUNK_SAMPLES` at a time (each sample's result
+    depends on its own neighbours only, so the chunks change nothing)."""
     n = len(tracks)
     ids = tracks["track_id"].to_numpy()
     t, x, y = (tracks[c].to_numpy(np.float64) for c in ("t", "x", "y"))
+    velocity = [tracks[c].to_numpy(np.float64) for c in ("u", "v")]
     # The box |dx|, |dy| <= radius, |dt| <= window, as a unit box in scaled coordinates.
-    tree = cKDTree(np.column_stack([x / radius_px, y / radius_px, t / window_s]))
-    pairs = tree.query_pairs(1.0, p=np.inf, output_type="ndarray")
-    a, b = np.concatenate([pairs[:, 0], pairs[:, 1]]), np.concatenate([pairs[:, 1], pairs[:, 0]])
-    near = (ids[a] != ids[b]) & (np.hypot(x[a] - x[b], y[a] - y[b]) <= radius_px)
-    a, b = a[near], b[near]
-    # Each neighbour track once, by its sample nearest in time (ties: the earlier row).
-    order = np.lexsort((b, np.abs(t[a] - t[b]), ids[b], a))
-    a, b = a[order], b[order]
-    first = np.ones(len(a), bool)
-    first[1:] = (a[1:] != a[:-1]) | (ids[b][1:] != ids[b][:-1])
-    a, b = a[first], b[first]
-    count = np.bincount(a, minlength=n)
-    worst = np.full(n, np.nan)
-    for column in ("u", "v"):
-        c = tracks[column].to_numpy(np.float64)
-        frame = pd.DataFrame({"i": a, "c": c[b]})
-        median = frame.groupby("i")["c"].median()
-        frame["r"] = np.abs(frame["c"].to_numpy() - median.reindex(frame["i"]).to_numpy())
-        spread = frame.groupby("i")["r"].median()
-        at = median.index.to_numpy()
-        r0 = np.abs(c[at] - median.to_numpy()) / (spread.to_numpy() + eps_px_s)
-        worst[at] = np.fmax(worst[at], r0)
+    scaled = np.column_stack([x / radius_px, y / radius_px, t / window_s])
+    tree = cKDTree(scaled)
+    worst, count = np.full(n, np.nan), np.zeros(n, np.int64)
+    for lo in range(0, n, UOD_CHUNK_SAMPLES):
+        rows = np.arange(lo, min(n, lo + UOD_CHUNK_SAMPLES))
+        pairs = cKDTree(scaled[rows]).sparse_distance_matrix(tree, 1.0, p=np.inf, output_type="ndarray")
+        a, b = rows[pairs["i"]], pairs["j"]
+        near = (ids[a] != ids[b]) & (np.hypot(x[a] - x[b], y[a] - y[b]) <= radius_px)
+        a, b = a[near], b[near]
+        # Each neighbour track once, by its sample nearest in time (ties: the earlier row).
+        order = np.lexsort((b, np.abs(t[a] - t[b]), ids[b], a))
+        a, b = a[order], b[order]
+        first = np.ones(len(a), bool)
+        first[1:] = (a[1:] != a[:-1]) | (ids[b][1:] != ids[b][:-1])
+        a, b = a[first], b[first]
+        count[rows] = np.bincount(a - lo, minlength=len(rows))
+        for c in velocity:
+            frame = pd.DataFrame({"i": a, "c": c[b]})
+            median = frame.groupby("i")["c"].median()
+            frame["r"] = np.abs(frame["c"].to_numpy() - median.reindex(frame["i"]).to_numpy())
+            spread = frame.groupby("i")["r"].median()
+            at = median.index.to_numpy()
+            r0 = np.abs(c[at] - median.to_numpy()) / (spread.to_numpy() + eps_px_s)
+            worst[at] = np.fmax(worst[at], r0)
     return worst, count
 
 

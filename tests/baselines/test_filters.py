@@ -115,3 +115,15 @@ def test_filters_refuse_bad_parameters_naming_them():
         TrackQualityFilter(min_samples=0)
     with pytest.raises(ValueError, match=r"radius_px must be > 0; got -1\.0"):
         NeighbourhoodFilter(radius_px=-1.0)
+
+
+def test_uod_judges_in_chunks_as_it_would_at_once(monkeypatch):
+    from stella_bench.baselines import filters
+
+    odd = _tracks()
+    odd.loc[[17, 500, 901], "u"] += [80.0, -120.0, 300.0]
+    whole = uod_residuals(odd, radius_px=64.0, window_s=0.002, eps_px_s=10.0)
+    monkeypatch.setattr(filters, "UOD_CHUNK_SAMPLES", 97)  # several chunks, cut mid-track
+    chunked = uod_residuals(odd, radius_px=64.0, window_s=0.002, eps_px_s=10.0)
+    np.testing.assert_array_equal(chunked[0], whole[0])
+    np.testing.assert_array_equal(chunked[1], whole[1])
