@@ -114,8 +114,8 @@ class TrackQualityFilter(Filter):
     def _filter(self, tracks: pd.DataFrame, clusters: pd.DataFrame | None) -> pd.DataFrame:
         p = self.params
         keep = np.ones(len(tracks), bool)
-        speed = np.hypot(tracks["u"].to_numpy(), tracks["v"].to_numpy())
         if p.max_speed_factor > 0:
+            speed = np.hypot(tracks["u"].to_numpy(), tracks["v"].to_numpy())
             keep &= speed <= p.max_speed_factor * np.median(speed)
         if p.max_accel_factor > 0 or p.max_jump_px > 0:
             accel, jump = sample_steps(tracks)

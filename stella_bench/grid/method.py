@@ -30,6 +30,7 @@ if TYPE_CHECKING:
 __all__ = [
     "COMPONENT_COLUMNS",
     "KINDS",
+    "LEGACY_TRACKERS",
     "METHOD_COLUMNS",
     "Method",
     "upgrade_board",
@@ -43,8 +44,8 @@ COMPONENT_COLUMNS = ("detector", "tracker", "filters")
 METHOD_COLUMNS = ("method", "kind", *COMPONENT_COLUMNS)
 #: Joins a chain's stage labels into its method label.
 STAGE_SEPARATOR = "+"
-#: The tracker labels older results stored in place of a method kind.
-_LEGACY_TRACKERS = {"pipeline": "pipeline", "external": "submission"}
+#: The tracker labels older results and boards stored in place of a method's kind.
+LEGACY_TRACKERS = {"pipeline": "pipeline", "external": "submission"}
 
 
 @dataclass(frozen=True)
@@ -108,6 +109,14 @@ class Method:
         return {**self.columns(), "filters": list(self.filters)}
 
     @classmethod
+    def from_labels(cls, detector: str, tracker: str) -> Method:
+        """The method an older record or board named by a detector and a tracker label: a chain,
+        or where the tracker is a stand-in (`LEGACY_TRACKERS`), the pipeline or submission named
+        by the detector label."""
+        kind = LEGACY_TRACKERS.get(tracker)
+        return cls(kind, detector) if kind is not None else cls.chain(detector, tracker)
+
+    @classmethod
     def from_record(cls, record: dict[str, Any]) -> Method:
         """The method of a stored cell record, of either form (see the module docstring).
 
@@ -125,10 +134,9 @@ class Method:
         detector, tracker = record.get("detector_label"), record.get("tracker_label")
         if not detector or not tracker:
             raise ValueError("the cell record names no method (no 'method', nor detector and tracker labels)")
-        legacy = _LEGACY_TRACKERS.get(tracker)
-        if legacy is not None and record.get("kind") != "cell":  # a grid cell's kind is 'cell'
-            return cls(legacy, detector)
-        return cls.chain(detector, tracker)
+        if record.get("kind") == "cell":  # a grid cell's: a chain, whatever its tracker is named
+            return cls.chain(detector, tracker)
+        return cls.from_labels(detector, tracker)
 
 
 def upgrade_board(table: pd.DataFrame) -> pd.DataFrame:
@@ -140,8 +148,7 @@ def upgrade_board(table: pd.DataFrame) -> pd.DataFrame:
     if "method" in table.columns or not {"detector", "tracker"} <= set(table.columns):
         return table
     methods = [
-        Method(_LEGACY_TRACKERS[t], str(d)) if t in _LEGACY_TRACKERS else Method.chain(str(d), str(t))
-        for d, t in zip(table["detector"], table["tracker"], strict=True)
+        Method.from_labels(str(d), str(t)) for d, t in zip(table["detector"], table["tracker"], strict=True)
     ]
     new = pd.DataFrame([m.columns() for m in methods], index=table.index, columns=list(METHOD_COLUMNS))
     rest = table.drop(columns=["detector", "tracker"])

@@ -18,11 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from stella_bench.grid.plugins import INPUTS
-from stella_bench.grid.registry import DETECTORS, FILTERS, PIPELINES, TRACKERS
+from stella_bench.grid.registry import PLUGIN_REGISTRIES
 
 __all__ = ["PluginSpec", "base_name", "parse_plugin_sets", "parse_value", "resolve_plugin", "tuning_text"]
-
-_REGISTRIES = {"detector": DETECTORS, "tracker": TRACKERS, "filter": FILTERS, "pipeline": PIPELINES}
 
 
 def parse_value(text: str) -> Any:
@@ -45,7 +43,7 @@ def parse_plugin_sets(items: list[str] | None) -> dict[tuple[str, str], dict[str
         key, sep, value = item.partition("=")
         kind, _, rest = key.partition(".")
         name, dot, param = rest.rpartition(".")
-        if not sep or kind not in _REGISTRIES or not dot or not name or not param:
+        if not sep or kind not in PLUGIN_REGISTRIES or not dot or not name or not param:
             raise ValueError(
                 f"--set {item!r}: expected detector.NAME.param=value, tracker.NAME.param=value, "
                 "filter.NAME.param=value or pipeline.NAME.param=value"
@@ -163,7 +161,7 @@ class PluginSpec:
 
     def instantiate(self) -> Any:
         """A fresh instance (in the worker that runs it)."""
-        return _REGISTRIES[self.kind].get(self.name)(**self.overrides)
+        return PLUGIN_REGISTRIES[self.kind].get(self.name)(**self.overrides)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -187,7 +185,7 @@ def resolve_plugin(
         One line: an unknown name (listing the registered ones), a module that does not import,
         an object without a ``run`` method, or a parameter the class refuses.
     """
-    registry = _REGISTRIES[kind]
+    registry = PLUGIN_REGISTRIES[kind]
     overrides = dict(overrides or {})
     obj = registry.get(name)
     if not inspect.isclass(obj):

@@ -25,6 +25,7 @@ __all__ = [
     "FILTERS",
     "METRICS",
     "PIPELINES",
+    "PLUGIN_REGISTRIES",
     "PRESETS",
     "REGISTRIES",
     "TRACKERS",
@@ -249,6 +250,14 @@ FILTERS = Registry("filter", "stella_bench.filters")
 #: Sequence-to-tracks methods that are not a detector + tracker pair (`plugins.Pipeline`).
 PIPELINES = Registry("pipeline", "stella_bench.pipelines")
 METRICS = Registry("metric", "stella_bench.metrics", suites=True)
+
+#: The registries of the grid's plugins by their kind (a `PluginSpec`'s ``kind``).
+PLUGIN_REGISTRIES: dict[str, Registry] = {
+    "detector": DETECTORS,
+    "tracker": TRACKERS,
+    "filter": FILTERS,
+    "pipeline": PIPELINES,
+}
 
 #: Every registry by its plural name, in the order `stella-bench list` prints them.
 REGISTRIES: dict[str, Registry] = {

@@ -49,7 +49,7 @@ from stella_bench.data._atomic import _fsync_path, atomic_write_text
 from stella_bench.data._npz import read_table_npz, write_table_npz
 from stella_bench.data.dataset import MANIFEST_NAME, sha256_file
 from stella_bench.errors import DataFileError, write_failure
-from stella_bench.grid.method import Method
+from stella_bench.grid.method import LEGACY_TRACKERS, Method
 
 __all__ = [
     "STATUSES",
@@ -79,7 +79,7 @@ VERIFIED_FILE = "verified.json"
 STATUSES = ("ok", "failed", "timeout", "invalid")
 _LABEL_CHARS = re.compile(r"[^A-Za-z0-9._=,\[\]-]+")
 #: What a pipeline's and a submission's cell folder names ended in before methods were recorded.
-_LEGACY_SUFFIXES = {"pipeline": "pipeline", "submission": "external"}
+_LEGACY_SUFFIXES = {kind: tracker for tracker, kind in LEGACY_TRACKERS.items()}
 
 
 def digest(identity: dict[str, Any]) -> str:
@@ -381,10 +381,9 @@ class ResultsStore:
         A pipeline's or submission's cell stored before methods were recorded
         (``<label>+pipeline-<key>``, ``<name>+external-<key>``) is moved to this name here, so a
         run reuses it (its key is the same: the identity did not change)."""
-        name = f"{'+'.join(_safe(s) for s in method.stages)}-{digest(identity)}"
-        path = self.root / "cells" / _safe(sequence) / name
+        stages, key = "+".join(_safe(s) for s in method.stages), digest(identity)
+        path = self.root / "cells" / _safe(sequence) / f"{stages}-{key}"
         if method.kind in _LEGACY_SUFFIXES and not path.exists():
-            stages, key = name.rsplit("-", 1)
             legacy = path.parent / f"{stages}+{_LEGACY_SUFFIXES[method.kind]}-{key}"
             with contextlib.suppress(FileNotFoundError):  # none stored: nothing to move
                 os.rename(legacy, path)

@@ -29,7 +29,7 @@ from stella_bench.grid.executors import check_executor, run_dask, run_local
 from stella_bench.grid.method import Method
 from stella_bench.grid.plugin_spec import PluginSpec, resolve_plugin
 from stella_bench.grid.plugins import INPUTS, missing_inputs
-from stella_bench.grid.registry import DETECTORS, FILTERS, PIPELINES, TRACKERS
+from stella_bench.grid.registry import PLUGIN_REGISTRIES, TRACKERS
 from stella_bench.grid.results import ResultsStore, read_json, remove_folder, stored_record
 from stella_bench.grid.tasks import (
     CELL_FILE,
@@ -68,7 +68,7 @@ def resolve_names(kind: str, names: str | list[str], sets: dict[tuple[str, str],
     """Plugin specs for ``names`` ('all', 'none', a comma-separated string or a list) with their
     ``--set`` overrides. A ``--set`` for a plugin that is not in the run is refused (a typo would
     otherwise silently run the defaults)."""
-    registry = _registry(kind)
+    registry = PLUGIN_REGISTRIES[kind]
     if isinstance(names, str):
         if names == "all":
             names = available_names(registry)
@@ -85,14 +85,10 @@ def resolve_names(kind: str, names: str | list[str], sets: dict[tuple[str, str],
     return specs
 
 
-def _registry(kind: str):
-    return {"detector": DETECTORS, "tracker": TRACKERS, "filter": FILTERS, "pipeline": PIPELINES}[kind]
-
-
 def left_out(kind: str) -> list[tuple[str, str]]:
     """The registered plugins of ``kind`` that 'all' leaves out here, each with why (a one-line
     reason naming the command that installs what it lacks)."""
-    registry = _registry(kind)
+    registry = PLUGIN_REGISTRIES[kind]
     return [(n, reason) for n in registry.names() if (reason := registry.unavailable(n)) is not None]
 
 
@@ -242,8 +238,12 @@ def plan_grid(
     plan = GridPlan(store, [], [], [], sequences=[e.name for e in entries], unfed=unfed, keep=keep)
     keep_tracks = keep == "all"
     for entry in entries:
-        where = {"dataset_dir": str(dataset.path.resolve()), "dataset": ds, "sequence": entry.name}
-        where["split"] = entry.split
+        where = {
+            "dataset_dir": str(dataset.path.resolve()),
+            "dataset": ds,
+            "sequence": entry.name,
+            "split": entry.split,
+        }
         cell_options = {"scoring": scoring, "keep_tracks": keep_tracks}
         for spec in fed[entry.name]:
             identity = store.pipeline_cell_identity(entry.name, spec, scoring)

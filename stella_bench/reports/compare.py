@@ -60,24 +60,18 @@ def parse_pair(text: str, option: str = "--baseline") -> tuple[str, str]:
     return method.detector, method.tracker
 
 
-#: What older versions wrote after a slash in place of a method's kind (``trackpy/pipeline``).
-_LEGACY_KINDS = {"pipeline": "pipeline", "external": "submission"}
-
-
 def parse_method(text: str, option: str = "--baseline") -> Method:
     """A method named on the command line: ``DETECTOR+TRACKER`` (a chain), a registered
     pipeline's name, or else a submission's name. The older ``DETECTOR/TRACKER``,
-    ``PIPELINE/pipeline`` and ``NAME/external`` are read too. ``option`` names it in the error."""
+    ``PIPELINE/pipeline`` and ``NAME/external`` are read too (`Method.from_labels`). ``option``
+    names it in the error."""
     text = text.strip() if isinstance(text, str) else ""
+    wanted = f"{option} must be DETECTOR+TRACKER, a pipeline or a submission's name; got {text!r}"
     first, slash, second = text.partition("/")
     if slash:
         if not first or not second:
-            raise ValueError(
-                f"{option} must be DETECTOR+TRACKER, a pipeline or a submission's name; got {text!r}"
-            )
-        if second in _LEGACY_KINDS:
-            return Method(_LEGACY_KINDS[second], first)
-        return Method.chain(first, second)
+            raise ValueError(wanted)
+        return Method.from_labels(first, second)
     detector, plus, rest = text.partition(STAGE_SEPARATOR)
     if plus:
         stages = rest.split(STAGE_SEPARATOR)
@@ -85,9 +79,7 @@ def parse_method(text: str, option: str = "--baseline") -> Method:
             raise ValueError(f"{option} must be DETECTOR+TRACKER; got {text!r}")
         return Method.chain(detector, stages[0], stages[1:])
     if not text:
-        raise ValueError(
-            f"{option} must be DETECTOR+TRACKER, a pipeline or a submission's name; got {text!r}"
-        )
+        raise ValueError(wanted)
     return Method.pipeline(text) if text in PIPELINES.names() else Method.submission(text)
 
 
@@ -245,7 +237,7 @@ def compare_pairs(
     elif method.kind == "chain":  # a submission (`stella-bench submit`) is read, not run
         det = resolve_names("detector", [method.detector], {})[0]
         trk = resolve_names("tracker", [method.tracker], {})[0]
-        base_filters = tuple(resolve_names("filter", list(method.filters), {})) if method.filters else ()
+        base_filters = tuple(resolve_names("filter", list(method.filters), {}))
         runs.append(([det], [trk], [], base_filters))
         method = Method.chain(det.label, trk.label, [f.label for f in base_filters])
     for dets, trks, pipes, chain in runs:

@@ -33,6 +33,22 @@ from .stages import DATA_STAGE, PIPELINE, Stage, error_record, status_of
 __all__ = ["execute", "record_timeout"]
 
 
+#: Each plugin kind's base class and the schema of what its ``run`` returns.
+_OUTPUTS = {
+    "detector": (Detector, validate_clusters),
+    "tracker": (Tracker, validate_tracks),
+    "filter": (Filter, validate_tracks),
+    "pipeline": (Pipeline, validate_tracks),
+}
+
+
+def _checked(spec, plugin, table):
+    """``table`` as ``plugin`` (configured by ``spec``) returned it, checked against its kind's
+    schema (`checked_output`) unless the plugin's base class's ``run`` did that already."""
+    base, validate = _OUTPUTS[spec.kind]
+    return table if isinstance(plugin, base) else checked_output(spec.kind, spec.label, validate, table)
+
+
 def _sequence_record(task: SequenceTask, kind: str) -> dict[str, Any]:
     """What every stored record names: its kind ('detection' or 'cell'), data set and sequence."""
     return {
@@ -86,9 +102,7 @@ def _run_detection(task: DetectTask) -> dict[str, Any]:
         warmup_s = warm_detector(task.detector)  # compiling and first loads: not the stage's work
         stage = "detection"
         with Stage() as timing:
-            clusters = detector.run(events)
-            if not isinstance(detector, Detector):  # our base class's run() validated already
-                clusters = checked_output("detector", task.detector.label, validate_clusters, clusters)
+            clusters = _checked(task.detector, detector, detector.run(events))
         record.update(
             status="ok", timing=timing.summary(n_events), n_clusters=int(clusters["cluster_id"].nunique())
         )
@@ -138,9 +152,7 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
             warmup_s = warm_tracker(task.tracker, task.detector)  # not the stage's work
             stage = "tracking"
             with Stage() as timing, sharing(task.shared_path) as ledger:
-                tracks = tracker.run(clusters, events)
-                if not isinstance(tracker, Tracker):  # our base class's run() validated already
-                    tracks = checked_output("tracker", task.tracker.label, validate_tracks, tracks)
+                tracks = _checked(task.tracker, tracker, tracker.run(clusters, events))
             timing.charge(ledger)
             record["timing"]["tracking"] = timing.summary(len(events))
             if warmup_s is not None:
@@ -152,9 +164,7 @@ def _run_cell(task: TrackTask) -> dict[str, Any]:
                 n_in = len(tracks)
                 with Stage() as timing:
                     for spec, flt in zip(task.filters, filters, strict=True):
-                        tracks = flt.run(tracks, clusters)
-                        if not isinstance(flt, Filter):  # our base class's run() validated already
-                            tracks = checked_output("filter", spec.label, validate_tracks, tracks)
+                        tracks = _checked(spec, flt, flt.run(tracks, clusters))
                 record["timing"]["filtering"] = timing.summary(n_in, "track_rows")
             del clusters  # not needed to score: out of the scoring stage's memory
             stage = DATA_STAGE
@@ -204,9 +214,7 @@ def _run_pipeline(task: PipelineTask) -> dict[str, Any]:
             record["input"] = input_label(inputs, sequence.camera_attrs)
             stage = PIPELINE
             with Stage() as timing:
-                tracks = pipeline.run(sequence)
-                if not isinstance(pipeline, Pipeline):  # our base class's run() validated already
-                    tracks = checked_output("pipeline", task.pipeline.label, validate_tracks, tracks)
+                tracks = _checked(task.pipeline, pipeline, pipeline.run(sequence))
         n_in = seq.n_events if "events" in inputs else sequence.n_camera_frames
         record["events_in"] = seq.n_events if "events" in inputs else 0
         record["timing"][PIPELINE] = timing.summary(n_in, "events" if "events" in inputs else "frames")
