@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import importlib
+import textwrap
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 
@@ -109,3 +113,24 @@ def as_truth(tracks: pd.DataFrame, visible=True) -> pd.DataFrame:
 def tracks(*parts: pd.DataFrame) -> pd.DataFrame:
     """Concatenate track tables."""
     return pd.concat(parts, ignore_index=True)
+
+
+def install_package(
+    folder: Path, monkeypatch, module: str, source: str, entry_points: str, *, rescan=()
+) -> Path:
+    """Install ``source`` as the module ``module`` of a distribution in ``folder`` whose entry points
+    are ``entry_points`` (the text of its entry_points.txt), as pip would, on ``sys.path`` for this
+    test; each registry of ``rescan`` forgets what it scanned. Both are restored after the test.
+    Returns the distribution's dist-info folder."""
+    (folder / f"{module}.py").write_text(textwrap.dedent(source))
+    dist = folder / f"{module}-0.1.dist-info"
+    dist.mkdir()
+    name = module.replace("_", "-")
+    (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text(entry_points)
+    monkeypatch.syspath_prepend(str(folder))
+    importlib.invalidate_caches()
+    for registry in rescan:
+        monkeypatch.setattr(registry, "_entries", {})
+        monkeypatch.setattr(registry, "_scanned", False)
+    return dist

@@ -1,12 +1,10 @@
 """Representations, the windowing scheme, stitching, the Kalman filter and the position correction,
 each on a case worked out by hand."""
 
-import importlib.metadata
-import textwrap
-
 import numpy as np
 import pandas as pd
 import pytest
+from builders import install_package
 from stella_bench.baselines.correction import correct_positions
 from stella_bench.baselines.kalman import KalmanTracker
 from stella_bench.baselines.representations import event_tensor, pseudo_frame
@@ -238,8 +236,7 @@ def test_correction_reduces_the_error_on_the_moving_spot(one_spot):
 
 
 def test_a_plugin_from_a_throwaway_package_is_registered(tmp_path, monkeypatch):
-    (tmp_path / "throwaway_det.py").write_text(
-        textwrap.dedent("""
+    source = """
         from dataclasses import dataclass
         from stella_bench.grid.plugins import Detector, param
         from stella_bench.data.schema import CLUSTER_COLUMNS, empty_table
@@ -254,14 +251,9 @@ def test_a_plugin_from_a_throwaway_package_is_registered(tmp_path, monkeypatch):
             Params = Params
             def _detect(self, events):
                 return empty_table(CLUSTER_COLUMNS)
-    """)
-    )
-    dist = tmp_path / "throwaway_det-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: throwaway-det\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text("[stella_bench.detectors]\nnothing = throwaway_det:Nothing\n")
-    monkeypatch.syspath_prepend(str(tmp_path))
-    importlib.invalidate_caches()
+    """
+    entry_points = "[stella_bench.detectors]\nnothing = throwaway_det:Nothing\n"
+    install_package(tmp_path, monkeypatch, "throwaway_det", source, entry_points)
     registry = Registry("detector", "stella_bench.detectors")  # a fresh scan of the installed entry points
     assert {"nothing", "dbscan", "kdtree"} <= set(registry.names())
     detector = registry.get("nothing")(dt_s=0.002)

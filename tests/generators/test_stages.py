@@ -4,11 +4,11 @@ a package of its own, through its entry point; the stored layout and the old one
 from __future__ import annotations
 
 import importlib
-import textwrap
 import warnings
 
 import numpy as np
 import pytest
+from builders import install_package
 from stella_bench.generators import stage
 from stella_bench.generators.params import catalogue, nested_params, resolve_params
 from stella_bench.generators.stages import SCENES
@@ -100,19 +100,13 @@ def throwaway_scene(tmp_path, monkeypatch):
     registries; both are restored afterwards."""
     from stella_bench.grid.registry import PRESETS
 
-    (tmp_path / "throwaway_scene.py").write_text(textwrap.dedent(THROWAWAY))
-    dist = tmp_path / "throwaway_scene-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: throwaway-scene\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text(
+    entry_points = (
         "[stella_bench.scenes]\nline = throwaway_scene:LineScene\n\n"
         "[stella_bench.presets]\nthrowaway = throwaway_scene:PRESETS\n"
     )
-    monkeypatch.syspath_prepend(str(tmp_path))
-    importlib.invalidate_caches()
-    for registry in (SCENES, PRESETS):
-        monkeypatch.setattr(registry, "_entries", {})
-        monkeypatch.setattr(registry, "_scanned", False)
+    install_package(
+        tmp_path, monkeypatch, "throwaway_scene", THROWAWAY, entry_points, rescan=(SCENES, PRESETS)
+    )
     return tmp_path
 
 

@@ -132,22 +132,12 @@ class EveryOther(Filter):
 def throwaway_filter(tmp_path, monkeypatch):
     """A filter in a package of its own, registered by its entry point (the registry rescanned,
     and restored afterwards)."""
-    import importlib
-    import textwrap
+    from builders import install_package
 
     from stella_bench.grid.registry import FILTERS
 
-    (tmp_path / "throwaway_filter.py").write_text(textwrap.dedent(THROWAWAY))
-    dist = tmp_path / "throwaway_filter-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: throwaway-filter\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text(
-        "[stella_bench.filters]\nevery-other = throwaway_filter:EveryOther\n"
-    )
-    monkeypatch.syspath_prepend(str(tmp_path))
-    importlib.invalidate_caches()
-    monkeypatch.setattr(FILTERS, "_entries", {})
-    monkeypatch.setattr(FILTERS, "_scanned", False)
+    entry_points = "[stella_bench.filters]\nevery-other = throwaway_filter:EveryOther\n"
+    install_package(tmp_path, monkeypatch, "throwaway_filter", THROWAWAY, entry_points, rescan=(FILTERS,))
     return tmp_path
 
 
