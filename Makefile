@@ -146,13 +146,14 @@ abc-tune-pareto: $(ABC_DATA)/manifest.json
 	cp $(ABC_OUT)/tune-pareto/pixelwise+kalman-rts/pareto/*.json $(TUNED)/pareto/params/
 
 # The tuned pairs beside their default rows on the test split of ABC_DATA (the abc leaderboard's
-# sequences), written to leaderboards/abc/tuned/.
+# sequences), written to leaderboards/abc/tuned/ (--keep scores: every detection kept would take
+# about 34 GB on the 10 full-size sequences).
 abc-tuned-leaderboard: $(ABC_DATA)/manifest.json
-	$(BIN)/stella-bench run $(ABC_DATA) --out $(ABC_OUT)/tuned-results --split test --workers 2 \
+	$(BIN)/stella-bench run $(ABC_DATA) --out $(ABC_OUT)/tuned-results --split test --workers 2 --keep scores \
 	  --detectors dbscan,kdtree,image,pixelwise,recurrent --trackers kalman,kalman-rts --pipelines none \
 	  $(foreach f,$(sort $(wildcard $(TUNED)/params/*.json)),--params $(f))
 	$(BIN)/stella-bench leaderboard $(ABC_OUT)/tuned-results --out $(TUNED) --split test
-	$(BIN)/stella-bench run $(ABC_DATA) --out $(ABC_OUT)/pareto-results --split test --workers 2 \
+	$(BIN)/stella-bench run $(ABC_DATA) --out $(ABC_OUT)/pareto-results --split test --workers 2 --keep scores \
 	  --detectors pixelwise --trackers kalman-rts --pipelines none \
 	  $(foreach t,$(PARETO_TRIALS),--params $(TUNED)/pareto/params/params-$(t).json)
 	$(BIN)/stella-bench leaderboard $(ABC_OUT)/pareto-results --out $(TUNED)/pareto --split test

@@ -42,7 +42,7 @@ DEMO_SEED = 0
 
 
 def _tuned_pairs(files: list[str], sets) -> list:
-    """The (detector, tracker) specs of each ``--params`` file, with ``--set`` on top."""
+    """The (detector, tracker, filters) specs of each ``--params`` file, with ``--set`` on top."""
     from stella_bench.tuning.params_file import tuned_pairs
 
     return tuned_pairs(files, sets)
@@ -55,8 +55,9 @@ def _note_tuned_on(pairs, dataset: str, split: str) -> None:
     sha = (
         sha256_file(Path(dataset) / "manifest.json") if (Path(dataset) / "manifest.json").is_file() else None
     )
-    for det, trk in pairs:
-        tuning = det.tuning or trk.tuning or {}
+    for chain in pairs:
+        det, trk, filters = chain
+        tuning = det.tuning or trk.tuning or next((f.tuning for f in filters if f.tuning), None) or {}
         if sha and tuning.get("dataset_sha256") == sha and split in (tuning.get("split"), "all"):
             print(
                 f"stella-bench: note: {tuning.get('file')} was tuned on split {tuning.get('split')!r} of "
@@ -245,9 +246,11 @@ def _cmd_score(args: argparse.Namespace) -> int:
         tuned = _tuned_pairs([args.params], sets)[0]
         _note_tuned_on([tuned], args.dataset, args.split)
         args.detector, args.tracker = tuned[0].name, tuned[1].name
+        if tuned[2] and args.filters != "none":
+            raise ValueError(f"--params {args.params} names its filters itself; give it without --filters")
     elif not (args.detector and args.tracker):
         raise ValueError("score needs --detector and --tracker, or --params FILE (a tuned configuration)")
-    filters = resolve_names("filter", args.filters, sets)
+    filters = list(tuned[2]) if tuned and tuned[2] else resolve_names("filter", args.filters, sets)
     comparison = compare_pairs(
         args.dataset,
         out,
@@ -354,6 +357,13 @@ def _cmd_submit(args: argparse.Namespace) -> int:
     from stella_bench.grid.external import submit_tracks
 
     out = args.out or str(Path("stella-results") / Path(args.dataset).resolve().name)
+    sets = parse_plugin_sets(args.set)
+    for kind, _ in sets:
+        if kind != "filter":
+            raise ValueError(
+                f"--set {kind}...: a submission runs only filters (--set filter.NAME.param=value)"
+            )
+    filters = resolve_names("filter", args.filters, sets)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", TrackExtentWarning)  # every file's, after the progress bar
         cells = submit_tracks(
@@ -365,13 +375,15 @@ def _cmd_submit(args: argparse.Namespace) -> int:
             fps=args.fps,
             split=args.split,
             progress=True,
+            filters=filters,
         )
     for warning in caught:
         if issubclass(warning.category, TrackExtentWarning):
             print(f"stella-bench: warning: {warning.message}", file=sys.stderr)
         else:
             warnings.warn_explicit(warning.message, warning.category, warning.filename, warning.lineno)
-    print(f"scored {len(cells)} sequences of split {args.split} as the submission {args.name} into {out}")
+    label = "+".join([args.name, *(f.label for f in filters)])
+    print(f"scored {len(cells)} sequences of split {args.split} as the submission {label} into {out}")
     print(f"next: stella-bench leaderboard {out} --out DIR --split {args.split}")
     return 0
 
@@ -543,6 +555,19 @@ def add_grid_commands(sub) -> None:
     p.add_argument("--out", help="results folder (default: stella-results/<data set folder name>)")
     add_track_format_options(p)
     p.add_argument("--split", default="test", choices=SPLIT_CHOICES, help="sequences submitted")
+    p.add_argument(
+        "--filters",
+        default="none",
+        help="track filters run on each file's tracks before scoring, in order (comma-separated names), "
+        "or none; the row is NAME+FILTER...",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="filter.NAME.param=value",
+        help="a filter's parameter (repeatable)",
+    )
     p.set_defaults(func=_cmd_submit)
 
     p = sub.add_parser(

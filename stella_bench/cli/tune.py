@@ -1,4 +1,5 @@
-"""The ``tune`` command: an Optuna study of one detector x tracker pair on the val split."""
+"""The ``tune`` command: an Optuna study of one detector x tracker pair (and the filters after it)
+on the val split."""
 
 from __future__ import annotations
 
@@ -12,9 +13,19 @@ from stella_bench.cli.options import add_execution_options, execution_options
 __all__ = ["add_tune_command"]
 
 
-def _default_out(dataset: str, detector: str, tracker: str) -> Path:
-    pair = re.sub(r"[^A-Za-z0-9_.+-]", "_", f"{detector}+{tracker}")
-    return Path("stella-tuning") / Path(dataset).resolve().name / pair
+def _default_out(dataset: str, stages: list[str]) -> Path:
+    chain = re.sub(r"[^A-Za-z0-9_.+-]", "_", "+".join(stages))
+    return Path("stella-tuning") / Path(dataset).resolve().name / chain
+
+
+def _filter_names(text: str) -> list[str]:
+    """``--filters``: comma-separated names (or module:Class), or none."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if names == ["none"] or not names:
+        return []
+    if "none" in names or "all" in names:
+        raise ValueError(f"--filters: give filter names in the order they run, or none; got {text!r}")
+    return names
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
@@ -24,7 +35,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
     run_options = execution_options(args)
     check_run_options(**run_options)
-    out = Path(args.out) if args.out else _default_out(args.dataset, args.detector, args.tracker)
+    filters = _filter_names(args.filters)
+    out = Path(args.out) if args.out else _default_out(args.dataset, [args.detector, args.tracker, *filters])
     result = tune(
         args.dataset,
         out,
@@ -42,6 +54,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         run_options=run_options,
         keep_results=args.keep_results,
         progress=True,
+        filters=filters,
     )
     print(
         f"study {result.study_name}: {result.n_complete} trials scored, {result.n_failed} failed "
@@ -65,7 +78,8 @@ def add_tune_command(sub) -> None:
     """Add ``tune`` to the CLI's subparsers."""
     p = sub.add_parser(
         "tune",
-        help="tune a detector x tracker pair's parameters on the val split (Optuna), write params.json",
+        help="tune a detector x tracker pair's parameters (and its filters') on the val split (Optuna), "
+        "write params.json",
         formatter_class=DefaultsHelpFormatter,
         description="Search the pair's declared parameter ranges (`stella-bench list` shows them; "
         "--space FILE replaces them) with Optuna's TPE sampler, each trial a run on the val split. "
@@ -75,6 +89,12 @@ def add_tune_command(sub) -> None:
     p.add_argument("dataset", help="data set folder")
     p.add_argument("--detector", required=True, help="detector name or module:Class")
     p.add_argument("--tracker", required=True, help="tracker name or module:Class")
+    p.add_argument(
+        "--filters",
+        default="none",
+        help="track filters after the tracker, in order (comma-separated names or module:Class), tuned "
+        "with the pair; or none",
+    )
     p.add_argument(
         "--trials", type=int, default=50, help="the study's total trial count (a rerun adds the missing)"
     )
@@ -95,14 +115,14 @@ def add_tune_command(sub) -> None:
         help="Optuna storage: a database URL (sqlite:///FILE, postgresql://...) or a journal file "
         "(.log); default: sqlite:///OUT/study.db",
     )
-    p.add_argument("--study", help="study name in the storage (default: DETECTOR+TRACKER)")
+    p.add_argument("--study", help="study name in the storage (default: DETECTOR+TRACKER[+FILTER...])")
     p.add_argument(
         "--space", metavar="FILE", help="JSON or TOML ranges replacing the declared ones (null: fixed)"
     )
     p.add_argument(
         "--out",
         help="folder of the study, the trials' results and params.json (default: "
-        "stella-tuning/<data set folder>/<DETECTOR>+<TRACKER>)",
+        "stella-tuning/<data set folder>/<DETECTOR>+<TRACKER>[+<FILTER>...])",
     )
     p.add_argument(
         "--keep-results",

@@ -8,8 +8,13 @@ method of kind ``submission`` named by the submission (`stella_bench.grid.method
 leaderboard pools and bootstraps those cells like any others, and `score --baseline NAME`
 compares a plugin with them.
 
-A cell's path derives from the data set, the sequence, the name, the tracks file's sha256 and the
-scoring, so submitting a changed file makes a new cell, and the leaderboard reads the newest.
+A cell's path derives from the data set, the sequence, the name, the tracks file's sha256, the
+filters and the scoring, so submitting a changed file makes a new cell, and the leaderboard reads
+the newest.
+
+``filters`` (``submit --filters``) run on each file's tracks before they are scored, as a chain's
+run after its tracker; they see no detections (a submission has none). The row is the submission
+filtered, ``NAME+FILTER...``, beside the unfiltered one where that was submitted too.
 """
 
 from __future__ import annotations
@@ -71,12 +76,14 @@ def submit_tracks(
     split: str = "test",
     scoring: dict[str, Any] | None = None,
     progress: bool = False,
+    filters: tuple | list = (),
 ) -> list[Path]:
     """Score one tracks file per sequence of ``split`` and store each as a cell of the submission
     ``name`` (a method of kind ``submission``, `stella_bench.grid.method`).
 
-    Every file is read and scored before anything is written, so a bad file leaves the results
-    folder as it was. Returns the cell folders.
+    ``filters`` (specs from `stella_bench.grid.runner.resolve_names`) run on each file's tracks,
+    in order, before they are scored. Every file is read and scored before anything is written, so
+    a bad file leaves the results folder as it was. Returns the cell folders.
 
     Raises
     ------
@@ -90,13 +97,15 @@ def submit_tracks(
     if not isinstance(name, str) or not name.strip() or "/" in name or "+" in name:
         raise ValueError(f"--name must be a non-empty label without '/' or '+'; got {name!r}")
     scoring = {**DEFAULT_SCORING, **(scoring or {})}
+    method = Method.submission(name, [f.label for f in filters])
+    run_filters = [spec.instantiate() for spec in filters]
     dataset = open_dataset(dataset_dir)
     entries = split_entries(dataset, split)
     files = find_track_files(tracks_dir, [e.name for e in entries])
     manifest_sha256 = sha256_file(dataset.path / MANIFEST_NAME)
     ds = {"name": dataset.manifest.name, "manifest_sha256": manifest_sha256}
     scored = []
-    for entry in progress_bar(entries, progress=progress, desc=f"score {name}", unit="seq"):
+    for entry in progress_bar(entries, progress=progress, desc=f"score {method.label}", unit="seq"):
         path = files[entry.name]
         tracks = read_tracks(path, format, fps=fps).tracks
         with dataset.open(entry) as seq:
@@ -108,6 +117,8 @@ def submit_tracks(
             )
         check_time_base(tracks, sensor[2], str(path))
         warn_on_extent(tracks, *sensor, where=str(path), margin_px=scoring["gate_px"])  # as score-tracks does
+        for flt in run_filters:
+            tracks = flt.run(tracks, None)
         scores = evaluate(tracks, gt, peak_velocity_px_s=float(peak), **scoring)
         source = {"file": path.name, "sha256": sha256_file(path), "format": format}
         record = {
@@ -115,8 +126,9 @@ def submit_tracks(
             "dataset": ds,
             "sequence": entry.name,
             "split": entry.split,
-            "method": Method.submission(name).record(),
+            "method": method.record(),
             "submission": {"name": name, "source": source},
+            **({"filters": [f.to_dict() for f in filters]} if filters else {}),
             "scoring": scoring,
             "version": __version__,
             "status": "ok",
@@ -128,6 +140,7 @@ def submit_tracks(
             "sequence": entry.name,
             "name": name,
             "source": source,
+            **({"filters": [f.identity() for f in filters]} if filters else {}),
             "scoring": scoring,
             "version": __version__,
         }
@@ -137,7 +150,7 @@ def submit_tracks(
     store.check_sequences(dataset, entries, progress=progress)
     written = []
     for identity, record, tracks, scores in scored:
-        folder = store.cell_path(record["sequence"], Method.submission(name), identity)
+        folder = store.cell_path(record["sequence"], method, identity)
         write = functools.partial(write_cell_files, record=record, tracks=tracks, scores=scores)
         commit_folder(folder, write, replace=True)
         written.append(folder)

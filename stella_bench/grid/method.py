@@ -6,13 +6,14 @@ A method is one of three kinds:
   more filters, each with its parameters;
 - ``pipeline``: one registered plugin that turns a whole sequence into tracks (trackpy on the
   camera's frames);
-- ``submission``: a tracks file per sequence scored by ``stella-bench submit`` (nothing runs).
+- ``submission``: a tracks file per sequence scored by ``stella-bench submit`` (nothing runs
+  but the filters it names, ``submit --filters``).
 
 Its **label** is what a leaderboard's ``method`` column shows and what a cell's folder is named
 after: the stages' labels joined by ``+`` for a chain (``pixelwise+kalman-rts``), the pipeline's
-label, or the submission's name. Its component columns (``detector``, ``tracker``, ``filters``)
-hold the stages' labels and are empty where the kind has no such stage: no stand-in value is ever
-written in their place.
+label, or the submission's name (and its filters', ``mine+track-quality``). Its component
+columns (``detector``, ``tracker``, ``filters``) hold the stages' labels and are empty where the
+kind has no such stage: no stand-in value is ever written in their place.
 
 Results stored before methods were recorded held a pipeline's cell as a detector ``trackpy`` with a
 tracker ``pipeline``, and a submission's as a tracker ``external``; `Method.from_record` and
@@ -66,8 +67,10 @@ class Method:
             raise ValueError(f"method kind must be one of {', '.join(KINDS)}; got {self.kind!r}")
         if not isinstance(self.label, str) or not self.label:
             raise ValueError(f"a method needs a non-empty label; got {self.label!r}")
-        if self.kind != "chain" and (self.detector or self.tracker or self.filters):
-            raise ValueError(f"a {self.kind} method has no detector, tracker or filters")
+        if self.kind != "chain" and (self.detector or self.tracker):
+            raise ValueError(f"a {self.kind} method has no detector or tracker")
+        if self.kind == "pipeline" and self.filters:
+            raise ValueError("a pipeline method has no filters")
 
     @classmethod
     def chain(cls, detector: str, tracker: str, filters: tuple[str, ...] | list[str] = ()) -> Method:
@@ -83,15 +86,20 @@ class Method:
         return cls("pipeline", label)
 
     @classmethod
-    def submission(cls, name: str) -> Method:
-        """A submitted tracks file per sequence, by the name it was submitted under."""
-        return cls("submission", name)
+    def submission(cls, name: str, filters: tuple[str, ...] | list[str] = ()) -> Method:
+        """A submitted tracks file per sequence, by the name it was submitted under, and the
+        filters run on it (by their labels)."""
+        if not all(isinstance(f, str) and f for f in filters):
+            raise ValueError(f"a submission's filters need non-empty labels; got {list(filters)!r}")
+        return cls("submission", STAGE_SEPARATOR.join((name, *filters)), filters=tuple(filters))
 
     @property
     def stages(self) -> tuple[str, ...]:
         """The labels the method's cell folder is named by (`stella_bench.grid.results`)."""
         if self.kind == "chain":
             return (self.detector, self.tracker, *self.filters)
+        if self.filters:  # a submission filtered: its name, then its filters
+            return (self.label[: -len(STAGE_SEPARATOR.join(self.filters)) - 1], *self.filters)
         return (self.label,)
 
     def columns(self) -> dict[str, str]:
@@ -130,7 +138,7 @@ class Method:
             kind = held.get("kind")
             if kind == "chain":
                 return cls.chain(held.get("detector", ""), held.get("tracker", ""), held.get("filters") or ())
-            return cls(kind, held.get("method", ""))
+            return cls(kind, held.get("method", ""), filters=tuple(held.get("filters") or ()))
         detector, tracker = record.get("detector_label"), record.get("tracker_label")
         if not detector or not tracker:
             raise ValueError("the cell record names no method (no 'method', nor detector and tracker labels)")

@@ -165,13 +165,14 @@ def plan_grid(
         From `resolve_names`: every detector runs with every tracker.
     pipelines : list of PluginSpec
         From `resolve_names`: each runs alone, on the sequences that hold its inputs.
-    pairs : list of (detector, tracker) PluginSpec
-        Pairs run beside the grid (a tuned configuration: its detector's parameters were tuned
-        with that tracker alone).
+    pairs : list of (detector, tracker) or (detector, tracker, filters) PluginSpec
+        Chains run beside the grid (a tuned configuration: its detector's parameters were tuned
+        with that tracker alone). A pair runs with each of ``filter_chains``; a triple with its
+        own filters only (they were tuned with it).
     filter_chains : list of tuples of PluginSpec
-        The filters each pair runs with after its tracker, one method per tuple (each from
-        `resolve_names`, applied in order); the default, one empty tuple, runs each pair
-        unfiltered. ``run --filters A,B`` gives ``[(), (A, B)]``: the pair alone and filtered.
+        The filters each of the grid's pairs runs with after its tracker, one method per tuple
+        (each from `resolve_names`, applied in order); the default, one empty tuple, runs each
+        pair unfiltered. ``run --filters A,B`` gives ``[(), (A, B)]``: the pair alone and filtered.
     require_inputs : bool
         Refuse (rather than leave out, listed in ``GridPlan.unfed``) a pipeline on a sequence that
         lacks its inputs: for pipelines the user named.
@@ -213,10 +214,10 @@ def plan_grid(
     dataset = open_dataset(dataset_dir)
     entries = split_entries(dataset, split)[:n_sequences]
     _check_ground_truth(dataset, entries)
-    combos = _detector_trackers(detectors, trackers, pairs)
     chains = [tuple(chain) for chain in filter_chains]
     if not chains:
         raise ValueError("filter_chains must hold at least one chain of filters (an empty one: none)")
+    combos = _detector_trackers(detectors, trackers, pairs, chains)
     if not combos and not pipelines:
         raise ValueError("nothing to run: give detectors and trackers, or pipelines")
     fed, unfed = _feed_pipelines(dataset, entries, pipelines, require_inputs)
@@ -259,8 +260,8 @@ def plan_grid(
         for det, det_trackers in _with_dataset_settings(dataset, entry, combos, table, settings is not None):
             det_path = store.detection_path(entry.name, det)
             pending = []
-            for trk in _sharing_order(det_trackers):
-                for chain in chains:
+            for trk, trk_chains in _sharing_order(det_trackers):
+                for chain in trk_chains:
                     identity = store.cell_identity(entry.name, det, trk, scoring, chain)
                     method = Method.chain(det.label, trk.label, [f.label for f in chain])
                     cell_path = store.cell_path(entry.name, method, identity)
@@ -306,23 +307,24 @@ def _share_tables(trackers: list[PluginSpec]) -> bool:
     return any(n > 1 for n in asked.values())
 
 
-def _sharing_order(trackers: list[PluginSpec]) -> list[PluginSpec]:
-    """A detection's trackers in the order its cells run: for each table some of them share
-    (`Tracker.shared_tables`, `stella_bench.grid.shared`), the first that asks for it, then those
-    that share none, then the others. The tables' first askers thus start together on different
-    workers, and the others find them stored rather than wait for them (stable otherwise: the
-    order changes no result)."""
+def _sharing_order(trackers: list[tuple[PluginSpec, list]]) -> list[tuple[PluginSpec, list]]:
+    """A detection's trackers (each with its filter chains) in the order its cells run: for each
+    table some of them share (`Tracker.shared_tables`, `stella_bench.grid.shared`), the first that
+    asks for it, then those that share none, then the others. The tables' first askers thus start
+    together on different workers, and the others find them stored rather than wait for them
+    (stable otherwise: the order changes no result)."""
     claimed: set[str] = set()
     first, alone, rest = [], [], []
-    for spec in trackers:
+    for item in trackers:
+        spec = item[0]
         tables = _shared_tables(spec)
         if not tables:
-            alone.append(spec)
+            alone.append(item)
         elif tables - claimed:
             claimed |= tables
-            first.append(spec)
+            first.append(item)
         else:
-            rest.append(spec)
+            rest.append(item)
     return first + alone + rest
 
 
@@ -350,19 +352,36 @@ def _with_dataset_settings(dataset, entry, combos, table, given):
             origin = f"given: {spec.kind} {spec.name}: {settings_text(table, spec.kind, spec.name)}"
         return with_settings(spec, values, origin)
 
-    return [(apply(det), [apply(t) for t in trackers]) for det, trackers in combos]
+    return [(apply(det), [(apply(t), c) for t, c in trackers]) for det, trackers in combos]
 
 
-def _detector_trackers(detectors, trackers, pairs) -> list[tuple[PluginSpec, list[PluginSpec]]]:
-    """Each detector with the trackers it runs with: the grid's (every detector x every tracker)
-    and then the extra pairs', one detection shared by all of a detector's (equal identities)."""
-    combos: dict[str, tuple[PluginSpec, list[PluginSpec]]] = {}
-    for det, trk in [(d, t) for d in detectors for t in trackers] + list(pairs):
+def _detector_trackers(detectors, trackers, pairs, chains):
+    """Each detector with the trackers it runs with, each tracker with its filter chains: the
+    grid's (every detector x every tracker, each with every chain of ``chains``) and then the extra
+    pairs' (a triple's own filters, a pair's ``chains``); one detection shared by all of a
+    detector's (equal identities), one cell per distinct chain.
+
+    Returns
+    -------
+    list of (detector spec, list of (tracker spec, list of filter-spec tuples))"""
+    combos: dict[str, tuple[PluginSpec, list]] = {}
+    grid = [(d, t, chains) for d in detectors for t in trackers]
+    extra = [(p[0], p[1], [tuple(p[2])] if len(p) > 2 else chains) for p in pairs]
+    for det, trk, trk_chains in grid + extra:
         key = json.dumps(det.identity(), sort_keys=True)
         _, held = combos.setdefault(key, (det, []))
-        if all(t.identity() != trk.identity() for t in held):
-            held.append(trk)
+        found = next((c for t, c in held if t.identity() == trk.identity()), None)
+        if found is None:
+            found = []
+            held.append((trk, found))
+        for chain in trk_chains:
+            if all(_chain_identity(c) != _chain_identity(chain) for c in found):
+                found.append(chain)
     return list(combos.values())
+
+
+def _chain_identity(chain: tuple[PluginSpec, ...]) -> list:
+    return [f.identity() for f in chain]
 
 
 def _inputs_held(dataset, entry) -> frozenset[str]:

@@ -143,12 +143,13 @@ def _range_from_data(where: str, data: Any) -> Range | None:
 
 
 def load_space_file(path: str | os.PathLike) -> dict[str, dict[str, Range | None]]:
-    """A ``--space`` file's ranges, by kind ('detector', 'tracker') and parameter.
+    """A ``--space`` file's ranges, by stage ('detector', 'tracker', 'filter.NAME') and parameter.
 
-    The file (JSON, or TOML by its ``.toml`` suffix) holds a table per kind::
+    The file (JSON, or TOML by its ``.toml`` suffix) holds a table per kind, the filters' by name::
 
         {"detector": {"eps_px": {"low": 2, "high": 8}, "min_samples": null},
-         "tracker": {"q_velocity": {"low": 1, "high": 1e6, "log": true}, "beta": [0.4, 0.8, 1.2]}}
+         "tracker": {"q_velocity": {"low": 1, "high": 1e6, "log": true}, "beta": [0.4, 0.8, 1.2]},
+         "filter": {"uod": {"threshold": {"low": 1.5, "high": 4}}}}
 
     A table gives low/high (and log, step), a list gives choices, null holds the parameter fixed.
     Whether each parameter exists is checked against the plugin later (`space_of`).
@@ -168,14 +169,24 @@ def load_space_file(path: str | os.PathLike) -> dict[str, dict[str, Range | None
         raise ValueError(
             f"--space {path}: not valid {'TOML' if path.suffix == '.toml' else 'JSON'} ({exc})"
         ) from None
-    if not isinstance(data, dict) or set(data) - {"detector", "tracker"}:
-        extra = sorted(set(data) - {"detector", "tracker"}) if isinstance(data, dict) else data
-        raise ValueError(f"--space {path}: expected tables 'detector' and/or 'tracker'; got {extra!r}")
+    kinds = {"detector", "tracker", "filter"}
+    if not isinstance(data, dict) or set(data) - kinds:
+        extra = sorted(set(data) - kinds) if isinstance(data, dict) else data
+        raise ValueError(
+            f"--space {path}: expected tables 'detector', 'tracker' and/or 'filter'; got {extra!r}"
+        )
+    tables = {k: v for k, v in data.items() if k != "filter"}
+    filters = data.get("filter", {})
+    if not isinstance(filters, dict):
+        raise ValueError(f"--space {path}: filter must be a table of filters by name; got {filters!r}")
+    tables.update({f"filter.{name}": table for name, table in filters.items()})
     out: dict[str, dict[str, Range | None]] = {}
-    for kind, table in data.items():
+    for stage, table in tables.items():
         if not isinstance(table, dict):
-            raise ValueError(f"--space {path}: {kind} must be a table of parameters; got {table!r}")
-        out[kind] = {name: _range_from_data(f"--space {path}: {kind}.{name}", v) for name, v in table.items()}
+            raise ValueError(f"--space {path}: {stage} must be a table of parameters; got {table!r}")
+        out[stage] = {
+            name: _range_from_data(f"--space {path}: {stage}.{name}", v) for name, v in table.items()
+        }
     return out
 
 

@@ -18,7 +18,7 @@ from typing import Any
 
 from stella_bench.data.dataset import open_dataset
 from stella_bench.grid.method import STAGE_SEPARATOR, Method
-from stella_bench.grid.registry import DETECTORS, PIPELINES, TRACKERS
+from stella_bench.grid.registry import DETECTORS, FILTERS, PIPELINES, TRACKERS
 from stella_bench.grid.results import iter_cells
 from stella_bench.grid.runner import data_faults, plan_grid, resolve_names, run_grid
 from stella_bench.reports.columns import DEFAULT_SORT, metric_specs
@@ -77,10 +77,18 @@ def parse_method(text: str, option: str = "--baseline") -> Method:
         stages = rest.split(STAGE_SEPARATOR)
         if not detector or not all(stages):
             raise ValueError(f"{option} must be DETECTOR+TRACKER; got {text!r}")
+        if _is_filtered_submission(detector, stages):
+            return Method.submission(detector, stages)
         return Method.chain(detector, stages[0], stages[1:])
     if not text:
         raise ValueError(wanted)
     return Method.pipeline(text) if text in PIPELINES.names() else Method.submission(text)
+
+
+def _is_filtered_submission(first: str, rest: list[str]) -> bool:
+    """``NAME+FILTER...``: a submission filtered (``submit --filters``), where NAME is no detector
+    (registered or ``module:Class``) and every later stage is a registered filter."""
+    return ":" not in first and first not in DETECTORS.names() and all(f in FILTERS.names() for f in rest)
 
 
 @dataclass
@@ -206,10 +214,11 @@ def compare_pairs(
 ) -> Comparison:
     """Run (or reuse) the new pair and the baseline on the data set and compare them.
 
-    ``tuned`` is the new pair's (detector, tracker) specs when they come from a tuned params file
-    (`stella_bench.tuning.params_file.tuned_specs`, ``--set`` applied): then ``detector`` and
-    ``tracker`` are their names and ``sets`` is not used again. ``filters`` (specs from
-    `resolve_names`) run after the new pair's tracker: the new method is that chain."""
+    ``tuned`` is the new chain's (detector, tracker, filters) specs when they come from a tuned
+    params file (`stella_bench.tuning.params_file.tuned_specs`, ``--set`` applied): then
+    ``detector`` and ``tracker`` are their names and ``sets`` is not used again. ``filters``
+    (specs from `resolve_names`, or the tuned file's) run after the new pair's tracker: the new
+    method is that chain."""
     sets = sets or {}
     filters = tuple(filters or ())
     filter_names = {("filter", f.name) for f in filters}
@@ -217,7 +226,7 @@ def compare_pairs(
         if (kind, name) not in (("detector", detector), ("tracker", tracker), *filter_names):
             raise ValueError(f"--set {kind}.{name}...: {name!r} is not the {kind} being scored")
     if tuned is not None:
-        new_det, new_trk = tuned
+        new_det, new_trk = tuned[0], tuned[1]
     else:
         new_det = resolve_names(
             "detector", [detector], {k: v for k, v in sets.items() if k == ("detector", detector)}

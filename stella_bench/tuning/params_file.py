@@ -1,10 +1,10 @@
 """Tuned configurations as data: the params file `stella-bench tune` writes and `run`/`score`
 read with ``--params``.
 
-One file holds one detector x tracker pair: each plugin's name and the values the study chose (and
-any it held fixed with ``--set``), where they came from (study, trial, trial count, split, the data
-set's manifest sha256) and the trial's scores on that split. It is JSON, so a paper's supplement
-can carry it and a reader can see what was tuned::
+One file holds one chain, a detector x tracker pair and the filters after it (none by default): each
+plugin's name and the values the study chose (and any it held fixed with ``--set``), where they came
+from (study, trial, trial count, split, the data set's manifest sha256) and the trial's scores on
+that split. It is JSON, so a paper's supplement can carry it and a reader can see what was tuned::
 
     {"format": "stella-bench tuned parameters", "format_version": 1,
      "detector": {"name": "pixelwise", "params": {"overlap": 0.31, "min_pixels": 4}},
@@ -12,6 +12,11 @@ can carry it and a reader can see what was tuned::
      "tuning": {"split": "val", "n_trials": 40, "study": "...", "trial": 17, ...},
      "dataset": {"name": "abc", "manifest_sha256": "..."},
      "val_scores": {"hota": 0.71, ...}}
+
+A chain with filters adds ``"filters": [{"name": "uod", "params": {"threshold": 2.4}}, ...]`` in
+the order they run, and says ``"format_version": 2``, so that a stella-bench that reads only
+version 1 (and would run the pair without its filters) refuses the file instead. A pair's file stays
+version 1, byte for byte what it was.
 """
 
 from __future__ import annotations
@@ -39,12 +44,14 @@ __all__ = [
 ]
 
 FORMAT = "stella-bench tuned parameters"
+#: The version a pair's file is written in; a chain with filters is written in `FILTERS_VERSION`.
 FORMAT_VERSION = 1
+FILTERS_VERSION = 2
 
 
 @dataclass(frozen=True)
 class TunedPair:
-    """A detector x tracker pair with tuned parameters.
+    """A detector x tracker pair, and the filters after it, with tuned parameters.
 
     Attributes
     ----------
@@ -58,6 +65,8 @@ class TunedPair:
         The data set tuned on: ``name`` and ``manifest_sha256``.
     scores : dict
         The trial's pooled metrics on the tuning split.
+    filters : tuple of (str, dict)
+        The filters run after the tracker, in order: each one's name and values (none: a pair).
     """
 
     detector: str
@@ -67,6 +76,7 @@ class TunedPair:
     tuning: dict[str, Any]
     dataset: dict[str, Any] = field(default_factory=dict)
     scores: dict[str, Any] = field(default_factory=dict)
+    filters: tuple[tuple[str, dict[str, Any]], ...] = ()
 
     @property
     def origin(self) -> str:
@@ -74,16 +84,16 @@ class TunedPair:
         return tuning_text(self.tuning)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        data = {
             "format": FORMAT,
-            "format_version": FORMAT_VERSION,
+            "format_version": FILTERS_VERSION if self.filters else FORMAT_VERSION,
             "stella_bench_version": __version__,
             "detector": {"name": self.detector, "params": self.detector_params},
             "tracker": {"name": self.tracker, "params": self.tracker_params},
-            "tuning": self.tuning,
-            "dataset": self.dataset,
-            "val_scores": self.scores,
         }
+        if self.filters:
+            data["filters"] = [{"name": name, "params": params} for name, params in self.filters]
+        return {**data, "tuning": self.tuning, "dataset": self.dataset, "val_scores": self.scores}
 
 
 def json_scalar(value: Any) -> Any:
@@ -128,18 +138,17 @@ def read_params_file(path: str | os.PathLike) -> TunedPair:
         raise DataFileError(path, f"is not JSON ({exc})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise DataFileError(path, f'is not a tuned params file (no "format": "{FORMAT}")')
-    if data.get("format_version") != FORMAT_VERSION:
+    if data.get("format_version") not in (FORMAT_VERSION, FILTERS_VERSION):
         raise DataFileError(
             path,
-            f"has format_version {data.get('format_version')!r}; this stella-bench reads {FORMAT_VERSION}",
+            f"has format_version {data.get('format_version')!r}; this stella-bench reads "
+            f"{FORMAT_VERSION} and {FILTERS_VERSION}",
         )
-    plugins = {}
-    for kind in ("detector", "tracker"):
-        table = _table(path, data, kind)
-        name, params = table.get("name"), table.get("params", {})
-        if not isinstance(name, str) or not name or not isinstance(params, dict):
-            raise DataFileError(path, f"{kind} needs a name and a params table; got {table!r}")
-        plugins[kind] = (name, params)
+    plugins = {kind: _plugin(path, kind, _table(path, data, kind)) for kind in ("detector", "tracker")}
+    filters = data.get("filters", [])
+    if not isinstance(filters, list):
+        raise DataFileError(path, f"filters must be a list of tables; got {filters!r}")
+    chain = tuple(_plugin(path, f"filters[{i}]", table) for i, table in enumerate(filters))
     tuning = _table(path, data, "tuning")
     return TunedPair(
         plugins["detector"][0],
@@ -149,13 +158,23 @@ def read_params_file(path: str | os.PathLike) -> TunedPair:
         {**tuning, "file": path.name},
         data.get("dataset") or {},
         data.get("val_scores") or {},
+        chain,
     )
+
+
+def _plugin(path: Path, where: str, table: Any) -> tuple[str, dict[str, Any]]:
+    """A plugin table's (name, params), refused in one line naming the file where it is not one."""
+    name = table.get("name") if isinstance(table, dict) else None
+    params = table.get("params", {}) if isinstance(table, dict) else None
+    if not isinstance(name, str) or not name or not isinstance(params, dict):
+        raise DataFileError(path, f"{where} needs a name and a params table; got {table!r}")
+    return name, params
 
 
 def tuned_specs(
     pair: TunedPair, sets: dict[tuple[str, str], dict[str, Any]] | None = None
-) -> tuple[PluginSpec, PluginSpec]:
-    """The pair's detector and tracker specs: the tuned values, then any ``--set`` on top of them.
+) -> tuple[PluginSpec, PluginSpec, tuple[PluginSpec, ...]]:
+    """The chain's detector, tracker and filter specs: the tuned values, then any ``--set`` on top.
 
     Raises
     ------
@@ -167,6 +186,7 @@ def tuned_specs(
     for kind, name, params in (
         ("detector", pair.detector, pair.detector_params),
         ("tracker", pair.tracker, pair.tracker_params),
+        *(("filter", name, params) for name, params in pair.filters),
     ):
         origin = {k: pair.tuning.get(k) for k in ("file", "study", "trial", "n_trials", "split")}
         origin["dataset_sha256"] = pair.dataset.get("manifest_sha256")
@@ -181,31 +201,33 @@ def tuned_specs(
         except ValueError as exc:
             raise ValueError(f"--params {pair.tuning.get('file')}: {exc}") from None
         specs.append(spec)
-    return specs[0], specs[1]
+    return specs[0], specs[1], tuple(specs[2:])
 
 
 def tuned_pairs(
     files: list[str | os.PathLike], sets: dict[tuple[str, str], dict[str, Any]] | None = None
-) -> list[tuple[PluginSpec, PluginSpec]]:
-    """The (detector, tracker) specs of each params file (`tuned_specs`), each pair once.
+) -> list[tuple[PluginSpec, PluginSpec, tuple[PluginSpec, ...]]]:
+    """The (detector, tracker, filters) specs of each params file (`tuned_specs`), each chain once.
 
     Raises
     ------
     ValueError
-        When two files' pairs differ but would share a leaderboard row's labels (rows and cells are
-        keyed by them): one line naming both files.
+        When two files' chains differ but would share a leaderboard row's labels (rows and cells
+        are keyed by them): one line naming both files.
     """
-    out: dict[tuple[str, str], tuple[str, tuple[PluginSpec, PluginSpec]]] = {}
+    out: dict[tuple[str, ...], tuple[str, tuple]] = {}
     for f in files:
-        det, trk = tuned_specs(read_params_file(f), sets)
-        key = (det.label, trk.label)
-        if key in out and (out[key][1][0].identity(), out[key][1][1].identity()) != (
-            det.identity(),
-            trk.identity(),
+        chain = tuned_specs(read_params_file(f), sets)
+        det, trk, filters = chain
+        key = (det.label, trk.label, *(s.label for s in filters))
+        identities = [s.identity() for s in (det, trk, *filters)]
+        if (
+            key in out
+            and [s.identity() for s in (out[key][1][0], out[key][1][1], *out[key][1][2])] != identities
         ):
             raise ValueError(
-                f"--params {f}: its rows {key[0]} + {key[1]} are those of {out[key][0]}, with other "
+                f"--params {f}: its row {'+'.join(key)} is that of {out[key][0]}, with other "
                 "values; score them in separate results folders"
             )
-        out.setdefault(key, (str(f), (det, trk)))
-    return [pair for _, pair in out.values()]
+        out.setdefault(key, (str(f), chain))
+    return [chain for _, chain in out.values()]

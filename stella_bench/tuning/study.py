@@ -1,5 +1,6 @@
-"""`stella-bench tune`: an Optuna study over one detector x tracker pair's declared ranges, scored
-on the val (or train) split with the same cell code as `run`.
+"""`stella-bench tune`: an Optuna study over one chain's declared ranges (a detector x tracker
+pair, and the filters after it where ``--filters`` names them), scored on the val (or train)
+split with the same cell code as `run`.
 
 How it stays honest and resumable:
 
@@ -43,7 +44,7 @@ from stella_bench._progress import progress_bar
 from stella_bench._validation import check_choice, check_count
 from stella_bench.data.dataset import open_dataset, sha256_file
 from stella_bench.grid.plugin_spec import resolve_plugin
-from stella_bench.grid.registry import DETECTORS, TRACKERS
+from stella_bench.grid.registry import PLUGIN_REGISTRIES
 from stella_bench.grid.results import read_json
 from stella_bench.grid.runner import data_faults, plan_grid, run_grid, split_entries
 from stella_bench.grid.search_space import Range, field_types, load_space_file, space_of
@@ -51,7 +52,7 @@ from stella_bench.grid.tasks import CELL_FILE, load_scores
 from stella_bench.tuning.objectives import Objective, objective_values, parse_objectives
 from stella_bench.tuning.params_file import TunedPair, json_scalar, write_params_file
 
-__all__ = ["TUNE_SPLITS", "TuneResult", "plan_space", "storage_url", "tune"]
+__all__ = ["TUNE_SPLITS", "TuneResult", "chain_stages", "plan_space", "storage_url", "tune"]
 
 #: The splits a study may read: never the test split, which the leaderboard reports.
 TUNE_SPLITS = ("val", "train")
@@ -123,21 +124,45 @@ def _storage_errors(url: str) -> Iterator[None]:
         raise ValueError(f"--storage {url!r}: cannot open it: {reason}") from None
 
 
+def chain_stages(
+    detector: str, tracker: str, filters: tuple[str, ...] | list[str] = ()
+) -> list[tuple[str, str, str]]:
+    """A chain's stages as (key, kind, name): the key names the stage in the search space, a
+    trial's parameters (``KEY.PARAM``) and a ``--space`` file: ``detector``, ``tracker`` and
+    ``filter.NAME`` for each filter.
+
+    Raises
+    ------
+    ValueError
+        When a filter is named twice: its parameters would have one key.
+    """
+    twice = sorted({f for f in filters if list(filters).count(f) > 1})
+    if twice:
+        raise ValueError(f"--filters: {', '.join(twice)} given twice; a tuned chain runs each filter once")
+    return [
+        ("detector", "detector", detector),
+        ("tracker", "tracker", tracker),
+        *((f"filter.{name}", "filter", name) for name in filters),
+    ]
+
+
 def check_space_values(
-    space: dict[str, dict[str, Range]], plugins: dict[str, str], sets: dict[tuple[str, str], dict[str, Any]]
+    space: dict[str, dict[str, Range]],
+    stages: list[tuple[str, str, str]],
+    sets: dict[tuple[str, str], dict[str, Any]],
 ) -> None:
     """Refuse, before the first trial, a choice or a bound a parameter cannot take (each is
     validated as ``--set`` validates a value), in one line naming it: otherwise every trial that
     draws it fails, with the reason only in the study's storage."""
-    for kind, ranges in space.items():
-        fixed = sets.get((kind, plugins[kind]), {})
-        for name, r in sorted(ranges.items()):
+    for key, kind, plugin in stages:
+        fixed = sets.get((kind, plugin), {})
+        for name, r in sorted(space[key].items()):
             values = r.choices if r.choices is not None else (r.low, r.high)
             for value in values:
                 try:
-                    resolve_plugin(kind, plugins[kind], {**fixed, name: value})
+                    resolve_plugin(kind, plugin, {**fixed, name: value})
                 except ValueError as exc:
-                    raise ValueError(f"--space: {kind}.{name} = {value!r}: {exc}") from None
+                    raise ValueError(f"--space: {key}.{name} = {value!r}: {exc}") from None
 
 
 def plan_space(
@@ -145,8 +170,10 @@ def plan_space(
     tracker: str,
     sets: dict[tuple[str, str], dict[str, Any]],
     space_file: str | os.PathLike | None = None,
+    filters: tuple[str, ...] | list[str] = (),
 ) -> tuple[dict[str, dict[str, Range]], bool]:
-    """The ranges tuned, by kind, and whether the tracker's ``dt_s`` follows the detector's.
+    """The ranges tuned, by stage (`chain_stages`), and whether the tracker's ``dt_s`` follows
+    the detector's.
 
     A tracker's ``dt_s`` is its output interval, "use the detector's window length": when both
     have one and the tracker's is neither tuned nor set, it takes the detector's (tuned or set).
@@ -157,19 +184,24 @@ def plan_space(
         For a bad range, an unknown parameter in the ``--space`` file, or nothing to tune.
     """
     overrides = load_space_file(space_file) if space_file else {}
+    stages = chain_stages(detector, tracker, filters)
+    unknown = sorted(set(overrides) - {key for key, *_ in stages})
+    if unknown:
+        raise ValueError(f"--space: {', '.join(unknown)} is not a stage of the chain tuned")
     space = {}
-    for kind, name in (("detector", detector), ("tracker", tracker)):
+    for key, kind, name in stages:
         fixed = tuple(sets.get((kind, name), {}))
-        space[kind] = space_of(kind, name, _params_cls(kind, name), overrides.get(kind), fixed=fixed)
+        space[key] = space_of(kind, name, _params_cls(kind, name), overrides.get(key), fixed=fixed)
     follows = (
         "dt_s" in _defaults_of("detector", detector)
         and "dt_s" in _defaults_of("tracker", tracker)
         and "dt_s" not in space["tracker"]
         and "dt_s" not in sets.get(("tracker", tracker), {})
     )
-    if not space["detector"] and not space["tracker"]:
+    if not any(space.values()):
+        names = " and ".join(name for *_, name in stages)
         raise ValueError(
-            f"nothing to tune: {detector} and {tracker} declare no parameter ranges (or all are fixed); "
+            f"nothing to tune: {names} declare no parameter ranges (or all are fixed); "
             "give ranges with --space FILE"
         )
     return space, follows
@@ -177,7 +209,7 @@ def plan_space(
 
 def _params_cls(kind: str, name: str) -> type | None:
     """The ``Params`` dataclass of a registered or ``module:Class`` plugin (None without one)."""
-    params_cls = getattr((DETECTORS if kind == "detector" else TRACKERS).get(name), "Params", None)
+    params_cls = getattr(PLUGIN_REGISTRIES[kind].get(name), "Params", None)
     return params_cls if dataclasses.is_dataclass(params_cls) else None
 
 
@@ -187,13 +219,13 @@ def _defaults_of(kind: str, name: str) -> dict[str, Any]:
     return {f.name: f.default for f in dataclasses.fields(params_cls)} if params_cls else {}
 
 
-def _defaults_in(space: dict[str, dict[str, Range]], detector: str, tracker: str) -> dict[str, Any]:
+def _defaults_in(space: dict[str, dict[str, Range]], stages: list[tuple[str, str, str]]) -> dict[str, Any]:
     """The searched parameters' defaults that lie in their ranges, keyed as the distributions are
     (a default outside a ``--space`` range is left to the sampler)."""
     out = {}
-    for kind, name in (("detector", detector), ("tracker", tracker)):
+    for key, kind, name in stages:
         fields = _defaults_of(kind, name)
-        for param, r in space[kind].items():
+        for param, r in space[key].items():
             value = fields.get(param)
             inside = (
                 value in r.choices
@@ -201,13 +233,14 @@ def _defaults_in(space: dict[str, dict[str, Range]], detector: str, tracker: str
                 else isinstance(value, int | float) and r.low <= value <= r.high
             )
             if inside:
-                out[f"{kind}.{param}"] = value
+                out[f"{key}.{param}"] = value
     return out
 
 
 def _distributions(space: dict[str, dict[str, Range]], types: dict[str, dict[str, str]]) -> dict[str, Any]:
-    """Optuna's distributions, keyed ``detector.NAME`` / ``tracker.NAME``: an int field steps in
-    integers, a float field is continuous (or on ``step``), choices are categorical."""
+    """Optuna's distributions, keyed ``STAGE.NAME`` (``detector.eps_px``, ``filter.uod.threshold``):
+    an int field steps in integers, a float field is continuous (or on ``step``), choices are
+    categorical."""
     from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
 
     out = {}
@@ -282,9 +315,11 @@ class _Slot:
         self._handle.close()
 
 
-def _setup(dataset, entries, split, objectives, space, follows, sets, detector, tracker, seed) -> dict:
-    """What a study is: a stored study with another setup is refused rather than mixed with."""
-    return {
+def _setup(dataset, entries, split, objectives, space, follows, sets, stages, seed) -> dict:
+    """What a study is: a stored study with another setup is refused rather than mixed with.
+    (A pair's study has no ``filters`` key, so a study made before filters could be tuned reads.)"""
+    (_, _, detector), (_, _, tracker), *filters = stages
+    setup = {
         "dataset": {
             "name": dataset.manifest.name,
             "manifest_sha256": sha256_file(dataset.path / "manifest.json"),
@@ -299,6 +334,9 @@ def _setup(dataset, entries, split, objectives, space, follows, sets, detector, 
         "fixed": {f"{k}.{n}": v for (k, n), v in sorted(sets.items())},
         "seed": seed,
     }
+    if filters:
+        setup["filters"] = [name for *_, name in filters]
+    return setup
 
 
 def _load_study(storage, name: str, objectives: list[Objective], setup: dict, defaults: dict[str, Any]):
@@ -372,24 +410,24 @@ def _sampler(seed: int, index: int):
         )
 
 
-def _trial_specs(params: dict[str, Any], detector: str, tracker: str, sets, follows: bool):
-    """A trial's parameters (``detector.NAME`` / ``tracker.NAME``; Optuna hands an int range's
-    values as int) as each plugin's overrides, on top of the fixed ``--set`` ones."""
-    overrides: dict[str, dict[str, Any]] = {"detector": {}, "tracker": {}}
+def _trial_specs(params: dict[str, Any], stages: list[tuple[str, str, str]], sets, follows: bool):
+    """A trial's parameters (``STAGE.NAME``; Optuna hands an int range's values as int) as each
+    stage's overrides, on top of the fixed ``--set`` ones, in the stages' order (detector,
+    tracker, then each filter)."""
+    overrides: dict[str, dict[str, Any]] = {key: {} for key, *_ in stages}
     for key, value in params.items():
-        kind, _, name = key.partition(".")
-        overrides[kind][name] = value
-    det = {**sets.get(("detector", detector), {}), **overrides["detector"]}
-    trk = {**sets.get(("tracker", tracker), {}), **overrides["tracker"]}
+        stage, _, name = key.rpartition(".")
+        overrides[stage][name] = value
+    out = [{**sets.get((kind, plugin), {}), **overrides[key]} for key, kind, plugin in stages]
+    det, trk = out[0], out[1]
     if follows and "dt_s" in det:  # tuned or set; else both keep their default
         trk["dt_s"] = det["dt_s"]
-    return det, trk
+    return out
 
 
-def _evaluate(
-    dataset_dir, results_dir, det_over, trk_over, detector, tracker, split, n_sequences, run_options, keep
-):
-    """Run one parameter set; (pooled metrics, None) or (None, the reason it failed).
+def _evaluate(dataset_dir, results_dir, stages, overrides, split, n_sequences, run_options, keep):
+    """Run one parameter set (``overrides``: each stage's, `_trial_specs`); (pooled metrics, None)
+    or (None, the reason it failed).
 
     ``keep``: 'all' keeps the trial's results, 'detections' only its detections (reused by the
     next trial where the detector's parameters are not searched), 'none' neither: a full-size
@@ -398,11 +436,20 @@ def _evaluate(
     from stella_bench.metrics import pool
 
     try:
-        det = resolve_plugin("detector", detector, det_over)
-        trk = resolve_plugin("tracker", tracker, trk_over)
+        det, trk, *filters = [
+            resolve_plugin(kind, name, over) for (_, kind, name), over in zip(stages, overrides, strict=True)
+        ]
     except ValueError as exc:  # a combination the plugin refuses: this trial fails, the study goes on
         return None, f"refused: {exc}"
-    plan = plan_grid(dataset_dir, results_dir, [det], [trk], split=split, n_sequences=n_sequences)
+    plan = plan_grid(
+        dataset_dir,
+        results_dir,
+        [det],
+        [trk],
+        filter_chains=[tuple(filters)],
+        split=split,
+        n_sequences=n_sequences,
+    )
     run_grid(plan, progress=False, **run_options)
     faults = data_faults(plan)
     if faults:  # the data, not the trial: no trial on it would mean anything
@@ -446,8 +493,10 @@ def tune(
     run_options: dict[str, Any] | None = None,
     keep_results: bool = False,
     progress: bool = True,
+    filters: tuple[str, ...] | list[str] = (),
 ) -> TuneResult:
-    """Tune ``detector`` x ``tracker`` on ``split`` of a data set; write the best parameters.
+    """Tune ``detector`` x ``tracker`` (and ``filters`` after it) on ``split`` of a data set;
+    write the best parameters.
 
     Parameters
     ----------
@@ -465,7 +514,7 @@ def tune(
     storage : str, optional
         An Optuna storage URL or journal file (default: ``sqlite:///<out>/study.db``).
     study_name : str, optional
-        Default ``DETECTOR+TRACKER``.
+        Default ``DETECTOR+TRACKER`` (``+FILTER`` for each filter).
     space_file : path, optional
         A ``--space`` file (`stella_bench.grid.search_space.load_space_file`).
     sets : dict
@@ -478,6 +527,9 @@ def tune(
         Keep every trial's cells and detections in ``results-K`` (by default a scored trial's
         are deleted, but for the detections of a detector whose parameters are all fixed: every
         trial reuses them).
+    filters : list of str
+        Registered filters (or ``module:Class``) run after the tracker, in order, their declared
+        ranges tuned with the pair's (a ``--space`` file's ``filter.NAME`` table replaces them).
     """
     import optuna
 
@@ -488,25 +540,27 @@ def tune(
         check_count("sequences", n_sequences)
     parsed = parse_objectives(objectives)
     sets = dict(sets or {})
+    filters = tuple(filters)
+    stages = chain_stages(detector, tracker, filters)
     for kind, name in sets:
-        if (kind, name) not in (("detector", detector), ("tracker", tracker)):
+        if (kind, name) not in [(k, n) for _, k, n in stages]:
             raise ValueError(f"--set {kind}.{name}...: {name!r} is not the {kind} being tuned")
-    resolve_plugin("detector", detector, sets.get(("detector", detector), {}))  # bad names and sets fail here
-    resolve_plugin("tracker", tracker, sets.get(("tracker", tracker), {}))
-    space, follows = plan_space(detector, tracker, sets, space_file)
-    check_space_values(space, {"detector": detector, "tracker": tracker}, sets)
+    for _, kind, name in stages:  # bad names and sets fail here
+        resolve_plugin(kind, name, sets.get((kind, name), {}))
+    space, follows = plan_space(detector, tracker, sets, space_file, filters)
+    check_space_values(space, stages, sets)
     dataset = open_dataset(dataset_dir)
     entries = split_entries(dataset, split)[:n_sequences]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     url = storage_url(out, storage)
-    name = study_name or f"{detector}+{tracker}"
-    setup = _setup(dataset, entries, split, parsed, space, follows, sets, detector, tracker, seed)
+    name = study_name or "+".join((detector, tracker, *filters))
+    setup = _setup(dataset, entries, split, parsed, space, follows, sets, stages, seed)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     types = {}
-    for kind, plugin in (("detector", detector), ("tracker", tracker)):
+    for key, kind, plugin in stages:
         params_cls = _params_cls(kind, plugin)
-        types[kind] = field_types(params_cls) if params_cls else {}
+        types[key] = field_types(params_cls) if params_cls else {}
     distributions = _distributions(space, types)
     local = _local_file(url)
     ask_lock = local.with_name(local.name + ".lock") if local is not None else None
@@ -515,9 +569,7 @@ def tune(
     slot = _Slot(out)
     try:
         with _file_lock(ask_lock), _storage_errors(url):
-            study = _load_study(
-                _open_storage(url), name, parsed, setup, _defaults_in(space, detector, tracker)
-            )
+            study = _load_study(_open_storage(url), name, parsed, setup, _defaults_in(space, stages))
             _retire_dead_trials(study, slot, locked=ask_lock is not None, n_params=len(distributions))
             done = len(_counted(study))
         results_dir = out / f"results-{slot.k}"
@@ -533,18 +585,9 @@ def tune(
                     study.sampler = _sampler(seed, len(counted))
                     trial = study.ask(distributions)
                     trial.set_user_attr("owner", slot.owner())
-                det_over, trk_over = _trial_specs(trial.params, detector, tracker, sets, follows)
+                overrides = _trial_specs(trial.params, stages, sets, follows)
                 metrics, error = _evaluate(
-                    dataset_dir,
-                    results_dir,
-                    det_over,
-                    trk_over,
-                    detector,
-                    tracker,
-                    split,
-                    n_sequences,
-                    run_options,
-                    keep,
+                    dataset_dir, results_dir, stages, overrides, split, n_sequences, run_options, keep
                 )
                 values = None if metrics is None else objective_values(parsed, metrics)
                 if metrics is not None:
@@ -561,7 +604,7 @@ def tune(
         finally:
             bar.close()
         best = _best_trials(study, parsed)
-        files = _write_best(out, study, best, parsed, detector, tracker, sets, follows, setup, trials)
+        files = _write_best(out, study, best, parsed, stages, sets, follows, setup, trials)
         return _result(study, name, url, parsed, best, files)
     finally:
         slot.close()
@@ -614,11 +657,12 @@ def _best_trials(study, objectives: list[Objective]) -> list:
     return [study.best_trial] if len(objectives) == 1 else sorted(study.best_trials, key=lambda t: t.number)
 
 
-def _write_best(out, study, best, objectives, detector, tracker, sets, follows, setup, trials) -> list[Path]:
+def _write_best(out, study, best, objectives, stages, sets, follows, setup, trials) -> list[Path]:
     """params.json (one objective) or pareto/params-<trial>.json and pareto/front.json (several)."""
     files = []
     for trial in best:
-        det, trk = _trial_specs(trial.params, detector, tracker, sets, follows)
+        det, trk, *filters = _trial_specs(trial.params, stages, sets, follows)
+        (_, _, detector), (_, _, tracker), *filter_stages = stages
         pair = TunedPair(
             detector,
             tracker,
@@ -627,6 +671,7 @@ def _write_best(out, study, best, objectives, detector, tracker, sets, follows, 
             _tuning_record(setup, study, trial, trials),
             setup["dataset"],
             trial.user_attrs.get("scores", {}),
+            tuple((name, over) for (_, _, name), over in zip(filter_stages, filters, strict=True)),
         )
         path = out / "params.json" if len(objectives) == 1 else out / "pareto" / f"params-{trial.number}.json"
         files.append(write_params_file(path, pair))

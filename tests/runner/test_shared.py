@@ -123,7 +123,7 @@ def test_the_checksum_tells_equal_tables_from_changed_ones():
 
 def test_each_tables_first_asker_runs_first_then_the_trackers_that_share_nothing():
     names = ["hybrid-xk-uks", "hybrid-xk-uks-corr", "hybrid-xk-us", "kalman", "spline", "spline-corr"]
-    ordered = [s.name for s in _sharing_order(resolve_names("tracker", names, {}))]
+    ordered = [s.name for s, _ in _sharing_order([(t, [()]) for t in resolve_names("tracker", names, {})])]
     assert ordered == [
         "hybrid-xk-uks",
         "hybrid-xk-us",

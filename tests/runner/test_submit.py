@@ -183,3 +183,54 @@ def test_times_in_microseconds_are_refused_before_scoring(tiny_dataset, perfect,
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "seq_002.csv" in err and "microseconds" in err
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_a_submission_is_filtered_before_it_is_scored(tiny_dataset, perfect, tmp_path, capsys):
+    # The truth, plus a two-sample track: track-quality (3 samples and 5 ms at least) removes it and
+    # the truth's own short tracks (particles that cross the view's edge), nothing else.
+    stained = tmp_path / "stained"
+    stained.mkdir()
+    n_rows = {}
+    for path in sorted(perfect.glob("*.csv")):
+        tracks = pd.read_csv(path)
+        # What the filter's rule keeps of the truth: the tracks of 3 samples and 5 ms at least.
+        by_track = tracks.groupby("track_id")["t"]
+        kept = (by_track.transform("size") >= 3) & (
+            by_track.transform("max") - by_track.transform("min") >= 0.005
+        )
+        n_rows[path.stem] = int(kept.sum())
+        stub = tracks.iloc[:2].assign(track_id=tracks["track_id"].max() + 1, x=tracks["x"].iloc[:2] + 7.0)
+        write_tracks(stained / path.name, pd.concat([tracks, stub], ignore_index=True))
+    results, board = tmp_path / "r", tmp_path / "board"
+    submit = [
+        "submit",
+        str(tiny_dataset),
+        "--tracks",
+        str(stained),
+        "--name",
+        "stained",
+        "--out",
+        str(results),
+    ]
+    assert main([*submit, "--split", "all", "--filters", "track-quality"]) == 0
+    assert "as the submission stained+track-quality into" in capsys.readouterr().out
+    cells = {
+        p.parent.parent.name: read_json(p) for p in results.glob("cells/*/stained+track-quality-*/cell.json")
+    }
+    assert {s: c["n_track_rows"] for s, c in cells.items()} == n_rows
+    assert cells["seq_000"]["filters"][0]["name"] == "track-quality"
+    assert main(["leaderboard", str(results), "--out", str(board), "--split", "all"]) == 0
+    table = pd.read_csv(board / "leaderboard.csv", keep_default_na=False)
+    (row,) = table[table["method"] == "stained+track-quality"].to_dict("records")
+    assert (row["kind"], row["detector"], row["filters"]) == ("submission", "", "track-quality")
+    assert row["medae_xy"] == 0.0 and row["medae_u"] == 0.0
+    # As a baseline, by its label.
+    score = ["score", str(tiny_dataset), "--out", str(results), "--split", "all", "--workers", "1"]
+    capsys.readouterr()
+    argv = [*score, "--detector", "dbscan", "--tracker", "kalman", "--baseline", "stained+track-quality"]
+    assert main([*argv, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["baseline"]["kind"] == "submission"
+    # A parameter of anything but a filter means nothing to a submission.
+    assert main([*submit, "--set", "tracker.kalman.beta=1"]) == 2
+    assert "a submission runs only filters" in capsys.readouterr().err

@@ -4,6 +4,7 @@ NAME[tuned], their own results (identity), with --set on top; a bad file is one 
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -33,7 +34,7 @@ def _pair(tuning=None, **tracker_params) -> TunedPair:
 
 def test_a_params_file_round_trips_into_tuned_specs(tmp_path):
     path = write_params_file(tmp_path / "params.json", _pair())
-    det, trk = tuned_specs(read_params_file(path))
+    det, trk, _ = tuned_specs(read_params_file(path))
     assert (det.label, trk.label) == ("dbscan[tuned]", "kalman[tuned]")
     assert det.params["eps_px"] == 3.25 and det.params["min_samples"] == 5
     assert det.params["dt_s"] == 2e-3  # untuned fields keep their defaults
@@ -43,7 +44,7 @@ def test_a_params_file_round_trips_into_tuned_specs(tmp_path):
 
 
 def test_a_tuned_spec_is_its_own_result_even_where_a_set_gives_the_same_values(tmp_path):
-    det, _ = tuned_specs(read_params_file(write_params_file(tmp_path / "p.json", _pair())))
+    det, _, _ = tuned_specs(read_params_file(write_params_file(tmp_path / "p.json", _pair())))
     same = resolve_plugin("detector", "dbscan", {"eps_px": 3.25, "min_samples": 5})
     assert same.params == det.params
     assert same.identity() != det.identity()  # so its cell.json (label, origin) is never reused
@@ -51,7 +52,7 @@ def test_a_tuned_spec_is_its_own_result_even_where_a_set_gives_the_same_values(t
 
 def test_a_set_on_top_of_a_tuned_file_shows_in_the_label(tmp_path):
     pair = read_params_file(write_params_file(tmp_path / "p.json", _pair()))
-    det, _ = tuned_specs(pair, {("detector", "dbscan"): {"match_px": 9.0}})
+    det, _, _ = tuned_specs(pair, {("detector", "dbscan"): {"match_px": 9.0}})
     assert det.label == "dbscan[tuned,match_px=9.0]" and det.params["match_px"] == 9.0
 
 
@@ -94,7 +95,7 @@ def test_a_missing_params_file_is_named(tmp_path):
 def test_a_plugin_left_at_its_defaults_is_the_default_plugin(tmp_path):
     pair = _pair()
     untouched = TunedPair("dbscan", "kalman", {}, pair.tracker_params, pair.tuning, pair.dataset)
-    det, trk = tuned_specs(read_params_file(write_params_file(tmp_path / "p.json", untouched)))
+    det, trk, _ = tuned_specs(read_params_file(write_params_file(tmp_path / "p.json", untouched)))
     assert det.label == "dbscan" and det.identity() == resolve_plugin("detector", "dbscan").identity()
     assert trk.label == "kalman[tuned]"
 
@@ -106,7 +107,7 @@ def _two_objectives(trial: int) -> dict:
 def test_each_member_of_a_pareto_front_is_its_own_row(tmp_path):
     # Rows are keyed by label: two front members of one pair labelled alike would be one row.
     files = [write_params_file(tmp_path / f"params-{t}.json", _pair(_two_objectives(t))) for t in (3, 11)]
-    (det3, trk3), (det11, _) = tuned_pairs(files)
+    (det3, trk3, _), (det11, _, _) = tuned_pairs(files)
     assert (det3.label, trk3.label, det11.label) == ("dbscan[tuned#3]", "kalman[tuned#3]", "dbscan[tuned#11]")
 
 
@@ -114,7 +115,7 @@ def test_two_files_whose_rows_would_share_a_label_are_refused(tmp_path):
     a = write_params_file(tmp_path / "a.json", _pair())
     b = write_params_file(tmp_path / "b.json", _pair(q_position=1e-3))
     with pytest.raises(
-        ValueError, match=r"--params .*b\.json: its rows dbscan\[tuned\] \+ kalman\[tuned\] are .*a\.json"
+        ValueError, match=r"--params .*b\.json: its row dbscan\[tuned\]\+kalman\[tuned\] is that of .*a\.json"
     ) as info:
         tuned_pairs([a, b])
     assert "\n" not in str(info.value)
@@ -139,3 +140,49 @@ def test_a_set_of_inf_says_finite_not_a_number(tiny_dataset, tmp_path, capsys):
     argv = ["run", str(tiny_dataset), "--out", str(tmp_path / "r"), "--detectors", "dbscan"]
     assert main([*argv, "--trackers", "kalman", "--set", "tracker.kalman.q_velocity=inf"]) == 2
     assert "'q_velocity' must be a finite number; got 'inf'" in capsys.readouterr().err
+
+
+def test_a_chain_with_filters_round_trips_and_says_it_needs_version_2(tmp_path):
+    pair = _pair()
+    chain = TunedPair(
+        *[
+            getattr(pair, f)
+            for f in (
+                "detector",
+                "tracker",
+                "detector_params",
+                "tracker_params",
+                "tuning",
+                "dataset",
+                "scores",
+            )
+        ],
+        filters=(("track-quality", {"min_samples": 5}), ("uod", {})),
+    )
+    path = write_params_file(tmp_path / "chain.json", chain)
+    data = json.loads(path.read_text())
+    assert data["format_version"] == 2  # a reader of version 1 would drop the filters: it refuses
+    assert data["filters"] == [
+        {"name": "track-quality", "params": {"min_samples": 5}},
+        {"name": "uod", "params": {}},
+    ]
+    det, trk, filters = tuned_specs(read_params_file(path))
+    assert (det.label, trk.label) == ("dbscan[tuned]", "kalman[tuned]")
+    assert [f.label for f in filters] == ["track-quality[tuned]", "uod"]  # uod left at its defaults
+    assert filters[0].params["min_samples"] == 5 and filters[0].params["min_duration_s"] == 0.005
+    # A pair's file is what it always was: version 1, no filters key.
+    plain = json.loads(write_params_file(tmp_path / "pair.json", pair).read_text())
+    assert plain["format_version"] == 1 and "filters" not in plain
+
+
+@pytest.mark.parametrize(
+    ("filters", "says"),
+    [({"name": "uod"}, "filters must be a list"), ([{"params": {}}], "filters[0] needs a name")],
+)
+def test_a_bad_filters_entry_is_one_line_naming_the_file(tmp_path, filters, says):
+    data = json.loads(write_params_file(tmp_path / "p.json", _pair()).read_text())
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps({**data, "format_version": 2, "filters": filters}))
+    with pytest.raises(DataFileError, match=re.escape(says)) as info:
+        read_params_file(path)
+    assert "bad.json" in str(info.value) and "\n" not in str(info.value)

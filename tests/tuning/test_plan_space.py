@@ -3,7 +3,7 @@ tracker's output interval tied to the detector's window."""
 
 import pytest
 
-from stella_bench.tuning.study import _trial_specs, plan_space
+from stella_bench.tuning.study import _trial_specs, chain_stages, plan_space
 
 
 def test_the_declared_ranges_less_the_set_parameters_are_searched():
@@ -26,14 +26,14 @@ def test_the_tracker_interval_follows_the_detector_window(sets, expected_dt_s):
     tuned = {"detector.eps_px": 3.0, "detector.min_samples": 5}
     if not sets:
         tuned["detector.dt_s"] = 1.5e-3
-    det, trk = _trial_specs(tuned, "dbscan", "kalman", sets, follows)
+    det, trk = _trial_specs(tuned, chain_stages("dbscan", "kalman"), sets, follows)
     assert trk["dt_s"] == det["dt_s"] == expected_dt_s
 
 
 def test_a_set_tracker_interval_is_kept():
     sets = {("tracker", "kalman"): {"dt_s": 4e-3}}
     _, follows = plan_space("dbscan", "kalman", sets)
-    det, trk = _trial_specs({"detector.dt_s": 1e-3}, "dbscan", "kalman", sets, follows)
+    det, trk = _trial_specs({"detector.dt_s": 1e-3}, chain_stages("dbscan", "kalman"), sets, follows)
     assert not follows and trk["dt_s"] == 4e-3 and det["dt_s"] == 1e-3
 
 

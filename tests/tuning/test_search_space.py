@@ -95,7 +95,7 @@ def test_a_toml_space_file_reads_the_same(tmp_path):
     ("text", "says"),
     [
         ("{not json", "not valid JSON"),
-        ('{"detectors": {}}', "expected tables 'detector' and/or 'tracker'"),
+        ('{"detectors": {}}', "expected tables 'detector', 'tracker' and/or 'filter'"),
         ('{"detector": {"width_px": {"low": 1, "hi": 2}}}', r"unknown key\(s\) \['hi'\]"),
         ('{"detector": {"width_px": 3}}', "expected a table with low and high"),
         ('{"detector": [1, 2]}', "must be a table of parameters"),

@@ -306,6 +306,13 @@ def test_the_test_split_is_never_read(tiny_dataset, tmp_path):
         ([], {"detector": {"eps_px": {"low": -2, "high": 8}}}, "--space: detector.eps_px = -2: "),
         ([], {"tracker": {"q_velocity": {"choices": ["fast"]}}}, "--space: tracker.q_velocity = 'fast': "),
         (["--storage", "foo://bar"], None, "--storage 'foo://bar': cannot open it: "),
+        (["--filters", "uod,uod"], None, "--filters: uod given twice"),
+        ([], {"filter": {"uod": {"threshold": {"low": 1, "high": 3}}}}, "--space: filter.uod is not a stage"),
+        (
+            ["--filters", "track-quality"],
+            {"filter": {"track-quality": {"min_samples": {"low": 0, "high": 5}}}},
+            "--space: filter.track-quality.min_samples = 0: ",
+        ),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(tiny_dataset, tmp_path, capsys, extra, space, says):
@@ -359,3 +366,76 @@ def test_a_storage_file_of_random_bytes_is_one_line(tiny_dataset, tmp_path, caps
     assert main([*argv, "--out", str(tmp_path / "t"), "--storage", url]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"stella-bench: error: --storage {url!r}: cannot open it: ")
+
+
+@pytest.mark.slow
+def test_a_chain_with_a_filter_is_tuned_and_runs_as_its_tuned_row(tiny_dataset, tmp_path, capsys):
+    # The pair held at its defaults: the study searches the filter's ranges alone.
+    space = tmp_path / "space.json"
+    held = {
+        "detector": {k: None for k in _declared("detector", "dbscan")},
+        "tracker": {k: None for k in _kalman_ranges()},
+    }
+    space.write_text(json.dumps(held))
+    out = tmp_path / "t"
+    argv = [
+        "tune",
+        str(tiny_dataset),
+        *_pair_args(),
+        "--filters",
+        "track-quality",
+        "--trials",
+        "3",
+        "--seed",
+        "5",
+    ]
+    assert main([*argv, "--workers", "1", "--out", str(out), "--space", str(space)]) == 0
+    trials = trials_of(out, "dbscan+kalman+track-quality")
+    keys = {"filter.track-quality." + k for k in _declared("filter", "track-quality")}
+    assert [set(t[1]) for t in trials] == [keys] * 3
+    assert trials[0][1]["filter.track-quality.min_samples"] == 3  # the defaults first
+    params = json.loads((out / "params.json").read_text())
+    assert params["format_version"] == 2 and params["detector"]["params"] == {}
+    assert [f["name"] for f in params["filters"]] == ["track-quality"]
+    best = max(trials, key=lambda t: t[2][0])
+    assert params["filters"][0]["params"]["min_samples"] == best[1]["filter.track-quality.min_samples"]
+    results, board = tmp_path / "results", tmp_path / "board"
+    run = ["run", str(tiny_dataset), "--out", str(results), "--split", "val", "--workers", "1"]
+    run += [
+        "--detectors",
+        "none",
+        "--trackers",
+        "none",
+        "--pipelines",
+        "none",
+        "--params",
+        str(out / "params.json"),
+    ]
+    assert main(run) == 0
+    assert main(["leaderboard", str(results), "--out", str(board), "--split", "val", "--n-boot", "10"]) == 0
+    import pandas as pd
+
+    row = pd.read_csv(board / "leaderboard.csv", keep_default_na=False).iloc[0]
+    assert (row["method"], row["detector"], row["filters"]) == (
+        "dbscan+kalman+track-quality[tuned]",
+        "dbscan",
+        "track-quality[tuned]",
+    )
+    assert row["hota"] == pytest.approx(best[2][0])  # on its tuning split: what its trial scored
+    score = ["score", str(tiny_dataset), "--params", str(out / "params.json"), "--baseline", "dbscan+kalman"]
+    capsys.readouterr()
+    assert main([*score, "--split", "val", "--out", str(results), "--workers", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["new"]["method"] == "dbscan+kalman+track-quality[tuned]"
+    assert main([*score, "--filters", "uod", "--split", "val", "--out", str(results)]) == 2
+    assert "names its filters itself" in capsys.readouterr().err
+
+
+def _pair_args() -> list[str]:
+    return ["--detector", PAIR["detector"], "--tracker", PAIR["tracker"]]
+
+
+def _declared(kind: str, name: str) -> list[str]:
+    from stella_bench.grid.registry import PLUGIN_REGISTRIES
+    from stella_bench.grid.search_space import declared_space
+
+    return list(declared_space(PLUGIN_REGISTRIES[kind].get(name).Params))
