@@ -563,7 +563,7 @@ def test_the_compiled_group_median_is_numpys_median_per_group():
 
 
 def test_rows_by_cluster_is_the_stable_order_of_the_kept_rows():
-    from stella_bench.baselines.scheme import _rows_by_cluster
+    from stella_bench.baselines.scheme.pruning import _rows_by_cluster
 
     rng = np.random.default_rng(4)
     keep = rng.random(500) < 0.6
