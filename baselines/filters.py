@@ -21,6 +21,15 @@ registered ``Filter`` (`stella_bench.plugins.Filter`) that a chain names after i
   0.1 px of a displacement). A sample with fewer than ``min_neighbours`` neighbours cannot be
   judged and is kept.
 
+  With ``reference="affine"`` the neighbours' velocity is not summed up by its median but by
+  the plane c = c_0 + a dx + b dy fitted to them by least squares (dx, dy their offsets from the
+  sample): the sample's reference is c_0 and the residuals are the neighbours' distances from
+  the plane. A median is exact only where the flow is uniform over the neighbourhood or the
+  neighbours lie symmetrically about the sample; scattered tracks in a rotation or a shear bias
+  it (on the disc's ground truth, 15-17 % of the exact samples fail the median test at 128 px).
+  The plane is exact in any linear field, at the price of three fitted parameters: a sample
+  needs `AFFINE_MIN_NEIGHBOURS` neighbours (and ``min_neighbours``) to be judged so.
+
 Neither ever moves a sample or adds one: the output is a subset of the input's rows, in its order.
 The defaults are fixed by the rules above and the PIV literature, not tuned on any data set.
 """
@@ -35,7 +44,15 @@ from scipy.spatial import cKDTree
 
 from stella_bench.plugins import Filter, Range, check_fields, param
 
-__all__ = ["UOD_CHUNK_SAMPLES", "NeighbourhoodFilter", "TrackQualityFilter", "sample_steps", "uod_residuals"]
+__all__ = [
+    "AFFINE_MIN_NEIGHBOURS",
+    "UOD_CHUNK_SAMPLES",
+    "UOD_REFERENCES",
+    "NeighbourhoodFilter",
+    "TrackQualityFilter",
+    "sample_steps",
+    "uod_residuals",
+]
 
 
 def sample_steps(tracks: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
@@ -136,18 +153,25 @@ class TrackQualityFilter(Filter):
 #: one (each neighbour track's samples within the window), not the whole table's pairs at once
 #: (232,000 samples of a dense disc sequence held 7.1 GB that way).
 UOD_CHUNK_SAMPLES = 4096
+#: What a sample's velocity is compared with: its neighbours' median, or the plane fitted to them.
+UOD_REFERENCES = ("median", "affine")
+#: Neighbours a sample needs to be judged against a fitted plane: twice its three parameters, so
+#: that the residuals' median is not that of a fit with nothing left over.
+AFFINE_MIN_NEIGHBOURS = 6
 
 
 def uod_residuals(
-    tracks: pd.DataFrame, *, radius_px: float, window_s: float, eps_px_s: float
+    tracks: pd.DataFrame, *, radius_px: float, window_s: float, eps_px_s: float, reference: str = "median"
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Each sample's normalised median residual (the larger of its two velocity components'; see
-    the module docstring) and its number of neighbours, in the table's row order; NaN where it
-    has none.
+    """Each sample's normalised residual (the larger of its two velocity components'; see the
+    module docstring) and its number of neighbours, in the table's row order; NaN where it has
+    none (and, with ``reference="affine"``, where it has fewer than `AFFINE_MIN_NEIGHBOURS` or
+    they lie on a line, so that no plane is fixed by them).
 
     ``radius_px`` (px) and ``window_s`` (s) bound the neighbourhood, ``eps_px_s`` (px/s) is the
-    residual's floor. Samples are judged `UOD_CHUNK_SAMPLES` at a time (each sample's result
-    depends on its own neighbours only, so the chunks change nothing)."""
+    residual's floor, ``reference`` one of `UOD_REFERENCES`. Samples are judged
+    `UOD_CHUNK_SAMPLES` at a time (each sample's result depends on its own neighbours only, so
+    the chunks change nothing)."""
     n = len(tracks)
     ids = tracks["track_id"].to_numpy()
     t, x, y = (tracks[c].to_numpy(np.float64) for c in ("t", "x", "y"))
@@ -169,15 +193,53 @@ def uod_residuals(
         first[1:] = (a[1:] != a[:-1]) | (ids[b][1:] != ids[b][:-1])
         a, b = a[first], b[first]
         count[rows] = np.bincount(a - lo, minlength=len(rows))
+        if reference == "affine":
+            planes = _planes(a - lo, x[b] - x[a], y[b] - y[a], len(rows), count[rows])
         for c in velocity:
-            frame = pd.DataFrame({"i": a, "c": c[b]})
-            median = frame.groupby("i")["c"].median()
-            frame["r"] = np.abs(frame["c"].to_numpy() - median.reindex(frame["i"]).to_numpy())
-            spread = frame.groupby("i")["r"].median()
-            at = median.index.to_numpy()
-            r0 = np.abs(c[at] - median.to_numpy()) / (spread.to_numpy() + eps_px_s)
+            if reference == "affine":
+                coef = _fitted(planes, c[b])  # (len(rows), 3): c_0, a, b of each sample's plane
+                at_pair = coef[a - lo]
+                fit = at_pair[:, 0] + at_pair[:, 1] * (x[b] - x[a]) + at_pair[:, 2] * (y[b] - y[a])
+                frame = pd.DataFrame({"i": a, "r": np.abs(c[b] - fit)})
+                spread = frame.groupby("i")["r"].median()
+                at = spread.index.to_numpy()
+                ref = coef[at - lo, 0]
+            else:
+                frame = pd.DataFrame({"i": a, "c": c[b]})
+                median = frame.groupby("i")["c"].median()
+                frame["r"] = np.abs(frame["c"].to_numpy() - median.reindex(frame["i"]).to_numpy())
+                spread = frame.groupby("i")["r"].median()
+                at, ref = median.index.to_numpy(), median.to_numpy()
+            r0 = np.abs(c[at] - ref) / (spread.to_numpy() + eps_px_s)
             worst[at] = np.fmax(worst[at], r0)
     return worst, count
+
+
+def _planes(sample, dx, dy, n, count):
+    """The least-squares normal matrices of each of ``n`` samples' planes c = c_0 + a dx + b dy
+    over its neighbours (pairs: ``sample`` index, the neighbour's offsets ``dx``, ``dy`` px), and
+    the pairs' design rows; a sample whose neighbours are too few or on a line gets no plane
+    (NaN). np.linalg solves them all at once: no loop per sample."""
+    design = np.column_stack([np.ones(len(dx)), dx, dy])
+    normal = np.zeros((n, 3, 3))
+    for i in range(3):
+        for j in range(3):
+            normal[:, i, j] = np.bincount(sample, weights=design[:, i] * design[:, j], minlength=n)
+    # Too few neighbours, or a matrix so near singular (neighbours on a line) that no plane is
+    # fixed: not judged. The condition number is that of offsets in px, independent of the units.
+    fixed = count >= AFFINE_MIN_NEIGHBOURS
+    fixed[fixed] = np.linalg.cond(normal[fixed]) < 1e10
+    return sample, design, normal, fixed
+
+
+def _fitted(planes, values):
+    """Each sample's plane (c_0, a, b) through its neighbours' ``values`` (NaN where none)."""
+    sample, design, normal, fixed = planes
+    n = len(normal)
+    rhs = np.column_stack([np.bincount(sample, weights=design[:, i] * values, minlength=n) for i in range(3)])
+    coef = np.full((n, 3), np.nan)
+    coef[fixed] = np.linalg.solve(normal[fixed], rhs[fixed][:, :, None])[:, :, 0]
+    return coef
 
 
 @dataclass(frozen=True)
@@ -209,10 +271,19 @@ class NeighbourhoodParams:
     min_neighbours: int = param(
         4, "", "a sample with fewer neighbours cannot be judged and is kept", search=Range(2, 12)
     )
+    reference: str = param(
+        "median",
+        "",
+        "the neighbours' median (Westerweel and Scarano) or the plane fitted to them (exact in a linear "
+        "field; judges samples with 6 neighbours or more)",
+        search=Range(choices=UOD_REFERENCES),
+    )
 
     def __post_init__(self) -> None:
         check_fields(self, positive=("radius_px", "window_s", "threshold", "eps_px_s"))
         check_fields(self, at_least_one=("min_neighbours",))
+        if self.reference not in UOD_REFERENCES:
+            raise ValueError(f"reference must be one of {', '.join(UOD_REFERENCES)}; got {self.reference!r}")
 
 
 class NeighbourhoodFilter(Filter):
@@ -226,6 +297,8 @@ class NeighbourhoodFilter(Filter):
 
     def _filter(self, tracks: pd.DataFrame, clusters: pd.DataFrame | None) -> pd.DataFrame:
         p = self.params
-        r0, count = uod_residuals(tracks, radius_px=p.radius_px, window_s=p.window_s, eps_px_s=p.eps_px_s)
+        r0, count = uod_residuals(
+            tracks, radius_px=p.radius_px, window_s=p.window_s, eps_px_s=p.eps_px_s, reference=p.reference
+        )
         outlier = (count >= p.min_neighbours) & (r0 > p.threshold)
         return tracks[~outlier]

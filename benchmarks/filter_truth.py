@@ -3,9 +3,10 @@ removes is a false positive.
 
 For each sequence, the ground truth's visible samples on a 1 ms grid over the first
 ``--seconds`` are handed to each registered filter at its defaults (and ``uod`` also at the
-radii given), and the share of samples removed is reported, with the quantiles of ``uod``'s
-normalised residual r_0 (`stella_bench.baselines.filters.uod_residuals`) over the samples it could
-judge. A filter fit for a data set removes almost nothing here.
+radii given, with each of its references: the neighbours' median and the plane fitted to them),
+and the share of samples removed is reported, with the quantiles of ``uod``'s normalised residual
+r_0 (`stella_bench.baselines.filters.uod_residuals`) over the samples it could judge. A filter fit
+for a data set removes almost nothing here.
 
     python benchmarks/filter_truth.py DATASET [DATASET ...] [--sequences N] [--seconds 0.2]
         [--radii 64,128] [--csv benchmarks/results/filter_truth.csv]
@@ -14,11 +15,12 @@ judge. A filter fit for a data set removes almost nothing here.
 from __future__ import annotations
 
 import argparse
+import itertools
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from stella_bench.baselines.filters import uod_residuals
+from stella_bench.baselines.filters import UOD_REFERENCES, uod_residuals
 
 from stella_bench import open_dataset
 from stella_bench.grid.registry import FILTERS
@@ -60,18 +62,22 @@ def _rows(dataset, args) -> list[dict]:
         for name in FILTERS.names():
             kept = FILTERS.get(name)().run(truth)
             rows.append({**base, "filter": name, "removed_share": 1 - len(kept) / len(truth)})
-        for radius in (float(r) for r in args.radii.split(",")):
+        for radius, reference in itertools.product((float(r) for r in args.radii.split(",")), UOD_REFERENCES):
             defaults = FILTERS.get("uod")().params
-            kept = FILTERS.get("uod")(radius_px=radius).run(truth)
+            kept = FILTERS.get("uod")(radius_px=radius, reference=reference).run(truth)
             r0, n = uod_residuals(
-                truth, radius_px=radius, window_s=defaults.window_s, eps_px_s=defaults.eps_px_s
+                truth,
+                radius_px=radius,
+                window_s=defaults.window_s,
+                eps_px_s=defaults.eps_px_s,
+                reference=reference,
             )
-            judged = n >= defaults.min_neighbours
+            judged = (n >= defaults.min_neighbours) & np.isfinite(r0)
             q50, q90, q99 = np.quantile(r0[judged], [0.5, 0.9, 0.99]) if judged.any() else (np.nan,) * 3
             rows.append(
                 {
                     **base,
-                    "filter": f"uod[radius_px={radius:g}]",
+                    "filter": f"uod[radius_px={radius:g},reference={reference}]",
                     "removed_share": 1 - len(kept) / len(truth),
                     "judged_share": judged.mean(),
                     "r0_median": q50,

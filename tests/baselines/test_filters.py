@@ -127,3 +127,50 @@ def test_uod_judges_in_chunks_as_it_would_at_once(monkeypatch):
     chunked = uod_residuals(odd, radius_px=64.0, window_s=0.002, eps_px_s=10.0)
     np.testing.assert_array_equal(chunked[0], whole[0])
     np.testing.assert_array_equal(chunked[1], whole[1])
+
+
+def _rotation_snapshot(n=400, size_px=400.0, omega_rad_s=20.0, seed=3):
+    """Particles scattered at random (seeded) in a square, one sample each at t = 0, moving with
+    a rigid rotation about the square's centre plus a drift: u = 50 - w (y - c), v = w (x - c).
+    The field is linear in x and y, so a plane through any sample's neighbours passes through it."""
+    rng = np.random.default_rng(seed)
+    x, y = rng.uniform(0, size_px, n), rng.uniform(0, size_px, n)
+    c = size_px / 2
+    return pd.DataFrame(
+        {
+            "track_id": np.arange(n, dtype=np.int64),
+            "t": np.zeros(n),
+            "x": x,
+            "y": y,
+            "u": 50.0 - omega_rad_s * (y - c),
+            "v": omega_rad_s * (x - c),
+        }
+    )
+
+
+def test_the_affine_reference_is_exact_in_a_linear_field_of_scattered_tracks():
+    field = _rotation_snapshot()
+    residual, count = uod_residuals(field, radius_px=64.0, window_s=0.002, eps_px_s=10.0, reference="affine")
+    judged = count >= 6
+    assert judged.mean() > 0.9
+    assert np.nanmax(residual) < 1e-6 and np.isnan(residual[~judged]).all()
+    assert _removed(field, NeighbourhoodFilter(reference="affine").run(field)) == []
+    # The median is not exact here: neighbours scattered unevenly about a sample bias it by the
+    # rotation times their mean offset (this field: 22 of the 400 exact samples fail it).
+    assert len(_removed(field, NeighbourhoodFilter().run(field))) > 0
+    # A sample 100 px/s off the field: its neighbours' plane is exact, r_0 = 100 / (0 + 10) = 10.
+    odd = field.copy()
+    row = int(np.argmin(np.hypot(field["x"] - 200, field["y"] - 200)))
+    odd.loc[row, "v"] += 100.0
+    residual, _ = uod_residuals(odd, radius_px=64.0, window_s=0.002, eps_px_s=10.0, reference="affine")
+    assert residual[row] == pytest.approx(10.0)
+    assert _removed(odd, NeighbourhoodFilter(reference="affine").run(odd)) == [row]
+
+
+def test_the_affine_reference_leaves_a_sample_whose_neighbours_lie_on_a_line_unjudged():
+    # Seven tracks in a row: any plane through their velocities is underdetermined across the row.
+    row = _tracks(n_x=7, n_y=1, spacing_px=5.0)
+    residual, count = uod_residuals(row, radius_px=64.0, window_s=0.002, eps_px_s=10.0, reference="affine")
+    assert (count >= 6).all() and np.isnan(residual).all()
+    with pytest.raises(ValueError, match="reference must be one of median, affine; got 'mean'"):
+        NeighbourhoodFilter(reference="mean")
