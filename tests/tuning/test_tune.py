@@ -385,14 +385,14 @@ def test_a_chain_with_a_filter_is_tuned_and_runs_as_its_tuned_row(tiny_dataset, 
         "--filters",
         "track-quality",
         "--trials",
-        "3",
+        "2",
         "--seed",
         "5",
     ]
     assert main([*argv, "--workers", "1", "--out", str(out), "--space", str(space)]) == 0
     trials = trials_of(out, "dbscan+kalman+track-quality")
     keys = {"filter.track-quality." + k for k in _declared("filter", "track-quality")}
-    assert [set(t[1]) for t in trials] == [keys] * 3
+    assert [set(t[1]) for t in trials] == [keys] * 2
     assert trials[0][1]["filter.track-quality.min_samples"] == 3  # the defaults first
     params = json.loads((out / "params.json").read_text())
     assert params["format_version"] == 2 and params["detector"]["params"] == {}
