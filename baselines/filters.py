@@ -259,7 +259,7 @@ class NeighbourhoodParams:
     threshold: float = param(
         2.0,
         "",
-        "a sample whose normalised median residual exceeds this is removed (Westerweel and Scarano: 2)",
+        "a sample whose normalised residual exceeds this is removed (Westerweel and Scarano: 2)",
         search=Range(1.0, 5.0),
     )
     eps_px_s: float = param(
