@@ -136,6 +136,7 @@ abc-tune: $(ABC_DATA)/manifest.json
 
 # The front's members scored on the test split: those that met the position and velocity targets on
 # val with the best coverage or fragmentation, and the best coverage (each stores ~1.5 GB of detections).
+# These are generator 0.3.0's front's: after `make abc-tune-pareto` on new data, choose them again so.
 PARETO_TRIALS ?= 11 24 25 28 34 39
 # The Pareto front of the best direct pair over the four scores of the tuning issue's target (40
 # trials, 51 min on 2 cores beside other work), its members in leaderboards/abc/tuned/pareto/params/ (labelled NAME[tuned#TRIAL]).
