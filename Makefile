@@ -134,12 +134,12 @@ abc-tune: $(ABC_DATA)/manifest.json
 	  --trials $(TUNE_TRIALS) --sequences 4 --seed 0 --workers 2 --out $(ABC_OUT)/tune/recurrent+kalman-rts
 	cp $(ABC_OUT)/tune/recurrent+kalman-rts/params.json $(TUNED)/params/recurrent+kalman-rts.json
 
-# The front's members scored on the test split: those that met the position and velocity targets on
-# val with the best coverage or fragmentation, and the best coverage (each stores ~1.5 GB of detections).
-# These are generator 0.3.0's front's: after `make abc-tune-pareto` on new data, choose them again so.
-PARETO_TRIALS ?= 11 24 25 28 34 39
+# The front's members scored on the test split: every member that met the position and velocity
+# targets on val (MedAE_xy <= 0.30 px, MedAE_u/|U^| <= 1 %), and the member of best coverage (9 of
+# the 18 of generator 0.4.0's front; after `make abc-tune-pareto` on new data, choose them again so).
+PARETO_TRIALS ?= 14 22 23 24 25 26 27 38 39
 # The Pareto front of the best direct pair over the four scores of the tuning issue's target (40
-# trials, 51 min on 2 cores beside other work), its members in leaderboards/abc/tuned/pareto/params/ (labelled NAME[tuned#TRIAL]).
+# trials, 30 min on 2 cores at generator 0.4.0), its members in leaderboards/abc/tuned/pareto/params/ (labelled NAME[tuned#TRIAL]).
 abc-tune-pareto: $(ABC_DATA)/manifest.json
 	$(BIN)/stella-bench tune $(ABC_DATA) --detector pixelwise --tracker kalman-rts --trials 40 --sequences 4 --seed 0 \
 	  --workers 2 --objective medae_xy,medae_u_rel,t_covered,n_tracks_over_n_gt --out $(ABC_OUT)/tune-pareto/pixelwise+kalman-rts
