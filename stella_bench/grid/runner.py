@@ -167,8 +167,8 @@ def plan_grid(
         From `resolve_names`: each runs alone, on the sequences that hold its inputs.
     pairs : list of (detector, tracker) or (detector, tracker, filters) PluginSpec
         Chains run beside the grid (a tuned configuration: its detector's parameters were tuned
-        with that tracker alone). A pair runs with each of ``filter_chains``; a triple with its
-        own filters only (they were tuned with it).
+        with that tracker alone). A pair, or a triple without filters, runs with each of
+        ``filter_chains``; a triple with filters with its own only (they were tuned with it).
     filter_chains : list of tuples of PluginSpec
         The filters each of the grid's pairs runs with after its tracker, one method per tuple
         (each from `resolve_names`, applied in order); the default, one empty tuple, runs each
@@ -366,7 +366,7 @@ def _detector_trackers(detectors, trackers, pairs, chains):
     list of (detector spec, list of (tracker spec, list of filter-spec tuples))"""
     combos: dict[str, tuple[PluginSpec, list]] = {}
     grid = [(d, t, chains) for d in detectors for t in trackers]
-    extra = [(p[0], p[1], [tuple(p[2])] if len(p) > 2 else chains) for p in pairs]
+    extra = [(p[0], p[1], [tuple(p[2])] if len(p) > 2 and p[2] else chains) for p in pairs]
     for det, trk, trk_chains in grid + extra:
         key = json.dumps(det.identity(), sort_keys=True)
         _, held = combos.setdefault(key, (det, []))

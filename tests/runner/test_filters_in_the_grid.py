@@ -161,3 +161,17 @@ def test_a_filter_from_its_own_package_is_listed_passes_the_kit_and_runs(
     assert set(cells) == {"dbscan+kalman", "dbscan+kalman+every-other"}
     full, half = (cells[m]["n_track_rows"] for m in ("dbscan+kalman", "dbscan+kalman+every-other"))
     assert half < full and half >= full // 2
+
+
+def test_a_tuned_chain_runs_its_own_filters_and_a_tuned_pair_the_runs(tiny_dataset, tmp_path):
+    det, trk, other = (
+        resolve_names("detector", "dbscan", {})[0],
+        *resolve_names("tracker", "kalman,kalman-rts", {}),
+    )
+    quality, uod = resolve_names("filter", "track-quality,uod", {})
+    chains = [(), (quality,)]
+    pairs = [(det, trk, ()), (det, other, (uod,))]
+    plan = plan_grid(tiny_dataset, tmp_path / "r", [], [], pairs=pairs, filter_chains=chains, split="val")
+    names = sorted(path.name.rsplit("-", 1)[0] for path in plan.cell_paths)
+    # The pair without filters runs unfiltered and with --filters' chain; the tuned chain alone.
+    assert names == ["dbscan+kalman", "dbscan+kalman+track-quality", "dbscan+kalman-rts+uod"]
