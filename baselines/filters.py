@@ -194,23 +194,23 @@ def uod_residuals(
         a, b = a[first], b[first]
         count[rows] = np.bincount(a - lo, minlength=len(rows))
         if reference == "affine":
-            planes = _planes(a - lo, x[b] - x[a], y[b] - y[a], len(rows), count[rows])
+            dx, dy = x[b] - x[a], y[b] - y[a]
+            planes = _planes(a - lo, dx, dy, len(rows), count[rows])
         for c in velocity:
+            # Each sample's reference (``ref``, by its row in the chunk) and what it predicts at
+            # each of the sample's neighbours (``fit``, by pair): the median predicts itself.
             if reference == "affine":
                 coef = _fitted(planes, c[b])  # (len(rows), 3): c_0, a, b of each sample's plane
-                at_pair = coef[a - lo]
-                fit = at_pair[:, 0] + at_pair[:, 1] * (x[b] - x[a]) + at_pair[:, 2] * (y[b] - y[a])
-                frame = pd.DataFrame({"i": a, "r": np.abs(c[b] - fit)})
-                spread = frame.groupby("i")["r"].median()
-                at = spread.index.to_numpy()
-                ref = coef[at - lo, 0]
+                ref = coef[:, 0]
+                fit = ref[a - lo] + coef[a - lo, 1] * dx + coef[a - lo, 2] * dy
             else:
-                frame = pd.DataFrame({"i": a, "c": c[b]})
-                median = frame.groupby("i")["c"].median()
-                frame["r"] = np.abs(frame["c"].to_numpy() - median.reindex(frame["i"]).to_numpy())
-                spread = frame.groupby("i")["r"].median()
-                at, ref = median.index.to_numpy(), median.to_numpy()
-            r0 = np.abs(c[at] - ref) / (spread.to_numpy() + eps_px_s)
+                median = pd.DataFrame({"i": a, "c": c[b]}).groupby("i")["c"].median()
+                ref = np.full(len(rows), np.nan)
+                ref[median.index.to_numpy() - lo] = median.to_numpy()
+                fit = ref[a - lo]
+            spread = pd.DataFrame({"i": a, "r": np.abs(c[b] - fit)}).groupby("i")["r"].median()
+            at = spread.index.to_numpy()
+            r0 = np.abs(c[at] - ref[at - lo]) / (spread.to_numpy() + eps_px_s)
             worst[at] = np.fmax(worst[at], r0)
     return worst, count
 
