@@ -55,8 +55,7 @@ def _note_tuned_on(pairs, dataset: str, split: str) -> None:
     sha = (
         sha256_file(Path(dataset) / "manifest.json") if (Path(dataset) / "manifest.json").is_file() else None
     )
-    for chain in pairs:
-        det, trk, filters = chain
+    for det, trk, filters in pairs:
         tuning = det.tuning or trk.tuning or next((f.tuning for f in filters if f.tuning), None) or {}
         if sha and tuning.get("dataset_sha256") == sha and split in (tuning.get("split"), "all"):
             print(
@@ -355,6 +354,7 @@ def _comparison_json(comparison, new_label: str, split: str, specs, worse, faile
 
 def _cmd_submit(args: argparse.Namespace) -> int:
     from stella_bench.grid.external import submit_tracks
+    from stella_bench.grid.method import Method
 
     out = args.out or str(Path("stella-results") / Path(args.dataset).resolve().name)
     sets = parse_plugin_sets(args.set)
@@ -382,7 +382,7 @@ def _cmd_submit(args: argparse.Namespace) -> int:
             print(f"stella-bench: warning: {warning.message}", file=sys.stderr)
         else:
             warnings.warn_explicit(warning.message, warning.category, warning.filename, warning.lineno)
-    label = "+".join([args.name, *(f.label for f in filters)])
+    label = Method.submission(args.name, [f.label for f in filters]).label
     print(f"scored {len(cells)} sequences of split {args.split} as the submission {label} into {out}")
     print(f"next: stella-bench leaderboard {out} --out DIR --split {args.split}")
     return 0

@@ -215,19 +215,17 @@ def tuned_pairs(
         When two files' chains differ but would share a leaderboard row's labels (rows and cells
         are keyed by them): one line naming both files.
     """
-    out: dict[tuple[str, ...], tuple[str, tuple]] = {}
+    out: dict[tuple[str, ...], tuple[str, list, tuple]] = {}  # labels -> (file, identities, chain)
     for f in files:
         chain = tuned_specs(read_params_file(f), sets)
         det, trk, filters = chain
-        key = (det.label, trk.label, *(s.label for s in filters))
-        identities = [s.identity() for s in (det, trk, *filters)]
-        if (
-            key in out
-            and [s.identity() for s in (out[key][1][0], out[key][1][1], *out[key][1][2])] != identities
-        ):
+        stages = (det, trk, *filters)
+        key = tuple(s.label for s in stages)
+        identities = [s.identity() for s in stages]
+        if key in out and out[key][1] != identities:
             raise ValueError(
                 f"--params {f}: its row {'+'.join(key)} is that of {out[key][0]}, with other "
                 "values; score them in separate results folders"
             )
-        out.setdefault(key, (str(f), chain))
-    return [chain for _, chain in out.values()]
+        out.setdefault(key, (str(f), identities, chain))
+    return [chain for *_, chain in out.values()]
